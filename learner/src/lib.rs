@@ -1,0 +1,2 @@
+//! The learner role: ingests transitions into the replay, runs TD3 (or DDPG /
+//! Double DQN) continuously, publishes versioned weights and writes checkpoints.

@@ -1,0 +1,3 @@
+//! One module per `orchestrator` subcommand.
+
+pub mod bench_sim;

@@ -1,0 +1,17 @@
+//! `orchestrator`: the one binary of roam. It runs the whole service (`up`), each
+//! role on its own, the single-process trainer, the paper's experiments and the
+//! benchmarks. This file only parses the command line and dispatches.
+
+use clap::Parser;
+use roam_orchestrator::cli::{BenchCommand, Cli, Command};
+use roam_orchestrator::cmd;
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    roam_orchestrator::logging::init(cli.verbose);
+    match cli.command {
+        Command::Bench(bench) => match bench.command {
+            BenchCommand::Sim(args) => cmd::bench_sim::run(args),
+        },
+    }
+}

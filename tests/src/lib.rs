@@ -1,0 +1,1 @@
+//! Helpers for roam's end-to-end tests, which start real `orchestrator` processes.
