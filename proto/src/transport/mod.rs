@@ -1,0 +1,228 @@
+//! The transport abstraction: the three flows of roam behind six small traits, each
+//! implemented over gRPC (tonic, any hosts), iceoryx2 shared memory (one host) and
+//! in-process channels (one process), chosen by [`TransportKind`].
+//!
+//! | flow | client side (caller) | server side (callee) |
+//! |---|---|---|
+//! | observations → actions | [`ActionClient`] (actor) | [`ObsEndpoint`] (inference) |
+//! | transitions + episodes | [`TransitionSink`] (actor) | [`TransitionSource`] (learner) |
+//! | weights | [`WeightsSource`] (inference) | [`WeightsPublisher`] (learner) |
+//!
+//! Blocking boundaries: every trait here is synchronous. Actors step their envs on
+//! one thread and call [`ActionClient::act`]; the inference batcher is one thread
+//! polling an [`ObsEndpoint`]. The shared-memory path never touches tokio: it spins
+//! on iceoryx2 ports (then backs off to short sleeps, see [`Spin`]). The gRPC path
+//! runs tonic on a tokio runtime owned by the endpoint and hands messages to the
+//! synchronous side through channels. Every endpoint validates what it receives
+//! ([`crate::validate`]) and counts rejections in the [`RejectCounters`] it was given.
+//!
+//! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
+//! ports (for iceoryx2 that removes the shared-memory segments it created).
+
+pub mod grpc;
+pub mod inproc;
+pub mod shm;
+
+use std::time::{Duration, Instant};
+
+pub use tokio_util::sync::CancellationToken;
+
+use crate::pb;
+use crate::validate::Rejection;
+
+/// Which transport carries a link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TransportKind {
+    Grpc,
+    Shm,
+    Inproc,
+}
+
+impl std::str::FromStr for TransportKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "grpc" => Ok(TransportKind::Grpc),
+            "shm" => Ok(TransportKind::Shm),
+            "inproc" => Ok(TransportKind::Inproc),
+            _ => Err(format!("transport {s:?} is not one of grpc, shm, inproc")),
+        }
+    }
+}
+
+impl std::fmt::Display for TransportKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TransportKind::Grpc => "grpc",
+            TransportKind::Shm => "shm",
+            TransportKind::Inproc => "inproc",
+        })
+    }
+}
+
+/// Errors of every transport.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The peer rejected our message (or we rejected theirs).
+    #[error(transparent)]
+    Rejected(#[from] Rejection),
+    /// Binding a listening address failed (e.g. the port is in use).
+    #[error("cannot listen on {addr}: {source}")]
+    Bind { addr: String, source: std::io::Error },
+    /// Connecting to a peer failed.
+    #[error("cannot connect to {addr}: {detail}")]
+    Connect { addr: String, detail: String },
+    /// The peer went away (stream ended, channel closed, server gone).
+    #[error("peer disconnected: {0}")]
+    Disconnected(String),
+    /// No answer within the deadline.
+    #[error("no answer within {0:?}")]
+    Timeout(Duration),
+    /// A gRPC status other than a rejection.
+    #[error("gRPC: {0}")]
+    Status(#[from] tonic::Status),
+    #[error(transparent)]
+    Shm(#[from] crate::shm::ShmError),
+    #[error("{0}")]
+    Other(String),
+}
+
+/// The answer to one observation batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActReply {
+    pub seq: u64,
+    pub policy_version: u64,
+}
+
+/// Actor side of the inference flow: one blocking round trip per call.
+pub trait ActionClient: Send {
+    /// Sends `batch` rows of observations (`obs.len() == batch * obs_dim`), blocks until
+    /// their actions arrive, writes them to `actions` (`batch * act_dim`).
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError>;
+}
+
+/// A request taken off an [`ObsEndpoint`], to be answered with [`ObsEndpoint::respond`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ticket {
+    /// Endpoint-internal handle of the pending answer.
+    pub slot: usize,
+    pub actor_id: u32,
+    pub seq: u64,
+    /// Rows of observations this request added.
+    pub batch: usize,
+}
+
+/// Inference side of the inference flow: requests from all actors, answered in any order.
+pub trait ObsEndpoint: Send {
+    /// Takes the next valid waiting request without blocking, appends its observation
+    /// rows to `obs`, and returns its ticket. Invalid requests are answered with their
+    /// rejection and counted here; they never reach the caller.
+    fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError>;
+    /// Blocks until a request may be waiting, or `timeout` passes.
+    fn wait(&mut self, timeout: Duration) -> Result<(), TransportError>;
+    /// Answers a request with its actions (`ticket.batch * act_dim` floats).
+    fn respond(&mut self, ticket: Ticket, actions: &[f32], policy_version: u64)
+    -> Result<(), TransportError>;
+}
+
+/// Actor side of the transitions flow; `push` blocks while the learner is behind (back-pressure).
+pub trait TransitionSink: Send {
+    fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError>;
+    /// Ends the stream and returns what the learner (or the local side) counted.
+    fn finish(&mut self) -> Result<pb::PushSummary, TransportError>;
+}
+
+/// Learner side of the transitions flow: validated batches from all actors.
+pub trait TransitionSource: Send {
+    /// The next validated batch, waiting at most `timeout`.
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<pb::TransitionBatch>, TransportError>;
+}
+
+/// A complete, validated parameter vector of one version.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightsUpdate {
+    pub version: u64,
+    pub flat: Vec<f32>,
+}
+
+/// Inference side of the weights flow.
+pub trait WeightsSource: Send {
+    /// The newest weights newer than the last one returned, waiting at most `timeout`.
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<WeightsUpdate>, TransportError>;
+}
+
+/// Learner side of the weights flow.
+pub trait WeightsPublisher: Send {
+    /// Publishes the flat actor parameters of `version` (strictly increasing).
+    fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError>;
+}
+
+/// Weights as the gRPC message: one tensor `actor` holding the flat vector.
+pub fn weights_message(version: u64, flat: &[f32]) -> pb::Weights {
+    pb::Weights {
+        version,
+        tensors: vec![pb::Tensor {
+            name: "actor".into(),
+            shape: vec![flat.len() as u32],
+            data: flat.to_vec(),
+        }],
+    }
+}
+
+/// Spin-then-sleep waiting for the shared-memory path: spin (with `spin_loop` hints and
+/// yields, so a busy core is shared) for `spin`, then sleep `sleep` per check. Spinning
+/// keeps the round trip at a few microseconds while traffic flows; the back-off keeps
+/// an idle role from burning a core.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spin {
+    #[serde(with = "micros")]
+    pub spin: Duration,
+    #[serde(with = "micros")]
+    pub sleep: Duration,
+}
+
+impl Default for Spin {
+    fn default() -> Self {
+        Spin { spin: Duration::from_micros(200), sleep: Duration::from_micros(50) }
+    }
+}
+
+impl Spin {
+    /// Polls `ready` until it returns true or `timeout` passes; returns whether it became ready.
+    pub fn wait_until(&self, timeout: Duration, mut ready: impl FnMut() -> bool) -> bool {
+        let start = Instant::now();
+        let mut n: u32 = 0;
+        loop {
+            if ready() {
+                return true;
+            }
+            let el = start.elapsed();
+            if el >= timeout {
+                return false;
+            }
+            if el < self.spin {
+                n = n.wrapping_add(1);
+                if n % 64 == 0 {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
+            } else {
+                std::thread::sleep(self.sleep.min(timeout - el));
+            }
+        }
+    }
+}
+
+mod micros {
+    use serde::{Deserialize, Deserializer, Serializer};
+    use std::time::Duration;
+    pub fn serialize<S: Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u64(d.as_micros() as u64)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
+        Ok(Duration::from_micros(u64::deserialize(d)?))
+    }
+}

@@ -1,0 +1,585 @@
+//! Shared-memory transport over iceoryx2 (roles on one host), no tokio anywhere.
+//!
+//! - observations → actions: one request/response service `roam/<run>/obs`
+//!   (`[f32]` + [`ObsHeader`] requests, `[f32]` + [`ActHeader`] responses). The
+//!   inference server holds the active requests of several actors at once, which is
+//!   what lets it batch across actors; the actor spins on its pending response.
+//! - transitions: publish/subscribe `roam/<run>/transitions` ([`TransitionHeader`]),
+//!   one subscriber (the learner). Back-pressure: the subscriber's queue is bounded,
+//!   overflow is off, and a publisher whose sample was not delivered retries until it
+//!   is (or its timeout passes) instead of dropping data.
+//! - weights: publish/subscribe `roam/<run>/weights` ([`WeightsHeader`]) with
+//!   history 1 and safe overflow, so a late subscriber gets the latest version and a
+//!   slow one only ever sees the newest.
+//!
+//! Every service is opened with the same settings by both sides ([`ShmLinks`]).
+//! Dropping a port and its node removes the segments it created; the last one out
+//! removes the service. [`ShmConfig::node`] also cleans up after dead nodes.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::node::Node;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PsFactory;
+use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
+
+use super::{
+    ActReply, ActionClient, ObsEndpoint, Spin, Ticket, TransitionSink, TransitionSource, TransportError,
+    WeightsPublisher, WeightsSource, WeightsUpdate,
+};
+use crate::pb;
+use crate::shm::{
+    ActHeader, EpisodeRecord, Ipc, MAX_EPISODES_PER_BATCH, ObsHeader, ShmConfig, ShmError, TransitionHeader,
+    WeightsHeader, service_name, transition_payload_len, write_transition_payload,
+};
+use crate::validate::{self, Limits, RejectCounters, RejectReason, Rejection, SeqTracker};
+
+type ActFactory = RrFactory<Ipc, [f32], ObsHeader, [f32], ActHeader>;
+type ActServer = Server<Ipc, [f32], ObsHeader, [f32], ActHeader>;
+type ActClient = Client<Ipc, [f32], ObsHeader, [f32], ActHeader>;
+type ActRequest = ActiveRequest<Ipc, [f32], ObsHeader, [f32], ActHeader>;
+
+fn ice<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> TransportError + '_ {
+    move |e| TransportError::Shm(ShmError::Iceoryx(format!("{what}: {e:?}")))
+}
+
+/// Opens (or creates) the services of one run with the settings both sides must share.
+pub struct ShmLinks {
+    pub cfg: ShmConfig,
+    pub limits: Limits,
+    /// Waiting strategy of every blocking call.
+    pub spin: Spin,
+    /// Most time a blocking call (act, push) waits for its peer before failing.
+    pub timeout: Duration,
+    /// Transition batches the learner's queue holds before publishers feel back-pressure.
+    pub transitions_queue: usize,
+}
+
+impl ShmLinks {
+    pub fn new(cfg: ShmConfig, limits: Limits) -> Self {
+        ShmLinks {
+            cfg,
+            limits,
+            spin: Spin::default(),
+            timeout: Duration::from_secs(10),
+            transitions_queue: 16,
+        }
+    }
+
+    fn act_service(&self, node: &Node<Ipc>) -> Result<ActFactory, TransportError> {
+        let name = service_name(&self.cfg.service_name("obs"))?;
+        node.service_builder(&name)
+            .request_response::<[f32], [f32]>()
+            .request_user_header::<ObsHeader>()
+            .response_user_header::<ActHeader>()
+            .max_clients(self.limits.max_actors as usize)
+            .max_servers(1)
+            .max_active_requests_per_client(1)
+            .max_response_buffer_size(1)
+            .open_or_create()
+            .map_err(ice("opening service roam/<run>/obs"))
+    }
+
+    fn transitions_service(
+        &self,
+        node: &Node<Ipc>,
+    ) -> Result<PsFactory<Ipc, [f32], TransitionHeader>, TransportError> {
+        let name = service_name(&self.cfg.service_name("transitions"))?;
+        node.service_builder(&name)
+            .publish_subscribe::<[f32]>()
+            .user_header::<TransitionHeader>()
+            .max_publishers(self.limits.max_actors as usize)
+            .max_subscribers(1)
+            .history_size(0)
+            .subscriber_max_buffer_size(self.transitions_queue)
+            .enable_safe_overflow(false)
+            .open_or_create()
+            .map_err(ice("opening service roam/<run>/transitions"))
+    }
+
+    fn weights_service(
+        &self,
+        node: &Node<Ipc>,
+    ) -> Result<PsFactory<Ipc, [f32], WeightsHeader>, TransportError> {
+        let name = service_name(&self.cfg.service_name("weights"))?;
+        node.service_builder(&name)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>()
+            .max_publishers(1)
+            .max_subscribers(8)
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ice("opening service roam/<run>/weights"))
+    }
+
+    /// The inference server's endpoint.
+    pub fn obs_endpoint(&self, counters: Arc<RejectCounters>) -> Result<ShmObsEndpoint, TransportError> {
+        let node = self.cfg.node("inference")?;
+        let service = self.act_service(&node)?;
+        let server = service
+            .server_builder()
+            .initial_max_slice_len(self.limits.max_obs_rows * self.limits.act_dim.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(ice("creating the inference server port"))?;
+        Ok(ShmObsEndpoint {
+            server,
+            _service: service,
+            _node: node,
+            pending: Vec::new(),
+            free: Vec::new(),
+            limits: self.limits,
+            counters,
+            seqs: SeqTracker::default(),
+            spin: self.spin,
+        })
+    }
+
+    /// An actor's client.
+    pub fn action_client(&self, actor_id: u32) -> Result<ShmActionClient, TransportError> {
+        let node = self.cfg.node(&format!("actor{actor_id}"))?;
+        let service = self.act_service(&node)?;
+        let client = service
+            .client_builder()
+            .initial_max_slice_len(self.limits.max_obs_rows * self.limits.obs_dim)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(ice("creating the actor's client port"))?;
+        Ok(ShmActionClient {
+            client,
+            _service: service,
+            _node: node,
+            actor_id,
+            seq: 0,
+            spin: self.spin,
+            timeout: self.timeout,
+        })
+    }
+
+    /// An actor's transition sink.
+    pub fn transition_sink(&self, actor_id: u32) -> Result<ShmTransitionSink, TransportError> {
+        let node = self.cfg.node(&format!("actor{actor_id}-tx"))?;
+        let service = self.transitions_service(&node)?;
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(transition_payload_len(64, self.limits.obs_dim, self.limits.act_dim))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(ice("creating the transitions publisher"))?;
+        Ok(ShmTransitionSink {
+            publisher,
+            _service: service,
+            _node: node,
+            spin: self.spin,
+            timeout: self.timeout,
+            summary: pb::PushSummary::default(),
+        })
+    }
+
+    /// The learner's transition source.
+    pub fn transition_source(
+        &self,
+        counters: Arc<RejectCounters>,
+    ) -> Result<ShmTransitionSource, TransportError> {
+        let node = self.cfg.node("learner-rx")?;
+        let service = self.transitions_service(&node)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(self.transitions_queue)
+            .create()
+            .map_err(ice("creating the transitions subscriber"))?;
+        Ok(ShmTransitionSource {
+            subscriber,
+            _service: service,
+            _node: node,
+            limits: self.limits,
+            counters,
+            spin: self.spin,
+            seqs: SeqTracker::default(),
+        })
+    }
+
+    /// The learner's weights publisher.
+    pub fn weights_publisher(&self) -> Result<ShmWeightsPublisher, TransportError> {
+        let node = self.cfg.node("learner-weights")?;
+        let service = self.weights_service(&node)?;
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(self.limits.weight_floats.max(1024))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(ice("creating the weights publisher"))?;
+        Ok(ShmWeightsPublisher { publisher, _service: service, _node: node })
+    }
+
+    /// The inference server's weights source.
+    pub fn weights_source(&self, counters: Arc<RejectCounters>) -> Result<ShmWeightsSource, TransportError> {
+        let node = self.cfg.node("inference-weights")?;
+        let service = self.weights_service(&node)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(ice("creating the weights subscriber"))?;
+        Ok(ShmWeightsSource {
+            subscriber,
+            _service: service,
+            _node: node,
+            have: None,
+            limits: self.limits,
+            counters,
+            spin: self.spin,
+        })
+    }
+}
+
+// Field order matters for drop order: ports, then their service, then the node.
+
+pub struct ShmActionClient {
+    client: ActClient,
+    _service: ActFactory,
+    _node: Node<Ipc>,
+    actor_id: u32,
+    seq: u64,
+    spin: Spin,
+    timeout: Duration,
+}
+
+impl ActionClient for ShmActionClient {
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError> {
+        self.seq += 1;
+        let mut req = self.client.loan_slice_uninit(obs.len()).map_err(ice("loaning a request"))?;
+        *req.user_header_mut() = ObsHeader {
+            seq: self.seq,
+            actor_id: self.actor_id,
+            dim: if batch == 0 { 0 } else { (obs.len() / batch) as u32 },
+            batch: batch as u32,
+            _pad: 0,
+        };
+        let req = req.write_from_slice(obs);
+        let pending = req.send().map_err(ice("sending a request"))?;
+        if pending.number_of_server_connections() == 0 {
+            return Err(TransportError::Disconnected("no inference server on roam/<run>/obs".into()));
+        }
+        let mut got = None;
+        let mut fail = None;
+        let ready = self.spin.wait_until(self.timeout, || match pending.receive() {
+            Ok(Some(r)) => {
+                got = Some(r);
+                true
+            }
+            Ok(None) if !pending.is_connected() => {
+                fail = Some(TransportError::Disconnected("inference server went away".into()));
+                true
+            }
+            Ok(None) => false,
+            Err(e) => {
+                fail = Some(TransportError::Shm(ShmError::Iceoryx(format!("receiving a response: {e:?}"))));
+                true
+            }
+        });
+        if let Some(e) = fail {
+            return Err(e);
+        }
+        let resp = match (ready, got) {
+            (true, Some(r)) => r,
+            _ => return Err(TransportError::Timeout(self.timeout)),
+        };
+        let h = *resp.user_header();
+        if h.status != 0 {
+            let reason = RejectReason::from_code(h.status).unwrap_or(RejectReason::Dimension);
+            return Err(Rejection::new(reason, "rejected by the inference server").into());
+        }
+        let payload = resp.payload();
+        if payload.len() != actions.len() {
+            return Err(TransportError::Other(format!(
+                "{} action floats returned, caller expects {}",
+                payload.len(),
+                actions.len()
+            )));
+        }
+        actions.copy_from_slice(payload);
+        Ok(ActReply { seq: h.seq, policy_version: h.policy_version })
+    }
+}
+
+pub struct ShmObsEndpoint {
+    server: ActServer,
+    _service: ActFactory,
+    _node: Node<Ipc>,
+    pending: Vec<Option<ActRequest>>,
+    free: Vec<usize>,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    seqs: SeqTracker,
+    spin: Spin,
+}
+
+impl ShmObsEndpoint {
+    fn reject(&self, req: ActRequest, r: Rejection) -> Result<(), TransportError> {
+        let h = *req.user_header();
+        let r = self.counters.reject(r);
+        let mut resp = req.loan_slice_uninit(0).map_err(ice("loaning a rejection"))?;
+        *resp.user_header_mut() =
+            ActHeader { seq: h.seq, policy_version: 0, dim: 0, batch: 0, status: r.reason.code(), _pad: 0 };
+        let resp = resp.write_from_slice(&[]);
+        resp.send().map_err(ice("sending a rejection"))?;
+        Ok(())
+    }
+}
+
+impl ObsEndpoint for ShmObsEndpoint {
+    fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError> {
+        while let Some(req) = self.server.receive().map_err(ice("receiving a request"))? {
+            let h = *req.user_header();
+            let check = validate::check_obs(
+                h.actor_id,
+                h.dim as usize,
+                h.batch as usize,
+                req.payload(),
+                &self.limits,
+            )
+            .and_then(|_| self.seqs.check(req.origin().value(), h.actor_id, h.seq));
+            if let Err(r) = check {
+                self.reject(req, r)?;
+                continue;
+            }
+            obs.extend_from_slice(req.payload());
+            let slot = match self.free.pop() {
+                Some(s) => {
+                    self.pending[s] = Some(req);
+                    s
+                }
+                None => {
+                    self.pending.push(Some(req));
+                    self.pending.len() - 1
+                }
+            };
+            return Ok(Some(Ticket { slot, actor_id: h.actor_id, seq: h.seq, batch: h.batch as usize }));
+        }
+        Ok(None)
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        let server = &self.server;
+        self.spin.wait_until(timeout, || server.has_requests().unwrap_or(true));
+        Ok(())
+    }
+
+    fn respond(
+        &mut self,
+        ticket: Ticket,
+        actions: &[f32],
+        policy_version: u64,
+    ) -> Result<(), TransportError> {
+        let req = self.pending.get_mut(ticket.slot).and_then(Option::take).ok_or_else(|| {
+            TransportError::Other(format!("ticket slot {} has no pending request", ticket.slot))
+        })?;
+        self.free.push(ticket.slot);
+        let mut resp = req.loan_slice_uninit(actions.len()).map_err(ice("loaning a response"))?;
+        *resp.user_header_mut() = ActHeader {
+            seq: ticket.seq,
+            policy_version,
+            dim: (actions.len() / ticket.batch.max(1)) as u32,
+            batch: ticket.batch as u32,
+            status: 0,
+            _pad: 0,
+        };
+        let resp = resp.write_from_slice(actions);
+        // A client that died meanwhile makes send fail; that is not the server's failure.
+        if let Err(e) = resp.send() {
+            tracing::debug!(actor = ticket.actor_id, "response not delivered: {e:?}");
+        }
+        Ok(())
+    }
+}
+
+pub struct ShmTransitionSink {
+    publisher: Publisher<Ipc, [f32], TransitionHeader>,
+    _service: PsFactory<Ipc, [f32], TransitionHeader>,
+    _node: Node<Ipc>,
+    spin: Spin,
+    timeout: Duration,
+    summary: pb::PushSummary,
+}
+
+impl TransitionSink for ShmTransitionSink {
+    fn push(&mut self, m: &pb::TransitionBatch) -> Result<(), TransportError> {
+        if m.episodes.len() > MAX_EPISODES_PER_BATCH {
+            return Err(Rejection::new(
+                RejectReason::TooLarge,
+                format!("{} episode reports exceed {MAX_EPISODES_PER_BATCH} per batch", m.episodes.len()),
+            )
+            .into());
+        }
+        let len = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+        let start = Instant::now();
+        loop {
+            let mut sample =
+                self.publisher.loan_slice_uninit(len).map_err(ice("loaning a transitions sample"))?;
+            let h = sample.user_header_mut();
+            *h = TransitionHeader {
+                seq: m.seq,
+                policy_version: m.policy_version,
+                actor_id: m.actor_id,
+                obs_dim: m.obs_dim,
+                act_dim: m.act_dim,
+                count: m.count,
+                n_episodes: m.episodes.len() as u32,
+                _pad: 0,
+                episodes: [EpisodeRecord::default(); MAX_EPISODES_PER_BATCH],
+            };
+            for (slot, e) in h.episodes.iter_mut().zip(&m.episodes) {
+                *slot = EpisodeRecord {
+                    episode_return: e.episode_return,
+                    policy_version: e.policy_version,
+                    actor_id: e.actor_id,
+                    env_index: e.env_index,
+                    length: e.length,
+                    outcome: e.outcome,
+                };
+            }
+            let mut sample = sample.write_from_fn(|_| 0.0);
+            if m.obs.len() + m.actions.len() + m.rewards.len() + m.next_obs.len() + 2 * m.count as usize
+                != len
+                || m.terminated.len() != m.count as usize
+                || m.truncated.len() != m.count as usize
+            {
+                return Err(Rejection::new(
+                    RejectReason::Dimension,
+                    "transition columns disagree with count",
+                )
+                .into());
+            }
+            write_transition_payload(m, sample.payload_mut());
+            let delivered = sample.send().map_err(ice("sending transitions"))?;
+            if delivered > 0 {
+                break;
+            }
+            // The learner's queue is full (or it is not up yet): back-pressure, wait and retry.
+            if start.elapsed() >= self.timeout {
+                return Err(TransportError::Timeout(self.timeout));
+            }
+            let wait = self.spin.sleep.max(Duration::from_micros(100));
+            std::thread::sleep(wait);
+        }
+        self.summary.batches += 1;
+        self.summary.transitions += m.count as u64;
+        self.summary.episodes += m.episodes.len() as u64;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<pb::PushSummary, TransportError> {
+        Ok(self.summary)
+    }
+}
+
+pub struct ShmTransitionSource {
+    subscriber: Subscriber<Ipc, [f32], TransitionHeader>,
+    _service: PsFactory<Ipc, [f32], TransitionHeader>,
+    _node: Node<Ipc>,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    spin: Spin,
+    seqs: SeqTracker,
+}
+
+impl TransitionSource for ShmTransitionSource {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<pb::TransitionBatch>, TransportError> {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.subscriber.receive().map_err(ice("receiving transitions"))? {
+                let m = crate::shm::read_transition(s.user_header(), s.payload());
+                let expect = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+                let check = if s.payload().len() != expect {
+                    Err(Rejection::new(
+                        RejectReason::Dimension,
+                        format!("payload has {} floats, header implies {expect}", s.payload().len()),
+                    ))
+                } else {
+                    validate::check_transition_batch(&m, &self.limits)
+                        .and_then(|_| self.seqs.check(s.origin().value(), m.actor_id, m.seq))
+                };
+                match check {
+                    Ok(()) => return Ok(Some(m)),
+                    Err(r) => {
+                        self.counters.reject(r);
+                        continue;
+                    }
+                }
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            let sub = &self.subscriber;
+            self.spin.wait_until(left, || sub.has_samples().unwrap_or(true));
+        }
+    }
+}
+
+pub struct ShmWeightsPublisher {
+    publisher: Publisher<Ipc, [f32], WeightsHeader>,
+    _service: PsFactory<Ipc, [f32], WeightsHeader>,
+    _node: Node<Ipc>,
+}
+
+impl WeightsPublisher for ShmWeightsPublisher {
+    fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError> {
+        let mut sample =
+            self.publisher.loan_slice_uninit(flat.len()).map_err(ice("loaning a weights sample"))?;
+        *sample.user_header_mut() = WeightsHeader { version, len: flat.len() as u64 };
+        let sample = sample.write_from_slice(flat);
+        sample.send().map_err(ice("sending weights"))?;
+        Ok(())
+    }
+}
+
+pub struct ShmWeightsSource {
+    subscriber: Subscriber<Ipc, [f32], WeightsHeader>,
+    _service: PsFactory<Ipc, [f32], WeightsHeader>,
+    _node: Node<Ipc>,
+    have: Option<u64>,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    spin: Spin,
+}
+
+impl WeightsSource for ShmWeightsSource {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<WeightsUpdate>, TransportError> {
+        let sub = &self.subscriber;
+        if !self.spin.wait_until(timeout, || sub.has_samples().unwrap_or(true)) {
+            return Ok(None);
+        }
+        let mut newest = None;
+        while let Some(s) = self.subscriber.receive().map_err(ice("receiving weights"))? {
+            newest = Some(s);
+        }
+        let Some(s) = newest else { return Ok(None) };
+        let h = *s.user_header();
+        let check = if h.len as usize != s.payload().len() {
+            Err(Rejection::new(
+                RejectReason::Dimension,
+                format!("weights header says {} floats, payload has {}", h.len, s.payload().len()),
+            ))
+        } else {
+            validate::check_weights(h.version, self.have, s.payload(), &self.limits)
+        };
+        match check {
+            Ok(()) => {
+                self.have = Some(h.version);
+                Ok(Some(WeightsUpdate { version: h.version, flat: s.payload().to_vec() }))
+            }
+            Err(r) => Err(self.counters.reject(r).into()),
+        }
+    }
+}

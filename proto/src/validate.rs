@@ -1,0 +1,359 @@
+//! Validation of every message on arrival, before it reaches a network or the replay.
+//!
+//! Each receiving endpoint (gRPC handler, iceoryx2 server/subscriber, in-process
+//! channel) calls one of the `check_*` functions with the [`Limits`] negotiated for
+//! the run. A bad message yields a [`Rejection`] whose [`RejectReason`] is a stable
+//! label for `roam_rejected_messages_total{reason}`; [`RejectCounters`] counts them
+//! with plain atomics so any metrics exporter can read them, and
+//! [`Rejection::to_status`] maps it to gRPC `INVALID_ARGUMENT`.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::pb;
+
+/// Why a message was rejected; `as_str` is the metric label.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RejectReason {
+    /// A dimension or length disagrees with the negotiated obs/act dims.
+    Dimension,
+    /// A float is NaN or infinite.
+    NonFinite,
+    /// More rows or floats than the configured limit.
+    TooLarge,
+    /// The actor id is outside the configured range of actors.
+    UnknownActor,
+    /// A sequence number did not increase, or a weights version went backwards.
+    Version,
+}
+
+impl RejectReason {
+    pub const ALL: [RejectReason; 5] = [
+        RejectReason::Dimension,
+        RejectReason::NonFinite,
+        RejectReason::TooLarge,
+        RejectReason::UnknownActor,
+        RejectReason::Version,
+    ];
+
+    /// The stable label of `roam_rejected_messages_total{reason}`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RejectReason::Dimension => "dimension",
+            RejectReason::NonFinite => "non_finite",
+            RejectReason::TooLarge => "too_large",
+            RejectReason::UnknownActor => "unknown_actor",
+            RejectReason::Version => "version",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Stable numeric code carried in iceoryx2 response headers (0 means accepted).
+    pub fn code(self) -> u32 {
+        self.index() as u32 + 1
+    }
+
+    pub fn from_code(code: u32) -> Option<RejectReason> {
+        Self::ALL.get((code as usize).checked_sub(1)?).copied()
+    }
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A rejected message: the reason label and a human-readable detail naming the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("message rejected ({reason}): {detail}")]
+pub struct Rejection {
+    pub reason: RejectReason,
+    pub detail: String,
+}
+
+impl Rejection {
+    pub fn new(reason: RejectReason, detail: impl Into<String>) -> Self {
+        Rejection { reason, detail: detail.into() }
+    }
+
+    /// gRPC status of a rejection: always `INVALID_ARGUMENT`, the reason label first.
+    pub fn to_status(&self) -> tonic::Status {
+        tonic::Status::invalid_argument(format!("{}: {}", self.reason.as_str(), self.detail))
+    }
+}
+
+/// Limits every message is checked against; negotiated once per run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Observation floats per row.
+    pub obs_dim: usize,
+    /// Action floats per row.
+    pub act_dim: usize,
+    /// Most rows in one ObsBatch (an actor's K envs).
+    pub max_obs_rows: usize,
+    /// Most transitions in one TransitionBatch.
+    pub max_transitions: usize,
+    /// Most episode reports in one TransitionBatch.
+    pub max_episodes: usize,
+    /// Actor ids must be below this.
+    pub max_actors: u32,
+    /// Floats in one complete set of weights (the actor network's `params_len`); 0 = any up to `max_weight_floats`.
+    pub weight_floats: usize,
+    /// Hard cap on floats in one Weights message.
+    pub max_weight_floats: usize,
+}
+
+impl Limits {
+    /// Limits for the given dims with generous size caps (256 rows, 4096 transitions, 64 actors, 16 M weights).
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        Limits {
+            obs_dim,
+            act_dim,
+            max_obs_rows: 256,
+            max_transitions: 4096,
+            max_episodes: crate::shm::MAX_EPISODES_PER_BATCH,
+            max_actors: 64,
+            weight_floats: 0,
+            max_weight_floats: 16 << 20,
+        }
+    }
+}
+
+fn check_actor(actor_id: u32, limits: &Limits) -> Result<(), Rejection> {
+    if actor_id >= limits.max_actors {
+        return Err(Rejection::new(
+            RejectReason::UnknownActor,
+            format!("actor_id {actor_id} is not in 0..{}", limits.max_actors),
+        ));
+    }
+    Ok(())
+}
+
+fn check_finite(field: &str, xs: &[f32]) -> Result<(), Rejection> {
+    // One pass with a branch-free fold; the position is looked up only on failure.
+    if xs.iter().fold(true, |ok, x| ok & x.is_finite()) {
+        return Ok(());
+    }
+    let at = xs.iter().position(|x| !x.is_finite()).unwrap_or(0);
+    Err(Rejection::new(RejectReason::NonFinite, format!("{field}[{at}] = {} is not finite", xs[at])))
+}
+
+fn check_len(field: &str, got: usize, want: usize) -> Result<(), Rejection> {
+    if got != want {
+        return Err(Rejection::new(
+            RejectReason::Dimension,
+            format!("{field} has {got} floats, expected {want}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks one batch of observations: `dim == obs_dim`, `1 <= batch <= max_obs_rows`,
+/// `obs.len() == batch * dim`, all finite, known actor. The seq check is the caller's
+/// ([`SeqTracker`]) since it needs per-actor state.
+pub fn check_obs(
+    actor_id: u32,
+    dim: usize,
+    batch: usize,
+    obs: &[f32],
+    limits: &Limits,
+) -> Result<(), Rejection> {
+    check_actor(actor_id, limits)?;
+    if dim != limits.obs_dim {
+        return Err(Rejection::new(
+            RejectReason::Dimension,
+            format!("obs dim {dim} does not match the negotiated obs_dim {}", limits.obs_dim),
+        ));
+    }
+    if batch == 0 || batch > limits.max_obs_rows {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("batch {batch} is not in 1..={}", limits.max_obs_rows),
+        ));
+    }
+    check_len("obs", obs.len(), batch * dim)?;
+    check_finite("obs", obs)
+}
+
+/// [`check_obs`] for the gRPC / in-process message.
+pub fn check_obs_batch(m: &pb::ObsBatch, limits: &Limits) -> Result<(), Rejection> {
+    check_obs(m.actor_id, m.dim as usize, m.batch as usize, &m.obs, limits)
+}
+
+/// Checks a batch of actions against `act_dim` (used by clients on the answer).
+pub fn check_action_batch(m: &pb::ActionBatch, limits: &Limits) -> Result<(), Rejection> {
+    if m.dim as usize != limits.act_dim {
+        return Err(Rejection::new(
+            RejectReason::Dimension,
+            format!("action dim {} does not match the negotiated act_dim {}", m.dim, limits.act_dim),
+        ));
+    }
+    check_len("actions", m.actions.len(), m.batch as usize * limits.act_dim)?;
+    check_finite("actions", &m.actions)
+}
+
+/// Checks a transition batch: dims, every column's length, all floats finite,
+/// count and episode limits, known actor.
+pub fn check_transition_batch(m: &pb::TransitionBatch, limits: &Limits) -> Result<(), Rejection> {
+    check_actor(m.actor_id, limits)?;
+    if m.obs_dim as usize != limits.obs_dim || m.act_dim as usize != limits.act_dim {
+        return Err(Rejection::new(
+            RejectReason::Dimension,
+            format!(
+                "transition dims obs {} / act {} do not match the negotiated {} / {}",
+                m.obs_dim, m.act_dim, limits.obs_dim, limits.act_dim
+            ),
+        ));
+    }
+    let n = m.count as usize;
+    if n > limits.max_transitions {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("count {n} exceeds max_transitions {}", limits.max_transitions),
+        ));
+    }
+    if m.episodes.len() > limits.max_episodes {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("{} episode reports exceed max_episodes {}", m.episodes.len(), limits.max_episodes),
+        ));
+    }
+    check_len("obs", m.obs.len(), n * limits.obs_dim)?;
+    check_len("actions", m.actions.len(), n * limits.act_dim)?;
+    check_len("rewards", m.rewards.len(), n)?;
+    check_len("next_obs", m.next_obs.len(), n * limits.obs_dim)?;
+    check_len("terminated", m.terminated.len(), n)?;
+    check_len("truncated", m.truncated.len(), n)?;
+    check_finite("obs", &m.obs)?;
+    check_finite("actions", &m.actions)?;
+    check_finite("rewards", &m.rewards)?;
+    check_finite("next_obs", &m.next_obs)?;
+    for (i, e) in m.episodes.iter().enumerate() {
+        check_actor(e.actor_id, limits)?;
+        if !e.episode_return.is_finite() {
+            return Err(Rejection::new(
+                RejectReason::NonFinite,
+                format!("episodes[{i}].episode_return = {} is not finite", e.episode_return),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Checks a flat weight vector of a given version against the last accepted version.
+pub fn check_weights(
+    version: u64,
+    have_version: Option<u64>,
+    flat: &[f32],
+    limits: &Limits,
+) -> Result<(), Rejection> {
+    if let Some(have) = have_version
+        && version <= have
+    {
+        return Err(Rejection::new(
+            RejectReason::Version,
+            format!("weights version {version} is not newer than the loaded version {have}"),
+        ));
+    }
+    if flat.len() > limits.max_weight_floats {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("{} weight floats exceed max_weight_floats {}", flat.len(), limits.max_weight_floats),
+        ));
+    }
+    if limits.weight_floats != 0 {
+        check_len("weights", flat.len(), limits.weight_floats)?;
+    }
+    check_finite("weights", flat)
+}
+
+/// Total floats in a Weights message, checked against the cap before concatenating.
+pub fn weights_len(m: &pb::Weights, limits: &Limits) -> Result<usize, Rejection> {
+    let mut n = 0usize;
+    for t in &m.tensors {
+        let prod = t.shape.iter().map(|&d| d as usize).product::<usize>();
+        if !t.shape.is_empty() && prod != t.data.len() {
+            return Err(Rejection::new(
+                RejectReason::Dimension,
+                format!("tensor {} has shape {:?} but {} floats", t.name, t.shape, t.data.len()),
+            ));
+        }
+        n = n.saturating_add(t.data.len());
+    }
+    if n > limits.max_weight_floats {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("{n} weight floats exceed max_weight_floats {}", limits.max_weight_floats),
+        ));
+    }
+    Ok(n)
+}
+
+/// Last sequence number per sender stream: a seq must strictly increase within one
+/// stream (one gRPC stream, one iceoryx2 client port, one in-process client). A
+/// restarted actor opens a new stream and starts again at any seq.
+#[derive(Debug, Default)]
+pub struct SeqTracker {
+    last: HashMap<u128, u64>,
+}
+
+impl SeqTracker {
+    pub fn check(&mut self, stream: u128, actor_id: u32, seq: u64) -> Result<(), Rejection> {
+        match self.last.get_mut(&stream) {
+            Some(last) if seq <= *last => Err(Rejection::new(
+                RejectReason::Version,
+                format!("actor {actor_id}: seq {seq} does not follow the last seq {last}"),
+            )),
+            Some(last) => {
+                *last = seq;
+                Ok(())
+            }
+            None => {
+                self.last.insert(stream, seq);
+                Ok(())
+            }
+        }
+    }
+
+    /// Forgets a stream that ended.
+    pub fn forget(&mut self, stream: u128) {
+        self.last.remove(&stream);
+    }
+}
+
+/// Rejected-message counters by reason, readable by any metrics exporter.
+#[derive(Debug, Default)]
+pub struct RejectCounters {
+    counts: [AtomicU64; 5],
+}
+
+impl RejectCounters {
+    pub fn count(&self, reason: RejectReason) {
+        self.counts[reason.index()].fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub fn get(&self, reason: RejectReason) -> u64 {
+        self.counts[reason.index()].load(Ordering::Relaxed)
+    }
+
+    pub fn total(&self) -> u64 {
+        RejectReason::ALL.iter().map(|&r| self.get(r)).sum()
+    }
+
+    /// `(label, count)` for every reason, for `roam_rejected_messages_total{reason}`.
+    pub fn snapshot(&self) -> [(&'static str, u64); 5] {
+        RejectReason::ALL.map(|r| (r.as_str(), self.get(r)))
+    }
+
+    /// Counts a rejection and passes it on (for `.map_err(|r| counters.reject(r))`).
+    pub fn reject(&self, r: Rejection) -> Rejection {
+        self.count(r.reason);
+        tracing::debug!(reason = r.reason.as_str(), detail = %r.detail, "message rejected");
+        r
+    }
+}
