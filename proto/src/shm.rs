@@ -227,6 +227,28 @@ pub fn cleanup_dead_nodes(cfg: &ShmConfig) -> Result<(), ShmError> {
     Ok(())
 }
 
+/// Removes the domain-wide iceoryx2 bookkeeping segment (`<prefix>…node…global_mgmt`,
+/// a node counter that iceoryx2 keeps for the life of the domain) once no node of the
+/// domain is left, alive or dead. Returns whether it removed it. Call after every role
+/// of a run has stopped (the orchestrator's `up` does), so /dev/shm is left empty.
+pub fn release_domain(cfg: &ShmConfig) -> Result<bool, ShmError> {
+    cleanup_dead_nodes(cfg)?;
+    let icfg = cfg.iceoryx_config()?;
+    let mut nodes = 0usize;
+    Node::<Ipc>::list(&icfg, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ShmError::Iceoryx(format!("listing nodes: {e:?}")))?;
+    if nodes > 0 {
+        return Ok(false);
+    }
+    // SAFETY: no node of this domain exists any more, so no process is using the segment;
+    // a node created concurrently recreates it on demand.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&icfg) }
+        .map_err(|e| ShmError::Iceoryx(format!("removing the management segment: {e:?}")))
+}
+
 /// Errors of the shared-memory layer (configuration and iceoryx2 failures).
 #[derive(Debug, thiserror::Error)]
 pub enum ShmError {

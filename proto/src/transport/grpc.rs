@@ -454,7 +454,7 @@ impl TransitionSource for GrpcTransitionSource {
             return Ok(Some(m));
         }
         let rx = &mut self.rx;
-        match self.rt.block_on(tokio::time::timeout(timeout, rx.recv())) {
+        match self.rt.block_on(async { tokio::time::timeout(timeout, rx.recv()).await }) {
             Err(_) => Ok(None),
             Ok(Some(m)) => Ok(Some(m)),
             Ok(None) => Err(TransportError::Disconnected("learner gRPC server stopped".into())),

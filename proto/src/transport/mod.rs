@@ -156,6 +156,11 @@ pub trait WeightsSource: Send {
 pub trait WeightsPublisher: Send {
     /// Publishes the flat actor parameters of `version` (strictly increasing).
     fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError>;
+    /// Call now and then between publishes: lets a publisher hand the latest version to
+    /// subscribers that joined since (iceoryx2 delivers history from the publisher side).
+    fn tick(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
 }
 
 /// Weights as the gRPC message: one tensor `actor` holding the flat vector.

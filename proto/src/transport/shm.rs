@@ -542,6 +542,11 @@ impl WeightsPublisher for ShmWeightsPublisher {
         sample.send().map_err(ice("sending weights"))?;
         Ok(())
     }
+
+    fn tick(&mut self) -> Result<(), TransportError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher.update_connections().map_err(ice("updating weights subscribers"))
+    }
 }
 
 pub struct ShmWeightsSource {

@@ -1,0 +1,195 @@
+//! gRPC transport on 127.0.0.1 with ephemeral ports: Act end to end, rejections with
+//! INVALID_ARGUMENT, port in use, health SERVING, Push with back-pressure, Weights.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use common::*;
+use roam_proto::transport::grpc::{self, GrpcActionClient, GrpcTransitionSink, GrpcWeightsSource};
+use roam_proto::transport::{
+    ActionClient, CancellationToken, ObsEndpoint, TransitionSink, TransitionSource, TransportError,
+    WeightsPublisher, WeightsSource,
+};
+use roam_proto::validate::{RejectCounters, RejectReason};
+
+const T: Duration = Duration::from_secs(10);
+
+#[test]
+fn act_end_to_end_from_two_actors() {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let (mut ep, addr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone()).unwrap();
+    let server = std::thread::spawn(move || echo(&mut ep, 2 * 15));
+    let actors: Vec<_> = (0..2)
+        .map(|id| {
+            let addr = addr.to_string();
+            std::thread::spawn(move || {
+                let mut c = GrpcActionClient::connect(&addr, id, T).unwrap();
+                for k in 0..15 {
+                    let batch = 1 + (k % 4);
+                    let obs = obs_rows(batch, (id * 100 + k as u32) as f32);
+                    let mut a = vec![0.0; batch * ACT_DIM];
+                    let r = c.act(&obs, batch, &mut a).unwrap();
+                    assert_eq!(r.seq, k as u64 + 1);
+                    assert_eq!(r.policy_version, 7);
+                    assert_eq!(a, expected_actions(&obs, batch));
+                }
+            })
+        })
+        .collect();
+    for a in actors {
+        a.join().unwrap();
+    }
+    server.join().unwrap();
+    stop.cancel();
+    assert_eq!(counters.total(), 0);
+}
+
+#[test]
+fn bad_batch_gets_invalid_argument_and_is_counted() {
+    let counters = Arc::new(RejectCounters::default());
+    let (mut ep, addr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), CancellationToken::new()).unwrap();
+    let mut c = GrpcActionClient::connect(&addr.to_string(), 0, T).unwrap();
+    let mut obs = obs_rows(1, 0.0);
+    obs[2] = f32::NAN;
+    let mut a = vec![0.0; ACT_DIM];
+    match c.act(&obs, 1, &mut a) {
+        Err(TransportError::Rejected(r)) => assert_eq!(r.reason, RejectReason::NonFinite),
+        other => panic!("expected INVALID_ARGUMENT non_finite, got {other:?}"),
+    }
+    assert_eq!(counters.get(RejectReason::NonFinite), 1);
+    // The rejected request never reached the server.
+    let mut buf = Vec::new();
+    assert!(ep.try_next(&mut buf).unwrap().is_none());
+
+    // Wrong dims on a new stream.
+    let mut c = GrpcActionClient::connect(&addr.to_string(), 0, T).unwrap();
+    match c.act(&[0.0; 6], 2, &mut [0.0; 4]) {
+        Err(TransportError::Rejected(r)) => assert_eq!(r.reason, RejectReason::Dimension),
+        other => panic!("expected INVALID_ARGUMENT dimension, got {other:?}"),
+    }
+    assert_eq!(counters.get(RejectReason::Dimension), 1);
+}
+
+#[test]
+fn port_in_use_is_a_clear_error() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let counters = Arc::new(RejectCounters::default());
+    match grpc::serve_inference(&addr, limits(), counters.clone(), CancellationToken::new()) {
+        Err(e @ TransportError::Bind { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains(&addr), "{msg}");
+        }
+        Err(e) => panic!("expected a bind error, got {e}"),
+        Ok(_) => panic!("bound a port that is in use"),
+    }
+    assert!(matches!(
+        grpc::serve_learner(&addr, limits(), counters, 4, CancellationToken::new()),
+        Err(TransportError::Bind { .. })
+    ));
+}
+
+#[test]
+fn connecting_to_nothing_fails_within_the_timeout() {
+    let free = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
+    match GrpcActionClient::connect(&free, 0, Duration::from_secs(2)) {
+        Err(TransportError::Connect { addr, .. }) => assert_eq!(addr, free),
+        Err(e) => panic!("expected a connect error, got {e}"),
+        Ok(_) => panic!("connected to a closed port"),
+    }
+}
+
+#[test]
+fn health_answers_serving_on_both_servers() {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let (_ep, iaddr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone()).unwrap();
+    let (_src, _pubw, laddr) =
+        grpc::serve_learner("127.0.0.1:0", limits(), counters, 4, stop.clone()).unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        use roam_proto::tonic_health::pb::{
+            HealthCheckRequest, health_check_response::ServingStatus, health_client::HealthClient,
+        };
+        for (addr, svc) in
+            [(iaddr, "roam.v1.Inference"), (laddr, "roam.v1.Learner"), (iaddr, ""), (laddr, "")]
+        {
+            let ch = roam_proto::tonic::transport::Endpoint::from_shared(format!("http://{addr}"))
+                .unwrap()
+                .connect()
+                .await
+                .unwrap();
+            let mut h = HealthClient::new(ch);
+            let r = h.check(HealthCheckRequest { service: svc.into() }).await.unwrap().into_inner();
+            assert_eq!(r.status, ServingStatus::Serving as i32, "{svc} at {addr}");
+        }
+    });
+    stop.cancel();
+}
+
+#[test]
+fn push_delivers_validated_batches_and_rejects_bad_ones() {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let (mut src, _w, addr) =
+        grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 2, stop.clone()).unwrap();
+    let mut sink = GrpcTransitionSink::connect(&addr.to_string(), T).unwrap();
+    // More batches than the queue holds: the sink blocks until the learner drains (back-pressure).
+    let pusher = std::thread::spawn(move || {
+        for seq in 1..=6 {
+            sink.push(&transition_batch(1, seq, 4)).unwrap();
+        }
+        sink.finish().unwrap()
+    });
+    let mut got = Vec::new();
+    while got.len() < 6 {
+        if let Some(b) = src.recv_timeout(T).unwrap() {
+            got.push(b.seq);
+        } else {
+            panic!("no batch within {T:?}");
+        }
+    }
+    assert_eq!(got, vec![1, 2, 3, 4, 5, 6]);
+    let summary = pusher.join().unwrap();
+    assert_eq!((summary.batches, summary.transitions, summary.episodes), (6, 24, 6));
+
+    let mut sink = GrpcTransitionSink::connect(&addr.to_string(), T).unwrap();
+    let mut bad = transition_batch(1, 1, 4);
+    bad.obs.pop();
+    let first = sink.push(&bad);
+    let err = match first {
+        Err(e) => e,
+        Ok(()) => sink
+            .push(&transition_batch(1, 2, 4))
+            .err()
+            .or_else(|| sink.finish().err())
+            .expect("bad batch accepted"),
+    };
+    assert!(matches!(err, TransportError::Rejected(ref r) if r.reason == RejectReason::Dimension), "{err}");
+    assert_eq!(counters.get(RejectReason::Dimension), 1);
+    assert!(src.recv_timeout(Duration::from_millis(100)).unwrap().is_none());
+    stop.cancel();
+}
+
+#[test]
+fn weights_stream_delivers_the_newest_version() {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let (_src, mut publisher, addr) =
+        grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 2, stop.clone()).unwrap();
+    publisher.publish(1, &[0.5; 1000]).unwrap();
+    let mut ws = GrpcWeightsSource::connect(&addr.to_string(), limits(), counters, stop.clone()).unwrap();
+    let w = ws.recv_timeout(T).unwrap().expect("first version");
+    assert_eq!((w.version, w.flat.len()), (1, 1000));
+    publisher.publish(2, &[0.25; 1000]).unwrap();
+    let w = ws.recv_timeout(T).unwrap().expect("second version");
+    assert_eq!(w.version, 2);
+    assert!(w.flat.iter().all(|&x| x == 0.25));
+    stop.cancel();
+}

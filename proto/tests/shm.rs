@@ -1,0 +1,180 @@
+//! iceoryx2 shared-memory transport: round trips, rejections, transitions, weights,
+//! and that nothing is left in /dev/shm or the iceoryx2 root path afterwards. Each
+//! test uses its own file prefix and root path so leftovers are attributable.
+
+mod common;
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use common::*;
+use roam_proto::shm::ShmConfig;
+use roam_proto::transport::shm::ShmLinks;
+use roam_proto::transport::{
+    ActionClient, TransitionSink, TransitionSource, TransportError, WeightsPublisher, WeightsSource,
+};
+use roam_proto::validate::{RejectCounters, RejectReason};
+
+fn links(test: &str) -> (ShmLinks, String, String) {
+    let prefix = format!("roamt{}{}_", std::process::id(), test);
+    let root = format!("/tmp/roam-shm-test-{}-{test}/", std::process::id());
+    let cfg =
+        ShmConfig { run: format!("t{test}"), prefix: Some(prefix.clone()), root_path: Some(root.clone()) };
+    let mut l = ShmLinks::new(cfg, limits());
+    l.timeout = Duration::from_secs(10);
+    (l, prefix, root)
+}
+
+/// Files (not directories) under `dir`, recursively.
+/// After every port and node is gone: release the domain, then nothing may be left.
+fn assert_clean(links: &ShmLinks, prefix: &str, root: &str) {
+    assert!(roam_proto::shm::release_domain(&links.cfg).unwrap(), "a node of the domain is still listed");
+    assert_eq!(shm_files(prefix), Vec::<String>::new(), "stale segments in /dev/shm");
+    assert_eq!(files_under(Path::new(root)), Vec::<String>::new(), "stale files under {root}");
+    let _ = std::fs::remove_dir_all(root);
+}
+
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(files_under(&p));
+            } else {
+                out.push(p.display().to_string());
+            }
+        }
+    }
+    out
+}
+
+fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn act_round_trip_rejection_and_cleanup() {
+    let (links, prefix, root) = links("act");
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut ep = links.obs_endpoint(counters.clone()).unwrap();
+        let clients: Vec<_> = (0..2).map(|id| links.action_client(id).unwrap()).collect();
+        assert!(!shm_files(&prefix).is_empty(), "the test must see the segments it cleans up");
+        let server = std::thread::spawn(move || {
+            echo(&mut ep, 2 * 25 + 1);
+            ep
+        });
+        let actors: Vec<_> = clients
+            .into_iter()
+            .enumerate()
+            .map(|(id, mut c)| {
+                std::thread::spawn(move || {
+                    for k in 0..25 {
+                        let batch = 1 + (k % 16);
+                        let obs = obs_rows(batch, (id * 100 + k) as f32);
+                        let mut a = vec![0.0; batch * ACT_DIM];
+                        let r = c.act(&obs, batch, &mut a).unwrap();
+                        assert_eq!((r.seq, r.policy_version), (k as u64 + 1, 7));
+                        assert_eq!(a, expected_actions(&obs, batch));
+                    }
+                    c
+                })
+            })
+            .collect();
+        let mut clients: Vec<_> = actors.into_iter().map(|a| a.join().unwrap()).collect();
+        // A non-finite observation is answered with a rejection, not with actions.
+        let mut bad = obs_rows(1, 0.0);
+        bad[0] = f32::NAN;
+        match clients[0].act(&bad, 1, &mut [0.0; ACT_DIM]) {
+            Err(TransportError::Rejected(r)) => assert_eq!(r.reason, RejectReason::NonFinite),
+            other => panic!("expected a rejection, got {other:?}"),
+        }
+        // And the client still works afterwards.
+        let obs = obs_rows(1, 9.0);
+        let mut a = vec![0.0; ACT_DIM];
+        clients[0].act(&obs, 1, &mut a).unwrap();
+        assert_eq!(a, expected_actions(&obs, 1));
+        drop(server.join().unwrap());
+        assert_eq!(counters.get(RejectReason::NonFinite), 1);
+    }
+    assert_clean(&links, &prefix, &root);
+}
+
+#[test]
+fn act_without_a_server_is_an_error_not_a_hang() {
+    let (links, prefix, root) = links("noserver");
+    {
+        let mut c = links.action_client(0).unwrap();
+        match c.act(&obs_rows(1, 0.0), 1, &mut [0.0; ACT_DIM]) {
+            Err(TransportError::Disconnected(_)) => {}
+            other => panic!("expected Disconnected, got {other:?}"),
+        }
+    }
+    assert_clean(&links, &prefix, &root);
+}
+
+#[test]
+fn transitions_flow_with_back_pressure_and_validation() {
+    let (mut links, prefix, root) = links("tx");
+    links.transitions_queue = 2;
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut src = links.transition_source(counters.clone()).unwrap();
+        let mut sink = links.transition_sink(3).unwrap();
+        let pusher = std::thread::spawn(move || {
+            for seq in 1..=6 {
+                sink.push(&transition_batch(3, seq, 5)).unwrap();
+            }
+            // Not finite: the learner must never see it.
+            let mut bad = transition_batch(3, 7, 5);
+            bad.actions[0] = f32::INFINITY;
+            sink.push(&bad).unwrap();
+            sink.push(&transition_batch(3, 8, 1)).unwrap();
+            sink.finish().unwrap()
+        });
+        let mut got = Vec::new();
+        while got.len() < 7 {
+            let b = src.recv_timeout(Duration::from_secs(10)).unwrap().expect("a batch within 10 s");
+            if got.is_empty() {
+                assert_eq!(b, transition_batch(3, 1, 5));
+            }
+            got.push(b.seq);
+        }
+        assert_eq!(got, vec![1, 2, 3, 4, 5, 6, 8]);
+        assert_eq!(pusher.join().unwrap().batches, 8);
+        assert_eq!(counters.get(RejectReason::NonFinite), 1);
+    }
+    assert_clean(&links, &prefix, &root);
+}
+
+#[test]
+fn weights_late_subscriber_gets_the_latest_version() {
+    let (links, prefix, root) = links("w");
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut publisher = links.weights_publisher().unwrap();
+        let mut src = links.weights_source(counters.clone()).unwrap();
+        publisher.publish(1, &vec![1.0; 70_000]).unwrap();
+        publisher.publish(2, &vec![2.0; 70_000]).unwrap();
+        let w = src.recv_timeout(Duration::from_secs(5)).unwrap().expect("weights");
+        assert_eq!(w.version, 2);
+        assert!(w.flat.iter().all(|&x| x == 2.0));
+        let mut late = links.weights_source(counters.clone()).unwrap();
+        publisher.tick().unwrap();
+        let w = late.recv_timeout(Duration::from_secs(5)).unwrap().expect("history for a late subscriber");
+        assert_eq!(w.version, 2);
+        publisher.publish(3, &[f32::NAN; 4]).unwrap();
+        assert!(src.recv_timeout(Duration::from_secs(5)).is_err());
+        assert_eq!(counters.get(RejectReason::NonFinite), 1);
+    }
+    assert_clean(&links, &prefix, &root);
+}
