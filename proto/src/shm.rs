@@ -163,7 +163,7 @@ pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionB
 pub struct ShmConfig {
     /// The `<run>` of `roam/<run>/...`; roles of one run must agree on it.
     pub run: String,
-    /// iceoryx2 file prefix (default `iox2_`); tests set their own to see their leftovers.
+    /// iceoryx2 file prefix (default `iox2_`); a run or test sets its own to keep its segments apart.
     #[serde(default)]
     pub prefix: Option<String>,
     /// iceoryx2 root path (default `/tmp/iceoryx2/`).

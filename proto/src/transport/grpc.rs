@@ -222,6 +222,8 @@ impl ObsEndpoint for GrpcObsEndpoint {
             match self.rx.recv_timeout(timeout) {
                 Ok(r) => self.peeked = Some(r),
                 Err(std_mpsc::RecvTimeoutError::Timeout) => {}
+                // Stopping on purpose: nothing more will come, which is not a failure.
+                Err(std_mpsc::RecvTimeoutError::Disconnected) if self.stop.is_cancelled() => {}
                 Err(std_mpsc::RecvTimeoutError::Disconnected) => {
                     return Err(TransportError::Disconnected("inference gRPC server stopped".into()));
                 }

@@ -19,12 +19,14 @@
 //! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
 //! ports (for iceoryx2 that removes the shared-memory segments it created).
 
+pub mod config;
 pub mod grpc;
 pub mod inproc;
 pub mod shm;
 
 use std::time::{Duration, Instant};
 
+pub use config::{Link, TransportConfig};
 pub use tokio_util::sync::CancellationToken;
 
 use crate::pb;

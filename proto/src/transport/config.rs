@@ -1,0 +1,106 @@
+//! The `[transport]` section: which transport carries each link, and where.
+
+use std::time::Duration;
+
+use super::{Spin, TransportKind};
+use crate::shm::ShmConfig;
+
+/// One of the three flows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Link {
+    /// Observations → actions (actor ↔ inference).
+    Act,
+    /// Transitions and episode reports (actor → learner).
+    Transitions,
+    /// Weights (learner → inference).
+    Weights,
+}
+
+/// Transport choice and addresses. `kind` applies to every link unless the link's own
+/// key (`act`, `transitions`, `weights`) overrides it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransportConfig {
+    /// `grpc`, `shm` or `inproc`.
+    pub kind: TransportKind,
+    pub act: Option<TransportKind>,
+    pub transitions: Option<TransportKind>,
+    pub weights: Option<TransportKind>,
+    /// gRPC address the inference server listens on / actors connect to.
+    pub inference_addr: String,
+    /// gRPC address the learner listens on / actors and inference connect to.
+    pub learner_addr: String,
+    /// The iceoryx2 world of this run.
+    pub shm: ShmConfig,
+    /// Longest a blocking call waits for its peer, in ms (1..=600000).
+    pub timeout_ms: u64,
+    /// Shared-memory waiting: spin this long (µs) before sleeping.
+    pub spin_us: u64,
+    /// Shared-memory waiting: sleep this long (µs) per check after spinning.
+    pub sleep_us: u64,
+}
+
+impl Default for TransportConfig {
+    fn default() -> Self {
+        TransportConfig {
+            kind: TransportKind::Grpc,
+            act: None,
+            transitions: None,
+            weights: None,
+            inference_addr: "127.0.0.1:50061".into(),
+            learner_addr: "127.0.0.1:50062".into(),
+            shm: ShmConfig::new("default"),
+            timeout_ms: 10_000,
+            spin_us: 200,
+            sleep_us: 50,
+        }
+    }
+}
+
+impl TransportConfig {
+    pub fn kind_for(&self, link: Link) -> TransportKind {
+        match link {
+            Link::Act => self.act,
+            Link::Transitions => self.transitions,
+            Link::Weights => self.weights,
+        }
+        .unwrap_or(self.kind)
+    }
+
+    pub fn timeout(&self) -> Duration {
+        Duration::from_millis(self.timeout_ms)
+    }
+
+    pub fn spin(&self) -> Spin {
+        Spin { spin: Duration::from_micros(self.spin_us), sleep: Duration::from_micros(self.sleep_us) }
+    }
+
+    /// Checks every key; the error names key, value and allowed range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=600_000).contains(&self.timeout_ms) {
+            return Err(format!("transport.timeout_ms = {} is not in 1..=600000", self.timeout_ms));
+        }
+        if self.sleep_us > 100_000 {
+            return Err(format!("transport.sleep_us = {} is not in 0..=100000", self.sleep_us));
+        }
+        if self.spin_us > 1_000_000 {
+            return Err(format!("transport.spin_us = {} is not in 0..=1000000", self.spin_us));
+        }
+        let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+        if self.shm.run.is_empty() || !self.shm.run.chars().all(ok) || self.shm.run.len() > 64 {
+            return Err(format!(
+                "transport.shm.run = {:?} must be 1..=64 characters of [A-Za-z0-9_-]",
+                self.shm.run
+            ));
+        }
+        Ok(())
+    }
+
+    /// The shared-memory links of this configuration.
+    pub fn shm_links(&self, limits: crate::validate::Limits) -> super::shm::ShmLinks {
+        let mut l = super::shm::ShmLinks::new(self.shm.clone(), limits);
+        l.spin = self.spin();
+        l.timeout = self.timeout();
+        l
+    }
+}
