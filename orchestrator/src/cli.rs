@@ -30,6 +30,8 @@ pub struct BenchArgs {
 pub enum BenchCommand {
     /// Environment steps per second of the navigation simulator.
     Sim(BenchSimArgs),
+    /// Inference round trip and weight-broadcast latency over each transport.
+    Transport(BenchTransportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -46,6 +48,26 @@ pub struct BenchSimArgs {
     /// Seconds to measure for.
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
+    /// Print one JSON object on the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTransportArgs {
+    /// Transport to measure (grpc, shm or inproc); all three when absent.
+    #[arg(long)]
+    pub transport: Option<roam_proto::transport::TransportKind>,
+    /// Observation rows per request; 1, 16 and 64 when absent.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Seconds to measure each case for.
+    #[arg(long, default_value_t = 1.0)]
+    pub seconds: f64,
+    /// Policy the server runs: `linear` (trivial, isolates the transport) or `mlp`
+    /// (the default 24-256-256-2 actor network, when roam-rl provides it).
+    #[arg(long, default_value = "linear")]
+    pub policy: String,
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,

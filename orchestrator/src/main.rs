@@ -12,6 +12,7 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Bench(bench) => match bench.command {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
+            BenchCommand::Transport(args) => cmd::bench_transport::run(args),
         },
     }
 }

@@ -198,9 +198,12 @@ impl Default for Spin {
 
 impl Spin {
     /// Polls `ready` until it returns true or `timeout` passes; returns whether it became ready.
+    /// Three phases: a few µs of pure spinning (the answer of a peer on another core comes
+    /// in ~1–3 µs), then spinning with `yield_now` (a peer on the same core gets the CPU),
+    /// then sleeping `sleep` per check once `spin` has passed.
     pub fn wait_until(&self, timeout: Duration, mut ready: impl FnMut() -> bool) -> bool {
+        const PURE: Duration = Duration::from_micros(5);
         let start = Instant::now();
-        let mut n: u32 = 0;
         loop {
             if ready() {
                 return true;
@@ -209,13 +212,10 @@ impl Spin {
             if el >= timeout {
                 return false;
             }
-            if el < self.spin {
-                n = n.wrapping_add(1);
-                if n % 64 == 0 {
-                    std::thread::yield_now();
-                } else {
-                    std::hint::spin_loop();
-                }
+            if el < PURE.min(self.spin) {
+                std::hint::spin_loop();
+            } else if el < self.spin {
+                std::thread::yield_now();
             } else {
                 std::thread::sleep(self.sleep.min(timeout - el));
             }

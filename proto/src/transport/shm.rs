@@ -277,8 +277,12 @@ impl ActionClient for ShmActionClient {
                 got = Some(r);
                 true
             }
+            // The server answers, then drops its end: look once more before calling it gone.
             Ok(None) if !pending.is_connected() => {
-                fail = Some(TransportError::Disconnected("inference server went away".into()));
+                match pending.receive() {
+                    Ok(Some(r)) => got = Some(r),
+                    _ => fail = Some(TransportError::Disconnected("inference server went away".into())),
+                }
                 true
             }
             Ok(None) => false,

@@ -1,0 +1,290 @@
+//! `orchestrator bench transport`: the inference round trip (actor → inference server
+//! → actor) over each transport at several batch sizes, the raw network forward
+//! throughput it is compared with, and the weight-broadcast latency (learner →
+//! inference) for the default actor network's size.
+//!
+//! The server is the real inference role (`roam_inference::run`: batcher, stats,
+//! validation); with `--policy linear` its network is a one-layer stand-in, so the
+//! figures isolate the transport. One actor thread makes blocking round trips, as an
+//! actor does; latency is measured per round trip with `Instant`.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use roam_inference::{InferenceConfig, InferenceStats, InferenceTransport, LinearPolicy, Policies, Policy};
+use roam_proto::shm::ShmConfig;
+use roam_proto::transport::grpc::{self, GrpcActionClient, GrpcWeightsSource};
+use roam_proto::transport::{
+    ActionClient, CancellationToken, TransportConfig, TransportKind, WeightsPublisher, WeightsSource, inproc,
+};
+use roam_proto::validate::{Limits, RejectCounters};
+use serde::Serialize;
+
+use crate::cli::BenchTransportArgs;
+
+/// Observation and action sizes of the default navigation actor (24 → 256 → 256 → 2).
+const OBS_DIM: usize = 24;
+const ACT_DIM: usize = 2;
+/// Parameters of the default actor network: 24·256+256 + 256·256+256 + 256·2+2.
+const DEFAULT_ACTOR_PARAMS: usize = 24 * 256 + 256 + 256 * 256 + 256 + 256 * 2 + 2;
+
+#[derive(Debug, Serialize)]
+struct RoundTrip {
+    transport: String,
+    batch: usize,
+    n: usize,
+    p50_us: f64,
+    p99_us: f64,
+    mean_us: f64,
+    requests_per_s: f64,
+    rows_per_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Broadcast {
+    transport: String,
+    floats: usize,
+    n: usize,
+    p50_us: f64,
+    p99_us: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    policy: String,
+    round_trip: Vec<RoundTrip>,
+    raw_forward_rows_per_s_batch64: f64,
+    weights: Vec<Broadcast>,
+}
+
+fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
+    match name {
+        "linear" => {
+            let mut p = LinearPolicy::new(OBS_DIM, ACT_DIM);
+            let flat: Vec<f32> = (0..p.params_len()).map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.01).collect();
+            p.load_params(0, &flat)?;
+            Ok(Box::new(p))
+        }
+        other => {
+            bail!("--policy {other:?}: allowed values are linear (the MLP arrives with roam-rl's nn::Mlp)")
+        }
+    }
+}
+
+fn limits() -> Limits {
+    let mut l = Limits::new(OBS_DIM, ACT_DIM);
+    l.max_obs_rows = 256;
+    l
+}
+
+/// Percentile of sorted nanosecond samples, in µs.
+fn pct_us(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i] as f64 / 1e3
+}
+
+fn shm_config(tag: &str) -> ShmConfig {
+    let pid = std::process::id();
+    ShmConfig { run: format!("bench{tag}{pid}"), prefix: Some(format!("roamb{pid}{tag}_")), root_path: None }
+}
+
+fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> anyhow::Result<RoundTrip> {
+    let counters = Arc::new(RejectCounters::default());
+    let stats = Arc::new(InferenceStats::new(counters.clone()));
+    let stop = CancellationToken::new();
+    let mut tcfg = TransportConfig { kind, ..Default::default() };
+    tcfg.shm = shm_config(&format!("rt{batch}"));
+    let (obs_ep, mut client): (Box<dyn roam_proto::transport::ObsEndpoint>, Box<dyn ActionClient>) =
+        match kind {
+            TransportKind::Inproc => {
+                let (ep, conn) = inproc::inference_link(limits(), counters.clone());
+                (Box::new(ep), Box::new(conn.client(0)))
+            }
+            TransportKind::Shm => {
+                let links = tcfg.shm_links(limits());
+                (Box::new(links.obs_endpoint(counters.clone())?), Box::new(links.action_client(0)?))
+            }
+            TransportKind::Grpc => {
+                let (ep, addr) =
+                    grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
+                let c = GrpcActionClient::connect(&addr.to_string(), 0, Duration::from_secs(10))?;
+                (Box::new(ep), Box::new(c))
+            }
+        };
+    let policies = Policies { active: make_policy(policy)?, spare: make_policy(policy)?, version: 1 };
+    let server = {
+        let (stats, stop) = (stats.clone(), stop.clone());
+        std::thread::Builder::new().name("bench-inference".into()).spawn(move || {
+            roam_inference::run(
+                &InferenceConfig::default(),
+                policies,
+                InferenceTransport { obs: obs_ep, weights: None },
+                stats,
+                stop,
+            )
+        })?
+    };
+    let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
+    let mut actions = vec![0.0f32; batch * ACT_DIM];
+    for _ in 0..200 {
+        client.act(&obs, batch, &mut actions)?;
+    }
+    let mut lat = Vec::with_capacity(1 << 20);
+    let start = Instant::now();
+    let budget = Duration::from_secs_f64(seconds);
+    while start.elapsed() < budget {
+        let t = Instant::now();
+        client.act(&obs, batch, &mut actions)?;
+        lat.push(t.elapsed().as_nanos() as u64);
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    drop(client);
+    stop.cancel();
+    server.join().map_err(|_| anyhow::anyhow!("inference thread panicked"))??;
+    if kind == TransportKind::Shm {
+        roam_proto::shm::release_domain(&tcfg.shm)?;
+    }
+    lat.sort_unstable();
+    let n = lat.len();
+    Ok(RoundTrip {
+        transport: kind.to_string(),
+        batch,
+        n,
+        p50_us: pct_us(&lat, 0.5),
+        p99_us: pct_us(&lat, 0.99),
+        mean_us: lat.iter().sum::<u64>() as f64 / n.max(1) as f64 / 1e3,
+        requests_per_s: n as f64 / elapsed,
+        rows_per_s: (n * batch) as f64 / elapsed,
+    })
+}
+
+/// Rows per second of the bare network at `batch` rows, no transport.
+fn raw_forward(policy: &str, batch: usize, seconds: f64) -> anyhow::Result<f64> {
+    let mut p = make_policy(policy)?;
+    let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
+    let mut out = vec![0.0; batch * ACT_DIM];
+    for _ in 0..100 {
+        p.act(&obs, batch, &mut out);
+    }
+    let start = Instant::now();
+    let mut n = 0usize;
+    while start.elapsed().as_secs_f64() < seconds {
+        p.act(&obs, batch, &mut out);
+        n += 1;
+    }
+    std::hint::black_box(&out);
+    Ok((n * batch) as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Publish → received-and-validated latency of one full weight set, `reps` times.
+fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<Broadcast> {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let mut l = limits();
+    l.weight_floats = floats;
+    let shm = shm_config("w");
+    let (mut publisher, mut source, _keep): (
+        Box<dyn WeightsPublisher>,
+        Box<dyn WeightsSource>,
+        Option<Box<dyn Send>>,
+    ) = match kind {
+        TransportKind::Inproc => {
+            let (p, s) = inproc::weights_link(l, counters.clone());
+            (Box::new(p), Box::new(s), None)
+        }
+        TransportKind::Shm => {
+            let links = roam_proto::transport::shm::ShmLinks::new(shm.clone(), l);
+            (Box::new(links.weights_publisher()?), Box::new(links.weights_source(counters.clone())?), None)
+        }
+        TransportKind::Grpc => {
+            let (src, p, addr) = grpc::serve_learner("127.0.0.1:0", l, counters.clone(), 4, stop.clone())?;
+            let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone())?;
+            (Box::new(p), Box::new(s), Some(Box::new(src)))
+        }
+    };
+    let flat: Vec<f32> = (0..floats).map(|i| (i % 101) as f32 * 1e-3).collect();
+    // Version 1 opens the stream (connection set-up is not broadcast latency).
+    publisher.publish(1, &flat)?;
+    source.recv_timeout(Duration::from_secs(10))?.context("first weights never arrived")?;
+    let mut lat = Vec::with_capacity(reps);
+    for v in 2..(reps as u64 + 2) {
+        let t = Instant::now();
+        publisher.publish(v, &flat)?;
+        let w = source.recv_timeout(Duration::from_secs(10))?.context("weights never arrived")?;
+        lat.push(t.elapsed().as_nanos() as u64);
+        anyhow::ensure!(
+            w.version == v && w.flat.len() == floats,
+            "got version {} of {} floats",
+            w.version,
+            w.flat.len()
+        );
+    }
+    drop((publisher, source));
+    stop.cancel();
+    if kind == TransportKind::Shm {
+        roam_proto::shm::release_domain(&shm)?;
+    }
+    lat.sort_unstable();
+    Ok(Broadcast {
+        transport: kind.to_string(),
+        floats,
+        n: lat.len(),
+        p50_us: pct_us(&lat, 0.5),
+        p99_us: pct_us(&lat, 0.99),
+    })
+}
+
+pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
+    if !(args.seconds > 0.0 && args.seconds <= 600.0) {
+        bail!("--seconds {} is not in (0, 600]", args.seconds);
+    }
+    if let Some(b) = args.batch
+        && !(1..=256).contains(&b)
+    {
+        bail!("--batch {b} is not in 1..=256");
+    }
+    make_policy(&args.policy)?;
+    let kinds = match args.transport {
+        Some(k) => vec![k],
+        None => vec![TransportKind::Inproc, TransportKind::Shm, TransportKind::Grpc],
+    };
+    let batches = args.batch.map(|b| vec![b]).unwrap_or_else(|| vec![1, 16, 64]);
+    let mut report = Report {
+        policy: args.policy.clone(),
+        round_trip: Vec::new(),
+        raw_forward_rows_per_s_batch64: raw_forward(&args.policy, 64, args.seconds)?,
+        weights: Vec::new(),
+    };
+    println!("inference round trip, one actor, policy {} ({OBS_DIM} -> {ACT_DIM})", args.policy);
+    println!(
+        "{:<8} {:>6} {:>10} {:>10} {:>10} {:>12} {:>12}",
+        "transport", "batch", "p50 us", "p99 us", "mean us", "req/s", "rows/s"
+    );
+    for &k in &kinds {
+        for &b in &batches {
+            let r = round_trip(k, b, &args.policy, args.seconds)
+                .with_context(|| format!("round trip over {k} at batch {b}"))?;
+            println!(
+                "{:<8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>12.0} {:>12.0}",
+                r.transport, r.batch, r.p50_us, r.p99_us, r.mean_us, r.requests_per_s, r.rows_per_s
+            );
+            report.round_trip.push(r);
+        }
+    }
+    println!("raw forward at batch 64: {:.0} rows/s", report.raw_forward_rows_per_s_batch64);
+    println!("weight broadcast, {DEFAULT_ACTOR_PARAMS} floats (default actor network)");
+    for &k in &kinds {
+        let w =
+            broadcast(k, DEFAULT_ACTOR_PARAMS, 30).with_context(|| format!("weight broadcast over {k}"))?;
+        println!("{:<8} p50 {:>9.1} us  p99 {:>9.1} us  (n = {})", w.transport, w.p50_us, w.p99_us, w.n);
+        report.weights.push(w);
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    }
+    Ok(())
+}
