@@ -22,7 +22,10 @@ fn act_end_to_end_from_two_actors() {
     let stop = CancellationToken::new();
     let (mut ep, addr) =
         grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone()).unwrap();
-    let server = std::thread::spawn(move || echo(&mut ep, 2 * 15));
+    let server = std::thread::spawn(move || {
+        echo(&mut ep, 2 * 15);
+        ep // kept open until every actor has its last answer
+    });
     let actors: Vec<_> = (0..2)
         .map(|id| {
             let addr = addr.to_string();
@@ -40,10 +43,11 @@ fn act_end_to_end_from_two_actors() {
             })
         })
         .collect();
+    let ep = server.join().unwrap();
     for a in actors {
         a.join().unwrap();
     }
-    server.join().unwrap();
+    drop(ep);
     stop.cancel();
     assert_eq!(counters.total(), 0);
 }

@@ -181,7 +181,10 @@ pub fn serve_inference(
         }
     });
     tracing::info!(%local, "inference gRPC server listening");
-    Ok((GrpcObsEndpoint { rx, peeked: None, pending: Vec::new(), free: Vec::new(), stop, _rt: rt }, local))
+    Ok((
+        GrpcObsEndpoint { rx, peeked: None, pending: Vec::new(), free: Vec::new(), stop, rt: Some(rt) },
+        local,
+    ))
 }
 
 /// The inference server's side of the gRPC inference flow.
@@ -191,12 +194,16 @@ pub struct GrpcObsEndpoint {
     pending: Vec<Option<mpsc::Sender<Result<pb::ActionBatch, Status>>>>,
     free: Vec<usize>,
     stop: CancellationToken,
-    _rt: Runtime,
+    rt: Option<Runtime>,
 }
 
 impl Drop for GrpcObsEndpoint {
     fn drop(&mut self) {
         self.stop.cancel();
+        // Give answers already handed to streams a moment to reach their actors.
+        if let Some(rt) = self.rt.take() {
+            rt.shutdown_timeout(Duration::from_millis(100));
+        }
     }
 }
 
