@@ -110,11 +110,22 @@ impl Env for Pendulum {
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         let c = &self.cfg;
-        // Gymnasium casts the action to the float32 space, then computes in float64.
-        let u = (action[0] as f64).clamp(-c.max_torque, c.max_torque);
+        // The action arrives as a float32 array and `np.clip` keeps it float32. Under
+        // NumPy ≥ 2 promotion (NEP 50) a Python float times a float32 scalar stays
+        // float32, so the two terms that involve `u` are computed in float32 and only
+        // then promoted to float64 when added to the float64 state terms:
+        //   costs     = angle_normalize(th)**2 + 0.1*thdot**2 + 0.001*(u**2)
+        //   newthdot  = thdot + (3g/(2l)*sin(th) + 3/(m l²)*u) * dt
+        // Replaying recorded Gymnasium runs (tests/pendulum_gymnasium.rs) shows the
+        // difference: with float64 `u` the state drifts by ~1e-10 within a few steps.
+        let u = action[0].clamp(-c.max_torque as f32, c.max_torque as f32);
+        // A NaN action would poison the state forever (Gymnasium propagates it); treat it as 0.
+        let u = if u.is_nan() { 0.0 } else { u };
         let (th, thdot) = (self.theta, self.theta_dot);
-        let costs = angle_normalize(th).powi(2) + 0.1 * thdot.powi(2) + 0.001 * u.powi(2);
-        let mut new_thdot = thdot + (3.0 * c.g / (2.0 * c.l) * th.sin() + 3.0 / (c.m * c.l * c.l) * u) * c.dt;
+        let control_cost = (0.001f64 as f32) * (u * u);
+        let torque = ((3.0 / (c.m * c.l * c.l)) as f32) * u;
+        let costs = angle_normalize(th).powi(2) + 0.1 * thdot.powi(2) + control_cost as f64;
+        let mut new_thdot = thdot + (3.0 * c.g / (2.0 * c.l) * th.sin() + torque as f64) * c.dt;
         new_thdot = new_thdot.clamp(-c.max_speed, c.max_speed);
         self.theta = th + new_thdot * c.dt;
         self.theta_dot = new_thdot;
