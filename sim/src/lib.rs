@@ -8,6 +8,7 @@
 
 pub mod env;
 pub mod pendulum;
+pub mod tracking;
 
 pub use env::{BoxSpace, Env, Outcome, Step};
 pub use pendulum::{Pendulum, PendulumConfig};

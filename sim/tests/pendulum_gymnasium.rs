@@ -79,7 +79,11 @@ fn pendulum_matches_recorded_gymnasium_episodes() {
             let step = env.step(&[a], &mut obs);
             let reward = row.reward.expect("reward on a step row");
             max_rew_err = max_rew_err.max((step.reward as f64 - reward).abs() / reward.abs().max(1e-12));
-            assert!(close(step.reward as f64, reward, 1e-6, 1e-7), "{ctx}: reward {} vs {reward}", step.reward);
+            assert!(
+                close(step.reward as f64, reward, 1e-6, 1e-7),
+                "{ctx}: reward {} vs {reward}",
+                step.reward
+            );
             assert_eq!(step.terminated, row.terminated, "{ctx}: terminated");
             // Gymnasium's TimeLimit counts from reset; set_state restarts our counter, and
             // the recorded episodes that truncate start at step 0, so the flags agree.
@@ -100,5 +104,7 @@ fn pendulum_matches_recorded_gymnasium_episodes() {
     assert!(clipped > 50, "only {clipped} clipped actions");
     assert!(clamped > 50, "only {clamped} speed-clamped steps");
     assert!(rows.iter().any(|r| r.truncated), "no truncated step in the fixture");
-    eprintln!("max |obs err| {max_obs_err:e}, max rel reward err {max_rew_err:e}, max |state err| {max_state_err:e}");
+    eprintln!(
+        "max |obs err| {max_obs_err:e}, max rel reward err {max_rew_err:e}, max |state err| {max_state_err:e}"
+    );
 }
