@@ -11,18 +11,60 @@ use super::error::{TrackingError, finite, positive};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
-/// A reference trajectory (TOML: `kind = "circle" | "line" | "figure_eight"`).
+/// A reference trajectory (TOML: `kind = "circle" | "line" | "figure_eight"`; a
+/// field left out takes the default written next to it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Trajectory {
     /// Circle of `radius` around `center`, run at constant `speed`; the reference
     /// starts at polar angle `start_angle` and runs counter-clockwise unless `clockwise`.
-    Circle { center: [f64; 2], radius: f64, speed: f64, start_angle: f64, clockwise: bool },
+    /// Defaults: centre (0, 0), radius 2 m, 0.5 m/s, start −π/2 (the bottom), CCW.
+    Circle {
+        #[serde(default)]
+        center: [f64; 2],
+        #[serde(default = "default_radius")]
+        radius: f64,
+        #[serde(default = "default_speed")]
+        speed: f64,
+        #[serde(default = "default_start_angle")]
+        start_angle: f64,
+        #[serde(default)]
+        clockwise: bool,
+    },
     /// Straight line from `start` with `heading`, at constant `speed`.
-    Line { start: [f64; 2], heading: f64, speed: f64 },
+    /// Defaults: from (0, 0) along +x at 0.5 m/s.
+    Line {
+        #[serde(default)]
+        start: [f64; 2],
+        #[serde(default)]
+        heading: f64,
+        #[serde(default = "default_speed")]
+        speed: f64,
+    },
     /// Lemniscate of Gerono `x = c_x + A sin ωt`, `y = c_y + (A/2) sin 2ωt`,
     /// `A = size`, `ω = 2π / period`; speed varies along it.
-    FigureEight { center: [f64; 2], size: f64, period: f64 },
+    /// Defaults: centre (0, 0), size 2 m, period 40 s (peak speed ≈ 0.44 m/s).
+    FigureEight {
+        #[serde(default)]
+        center: [f64; 2],
+        #[serde(default = "default_radius")]
+        size: f64,
+        #[serde(default = "default_period")]
+        period: f64,
+    },
+}
+
+fn default_radius() -> f64 {
+    2.0
+}
+fn default_speed() -> f64 {
+    0.5
+}
+fn default_start_angle() -> f64 {
+    -FRAC_PI_2
+}
+fn default_period() -> f64 {
+    40.0
 }
 
 impl Default for Trajectory {
@@ -254,11 +296,11 @@ mod tests {
         );
         check_derivatives(&line, &[0.0, 2.0]);
         let fig = Trajectory::FigureEight { center: [0.0, 0.0], size: 2.0, period: 40.0 };
-        // Passes through the centre twice per period, at t = 0 and T/2, heading ±45°.
+        // Passes through the centre twice per period, at t = 0 and T/2, heading 45° and 135°.
         let (a, b) = (fig.at(0.0), fig.at(20.0));
         assert!(a.x.abs() < 1e-12 && a.y.abs() < 1e-12 && (a.heading - PI / 4.0).abs() < 1e-12);
         assert!(
-            b.x.abs() < 1e-12 && b.y.abs() < 1e-12 && (wrap_angle(b.heading + 3.0 * PI / 4.0)).abs() < 1e-12
+            b.x.abs() < 1e-12 && b.y.abs() < 1e-12 && (wrap_angle(b.heading - 3.0 * PI / 4.0)).abs() < 1e-12
         );
         assert!(a.curvature.abs() < 1e-12, "inflection at the crossing");
         // The lobes turn opposite ways.
