@@ -65,7 +65,12 @@ fn under_the_default_disturbance_pd_errs_visibly_and_kanayama_does_much_better()
         assert!(pd.radius_error_max > 0.05 && pd.radius_error_max < 0.2, "PD radius {}", pd.radius_error_max);
         assert!(ka.max_position < 0.03, "Kanayama max {}", ka.max_position);
         assert!(ka.radius_error_max < 0.025, "Kanayama radius {}", ka.radius_error_max);
-        assert!(ka.rms_position * 10.0 < pd.rms_position, "Kanayama {} vs PD {}", ka.rms_position, pd.rms_position);
+        assert!(
+            ka.rms_position * 10.0 < pd.rms_position,
+            "Kanayama {} vs PD {}",
+            ka.rms_position,
+            pd.rms_position
+        );
         // The disturbance makes the PD worse than without it.
         let pd_clean = run_pd(&clean(cfg.clone()), seed);
         assert!(pd.radius_error_max > pd_clean.radius_error_max * 1.5);

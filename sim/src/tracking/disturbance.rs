@@ -96,18 +96,23 @@ impl Disturbance {
         positive(&format!("{prefix}.random_time_constant"), self.random_time_constant)
     }
 
-    /// Disturbance `[w_u, w_v, w_r]` in the body frame at time `t`, heading `psi`,
-    /// with the current value `random` of the Gauss–Markov part.
+    /// Disturbance `[F_1, F_2, τ]` at time `t` with the current value `random` of the
+    /// Gauss–Markov part, in this disturbance's [`frame`](Self::frame).
     #[inline]
-    pub fn body_force(&self, t: f64, psi: f64, random: &[f64; 3]) -> [f64; 3] {
-        let w: [f64; 3] = std::array::from_fn(|i| {
+    pub fn force_at(&self, t: f64, random: &[f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|i| {
             let sine = if self.amplitude[i] != 0.0 {
                 self.amplitude[i] * (TAU * self.frequency[i] * t + self.phase[i]).sin()
             } else {
                 0.0
             };
             self.constant[i] + sine + random[i]
-        });
+        })
+    }
+
+    /// Disturbance `[w_u, w_v, w_r]` in the body frame at time `t`, heading `psi`.
+    pub fn body_force(&self, t: f64, psi: f64, random: &[f64; 3]) -> [f64; 3] {
+        let w = self.force_at(t, random);
         match self.frame {
             DisturbanceFrame::Body => w,
             DisturbanceFrame::World => {

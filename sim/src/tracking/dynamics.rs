@@ -132,11 +132,14 @@ impl RobotState {
 }
 
 /// Time derivative of `[x, y, ψ, u, v, r]` for inputs `(f_u, f_r)` (already saturated)
-/// and body-frame disturbance `w = [w_u, w_v, w_r]`.
+/// and disturbance `w = [w_1, w_2, w_r]`, whose force part is `[F_x, F_y]` in the
+/// world frame when `world` (rotated into the body frame here, reusing ψ's sine and
+/// cosine) or `[w_u, w_v]` in the body frame otherwise.
 #[inline]
-fn derivative(p: &RobotParams, s: &[f64; 6], f_u: f64, f_r: f64, w: [f64; 3]) -> [f64; 6] {
+fn derivative(p: &RobotParams, s: &[f64; 6], f_u: f64, f_r: f64, w: [f64; 3], world: bool) -> [f64; 6] {
     let [_, _, psi, u, v, r] = *s;
     let (sin, cos) = psi.sin_cos();
+    let (w_u, w_v) = if world { (cos * w[0] + sin * w[1], -sin * w[0] + cos * w[1]) } else { (w[0], w[1]) };
     let damp_u = p.surge_damping * u + p.surge_damping_quadratic * u.abs() * u;
     let damp_v = p.sway_damping * v + p.sway_damping_quadratic * v.abs() * v;
     let damp_r = p.yaw_damping * r + p.yaw_damping_quadratic * r.abs() * r;
@@ -144,8 +147,8 @@ fn derivative(p: &RobotParams, s: &[f64; 6], f_u: f64, f_r: f64, w: [f64; 3]) ->
         u * cos - v * sin,
         u * sin + v * cos,
         r,
-        (f_u - damp_u + w[0]) / p.mass + v * r,
-        (-damp_v + w[1]) / p.mass - u * r,
+        (f_u - damp_u + w_u) / p.mass + v * r,
+        (-damp_v + w_v) / p.mass - u * r,
         (f_r - damp_r + w[2]) / p.inertia,
     ]
 }
@@ -156,9 +159,13 @@ pub fn saturate(p: &RobotParams, f_u: f64, f_r: f64) -> (f64, f64) {
 }
 
 /// Integrates the model from time `t0` over `duration` with `substeps` RK4 steps,
-/// inputs `(f_u, f_r)` held (saturated first). `disturbance(t, ψ)` returns the
-/// body-frame disturbance `[w_u, w_v, w_r]` at time `t` for heading `ψ` (a world-frame
-/// force turns with the robot, so it depends on the state).
+/// inputs `(f_u, f_r)` held (saturated first). `disturbance(t)` returns the
+/// disturbance `[F_1, F_2, τ]` at time `t`; its forces are world-frame `[F_x, F_y]`
+/// when `world_frame` (a world-frame force turns relative to the robot, so the
+/// rotation happens at every RK4 stage) and body-frame `[F_u, F_v]` otherwise.
+/// Each time point is evaluated once (RK4's two midpoint stages share one, and a
+/// sub-step's end is the next one's start).
+#[allow(clippy::too_many_arguments)]
 pub fn integrate(
     p: &RobotParams,
     state: &RobotState,
@@ -167,25 +174,26 @@ pub fn integrate(
     t0: f64,
     duration: f64,
     substeps: u32,
-    disturbance: impl Fn(f64, f64) -> [f64; 3],
+    world_frame: bool,
+    disturbance: impl Fn(f64) -> [f64; 3],
 ) -> RobotState {
     let (f_u, f_r) = saturate(p, f_u, f_r);
     let n = substeps.max(1);
     let h = duration / n as f64;
     let mut s = state.to_array();
     let add = |a: &[f64; 6], k: &[f64; 6], c: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + c * k[i]) };
+    let mut w_start = disturbance(t0);
     for i in 0..n {
         let t = t0 + i as f64 * h;
-        let k1 = derivative(p, &s, f_u, f_r, disturbance(t, s[2]));
-        let s2 = add(&s, &k1, 0.5 * h);
-        let k2 = derivative(p, &s2, f_u, f_r, disturbance(t + 0.5 * h, s2[2]));
-        let s3 = add(&s, &k2, 0.5 * h);
-        let k3 = derivative(p, &s3, f_u, f_r, disturbance(t + 0.5 * h, s3[2]));
-        let s4 = add(&s, &k3, h);
-        let k4 = derivative(p, &s4, f_u, f_r, disturbance(t + h, s4[2]));
+        let (w_mid, w_end) = (disturbance(t + 0.5 * h), disturbance(t + h));
+        let k1 = derivative(p, &s, f_u, f_r, w_start, world_frame);
+        let k2 = derivative(p, &add(&s, &k1, 0.5 * h), f_u, f_r, w_mid, world_frame);
+        let k3 = derivative(p, &add(&s, &k2, 0.5 * h), f_u, f_r, w_mid, world_frame);
+        let k4 = derivative(p, &add(&s, &k3, h), f_u, f_r, w_end, world_frame);
         for j in 0..6 {
             s[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
         }
+        w_start = w_end;
     }
     RobotState::from_array(s)
 }
@@ -194,7 +202,7 @@ pub fn integrate(
 mod tests {
     use super::*;
 
-    fn none(_: f64, _: f64) -> [f64; 3] {
+    fn none(_: f64) -> [f64; 3] {
         [0.0; 3]
     }
 
@@ -203,7 +211,7 @@ mod tests {
         let p = RobotParams::default();
         let mut s = RobotState::default();
         for k in 0..300 {
-            s = integrate(&p, &s, 7.0, 0.0, k as f64 * 0.1, 0.1, 10, none);
+            s = integrate(&p, &s, 7.0, 0.0, k as f64 * 0.1, 0.1, 10, false, none);
         }
         // 30 s = 30 time constants m/d_u = 1 s.
         assert!((s.u - 7.0 / p.surge_damping).abs() < 1e-9, "u = {}", s.u);
@@ -214,8 +222,8 @@ mod tests {
     #[test]
     fn input_saturates() {
         let p = RobotParams::default();
-        let a = integrate(&p, &RobotState::default(), 1e6, -1e6, 0.0, 0.5, 10, none);
-        let b = integrate(&p, &RobotState::default(), p.max_force, -p.max_torque, 0.0, 0.5, 10, none);
+        let a = integrate(&p, &RobotState::default(), 1e6, -1e6, 0.0, 0.5, 10, false, none);
+        let b = integrate(&p, &RobotState::default(), p.max_force, -p.max_torque, 0.0, 0.5, 10, false, none);
         assert_eq!(a, b);
     }
 
@@ -226,7 +234,7 @@ mod tests {
         let mut s = RobotState { x: 1.0, y: -2.0, psi: 0.3, u: 1.5, v: -0.4, r: 2.0 };
         let mut e = s.kinetic_energy(&p);
         for k in 0..200 {
-            s = integrate(&p, &s, 0.0, 0.0, k as f64 * 0.1, 0.1, 10, none);
+            s = integrate(&p, &s, 0.0, 0.0, k as f64 * 0.1, 0.1, 10, false, none);
             let e2 = s.kinetic_energy(&p);
             assert!(e2 <= e + 1e-12, "energy grew at step {k}: {e} -> {e2}");
             e = e2;
@@ -240,7 +248,7 @@ mod tests {
         let p = RobotParams::default();
         let mut s = RobotState::default();
         for k in 0..400 {
-            s = integrate(&p, &s, 5.0, 0.125, k as f64 * 0.1, 0.1, 10, none);
+            s = integrate(&p, &s, 5.0, 0.125, k as f64 * 0.1, 0.1, 10, false, none);
         }
         let expect_v = -p.mass * s.u * s.r / p.sway_damping;
         assert!(s.r > 0.2 && s.u > 0.4, "{s:?}");
@@ -252,9 +260,9 @@ mod tests {
         // A smooth case: turning, accelerating, with a smooth time-varying disturbance.
         let p = RobotParams::default();
         let s0 = RobotState { x: 0.0, y: 0.0, psi: 0.2, u: 0.3, v: 0.05, r: 0.1 };
-        let dist =
-            |t: f64, psi: f64| [0.8 * (1.3 * t).sin() * psi.cos(), -0.8 * psi.sin(), 0.1 * (0.7 * t).cos()];
-        let run = |n: u32| integrate(&p, &s0, 6.0, 0.8, 0.0, 2.0, n, dist);
+        // A world-frame force, so the state-dependent rotation is part of the check.
+        let dist = |t: f64| [0.8 * (1.3 * t).sin(), -0.8, 0.1 * (0.7 * t).cos()];
+        let run = |n: u32| integrate(&p, &s0, 6.0, 0.8, 0.0, 2.0, n, true, dist);
         let exact = run(4096);
         let err = |s: RobotState| {
             let (a, b) = (s.to_array(), exact.to_array());
@@ -262,6 +270,7 @@ mod tests {
         };
         let (e1, e2, e3) = (err(run(20)), err(run(40)), err(run(80)));
         let (o1, o2) = ((e1 / e2).log2(), (e2 / e3).log2());
+        eprintln!("RK4 errors {e1:e} {e2:e} {e3:e}, observed orders {o1:.3} {o2:.3}");
         assert!(o1 > 3.7 && o2 > 3.7, "observed orders {o1:.2}, {o2:.2} (errors {e1:e} {e2:e} {e3:e})");
     }
 }

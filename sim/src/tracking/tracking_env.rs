@@ -28,7 +28,7 @@
 
 use super::config::TrackingConfig;
 use super::controller::Reference;
-use super::disturbance::RandomDisturbance;
+use super::disturbance::{DisturbanceFrame, RandomDisturbance};
 use super::dynamics::{RobotState, integrate};
 use super::error::TrackingError;
 use super::los::guidance;
@@ -200,7 +200,8 @@ impl Env for TrackingEnv {
             self.t,
             cfg.control_period,
             cfg.substeps,
-            |t, psi| dist.body_force(t, psi, &random),
+            dist.frame == DisturbanceFrame::World,
+            |t| dist.force_at(t, &random),
         );
         self.random.advance(&self.cfg.disturbance, self.cfg.control_period, &mut self.rng);
         self.steps += 1;
