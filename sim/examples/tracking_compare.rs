@@ -1,55 +1,58 @@
 //! Compares the PD and Kanayama tracking controllers on the paper's circle, with
-//! and without the default disturbance, over several seeds; prints the errors and
-//! optionally writes the samples as CSV.
+//! and without the default disturbance, over seeds 0–4; prints a Markdown table of
+//! the errors and, given a folder, writes each seed-0 run as CSV (paper Figs. 12–17).
 //!
 //! `cargo run --release -p roam-sim --example tracking_compare [-- OUT_DIR]`
 
 use roam_sim::tracking::{
     Disturbance, EvalOptions, KanayamaController, KanayamaGains, PdController, PdGains, TrackingConfig,
-    TrackingController, evaluate, to_csv,
+    TrackingController, evaluate, summarize_whole_run, to_csv,
 };
 
 fn main() {
     let out_dir = std::env::args().nth(1);
+    println!(
+        "| controller | disturbance | RMS position [m] | max position [m] | RMS radius error [m] | max radius error [m] | max |x err| whole run [m] | max |y err| whole run [m] |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     for disturbed in [false, true] {
         let mut cfg = TrackingConfig::default();
         if !disturbed {
             cfg.disturbance = Disturbance::none();
         }
-        for name in ["pd", "kanayama"] {
-            let mut worst = roam_sim::tracking::TrackingErrors::default();
-            for seed in 0..5 {
+        for name in ["PD", "Kanayama"] {
+            let mut acc = [0f64; 6];
+            let seeds = 0..5u64;
+            let n = seeds.clone().count() as f64;
+            for seed in seeds {
                 let mut c: Box<dyn TrackingController> = match name {
-                    "pd" => Box::new(PdController::new(PdGains::default(), &cfg.robot)),
+                    "PD" => Box::new(PdController::new(PdGains::default(), &cfg.robot)),
                     _ => Box::new(KanayamaController::new(KanayamaGains::default(), &cfg.robot)),
                 };
                 let opts = EvalOptions { seed, ..Default::default() };
                 let ev = evaluate(&cfg, c.as_mut(), &opts).expect("valid config");
-                let e = ev.errors;
-                println!(
-                    "{name:9} disturbed={disturbed:5} seed={seed} rms_pos={:.4} max_pos={:.4} max_x={:.4} max_y={:.4} \
-                     radius rms={:.4} max={:.4} mean={:+.4} wheelL={:.3} wheelR={:.3} reward={:.1}",
-                    e.rms_position,
-                    e.max_position,
-                    e.max_x,
-                    e.max_y,
-                    e.radius_error_rms,
-                    e.radius_error_max,
-                    e.radius_error_mean,
-                    e.wheel_left_rms,
-                    e.wheel_right_rms,
-                    ev.total_reward
-                );
-                worst.max_position = worst.max_position.max(e.max_position);
-                worst.radius_error_max = worst.radius_error_max.max(e.radius_error_max);
+                let (e, whole) = (ev.errors, summarize_whole_run(&ev.samples));
+                acc[0] += e.rms_position / n;
+                acc[1] = acc[1].max(e.max_position);
+                acc[2] += e.radius_error_rms / n;
+                acc[3] = acc[3].max(e.radius_error_max);
+                acc[4] = acc[4].max(whole.max_x);
+                acc[5] = acc[5].max(whole.max_y);
                 if let (Some(dir), 0) = (&out_dir, seed) {
-                    let path = format!("{dir}/{name}_{}.csv", if disturbed { "disturbed" } else { "clean" });
+                    let tag = if disturbed { "disturbed" } else { "clean" };
+                    let path = format!("{dir}/{}_{tag}.csv", name.to_lowercase());
                     std::fs::write(&path, to_csv(&ev.samples)).expect("write csv");
                 }
             }
             println!(
-                "{name:9} disturbed={disturbed:5} WORST max_pos={:.4} radius_max={:.4}",
-                worst.max_position, worst.radius_error_max
+                "| {name} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |",
+                if disturbed { "default" } else { "none" },
+                acc[0],
+                acc[1],
+                acc[2],
+                acc[3],
+                acc[4],
+                acc[5]
             );
         }
     }

@@ -89,8 +89,8 @@ fn pendulum_matches_recorded_gymnasium_episodes() {
             // the recorded episodes that truncate start at step 0, so the flags agree.
             assert_eq!(step.truncated, row.truncated, "{ctx}: truncated");
         }
-        for i in 0..3 {
-            let (a, b) = (obs[i] as f64, row.obs[i] as f64);
+        for (i, (&a, &b)) in obs.iter().zip(&row.obs).enumerate() {
+            let (a, b) = (a as f64, b as f64);
             max_obs_err = max_obs_err.max((a - b).abs());
             assert!(close(a, b, 1e-6, 1e-7), "{ctx}: obs[{i}] {a} vs {b}");
         }

@@ -171,6 +171,11 @@ pub fn summarize(samples: &[TrackingSample], convergence_time: f64) -> TrackingE
     e
 }
 
+/// Summarises every sample, the start transient included.
+pub fn summarize_whole_run(samples: &[TrackingSample]) -> TrackingErrors {
+    summarize(samples, f64::NEG_INFINITY)
+}
+
 /// Runs `controller` on `cfg` for `opts.duration` seconds from the episode of
 /// `opts.seed` and returns every sample and the error summary.
 pub fn evaluate(

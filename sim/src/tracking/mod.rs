@@ -33,7 +33,9 @@ pub use controller::{Reference, TrackingController};
 pub use disturbance::{Disturbance, DisturbanceFrame};
 pub use dynamics::{RobotParams, RobotState};
 pub use error::TrackingError;
-pub use evaluate::{EvalOptions, Evaluation, TrackingErrors, TrackingSample, evaluate, to_csv};
+pub use evaluate::{
+    EvalOptions, Evaluation, TrackingErrors, TrackingSample, evaluate, summarize, summarize_whole_run, to_csv,
+};
 pub use kanayama::{KanayamaController, KanayamaGains};
 pub use los::{Guidance, LosConfig};
 pub use pd::{PdController, PdGains};

@@ -222,7 +222,7 @@ impl Env for TrackingEnv {
         );
         let position_error = g.along_track.hypot(g.cross_track);
         // A NaN state (cannot happen with finite inputs, but never trust it) also fails.
-        let terminated = !(position_error <= self.cfg.max_position_error);
+        let terminated = position_error.is_nan() || position_error > self.cfg.max_position_error;
         let truncated = !terminated && self.steps >= self.max_steps;
         write_observation(&self.cfg, &self.state, &self.reference, self.prev_action, obs);
         Step {
