@@ -16,10 +16,11 @@
 //! heading) and are rotated into the body frame inside the integrator; with
 //! `frame = "body"` they are surge / sway forces. The torque needs no frame.
 //!
-//! Default magnitudes (all documented in `docs/architecture.md`): a 1.5 N / −1.0 N
-//! constant push on the 10 kg robot — what a floor slope of about 1° exerts — a
-//! 0.5 N sinusoid, 0.3 N of coloured noise, and a 0.05 N·m yaw torque bias (uneven
-//! wheel friction). They are 4–8 % of the actuator limits.
+//! Default magnitudes (all documented in `docs/architecture.md`): a constant push of
+//! (1.5 N, −1.0 N), 1.8 N on the 10 kg robot — what a floor slope of about 1° exerts —
+//! 0.5 N sinusoids, 0.3 N of coloured noise, and a 0.05 N·m yaw torque bias (uneven
+//! wheel friction): the constant parts are 9 % of the force limit and 2.5 % of the
+//! torque limit.
 
 use super::error::{TrackingError, finite, non_negative, positive};
 use rand::Rng;
