@@ -1,6 +1,7 @@
 //! The trajectory-tracking environment as an `Env`: spaces, observation (eq. 36),
 //! reward (eqs. 38–40), episode ends, determinism and configuration errors.
 
+use roam_sim::tracking::tracking_env::write_observation;
 use roam_sim::tracking::{
     Disturbance, RobotState, StartConfig, TrackingConfig, TrackingEnv, TrackingError, Trajectory,
 };
@@ -292,5 +293,20 @@ fn toml_config_with_defaults_and_unknown_keys() {
         let err = toml::from_str::<TrackingConfig>(bad).err().unwrap_or_else(|| panic!("accepted: {bad}"));
         let msg = err.to_string();
         assert!(msg.contains("unknown") || msg.contains("expected"), "{bad}: {msg}");
+    }
+}
+
+#[test]
+fn write_observation_reproduces_the_env_observation() {
+    // A controller (e.g. TD3) that builds its input from state + reference sees
+    // exactly what the env gives a learner.
+    let cfg = TrackingConfig::default();
+    let mut env = TrackingEnv::new(cfg.clone()).unwrap();
+    let (mut obs, mut mine) = ([0f32; 10], [0f32; 10]);
+    env.reset(Some(9), &mut obs);
+    for k in 0..50 {
+        write_observation(&cfg, env.state(), env.reference(), env.prev_action(), &mut mine);
+        assert_eq!(obs, mine, "step {k}");
+        env.step(&[0.5, (k as f32 * 0.3).sin()], &mut obs);
     }
 }

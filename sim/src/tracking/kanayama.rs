@@ -123,3 +123,49 @@ impl TrackingController for KanayamaController {
         [(f_u / p.max_force).clamp(-1.0, 1.0) as f32, (f_r / p.max_torque).clamp(-1.0, 1.0) as f32]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracking::trajectory::Trajectory;
+
+    #[test]
+    fn on_the_reference_it_outputs_the_model_feed_forward() {
+        // Robot exactly on the circle with the reference's steady velocities (sway
+        // included): no error, so the output is the force that holds the motion,
+        // d_u U − m v r and d_r r.
+        let robot = RobotParams::default();
+        let p = Trajectory::default().at(3.0);
+        let v = -robot.mass * p.speed * p.yaw_rate / robot.sway_damping;
+        // Point the robot so that its course (heading + sideslip) is the path heading.
+        let beta = v.atan2(p.speed);
+        let s = RobotState { x: p.x, y: p.y, psi: p.heading - beta, u: p.speed, v, r: p.yaw_rate };
+        let mut k = KanayamaController::new(KanayamaGains::default(), &robot);
+        let a = k.control(&s, &Reference { point: p, ..Default::default() }, 0.1);
+        // u_c = U cos 0 = U, r_c = r_ref: the errors vanish, and so do the integrals.
+        let f_u = robot.surge_damping * p.speed - robot.mass * v * p.yaw_rate;
+        let f_r = robot.yaw_damping * p.yaw_rate;
+        assert!((a[0] as f64 - f_u / robot.max_force).abs() < 1e-6, "{a:?} vs {f_u}");
+        assert!((a[1] as f64 - f_r / robot.max_torque).abs() < 1e-6, "{a:?} vs {f_r}");
+        assert_eq!((k.int_u, k.int_r), (0.0, 0.0));
+    }
+
+    #[test]
+    fn lateral_error_turns_toward_the_path_and_integrators_do_not_wind_up() {
+        let robot = RobotParams::default();
+        let p = Trajectory::Line { start: [0.0, 0.0], heading: 0.0, speed: 0.5 }.at(0.0);
+        // Robot 0.3 m right of a +x line, heading +x, at speed: it must turn left.
+        let s = RobotState { y: -0.3, u: 0.5, ..Default::default() };
+        let mut k = KanayamaController::new(KanayamaGains::default(), &robot);
+        let a = k.control(&s, &Reference { point: p, ..Default::default() }, 0.1);
+        assert!(a[1] > 0.0, "{a:?}");
+        // Far behind the reference: full force; the integrator stops growing while
+        // the output is saturated.
+        let s = RobotState { x: -50.0, ..Default::default() };
+        k.reset();
+        for _ in 0..100 {
+            assert_eq!(k.control(&s, &Reference { point: p, ..Default::default() }, 0.1)[0], 1.0);
+        }
+        assert!(k.int_u < 1e-9, "integrator wound up to {}", k.int_u);
+    }
+}

@@ -75,3 +75,40 @@ impl TrackingController for PdController {
         [(f_u / self.max_force).clamp(-1.0, 1.0) as f32, (f_r / self.max_torque).clamp(-1.0, 1.0) as f32]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracking::los::Guidance;
+
+    fn reference(speed_error: f64, heading_error: f64) -> Reference {
+        Reference {
+            guidance: Guidance { speed_error, heading_error, ..Default::default() },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn pd_law_signs_derivative_and_saturation() {
+        let robot = RobotParams::default();
+        let gains = PdGains { kp_speed: 10.0, kd_speed: 1.0, kp_heading: 1.0, kd_heading: 0.5 };
+        let mut pd = PdController::new(gains.clone(), &robot);
+        let s = RobotState::default();
+        // First call: P only. F_u = 10·0.5 = 5 N → 0.25; F_r = 1·0.2 → 0.1.
+        let a = pd.control(&s, &reference(0.5, 0.2), 0.1);
+        assert!((a[0] - 0.25).abs() < 1e-6 && (a[1] - 0.1).abs() < 1e-6, "{a:?}");
+        // Second call: errors fell by 0.1 and 0.1 in 0.1 s → D terms −1 N and −0.5 N·m.
+        let a = pd.control(&s, &reference(0.4, 0.1), 0.1);
+        assert!((a[0] - (4.0 - 1.0) / 20.0).abs() < 1e-6 && (a[1] - (0.1 - 0.5) / 2.0).abs() < 1e-6, "{a:?}");
+        // Saturates at ±1 and reset forgets the previous error.
+        pd.reset();
+        assert_eq!(pd.control(&s, &reference(-100.0, 100.0), 0.1), [-1.0, 1.0]);
+        // The heading derivative wraps: from +3.1 to −3.1 is a change of +0.083, not −6.2.
+        let mut pd = PdController::new(PdGains { kp_heading: 0.1, ..gains }, &robot);
+        pd.control(&s, &reference(0.0, 3.1), 0.1);
+        let a = pd.control(&s, &reference(0.0, -3.1), 0.1);
+        let expect = (0.1 * -3.1 + 0.5 * (std::f64::consts::TAU - 6.2) / 0.1) / 2.0;
+        assert!(expect > 0.0 && expect < 1.0);
+        assert!((a[1] as f64 - expect).abs() < 1e-5, "{a:?} vs {expect}");
+    }
+}
