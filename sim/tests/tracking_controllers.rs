@@ -120,4 +120,6 @@ fn evaluate_samples_and_csv() {
     // Bad options are errors, not panics.
     let bad = EvalOptions { duration: -1.0, ..Default::default() };
     assert!(evaluate(&cfg, &mut c, &bad).unwrap_err().to_string().contains("duration"));
+    let huge = EvalOptions { duration: 1e9, ..Default::default() };
+    assert!(evaluate(&cfg, &mut c, &huge).unwrap_err().to_string().contains("at most"));
 }

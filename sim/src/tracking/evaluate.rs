@@ -18,6 +18,9 @@ use super::tracking_env::{OBS_DIM, TrackingEnv};
 use crate::env::Env;
 use std::fmt::Write;
 
+/// The most control periods one evaluation runs.
+const MAX_EVAL_STEPS: f64 = 1e6;
+
 /// How long to run and from when to measure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalOptions {
@@ -185,6 +188,15 @@ pub fn evaluate(
 ) -> Result<Evaluation, TrackingError> {
     positive("duration", opts.duration)?;
     non_negative("convergence_time", opts.convergence_time)?;
+    // Every sample is kept: bound the memory (10⁶ samples ≈ 200 MB).
+    let periods = opts.duration / cfg.control_period;
+    if !(periods <= MAX_EVAL_STEPS) {
+        return Err(TrackingError::invalid(
+            "duration",
+            opts.duration,
+            format!("at most {MAX_EVAL_STEPS} control periods ({} s)", MAX_EVAL_STEPS * cfg.control_period),
+        ));
+    }
     let mut cfg = cfg.clone();
     cfg.episode_time = opts.duration;
     cfg.max_position_error = f64::INFINITY;
