@@ -27,17 +27,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StartConfig {
-    /// Along-track offset [m] (negative: behind the reference).
+    /// Along-track offset \[m\] (negative: behind the reference).
     pub along: f64,
-    /// Cross-track offset [m] (negative: right of the path, outside a CCW circle).
+    /// Cross-track offset \[m\] (negative: right of the path, outside a CCW circle).
     pub cross: f64,
-    /// Heading offset from the reference heading [rad].
+    /// Heading offset from the reference heading \[rad\].
     pub heading: f64,
-    /// Initial surge speed [m/s].
+    /// Initial surge speed \[m/s\].
     pub speed: f64,
-    /// Uniform noise `±position_noise` [m] added to each of along and cross.
+    /// Uniform noise `±position_noise` \[m\] added to each of along and cross.
     pub position_noise: f64,
-    /// Uniform noise `±heading_noise` [rad] added to the heading.
+    /// Uniform noise `±heading_noise` \[rad\] added to the heading.
     pub heading_noise: f64,
 }
 
@@ -64,17 +64,17 @@ impl StartConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackingConfig {
-    /// Control period `Δt` [s]: one `Env::step` (the navigation robot's 0.1 s).
+    /// Control period `Δt` \[s\]: one `Env::step` (the navigation robot's 0.1 s).
     pub control_period: f64,
     /// RK4 sub-steps per control period (1..=1000); 10 gives 10 ms steps, well inside
     /// RK4's stability limit for the stiffest mode (sway, `m / d_v` = 0.1 s).
     pub substeps: u32,
-    /// Episode length [s]; the episode is truncated after `round(episode_time / Δt)` steps.
+    /// Episode length \[s\]; the episode is truncated after `round(episode_time / Δt)` steps.
     pub episode_time: f64,
-    /// The episode terminates (a failure) when `‖p_ref − p‖` exceeds this [m];
+    /// The episode terminates (a failure) when `‖p_ref − p‖` exceeds this \[m\];
     /// `inf` disables it.
     pub max_position_error: f64,
-    /// Observation scale of `x_e`, `y_e` [m].
+    /// Observation scale of `x_e`, `y_e` \[m\].
     pub position_scale: f64,
     pub robot: RobotParams,
     pub wheels: WheelGeometry,

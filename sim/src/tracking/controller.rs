@@ -1,6 +1,6 @@
 //! The one interface every tracking controller implements — the classical ones
 //! here (PD, Kanayama) and, later, a TD3 policy — so that all are measured on the
-//! same robot, reference and disturbance by [`super::evaluate`].
+//! same robot, reference and disturbance by [`super::evaluate()`].
 
 use super::dynamics::RobotState;
 use super::los::Guidance;
@@ -19,7 +19,7 @@ pub trait TrackingController {
     /// Clears internal memory (integrators, previous errors) before an episode.
     fn reset(&mut self) {}
 
-    /// The control for the next period `dt` [s]: the normalised action
+    /// The control for the next period `dt` \[s\]: the normalised action
     /// `[F_u / max_force, F_r / max_torque] ∈ [−1, 1]²`, the same space as
     /// [`super::TrackingEnv`]'s action.
     fn control(&mut self, state: &RobotState, reference: &Reference, dt: f64) -> [f32; 2];

@@ -48,13 +48,13 @@ pub struct Disturbance {
     pub constant: [f64; 3],
     /// Sinusoid amplitude `a`.
     pub amplitude: [f64; 3],
-    /// Sinusoid frequency `f` [Hz].
+    /// Sinusoid frequency `f` \[Hz\].
     pub frequency: [f64; 3],
-    /// Sinusoid phase `φ` [rad].
+    /// Sinusoid phase `φ` \[rad\].
     pub phase: [f64; 3],
     /// Stationary standard deviation `σ` of the random (Gauss–Markov) part.
     pub random_std: [f64; 3],
-    /// Correlation time `T` of the random part [s].
+    /// Correlation time `T` of the random part \[s\].
     pub random_time_constant: f64,
 }
 

@@ -33,25 +33,25 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotParams {
-    /// Mass `m` [kg].
+    /// Mass `m` \[kg\].
     pub mass: f64,
-    /// Yaw moment of inertia `I` [kg·m²] (a 10 kg disc of radius 0.22 m).
+    /// Yaw moment of inertia `I` \[kg·m²\] (a 10 kg disc of radius 0.22 m).
     pub inertia: f64,
-    /// Linear surge damping `d_u` [N·s/m].
+    /// Linear surge damping `d_u` \[N·s/m\].
     pub surge_damping: f64,
-    /// Linear sway (lateral) damping `d_v` [N·s/m]: large, a wheeled robot resists side slip.
+    /// Linear sway (lateral) damping `d_v` \[N·s/m\]: large, a wheeled robot resists side slip.
     pub sway_damping: f64,
-    /// Linear yaw damping `d_r` [N·m·s/rad].
+    /// Linear yaw damping `d_r` \[N·m·s/rad\].
     pub yaw_damping: f64,
-    /// Quadratic surge damping `d_uu` [N·s²/m²] (0 = off).
+    /// Quadratic surge damping `d_uu` \[N·s²/m²\] (0 = off).
     pub surge_damping_quadratic: f64,
-    /// Quadratic sway damping `d_vv` [N·s²/m²] (0 = off).
+    /// Quadratic sway damping `d_vv` \[N·s²/m²\] (0 = off).
     pub sway_damping_quadratic: f64,
-    /// Quadratic yaw damping `d_rr` [N·m·s²/rad²] (0 = off).
+    /// Quadratic yaw damping `d_rr` \[N·m·s²/rad²\] (0 = off).
     pub yaw_damping_quadratic: f64,
-    /// Saturation of the longitudinal force `|F_u| ≤ max_force` [N].
+    /// Saturation of the longitudinal force `|F_u| ≤ max_force` \[N\].
     pub max_force: f64,
-    /// Saturation of the yaw torque `|F_r| ≤ max_torque` [N·m].
+    /// Saturation of the yaw torque `|F_r| ≤ max_torque` \[N·m\].
     pub max_torque: f64,
 }
 
@@ -103,16 +103,16 @@ impl RobotParams {
 /// Pose in the world frame and velocities in the body frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RobotState {
-    /// World position [m].
+    /// World position \[m\].
     pub x: f64,
     pub y: f64,
-    /// Heading [rad], counter-clockwise from the world x axis (not wrapped).
+    /// Heading \[rad\], counter-clockwise from the world x axis (not wrapped).
     pub psi: f64,
-    /// Surge (forward) speed [m/s].
+    /// Surge (forward) speed \[m/s\].
     pub u: f64,
-    /// Sway (leftward) speed [m/s].
+    /// Sway (leftward) speed \[m/s\].
     pub v: f64,
-    /// Yaw rate [rad/s], positive counter-clockwise.
+    /// Yaw rate \[rad/s\], positive counter-clockwise.
     pub r: f64,
 }
 
@@ -125,7 +125,7 @@ impl RobotState {
         Self { x: a[0], y: a[1], psi: a[2], u: a[3], v: a[4], r: a[5] }
     }
 
-    /// Kinetic energy `½m(u²+v²) + ½I r²` [J].
+    /// Kinetic energy `½m(u²+v²) + ½I r²` \[J\].
     pub fn kinetic_energy(&self, p: &RobotParams) -> f64 {
         0.5 * p.mass * (self.u * self.u + self.v * self.v) + 0.5 * p.inertia * self.r * self.r
     }

@@ -24,9 +24,9 @@ const MAX_EVAL_STEPS: f64 = 1e6;
 /// How long to run and from when to measure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalOptions {
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub duration: f64,
-    /// Errors are summarised over samples with `t ≥ convergence_time` [s].
+    /// Errors are summarised over samples with `t ≥ convergence_time` \[s\].
     pub convergence_time: f64,
     /// Seed of the episode (start noise, random disturbance).
     pub seed: u64,
@@ -51,13 +51,13 @@ pub struct TrackingSample {
     pub x_ref: f64,
     pub y_ref: f64,
     pub psi_ref: f64,
-    /// `x_ref − x`, `y_ref − y` [m] (paper Figs. 14–15).
+    /// `x_ref − x`, `y_ref − y` \[m\] (paper Figs. 14–15).
     pub error_x: f64,
     pub error_y: f64,
-    /// LOS along-track and cross-track errors `x_e`, `y_e` [m].
+    /// LOS along-track and cross-track errors `x_e`, `y_e` \[m\].
     pub along_track: f64,
     pub cross_track: f64,
-    /// Signed distance to the closest path point [m] (radius error on a circle).
+    /// Signed distance to the closest path point \[m\] (radius error on a circle).
     pub path_error: f64,
     pub u: f64,
     pub v: f64,
@@ -65,7 +65,7 @@ pub struct TrackingSample {
     /// The reference's speed and yaw rate.
     pub u_ref: f64,
     pub r_ref: f64,
-    /// Wheel speeds [rad/s] of the robot and of the reference (paper Figs. 16–17).
+    /// Wheel speeds \[rad/s\] of the robot and of the reference (paper Figs. 16–17).
     pub wheel_left: f64,
     pub wheel_right: f64,
     pub wheel_left_ref: f64,
@@ -79,19 +79,19 @@ pub struct TrackingSample {
 /// Error summary over the samples after the convergence time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TrackingErrors {
-    /// RMS and max of `‖p_ref − p‖` [m].
+    /// RMS and max of `‖p_ref − p‖` \[m\].
     pub rms_position: f64,
     pub max_position: f64,
-    /// RMS and max of `|x_ref − x|`, `|y_ref − y|` [m].
+    /// RMS and max of `|x_ref − x|`, `|y_ref − y|` \[m\].
     pub rms_x: f64,
     pub rms_y: f64,
     pub max_x: f64,
     pub max_y: f64,
-    /// RMS, max and mean (signed) of the path error [m]; the radius error on a circle.
+    /// RMS, max and mean (signed) of the path error \[m\]; the radius error on a circle.
     pub radius_error_rms: f64,
     pub radius_error_max: f64,
     pub radius_error_mean: f64,
-    /// RMS wheel speed errors [rad/s].
+    /// RMS wheel speed errors \[rad/s\].
     pub wheel_left_rms: f64,
     pub wheel_right_rms: f64,
     /// Number of samples summarised.

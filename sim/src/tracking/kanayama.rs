@@ -39,16 +39,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct KanayamaGains {
-    /// `K_x` [1/s].
+    /// `K_x` \[1/s\].
     pub kx: f64,
-    /// `K_y` [1/m²].
+    /// `K_y` \[1/m²\].
     pub ky: f64,
-    /// `K_θ` [1/m].
+    /// `K_θ` \[1/m\].
     pub ktheta: f64,
-    /// `k_u` [1/s] and `k_iu` [1/s²]: surge PI.
+    /// `k_u` \[1/s\] and `k_iu` \[1/s²\]: surge PI.
     pub ku: f64,
     pub kiu: f64,
-    /// `k_r` [1/s] and `k_ir` [1/s²]: yaw-rate PI.
+    /// `k_r` \[1/s\] and `k_ir` \[1/s²\]: yaw-rate PI.
     pub kr: f64,
     pub kir: f64,
 }

@@ -27,11 +27,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LosConfig {
-    /// Lookahead distance `Δ` [m].
+    /// Lookahead distance `Δ` \[m\].
     pub lookahead: f64,
-    /// Along-track gain `k_x` [1/s] of the desired speed.
+    /// Along-track gain `k_x` \[1/s\] of the desired speed.
     pub along_track_gain: f64,
-    /// Upper bound `u_max` of the desired speed [m/s].
+    /// Upper bound `u_max` of the desired speed \[m/s\].
     pub max_speed: f64,
 }
 
@@ -52,17 +52,17 @@ impl LosConfig {
 /// The guidance quantities of one instant (see the module doc for the formulas).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Guidance {
-    /// `x_e` [m].
+    /// `x_e` \[m\].
     pub along_track: f64,
-    /// `y_e` [m].
+    /// `y_e` \[m\].
     pub cross_track: f64,
-    /// `ψ_los` [rad].
+    /// `ψ_los` \[rad\].
     pub los_heading: f64,
-    /// `ψ_e ∈ (−π, π]` [rad].
+    /// `ψ_e ∈ (−π, π]` \[rad\].
     pub heading_error: f64,
-    /// `u_d` [m/s].
+    /// `u_d` \[m/s\].
     pub desired_speed: f64,
-    /// `u_e` [m/s].
+    /// `u_e` \[m/s\].
     pub speed_error: f64,
 }
 

@@ -12,7 +12,7 @@
 //! - [`wheels`]: wheel speeds for Figs. 16–17.
 //! - [`controller`], [`pd`], [`kanayama`]: the controller interface, the paper's PD
 //!   and Kanayama's law with a dynamic inner loop.
-//! - [`evaluate`]: runs a controller and measures its tracking errors.
+//! - [`mod@evaluate`]: runs a controller and measures its tracking errors.
 
 pub mod config;
 pub mod controller;

@@ -26,13 +26,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PdGains {
-    /// `K_pu` [N/(m/s)].
+    /// `K_pu` \[N/(m/s)\].
     pub kp_speed: f64,
-    /// `K_du` [N/(m/s²)].
+    /// `K_du` \[N/(m/s²)\].
     pub kd_speed: f64,
-    /// `K_pψ` [N·m/rad].
+    /// `K_pψ` \[N·m/rad\].
     pub kp_heading: f64,
-    /// `K_dψ` [N·m·s/rad].
+    /// `K_dψ` \[N·m·s/rad\].
     pub kd_heading: f64,
 }
 

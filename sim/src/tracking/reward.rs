@@ -22,11 +22,11 @@ use serde::{Deserialize, Serialize};
 pub struct RewardConfig {
     /// Weight `λ` of the speed term.
     pub lambda: f64,
-    /// `k1` [s/m]: speed error scale (each `2e^{−k|e|} − 1` term is 0 at `|e| = ln 2 / k`).
+    /// `k1` \[s/m\]: speed error scale (each `2e^{−k|e|} − 1` term is 0 at `|e| = ln 2 / k`).
     pub k1: f64,
-    /// `k2` [1/rad]: heading error scale.
+    /// `k2` \[1/rad\]: heading error scale.
     pub k2: f64,
-    /// `k3` [1/m]: position error scale.
+    /// `k3` \[1/m\]: position error scale.
     pub k3: f64,
     /// `k4`: control jitter scale (actions normalised).
     pub k4: f64,

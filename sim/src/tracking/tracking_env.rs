@@ -1,6 +1,6 @@
 //! The trajectory-tracking environment of the paper's §4 (PAPER.md §5): the
 //! [`dynamics`](super::dynamics) robot under [`disturbance`](super::disturbance)
-//! chases a [`Trajectory`] with LOS guidance, as an [`Env`] for TD3.
+//! chases a [`Trajectory`](super::Trajectory) with LOS guidance, as an [`Env`] for TD3.
 //!
 //! - Action (eq. 37): `[F_u, F_r]` normalised to `[−1, 1]²`, scaled by the
 //!   saturation limits `max_force`, `max_torque` (NaN counts as 0).
@@ -127,7 +127,7 @@ impl TrackingEnv {
         &self.reference
     }
 
-    /// Simulated time since the episode start [s].
+    /// Simulated time since the episode start \[s\].
     pub fn time(&self) -> f64 {
         self.t
     }

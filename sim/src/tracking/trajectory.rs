@@ -87,15 +87,15 @@ pub struct TrajectoryPoint {
     pub t: f64,
     pub x: f64,
     pub y: f64,
-    /// Direction of motion [rad].
+    /// Direction of motion \[rad\].
     pub heading: f64,
-    /// Speed along the path [m/s] (≥ 0).
+    /// Speed along the path \[m/s\] (≥ 0).
     pub speed: f64,
-    /// Heading rate = curvature · speed [rad/s].
+    /// Heading rate = curvature · speed \[rad/s\].
     pub yaw_rate: f64,
-    /// Signed curvature [1/m], positive turning left.
+    /// Signed curvature \[1/m\], positive turning left.
     pub curvature: f64,
-    /// Tangential acceleration, d(speed)/dt [m/s²].
+    /// Tangential acceleration, d(speed)/dt \[m/s²\].
     pub accel: f64,
 }
 
@@ -104,7 +104,7 @@ pub struct TrajectoryPoint {
 pub struct ClosestPoint {
     /// The path point (its `t` is the time the reference passes there, modulo a period).
     pub point: TrajectoryPoint,
-    /// Distance from the query position [m].
+    /// Distance from the query position \[m\].
     pub distance: f64,
     /// Signed distance: positive when the query lies left of the path direction.
     pub signed_distance: f64,

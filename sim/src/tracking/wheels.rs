@@ -18,9 +18,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WheelGeometry {
-    /// Wheel radius `ρ` [m].
+    /// Wheel radius `ρ` \[m\].
     pub radius: f64,
-    /// Track width `b` [m].
+    /// Track width `b` \[m\].
     pub track_width: f64,
 }
 
@@ -37,7 +37,7 @@ impl WheelGeometry {
         positive(&format!("{prefix}.track_width"), self.track_width)
     }
 
-    /// `[ω_L, ω_R]` [rad/s] for surge speed `u` [m/s] and yaw rate `r` [rad/s].
+    /// `[ω_L, ω_R]` \[rad/s\] for surge speed `u` \[m/s\] and yaw rate `r` \[rad/s\].
     #[inline]
     pub fn wheel_speeds(&self, u: f64, r: f64) -> [f64; 2] {
         let half = 0.5 * r * self.track_width;
