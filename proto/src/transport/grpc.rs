@@ -23,7 +23,7 @@ use std::time::Duration;
 use futures::Stream;
 use tokio::runtime::Runtime;
 use tokio::sync::{mpsc, watch};
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::{
@@ -64,6 +64,12 @@ fn bind(rt: &Runtime, addr: &str) -> Result<(tokio::net::TcpListener, SocketAddr
     let l = tokio::net::TcpListener::from_std(std_listener)
         .map_err(|source| TransportError::Bind { addr: addr.into(), source })?;
     Ok((l, local))
+}
+
+/// Accepted connections with TCP_NODELAY: without it Nagle's algorithm and delayed ACKs
+/// hold small answers back for ~40 ms.
+fn incoming(l: tokio::net::TcpListener) -> tonic::transport::server::TcpIncoming {
+    tonic::transport::server::TcpIncoming::from(l).with_nodelay(Some(true))
 }
 
 /// Turns a status back into a transport error; `INVALID_ARGUMENT` becomes a [`Rejection`].
@@ -174,7 +180,7 @@ pub fn serve_inference(
             .tcp_nodelay(true)
             .add_service(health)
             .add_service(svc)
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stop2.cancelled())
+            .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
             .await;
         if let Err(e) = res {
             tracing::error!("inference gRPC server failed: {e}");
@@ -428,7 +434,7 @@ pub fn serve_learner(
             .tcp_nodelay(true)
             .add_service(health)
             .add_service(svc)
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stop2.cancelled())
+            .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
             .await;
         if let Err(e) = res {
             tracing::error!("learner gRPC server failed: {e}");
