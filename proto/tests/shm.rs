@@ -178,3 +178,33 @@ fn weights_late_subscriber_gets_the_latest_version() {
     }
     assert_clean(&links, &prefix, &root);
 }
+
+/// Run as a child process by `segments_of_a_killed_role_are_removed`: opens services
+/// of the run the parent names, then dies without running any destructor (as under kill -9).
+#[test]
+fn child_role_that_dies_abruptly() {
+    let Ok(spec) = std::env::var("ROAM_SHM_DYING_CHILD") else { return };
+    let cfg: ShmConfig = serde_json::from_str(&spec).unwrap();
+    let links = ShmLinks::new(cfg, limits());
+    let counters = Arc::new(RejectCounters::default());
+    let _ep = links.obs_endpoint(counters.clone()).unwrap();
+    let _tx = links.transition_source(counters.clone()).unwrap();
+    let _w = links.weights_publisher().unwrap();
+    std::process::abort();
+}
+
+#[test]
+fn segments_of_a_killed_role_are_removed() {
+    let (links, prefix, root) = links("killed");
+    let status = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "child_role_that_dies_abruptly", "--test-threads", "1"])
+        .env("ROAM_SHM_DYING_CHILD", serde_json::to_string(&links.cfg).unwrap())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!status.success(), "the child was meant to abort");
+    assert!(shm_files(&prefix).len() > 1, "the dead child must have left segments behind");
+    roam_proto::shm::cleanup_dead_nodes(&links.cfg).unwrap();
+    assert_clean(&links, &prefix, &root);
+}
