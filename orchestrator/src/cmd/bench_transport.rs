@@ -180,6 +180,9 @@ fn raw_forward(policy: &str, batch: usize, seconds: f64) -> anyhow::Result<f64> 
     Ok((n * batch) as f64 / start.elapsed().as_secs_f64())
 }
 
+/// The two ends of a weights link, plus whatever must stay alive with them.
+type WeightsEnds = (Box<dyn WeightsPublisher>, Box<dyn WeightsSource>, Option<Box<dyn Send>>);
+
 /// Publish → received-and-validated latency of one full weight set, `reps` times.
 fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<Broadcast> {
     let counters = Arc::new(RejectCounters::default());
@@ -187,11 +190,7 @@ fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<
     let mut l = limits();
     l.weight_floats = floats;
     let shm = shm_config("w");
-    let (mut publisher, mut source, _keep): (
-        Box<dyn WeightsPublisher>,
-        Box<dyn WeightsSource>,
-        Option<Box<dyn Send>>,
-    ) = match kind {
+    let (mut publisher, mut source, _keep): WeightsEnds = match kind {
         TransportKind::Inproc => {
             let (p, s) = inproc::weights_link(l, counters.clone());
             (Box::new(p), Box::new(s), None)

@@ -309,7 +309,7 @@ impl ActionClient for GrpcActionClient {
         let msg = pb::ObsBatch {
             actor_id: self.actor_id,
             seq: self.seq,
-            dim: if batch == 0 { 0 } else { (obs.len() / batch) as u32 },
+            dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
             batch: batch as u32,
             obs: obs.to_vec(),
         };

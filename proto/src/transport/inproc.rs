@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
 use super::{
@@ -299,11 +299,8 @@ impl WeightsSource for InprocWeightsSource {
                 }
             }
         }
-        loop {
-            match self.rx.try_recv() {
-                Ok(w) => self.backlog.push_back(w),
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
-            }
+        while let Ok(w) = self.rx.try_recv() {
+            self.backlog.push_back(w);
         }
         // Only the newest counts; older ones in the backlog are superseded.
         let newest = self.backlog.pop_back();

@@ -261,7 +261,7 @@ impl ActionClient for ShmActionClient {
         *req.user_header_mut() = ObsHeader {
             seq: self.seq,
             actor_id: self.actor_id,
-            dim: if batch == 0 { 0 } else { (obs.len() / batch) as u32 },
+            dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
             batch: batch as u32,
             _pad: 0,
         };
