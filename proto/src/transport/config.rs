@@ -38,6 +38,9 @@ pub struct TransportConfig {
     pub spin_us: u64,
     /// Shared-memory waiting: sleep this long (µs) per check after spinning.
     pub sleep_us: u64,
+    /// Transition batches queued at the learner before actors feel back-pressure (1..=4096);
+    /// both sides of an shm run must agree on it, so it lives here.
+    pub transitions_queue: usize,
 }
 
 impl Default for TransportConfig {
@@ -53,6 +56,7 @@ impl Default for TransportConfig {
             timeout_ms: 10_000,
             spin_us: 200,
             sleep_us: 50,
+            transitions_queue: 16,
         }
     }
 }
@@ -86,6 +90,12 @@ impl TransportConfig {
         if self.spin_us > 1_000_000 {
             return Err(format!("transport.spin_us = {} is not in 0..=1000000", self.spin_us));
         }
+        if !(1..=4096).contains(&self.transitions_queue) {
+            return Err(format!(
+                "transport.transitions_queue = {} is not in 1..=4096",
+                self.transitions_queue
+            ));
+        }
         let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
         if self.shm.run.is_empty() || !self.shm.run.chars().all(ok) || self.shm.run.len() > 64 {
             return Err(format!(
@@ -101,6 +111,7 @@ impl TransportConfig {
         let mut l = super::shm::ShmLinks::new(self.shm.clone(), limits);
         l.spin = self.spin();
         l.timeout = self.timeout();
+        l.transitions_queue = self.transitions_queue;
         l
     }
 }

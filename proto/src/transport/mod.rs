@@ -20,6 +20,7 @@
 //! ports (for iceoryx2 that removes the shared-memory segments it created).
 
 pub mod config;
+pub mod connect;
 pub mod grpc;
 pub mod inproc;
 pub mod shm;
@@ -27,6 +28,7 @@ pub mod shm;
 use std::time::{Duration, Instant};
 
 pub use config::{Link, TransportConfig};
+pub use connect::{InprocHub, actor_ends, learner_ends};
 pub use tokio_util::sync::CancellationToken;
 
 use crate::pb;

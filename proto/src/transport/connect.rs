@@ -1,0 +1,120 @@
+//! Building each role's transport ends from a [`TransportConfig`], so role code never
+//! names a transport. gRPC and shm ends are built here; in-process ends come from one
+//! [`InprocHub`] that the single-process runner creates and hands to every role.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use super::config::{Link, TransportConfig};
+use super::grpc::{self, GrpcActionClient, GrpcTransitionSink};
+use super::{
+    ActionClient, CancellationToken, TransitionSink, TransitionSource, TransportError, TransportKind,
+    WeightsPublisher, inproc,
+};
+use crate::validate::{Limits, RejectCounters};
+
+fn needs_hub(link: &str) -> TransportError {
+    TransportError::Other(format!(
+        "transport.{link} = inproc: in-process links are built by the single-process runner (InprocHub)"
+    ))
+}
+
+/// An actor's two ends: its inference client and its transition sink.
+pub fn actor_ends(
+    cfg: &TransportConfig,
+    actor_id: u32,
+    limits: Limits,
+) -> Result<(Box<dyn ActionClient>, Box<dyn TransitionSink>), TransportError> {
+    cfg.validate().map_err(TransportError::Other)?;
+    let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
+        TransportKind::Grpc => {
+            Box::new(GrpcActionClient::connect(&cfg.inference_addr, actor_id, cfg.timeout())?)
+        }
+        TransportKind::Shm => Box::new(cfg.shm_links(limits).action_client(actor_id)?),
+        TransportKind::Inproc => return Err(needs_hub("act")),
+    };
+    let sink: Box<dyn TransitionSink> = match cfg.kind_for(Link::Transitions) {
+        TransportKind::Grpc => Box::new(GrpcTransitionSink::connect(&cfg.learner_addr, cfg.timeout())?),
+        TransportKind::Shm => Box::new(cfg.shm_links(limits).transition_sink(actor_id)?),
+        TransportKind::Inproc => return Err(needs_hub("transitions")),
+    };
+    Ok((act, sink))
+}
+
+/// The learner's two ends: where transitions arrive and where weights leave
+/// (`cfg.transitions_queue` batches wait before actors feel back-pressure). Returns the
+/// bound gRPC address when a link is gRPC.
+pub fn learner_ends(
+    cfg: &TransportConfig,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    shutdown: &CancellationToken,
+) -> Result<(Box<dyn TransitionSource>, Box<dyn WeightsPublisher>, Option<SocketAddr>), TransportError> {
+    cfg.validate().map_err(TransportError::Other)?;
+    let (tk, wk) = (cfg.kind_for(Link::Transitions), cfg.kind_for(Link::Weights));
+    if tk == TransportKind::Inproc {
+        return Err(needs_hub("transitions"));
+    }
+    if wk == TransportKind::Inproc {
+        return Err(needs_hub("weights"));
+    }
+    // One gRPC server carries both learner services when either link is gRPC.
+    let grpc_ends = if tk == TransportKind::Grpc || wk == TransportKind::Grpc {
+        Some(grpc::serve_learner(
+            &cfg.learner_addr,
+            limits,
+            counters.clone(),
+            cfg.transitions_queue,
+            shutdown.clone(),
+        )?)
+    } else {
+        None
+    };
+    let links = cfg.shm_links(limits);
+    let addr = grpc_ends.as_ref().map(|e| e.2);
+    let (grpc_src, grpc_pub) = match grpc_ends {
+        Some((s, p, _)) => (Some(s), Some(p)),
+        None => (None, None),
+    };
+    let source: Box<dyn TransitionSource> = match (tk, grpc_src) {
+        (TransportKind::Grpc, Some(s)) => Box::new(s),
+        _ => Box::new(links.transition_source(counters)?),
+    };
+    let publisher: Box<dyn WeightsPublisher> = match (wk, grpc_pub) {
+        (TransportKind::Grpc, Some(p)) => Box::new(p),
+        _ => Box::new(links.weights_publisher()?),
+    };
+    Ok((source, publisher, addr))
+}
+
+/// Every in-process link of a single-process run, created together.
+pub struct InprocHub {
+    pub obs_endpoint: Option<inproc::InprocObsEndpoint>,
+    pub actions: inproc::InprocActionConnector,
+    pub transitions: inproc::InprocTransitionConnector,
+    pub transition_source: Option<inproc::InprocTransitionSource>,
+    pub weights_publisher: Option<inproc::InprocWeightsPublisher>,
+    pub weights_source: Option<inproc::InprocWeightsSource>,
+}
+
+impl InprocHub {
+    /// `queue`: transition batches in flight before actors block.
+    pub fn new(limits: Limits, counters: Arc<RejectCounters>, queue: usize) -> Self {
+        let (ep, actions) = inproc::inference_link(limits, counters.clone());
+        let (transitions, src) = inproc::transitions_link(queue, limits, counters.clone());
+        let (wp, ws) = inproc::weights_link(limits, counters);
+        InprocHub {
+            obs_endpoint: Some(ep),
+            actions,
+            transitions,
+            transition_source: Some(src),
+            weights_publisher: Some(wp),
+            weights_source: Some(ws),
+        }
+    }
+
+    /// An actor's ends on this hub.
+    pub fn actor_ends(&self, actor_id: u32) -> (Box<dyn ActionClient>, Box<dyn TransitionSink>) {
+        (Box::new(self.actions.client(actor_id)), Box::new(self.transitions.sink()))
+    }
+}
