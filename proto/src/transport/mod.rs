@@ -11,7 +11,7 @@
 //! Blocking boundaries: every trait here is synchronous. Actors step their envs on
 //! one thread and call [`ActionClient::act`]; the inference batcher is one thread
 //! polling an [`ObsEndpoint`]. The shared-memory path never touches tokio: it spins
-//! on iceoryx2 ports (then backs off to short sleeps, see [`Spin`]). The gRPC path
+//! on iceoryx2 ports with `yield_now` (then backs off to short sleeps, see [`Spin`]). The gRPC path
 //! runs tonic on a tokio runtime owned by the endpoint and hands messages to the
 //! synchronous side through channels. Every endpoint validates what it receives
 //! ([`crate::validate`]) and counts rejections in the [`RejectCounters`] it was given.
@@ -179,10 +179,9 @@ pub fn weights_message(version: u64, flat: &[f32]) -> pb::Weights {
     }
 }
 
-/// Spin-then-sleep waiting for the shared-memory path: spin (with `spin_loop` hints and
-/// yields, so a busy core is shared) for `spin`, then sleep `sleep` per check. Spinning
-/// keeps the round trip at a few microseconds while traffic flows; the back-off keeps
-/// an idle role from burning a core.
+/// Poll-then-sleep waiting for the shared-memory path: poll with `yield_now` for `spin`,
+/// then sleep `sleep` per check. Polling keeps the round trip at a few microseconds
+/// while traffic flows; the back-off keeps an idle role from burning a core.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Spin {
@@ -200,11 +199,13 @@ impl Default for Spin {
 
 impl Spin {
     /// Polls `ready` until it returns true or `timeout` passes; returns whether it became ready.
-    /// Three phases: a few µs of pure spinning (the answer of a peer on another core comes
-    /// in ~1–3 µs), then spinning with `yield_now` (a peer on the same core gets the CPU),
-    /// then sleeping `sleep` per check once `spin` has passed.
+    /// Until `spin` has passed it polls with `yield_now` in between: on a free core the
+    /// yield returns at once (a peer on another core answers in ~2–3 µs), and on a busy
+    /// core it hands the CPU over, possibly to the very peer we wait for. Measured on
+    /// the shared 2-core machine, yielding from the first poll beat 1–5 µs of pure
+    /// `spin_loop` spinning (p50 at batch 16: ~3–6 µs against ~8–16 µs). After `spin`
+    /// it sleeps `sleep` per check, so an idle role does not burn a core.
     pub fn wait_until(&self, timeout: Duration, mut ready: impl FnMut() -> bool) -> bool {
-        const PURE: Duration = Duration::from_micros(5);
         let start = Instant::now();
         loop {
             if ready() {
@@ -214,9 +215,7 @@ impl Spin {
             if el >= timeout {
                 return false;
             }
-            if el < PURE.min(self.spin) {
-                std::hint::spin_loop();
-            } else if el < self.spin {
+            if el < self.spin {
                 std::thread::yield_now();
             } else {
                 std::thread::sleep(self.sleep.min(timeout - el));
