@@ -7,7 +7,13 @@
 //! alike.
 
 pub mod env;
+pub mod error;
+pub mod nav;
 pub mod pendulum;
+pub mod vec_env;
 
 pub use env::{BoxSpace, Env, Outcome, Step};
+pub use error::SimError;
+pub use nav::{NavConfig, NavEnv, Scene, World};
 pub use pendulum::{Pendulum, PendulumConfig};
+pub use vec_env::VecEnv;

@@ -1,0 +1,50 @@
+//! The one error type of `roam-sim`: bad configuration, unreadable or malformed
+//! scene / map files, and impossible episode set-ups. Every variant names what was
+//! wrong (file, key, value) and what would have been allowed, so a user can fix the
+//! input without reading the source. Variants are only ever added, never changed.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A configuration value is outside its allowed range.
+    #[error("invalid configuration: `{key}` = {value}; allowed: {allowed}")]
+    Config { key: String, value: String, allowed: String },
+
+    /// A file could not be read at all.
+    #[error("cannot read `{path}`: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A file was read but its content is malformed; `key` names the field, line or
+    /// element that is wrong.
+    #[error("`{path}`: `{key}`: {message}")]
+    Format { path: PathBuf, key: String, message: String },
+
+    /// Buffers handed to a batched env have the wrong length, or envs disagree on
+    /// their spaces.
+    #[error("shape mismatch: {what}: expected {expected}, got {got}")]
+    Shape { what: String, expected: usize, got: usize },
+
+    /// Start/goal sampling found no valid pair (the scene is too cluttered for the
+    /// clearance and distance bounds asked for).
+    #[error("episode sampling failed: {0}")]
+    Sampling(String),
+}
+
+impl SimError {
+    pub(crate) fn config(key: &str, value: impl std::fmt::Display, allowed: &str) -> Self {
+        SimError::Config { key: key.to_string(), value: value.to_string(), allowed: allowed.to_string() }
+    }
+
+    pub(crate) fn format(
+        path: impl Into<PathBuf>,
+        key: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        SimError::Format { path: path.into(), key: key.into(), message: message.into() }
+    }
+}

@@ -1,0 +1,371 @@
+//! The 2-D lidar: `N` beams spread evenly over a field of view, each returning the
+//! exact distance to the first thing it meets, capped at the maximum range and
+//! floored at the minimum range, with optional Gaussian range noise.
+//!
+//! Beam `i` points at angle `−fov/2 + (i + ½)·fov/N` in the robot frame
+//! (counter-clockwise positive, 0 = straight ahead). Over 360° that runs from just
+//! behind the robot, through its right, the front and its left, back to behind; the
+//! layout is mirror-symmetric about the heading, and an odd `N` has a beam straight
+//! ahead.
+//!
+//! Speed (one scan per env step, so it dominates the simulator's cost): instead of
+//! testing every beam against every shape, the scan goes *obstacle by obstacle*.
+//! Each obstacle's bounding circle, seen from the robot, covers an angular sector
+//! `φ ± asin(R/d)`; only the beams inside it are tested, exactly, against the
+//! shape. Obstacles beyond `max_range + R` are skipped outright, and each arena
+//! wall only touches the beams within `acos(dist / max_range)` of its normal.
+//! Sector bounds use [`fast_atan2`] with a margin larger than its error bound, so
+//! culling never drops a beam that hits. Circles — most obstacles — are intersected
+//! in the robot frame, where beam directions are the precomputed constants, so a
+//! scan rotates nothing per beam. Grid worlds trace each beam with the exact
+//! Amanatides–Woo traversal, stopping at the nearest shape hit so far. Nothing is
+//! allocated per scan.
+
+use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, fast_atan2};
+use super::world::World;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use std::f64::consts::PI;
+
+/// Lidar parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LidarConfig {
+    pub beams: usize,
+    /// Field of view in radians, in `(0, 2π]`.
+    pub fov: f64,
+    pub min_range: f64,
+    pub max_range: f64,
+    /// Standard deviation of additive Gaussian range noise (m); 0 = exact.
+    pub noise_std: f64,
+}
+
+/// Margin added to every culling sector (radians): covers the error of the two
+/// `fast_atan2` calls that bound it, with room to spare.
+const SECTOR_MARGIN: f64 = 3.0 * FAST_ATAN2_MAX_ERR;
+
+/// A lidar with its precomputed beam directions and range buffer.
+#[derive(Debug, Clone)]
+pub struct Lidar {
+    cfg: LidarConfig,
+    full_circle: bool,
+    /// Angle of beam 0 and the spacing.
+    start: f64,
+    step: f64,
+    inv_step: f64,
+    /// Unit beam directions in the robot frame (structure of arrays).
+    dir_x: Vec<f64>,
+    dir_y: Vec<f64>,
+    ranges: Vec<f64>,
+}
+
+impl Lidar {
+    /// A lidar; `cfg` must be valid (`NavConfig::validate` checks it).
+    pub fn new(cfg: LidarConfig) -> Self {
+        let n = cfg.beams.max(1);
+        let full_circle = cfg.fov >= 2.0 * PI - 1e-12;
+        let step = cfg.fov / n as f64;
+        let start = -cfg.fov / 2.0 + 0.5 * step;
+        let angles: Vec<f64> = (0..n).map(|i| start + i as f64 * step).collect();
+        Self {
+            full_circle,
+            start,
+            step,
+            inv_step: 1.0 / step,
+            dir_x: angles.iter().map(|a| a.cos()).collect(),
+            dir_y: angles.iter().map(|a| a.sin()).collect(),
+            ranges: vec![cfg.max_range; n],
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &LidarConfig {
+        &self.cfg
+    }
+    pub fn beams(&self) -> usize {
+        self.ranges.len()
+    }
+    /// Angle of beam `i` in the robot frame (radians).
+    pub fn beam_angle(&self, i: usize) -> f64 {
+        self.start + i as f64 * self.step
+    }
+    /// The ranges of the last scan (metres).
+    pub fn ranges(&self) -> &[f64] {
+        &self.ranges
+    }
+
+    /// Calls `f(i)` for every beam whose angle lies in `[lo, hi]` (robot frame,
+    /// radians; `lo ≥ −3π`, `hi ≤ 3π`).
+    #[inline]
+    fn for_beams_in(&self, lo: f64, hi: f64, mut f: impl FnMut(usize)) {
+        let n = self.dir_x.len() as i64;
+        if self.full_circle {
+            let k_lo = ((lo - self.start) * self.inv_step).ceil() as i64;
+            let k_hi = ((hi - self.start) * self.inv_step).floor() as i64;
+            if k_hi - k_lo + 1 >= n {
+                (0..n as usize).for_each(f);
+                return;
+            }
+            for k in k_lo..=k_hi {
+                f(k.rem_euclid(n) as usize);
+            }
+        } else {
+            for shift in [-2.0 * PI, 0.0, 2.0 * PI] {
+                let k_lo = (((lo + shift - self.start) * self.inv_step).ceil() as i64).max(0);
+                let k_hi = (((hi + shift - self.start) * self.inv_step).floor() as i64).min(n - 1);
+                for k in k_lo..=k_hi {
+                    f(k as usize);
+                }
+            }
+        }
+    }
+
+    /// Scans `world` from position `p` with heading of cosine `c` and sine `s`.
+    /// Returns the ranges (also kept in [`Lidar::ranges`]).
+    pub fn scan(&mut self, world: &World, p: Vec2, c: f64, s: f64) -> &[f64] {
+        let rmax = self.cfg.max_range;
+        // Split the borrows: the beam iterator reads `self`, the closures write
+        // `ranges` (taken out for the scan and put back after).
+        let mut ranges = std::mem::take(&mut self.ranges);
+        ranges.fill(rmax);
+        let (dx, dy) = (&self.dir_x, &self.dir_y);
+        // World vector → robot frame.
+        let to_robot = |v: Vec2| Vec2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
+
+        // Arena walls: wall with outward normal n at distance `dist` from the robot
+        // can only be hit by beams within acos(dist / rmax) of n.
+        if let Some(a) = world.arena() {
+            let walls = [
+                (a.max.x - p.x, Vec2::new(1.0, 0.0)),
+                (p.x - a.min.x, Vec2::new(-1.0, 0.0)),
+                (a.max.y - p.y, Vec2::new(0.0, 1.0)),
+                (p.y - a.min.y, Vec2::new(0.0, -1.0)),
+            ];
+            for (dist, n) in walls {
+                if dist >= rmax {
+                    continue;
+                }
+                let dist = dist.max(0.0);
+                let nl = to_robot(n);
+                let phi = fast_atan2(nl.y, nl.x);
+                let beta = (dist / rmax).acos() + SECTOR_MARGIN;
+                self.for_beams_in(phi - beta, phi + beta, |i| {
+                    let proj = dx[i] * nl.x + dy[i] * nl.y;
+                    if proj > 0.0 {
+                        let t = dist / proj;
+                        if t < ranges[i] {
+                            ranges[i] = t;
+                        }
+                    }
+                });
+            }
+        }
+
+        // Obstacles, culled by bounding-circle sectors.
+        for (shape, b) in world.shapes().iter().zip(world.bounds()) {
+            let rel = b.center - p;
+            let d2 = rel.norm2();
+            let r = b.radius;
+            let reach = rmax + r;
+            if d2 >= reach * reach {
+                continue;
+            }
+            let rl = to_robot(rel);
+            let c2 = d2 - r * r;
+            let (lo, hi) = if c2 <= 0.0 {
+                // Inside the bounding circle: every beam may hit.
+                (-3.0 * PI, 3.0 * PI)
+            } else {
+                let phi = fast_atan2(rl.y, rl.x);
+                let alpha = fast_atan2(r, c2.sqrt()) + SECTOR_MARGIN;
+                (phi - alpha, phi + alpha)
+            };
+            match shape {
+                Shape::Circle { .. } => {
+                    if c2 <= 0.0 {
+                        ranges.fill(0.0);
+                        continue;
+                    }
+                    // Ray from the origin along (dx, dy) against the circle at rl.
+                    self.for_beams_in(lo, hi, |i| {
+                        let proj = rl.x * dx[i] + rl.y * dy[i];
+                        let disc = proj * proj - c2;
+                        if proj > 0.0 && disc >= 0.0 {
+                            let t = proj - disc.sqrt();
+                            if t < ranges[i] {
+                                ranges[i] = t;
+                            }
+                        }
+                    });
+                }
+                other => self.for_beams_in(lo, hi, |i| {
+                    let dw = Vec2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]);
+                    if let Some(t) = other.ray_hit(p, dw, ranges[i]) {
+                        ranges[i] = t;
+                    }
+                }),
+            }
+        }
+
+        // Occupancy grid: exact traversal per beam, bounded by the hits so far.
+        if let Some(g) = world.grid() {
+            let (_, yaw) = g.origin();
+            let (sy, cy) = yaw.sin_cos();
+            // Beam direction in the grid frame = rotation by (heading − yaw).
+            let (cg, sg) = (c * cy + s * sy, s * cy - c * sy);
+            for i in 0..ranges.len() {
+                let dg = Vec2::new(cg * dx[i] - sg * dy[i], sg * dx[i] + cg * dy[i]);
+                ranges[i] = g.ray_cast_grid_dir(p, dg, ranges[i]);
+            }
+        }
+
+        let rmin = self.cfg.min_range;
+        for r in ranges.iter_mut() {
+            *r = r.max(rmin);
+        }
+        self.ranges = ranges;
+        &self.ranges
+    }
+
+    /// Adds Gaussian noise `N(0, noise_std²)` to the last scan, clamped to
+    /// `[min_range, max_range]`. A no-op when `noise_std` is 0.
+    pub fn apply_noise<R: Rng>(&mut self, rng: &mut R) {
+        if self.cfg.noise_std <= 0.0 {
+            return;
+        }
+        let normal = Normal::new(0.0, self.cfg.noise_std).expect("noise_std validated ≥ 0 and finite");
+        let (lo, hi) = (self.cfg.min_range, self.cfg.max_range);
+        for r in &mut self.ranges {
+            *r = (*r + normal.sample(rng)).clamp(lo, hi);
+        }
+    }
+
+    /// World-frame unit direction of beam `i` for heading `(c, s)`.
+    pub fn beam_dir(&self, i: usize, c: f64, s: f64) -> Vec2 {
+        Vec2::new(self.dir_x[i], self.dir_y[i]).rotate_cs(c, s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::geometry::{Polygon, Rect};
+    use crate::nav::grid::{Cell, OccupancyGrid};
+    use crate::nav::world::Arena;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use std::sync::Arc;
+
+    fn lidar(beams: usize, fov_deg: f64) -> Lidar {
+        Lidar::new(LidarConfig {
+            beams,
+            fov: fov_deg.to_radians(),
+            min_range: 0.0,
+            max_range: 3.5,
+            noise_std: 0.0,
+        })
+    }
+
+    /// A world with every kind of shape and a grid, for the brute-force check.
+    fn mixed_world(with_grid: bool) -> World {
+        let grid = with_grid.then(|| {
+            let mut cells = vec![Cell::Free; 80 * 80];
+            for j in 30..34 {
+                for i in 50..60 {
+                    cells[j * 80 + i] = Cell::Occupied;
+                }
+            }
+            Arc::new(OccupancyGrid::new(80, 80, 0.1, Vec2::new(0.0, 0.0), 0.0, cells))
+        });
+        World::new(
+            Some(Arena { min: Vec2::new(0.0, 0.0), max: Vec2::new(8.0, 8.0) }),
+            vec![
+                Shape::Circle { center: Vec2::new(3.0, 3.0), radius: 0.4 },
+                Shape::Circle { center: Vec2::new(5.0, 6.0), radius: 0.06 },
+                Shape::Rect(Rect::new(Vec2::new(6.0, 2.0), Vec2::new(1.2, 0.5), 0.7)),
+                Shape::Segment { a: Vec2::new(1.0, 6.0), b: Vec2::new(2.5, 7.0) },
+                Shape::Polygon(Polygon {
+                    vertices: vec![Vec2::new(1.0, 1.0), Vec2::new(2.0, 1.2), Vec2::new(1.4, 2.0)],
+                }),
+            ],
+            vec![],
+            grid,
+        )
+    }
+
+    #[test]
+    fn scan_equals_brute_force_reference() {
+        // The culled scan must agree with the plain per-beam reference everywhere.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for with_grid in [false, true] {
+            let w = mixed_world(with_grid);
+            for (beams, fov) in [(60, 360.0), (180, 360.0), (7, 360.0), (20, 270.0), (1, 90.0), (45, 120.0)] {
+                let mut l = lidar(beams, fov);
+                for _ in 0..300 {
+                    let p = Vec2::new(rng.random_range(0.3..7.7), rng.random_range(0.3..7.7));
+                    let h: f64 = rng.random_range(-PI..PI);
+                    let (s, c) = h.sin_cos();
+                    let ranges = l.scan(&w, p, c, s).to_vec();
+                    for (i, r) in ranges.iter().enumerate() {
+                        let d = l.beam_dir(i, c, s);
+                        let want = w.ray_cast(p, d, 3.5);
+                        assert!((r - want).abs() < 1e-9, "beam {i}/{beams} at {p:?} h {h}: {r} vs {want}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn beam_layout_is_symmetric() {
+        let l = lidar(5, 360.0);
+        let deg: Vec<f64> = (0..5).map(|i| l.beam_angle(i).to_degrees()).collect();
+        for (a, b) in deg.iter().zip([-144.0, -72.0, 0.0, 72.0, 144.0]) {
+            assert!((a - b).abs() < 1e-9);
+        }
+        let l = lidar(60, 360.0);
+        assert!((l.beam_angle(30).to_degrees() - 3.0).abs() < 1e-9);
+        assert!((l.beam_angle(0).to_degrees() + 177.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn wall_ranges_are_analytic() {
+        let w = World::new(
+            Some(Arena { min: Vec2::new(0.0, 0.0), max: Vec2::new(8.0, 8.0) }),
+            vec![],
+            vec![],
+            None,
+        );
+        let mut l = Lidar::new(LidarConfig {
+            beams: 4,
+            fov: 2.0 * PI,
+            min_range: 0.0,
+            max_range: 10.0,
+            noise_std: 0.0,
+        });
+        // 4 beams at −135°, −45°, 45°, 135°; robot at (2, 3) facing +x.
+        let r = l.scan(&w, Vec2::new(2.0, 3.0), 1.0, 0.0).to_vec();
+        let sq2 = 2f64.sqrt();
+        let want = [2.0 * sq2, 3.0 * sq2, 5.0 * sq2, 2.0 * sq2];
+        for (a, b) in r.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn min_range_and_noise_are_clamped() {
+        let w =
+            World::new(None, vec![Shape::Circle { center: Vec2::new(0.3, 0.0), radius: 0.25 }], vec![], None);
+        let mut l = Lidar::new(LidarConfig {
+            beams: 8,
+            fov: 2.0 * PI,
+            min_range: 0.12,
+            max_range: 3.5,
+            noise_std: 0.5,
+        });
+        l.scan(&w, Vec2::default(), 1.0, 0.0);
+        assert!(l.ranges().iter().all(|r| *r >= 0.12));
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        l.apply_noise(&mut rng);
+        assert!(l.ranges().iter().all(|r| (0.12..=3.5).contains(r)));
+    }
+}
