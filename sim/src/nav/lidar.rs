@@ -26,6 +26,7 @@ use super::world::World;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use std::f64::consts::PI;
+use std::ops::Range;
 
 /// Lidar parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +44,20 @@ pub struct LidarConfig {
 /// `fast_atan2` calls that bound it, with room to spare.
 const SECTOR_MARGIN: f64 = 3.0 * FAST_ATAN2_MAX_ERR;
 
+/// `⌊x⌋` for |x| < 2⁶², without a libm call (baseline x86-64 has no `roundsd`).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
+}
+
+/// `⌈x⌉` for |x| < 2⁶².
+#[inline]
+fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x { i + 1 } else { i }
+}
+
 /// A lidar with its precomputed beam directions and range buffer.
 #[derive(Debug, Clone)]
 pub struct Lidar {
@@ -56,6 +71,9 @@ pub struct Lidar {
     dir_x: Vec<f64>,
     dir_y: Vec<f64>,
     ranges: Vec<f64>,
+    /// Scratch: one shape's front-facing edges in the robot frame
+    /// `[a.x, a.y, e.x, e.y, a×e]` (grows to the largest shape once, then reused).
+    edge_buf: Vec<[f64; 5]>,
 }
 
 impl Lidar {
@@ -74,6 +92,7 @@ impl Lidar {
             dir_x: angles.iter().map(|a| a.cos()).collect(),
             dir_y: angles.iter().map(|a| a.sin()).collect(),
             ranges: vec![cfg.max_range; n],
+            edge_buf: Vec::with_capacity(16),
             cfg,
         }
     }
@@ -93,27 +112,39 @@ impl Lidar {
         &self.ranges
     }
 
-    /// Calls `f(i)` for every beam whose angle lies in `[lo, hi]` (robot frame,
-    /// radians; `lo ≥ −3π`, `hi ≤ 3π`).
+    /// Calls `f(range)` for the contiguous runs of beams whose angles lie in
+    /// `[lo, hi]` (robot frame, radians; `lo ≥ −3π`, `hi ≤ 3π`).
     #[inline]
-    fn for_beams_in(&self, lo: f64, hi: f64, mut f: impl FnMut(usize)) {
+    fn for_beams_in(&self, lo: f64, hi: f64, mut f: impl FnMut(Range<usize>)) {
         let n = self.dir_x.len() as i64;
         if self.full_circle {
-            let k_lo = ((lo - self.start) * self.inv_step).ceil() as i64;
-            let k_hi = ((hi - self.start) * self.inv_step).floor() as i64;
-            if k_hi - k_lo + 1 >= n {
-                (0..n as usize).for_each(f);
-                return;
-            }
-            for k in k_lo..=k_hi {
-                f(k.rem_euclid(n) as usize);
+            let k_lo = ceil_i64((lo - self.start) * self.inv_step);
+            let k_hi = floor_i64((hi - self.start) * self.inv_step);
+            let len = k_hi - k_lo + 1;
+            if len >= n {
+                f(0..n as usize);
+            } else if len > 0 {
+                // Wrap into at most two runs (k_lo ≥ −2n, so one shift suffices).
+                let mut a = k_lo;
+                while a < 0 {
+                    a += n;
+                }
+                while a >= n {
+                    a -= n;
+                }
+                if a + len <= n {
+                    f(a as usize..(a + len) as usize);
+                } else {
+                    f(a as usize..n as usize);
+                    f(0..(a + len - n) as usize);
+                }
             }
         } else {
             for shift in [-2.0 * PI, 0.0, 2.0 * PI] {
-                let k_lo = (((lo + shift - self.start) * self.inv_step).ceil() as i64).max(0);
-                let k_hi = (((hi + shift - self.start) * self.inv_step).floor() as i64).min(n - 1);
-                for k in k_lo..=k_hi {
-                    f(k as usize);
+                let k_lo = ceil_i64((lo + shift - self.start) * self.inv_step).max(0);
+                let k_hi = floor_i64((hi + shift - self.start) * self.inv_step).min(n - 1);
+                if k_lo <= k_hi {
+                    f(k_lo as usize..k_hi as usize + 1);
                 }
             }
         }
@@ -126,42 +157,48 @@ impl Lidar {
         // Split the borrows: the beam iterator reads `self`, the closures write
         // `ranges` (taken out for the scan and put back after).
         let mut ranges = std::mem::take(&mut self.ranges);
+        let mut edge_buf = std::mem::take(&mut self.edge_buf);
         ranges.fill(rmax);
         let (dx, dy) = (&self.dir_x, &self.dir_y);
         // World vector → robot frame.
         let to_robot = |v: Vec2| Vec2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
 
-        // Arena walls: wall with outward normal n at distance `dist` from the robot
-        // can only be hit by beams within acos(dist / rmax) of n.
+        // Arena walls. From inside a box every beam first meets exactly one wall:
+        // the one between the bearings of its two corners. A wall at distance
+        // `dist` along its outward normal n is also only reachable within
+        // acos(dist / rmax) of n. Each wall thus updates only its own beams.
         if let Some(a) = world.arena() {
+            // (distance, outward normal, corner offsets along +tangent / −tangent),
+            // the tangent being n turned 90° counter-clockwise.
             let walls = [
-                (a.max.x - p.x, Vec2::new(1.0, 0.0)),
-                (p.x - a.min.x, Vec2::new(-1.0, 0.0)),
-                (a.max.y - p.y, Vec2::new(0.0, 1.0)),
-                (p.y - a.min.y, Vec2::new(0.0, -1.0)),
+                (a.max.x - p.x, Vec2::new(1.0, 0.0), a.max.y - p.y, p.y - a.min.y),
+                (p.x - a.min.x, Vec2::new(-1.0, 0.0), p.y - a.min.y, a.max.y - p.y),
+                (a.max.y - p.y, Vec2::new(0.0, 1.0), p.x - a.min.x, a.max.x - p.x),
+                (p.y - a.min.y, Vec2::new(0.0, -1.0), a.max.x - p.x, p.x - a.min.x),
             ];
-            for (dist, n) in walls {
+            for (dist, n, h_plus, h_minus) in walls {
                 if dist >= rmax {
                     continue;
                 }
                 let dist = dist.max(0.0);
                 let nl = to_robot(n);
                 let phi = fast_atan2(nl.y, nl.x);
-                let beta = (dist / rmax).acos() + SECTOR_MARGIN;
-                self.for_beams_in(phi - beta, phi + beta, |i| {
-                    let proj = dx[i] * nl.x + dy[i] * nl.y;
-                    if proj > 0.0 {
-                        let t = dist / proj;
-                        if t < ranges[i] {
-                            ranges[i] = t;
-                        }
+                let x = dist / rmax;
+                let beta = fast_atan2((1.0 - x * x).max(0.0).sqrt(), x); // acos x
+                let up = fast_atan2(h_plus.max(0.0), dist).min(beta) + SECTOR_MARGIN;
+                let down = fast_atan2(h_minus.max(0.0), dist).min(beta) + SECTOR_MARGIN;
+                self.for_beams_in(phi - down, phi + up, |run| {
+                    for ((r, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
+                        let proj = x * nl.x + y * nl.y;
+                        let t = if proj > 0.0 { dist / proj } else { f64::INFINITY };
+                        *r = if t < *r { t } else { *r };
                     }
                 });
             }
         }
 
         // Obstacles, culled by bounding-circle sectors.
-        for (shape, b) in world.shapes().iter().zip(world.bounds()) {
+        for (j, (shape, b)) in world.shapes().iter().zip(world.bounds()).enumerate() {
             let rel = b.center - p;
             let d2 = rel.norm2();
             let r = b.radius;
@@ -169,41 +206,71 @@ impl Lidar {
             if d2 >= reach * reach {
                 continue;
             }
-            let rl = to_robot(rel);
             let c2 = d2 - r * r;
+            if let Shape::Circle { .. } = shape {
+                if c2 <= 0.0 {
+                    // Inside the disc (a collision): every beam reads 0.
+                    ranges.fill(0.0);
+                    continue;
+                }
+                let rl = to_robot(rel);
+                let phi = fast_atan2(rl.y, rl.x);
+                let alpha = fast_atan2(r, c2.sqrt()) + SECTOR_MARGIN;
+                // Ray from the origin along (dx, dy) against the circle at rl.
+                self.for_beams_in(phi - alpha, phi + alpha, |run| {
+                    for ((rg, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
+                        let proj = rl.x * x + rl.y * y;
+                        let disc = proj * proj - c2;
+                        let t = proj - disc.max(0.0).sqrt();
+                        let t = if proj > 0.0 && disc >= 0.0 { t } else { f64::INFINITY };
+                        *rg = if t < *rg { t } else { *rg };
+                    }
+                });
+                continue;
+            }
+            if c2 <= 0.0 && shape.distance(p) == 0.0 {
+                // Inside a filled shape or on a wall segment: every beam reads 0.
+                ranges.fill(0.0);
+                continue;
+            }
+            // The shape's boundary edges in the robot frame, back faces dropped
+            // (a ray entering a solid crosses a front-facing edge), then every
+            // beam of the bounding sector against them.
+            let (edges, closed) = world.edges_of(j);
+            edge_buf.clear();
+            for &(a, bb) in edges {
+                let al = to_robot(a - p);
+                let e = to_robot(bb - a);
+                // Closed CCW outline: outward normal (e.y, −e.x) faces away iff a·n ≥ 0.
+                if closed && al.x * e.y - al.y * e.x >= 0.0 {
+                    continue;
+                }
+                edge_buf.push([al.x, al.y, e.x, e.y, al.cross(e)]);
+            }
+            let rl = to_robot(rel);
             let (lo, hi) = if c2 <= 0.0 {
-                // Inside the bounding circle: every beam may hit.
                 (-3.0 * PI, 3.0 * PI)
             } else {
                 let phi = fast_atan2(rl.y, rl.x);
                 let alpha = fast_atan2(r, c2.sqrt()) + SECTOR_MARGIN;
                 (phi - alpha, phi + alpha)
             };
-            match shape {
-                Shape::Circle { .. } => {
-                    if c2 <= 0.0 {
-                        ranges.fill(0.0);
-                        continue;
+            let eb = &edge_buf;
+            self.for_beams_in(lo, hi, |run| {
+                for ((rg, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
+                    let mut best = *rg;
+                    for &[ax, ay, ex, ey, a_cross_e] in eb {
+                        // o = 0: t·d = a + u·e  ⇒  t = (a×e)/(d×e), u = (a×d)/(d×e).
+                        // A parallel edge gives ±∞/NaN, which the tests reject.
+                        let inv = 1.0 / (x * ey - y * ex);
+                        let t = a_cross_e * inv;
+                        let u = (ax * y - ay * x) * inv;
+                        let hit = t >= 0.0 && u >= 0.0 && u <= 1.0;
+                        best = if hit && t < best { t } else { best };
                     }
-                    // Ray from the origin along (dx, dy) against the circle at rl.
-                    self.for_beams_in(lo, hi, |i| {
-                        let proj = rl.x * dx[i] + rl.y * dy[i];
-                        let disc = proj * proj - c2;
-                        if proj > 0.0 && disc >= 0.0 {
-                            let t = proj - disc.sqrt();
-                            if t < ranges[i] {
-                                ranges[i] = t;
-                            }
-                        }
-                    });
+                    *rg = best;
                 }
-                other => self.for_beams_in(lo, hi, |i| {
-                    let dw = Vec2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]);
-                    if let Some(t) = other.ray_hit(p, dw, ranges[i]) {
-                        ranges[i] = t;
-                    }
-                }),
-            }
+            });
         }
 
         // Occupancy grid: exact traversal per beam, bounded by the hits so far.
@@ -220,9 +287,10 @@ impl Lidar {
 
         let rmin = self.cfg.min_range;
         for r in ranges.iter_mut() {
-            *r = r.max(rmin);
+            *r = if *r < rmin { rmin } else { *r };
         }
         self.ranges = ranges;
+        self.edge_buf = edge_buf;
         &self.ranges
     }
 

@@ -73,6 +73,12 @@ pub struct World {
     moving: Vec<MovingObstacle>,
     grid: Option<Arc<OccupancyGrid>>,
     time: f64,
+    /// Boundary edges of every non-circle shape, for the lidar: `edge_spans[j]` is
+    /// `(first, count, closed)` into `edges` for shape `j`. Closed outlines are
+    /// counter-clockwise, so an edge whose outward normal faces away from the
+    /// robot can be skipped (a ray entering a solid crosses a front-facing edge).
+    edges: Vec<(Vec2, Vec2)>,
+    edge_spans: Vec<(u32, u32, bool)>,
 }
 
 impl World {
@@ -94,7 +100,36 @@ impl World {
                 Bound { center, radius }
             })
             .collect();
-        Self { arena, shapes, bounds, n_static, moving, grid, time: 0.0 }
+        let mut edges = Vec::new();
+        let mut edge_spans = Vec::with_capacity(shapes.len());
+        for s in &shapes {
+            let first = edges.len() as u32;
+            let closed = match s {
+                Shape::Circle { .. } => false,
+                Shape::Segment { a, b } => {
+                    edges.push((*a, *b));
+                    false
+                }
+                Shape::Rect(r) => {
+                    push_outline(&mut edges, &r.corners());
+                    true
+                }
+                Shape::Polygon(p) => {
+                    push_outline(&mut edges, &p.vertices);
+                    true
+                }
+            };
+            edge_spans.push((first, edges.len() as u32 - first, closed));
+        }
+        Self { arena, shapes, bounds, n_static, moving, grid, time: 0.0, edges, edge_spans }
+    }
+
+    /// The boundary edges of shape `j` and whether they form a closed
+    /// counter-clockwise outline (empty for circles).
+    #[inline]
+    pub fn edges_of(&self, j: usize) -> (&[(Vec2, Vec2)], bool) {
+        let (first, n, closed) = self.edge_spans[j];
+        (&self.edges[first as usize..(first + n) as usize], closed)
     }
 
     pub fn arena(&self) -> Option<Arena> {
@@ -203,6 +238,16 @@ impl World {
             best = best.min(g.ray_cast(o, d, best));
         }
         best
+    }
+}
+
+/// Appends the closed outline through `pts` as counter-clockwise edges.
+fn push_outline(edges: &mut Vec<(Vec2, Vec2)>, pts: &[Vec2]) {
+    let n = pts.len();
+    let area2: f64 = (0..n).map(|i| pts[i].cross(pts[(i + 1) % n])).sum();
+    for i in 0..n {
+        let (a, b) = (pts[i], pts[(i + 1) % n]);
+        edges.push(if area2 >= 0.0 { (a, b) } else { (b, a) });
     }
 }
 

@@ -1,0 +1,7 @@
+# ROS map_server description of map.pgm (roam-sim test fixture)
+image: map.pgm
+resolution: 0.05
+origin: [-4.0, -4.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
