@@ -49,4 +49,7 @@ pub struct BenchSimArgs {
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
+    /// A ROS map_server `map.yaml` to use as the world instead of `--scene`.
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<std::path::PathBuf>,
 }

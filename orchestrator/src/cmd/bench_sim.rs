@@ -1,7 +1,134 @@
-//! `orchestrator bench sim`: steps per second of the simulators.
+//! `orchestrator bench sim`: steps per second of the navigation simulator.
+//!
+//! Runs `--envs` navigation envs (one plain env, or a `VecEnv` when more than one)
+//! on uniform random actions for `--seconds`, auto-resetting finished episodes,
+//! on one thread. Actions come from a precomputed table so the figure is the
+//! simulator's, not the random generator's. Prints one human line, and with
+//! `--json` one JSON object as the last line.
 
 use crate::cli::BenchSimArgs;
+use anyhow::{Context, bail};
+use roam_sim::nav::{NavConfig, NavEnv};
+use roam_sim::{Env, Outcome, VecEnv};
+use std::time::{Duration, Instant};
+
+/// Actions in the table (per env), cycled through.
+const TABLE_STEPS: usize = 4096;
+/// Steps between clock reads.
+const CHUNK: u64 = 1024;
 
 pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
-    anyhow::bail!("bench sim is being built (scene {}, {} beams)", args.scene, args.beams)
+    if args.envs == 0 || args.envs > 65_536 {
+        bail!("--envs {} out of range; allowed: 1 ..= 65536", args.envs);
+    }
+    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 86_400.0) {
+        bail!("--seconds {} out of range; allowed: (0, 86400]", args.seconds);
+    }
+    let cfg = NavConfig { scene: args.scene, beams: args.beams, map: args.map.clone(), ..NavConfig::default() };
+    let make = || NavEnv::new(cfg.clone()).context("building the navigation env");
+    let first = make()?;
+    let scene_name = first.scene_name().to_string();
+    let obs_dim = first.observation_space().dim();
+    let table = action_table(TABLE_STEPS * args.envs * 2);
+    tracing::info!(scene = %scene_name, beams = args.beams, envs = args.envs, "bench sim starting");
+
+    let budget = Duration::from_secs_f64(args.seconds);
+    let mut counts = [0u64; 3]; // success, collision, timeout
+    let mut count = |o: Outcome| match o {
+        Outcome::Success => counts[0] += 1,
+        Outcome::Collision => counts[1] += 1,
+        Outcome::Timeout => counts[2] += 1,
+        Outcome::Running => {}
+    };
+    let (steps, elapsed) = if args.envs == 1 {
+        let mut env = first;
+        let mut obs = vec![0.0f32; obs_dim];
+        env.reset(Some(0), &mut obs);
+        let (mut k, mut steps) = (0usize, 0u64);
+        let t0 = Instant::now();
+        loop {
+            for _ in 0..CHUNK {
+                let s = env.step(&table[2 * k..2 * k + 2], &mut obs);
+                k = (k + 1) % TABLE_STEPS;
+                if s.done() {
+                    count(s.outcome);
+                    env.reset(None, &mut obs);
+                }
+            }
+            steps += CHUNK;
+            if t0.elapsed() >= budget {
+                break (steps, t0.elapsed());
+            }
+        }
+    } else {
+        let mut envs = vec![first];
+        for _ in 1..args.envs {
+            envs.push(make()?);
+        }
+        let mut venv = VecEnv::new(envs)?;
+        venv.reset(Some(0));
+        let row = 2 * args.envs;
+        let (mut k, mut steps) = (0usize, 0u64);
+        let t0 = Instant::now();
+        loop {
+            for _ in 0..CHUNK.div_ceil(args.envs as u64) {
+                venv.step(&table[k * row..(k + 1) * row])?;
+                k = (k + 1) % TABLE_STEPS;
+                for (i, o) in venv.outcomes().iter().enumerate() {
+                    if venv.done(i) {
+                        count(*o);
+                    }
+                }
+                steps += args.envs as u64;
+            }
+            if t0.elapsed() >= budget {
+                break (steps, t0.elapsed());
+            }
+        }
+    };
+    let secs = elapsed.as_secs_f64();
+    let sps = steps as f64 / secs;
+    let episodes: u64 = counts.iter().sum();
+    println!(
+        "bench sim: {scene_name}, {} beams, {} env(s): {sps:.0} steps/s ({steps} steps in {secs:.2} s; \
+         {episodes} episodes: {} success, {} collision, {} timeout; one thread)",
+        args.beams, args.envs, counts[0], counts[1], counts[2]
+    );
+    if args.json {
+        let scene = if args.map.is_some() { serde_json::Value::Null } else { args.scene.into() };
+        println!(
+            "{}",
+            serde_json::json!({
+                "steps_per_sec": sps,
+                "beams": args.beams,
+                "scene": scene,
+                "scene_name": scene_name,
+                "map": args.map.as_ref().map(|p| p.display().to_string()),
+                "envs": args.envs,
+                "obs_dim": obs_dim,
+                "steps": steps,
+                "seconds": secs,
+                "episodes": episodes,
+                "successes": counts[0],
+                "collisions": counts[1],
+                "timeouts": counts[2],
+            })
+        );
+    }
+    Ok(())
+}
+
+/// Uniform actions in [−1, 1] from a fixed splitmix64 stream.
+fn action_table(n: usize) -> Vec<f32> {
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    (0..n)
+        .map(|_| {
+            x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^= z >> 31;
+            (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        })
+        .collect()
 }
