@@ -143,10 +143,10 @@ fn nav_env_runs_on_a_ros_map() {
     assert!(!e.world().disc_collides(Vec2::new(s.x, s.y), 0.4));
     // The lidar's grid ranges agree with the world's reference ray cast.
     let (c, sn) = (s.yaw.cos(), s.yaw.sin());
-    for i in 0..60 {
+    for (i, o) in obs[..60].iter().enumerate() {
         let d = e.lidar().beam_dir(i, c, sn);
         let want = e.world().ray_cast(Vec2::new(s.x, s.y), d, 3.5).max(0.12);
-        assert!((obs[i] as f64 * 3.5 - want).abs() < 1e-5, "beam {i}");
+        assert!((*o as f64 * 3.5 - want).abs() < 1e-5, "beam {i}");
     }
     // Episodes run to an end and reset.
     let mut ends = 0;

@@ -171,9 +171,9 @@ mod tests {
         let mut a = robot(1);
         a.set_state(RobotState::default());
         a.step(1.0, 1e-4);
-        let (v, w, t) = (1.0, 1e-4, 0.1);
-        let x = v / w * (w * t as f64).sin();
-        let y = v / w * (1.0 - (w * t as f64).cos());
+        let (v, w, t) = (1.0f64, 1e-4f64, 0.1f64);
+        let x = v / w * (w * t).sin();
+        let y = v / w * (1.0 - (w * t).cos());
         assert!((a.state().x - x).abs() < 1e-13 && (a.state().y - y).abs() < 1e-13);
     }
 

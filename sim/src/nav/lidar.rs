@@ -265,7 +265,7 @@ impl Lidar {
                         let inv = 1.0 / (x * ey - y * ex);
                         let t = a_cross_e * inv;
                         let u = (ax * y - ay * x) * inv;
-                        let hit = t >= 0.0 && u >= 0.0 && u <= 1.0;
+                        let hit = t >= 0.0 && (0.0..=1.0).contains(&u);
                         best = if hit && t < best { t } else { best };
                     }
                     *rg = best;
