@@ -24,7 +24,8 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 86_400.0) {
         bail!("--seconds {} out of range; allowed: (0, 86400]", args.seconds);
     }
-    let cfg = NavConfig { scene: args.scene, beams: args.beams, map: args.map.clone(), ..NavConfig::default() };
+    let cfg =
+        NavConfig { scene: args.scene, beams: args.beams, map: args.map.clone(), ..NavConfig::default() };
     let make = || NavEnv::new(cfg.clone()).context("building the navigation env");
     let first = make()?;
     let scene_name = first.scene_name().to_string();

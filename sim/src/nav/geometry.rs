@@ -110,6 +110,20 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
     if y < 0.0 { -r } else { r }
 }
 
+/// `⌊x⌋` for |x| < 2⁶², without a libm call (baseline x86-64 has no `roundsd`).
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
+}
+
+/// `⌈x⌉` for |x| < 2⁶².
+#[inline]
+pub fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x { i + 1 } else { i }
+}
+
 /// A rectangle of any orientation, stored with its local axes precomputed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rect {

@@ -8,7 +8,7 @@
 //! within its radius. Unknown cells and everything outside the grid block both
 //! rays and the robot (the conservative reading of an unmapped area).
 
-use super::geometry::Vec2;
+use super::geometry::{Vec2, floor_i64};
 
 /// State of one grid cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,6 +34,11 @@ pub struct OccupancyGrid {
     cells: Vec<Cell>,
     /// `blocked[j·width + i]`: occupied or unknown (what the simulator needs).
     blocked: Vec<bool>,
+    /// Chessboard distance transform: `clear[c] = k` means every cell within
+    /// Chebyshev distance `k − 1` of cell `c` is free and inside the grid (0 for
+    /// blocking cells). A ray anywhere in cell `c` can therefore advance `k − 1`
+    /// cells without meeting a blocking cell — the traversal skips such runs.
+    clear: Vec<u16>,
 }
 
 impl OccupancyGrid {
@@ -48,9 +53,10 @@ impl OccupancyGrid {
         cells: Vec<Cell>,
     ) -> Self {
         assert_eq!(cells.len(), width * height, "grid cells must be width × height");
-        let blocked = cells.iter().map(|c| *c != Cell::Free).collect();
+        let blocked: Vec<bool> = cells.iter().map(|c| *c != Cell::Free).collect();
+        let clear = chessboard_transform(width, height, &blocked);
         let (sin, cos) = yaw.sin_cos();
-        Self { width, height, resolution, origin, yaw, cos, sin, cells, blocked }
+        Self { width, height, resolution, origin, yaw, cos, sin, cells, blocked, clear }
     }
 
     pub fn width(&self) -> usize {
@@ -104,17 +110,78 @@ impl OccupancyGrid {
     }
 
     /// Exact range along a ray from world point `o` in *grid-frame* direction `dg`
-    /// (unit), up to `t_max` metres: Amanatides–Woo traversal. Returns `t_max` when
-    /// nothing blocks within it, 0 when `o` is in a blocking cell.
+    /// (unit), up to `t_max` metres. Returns `t_max` when nothing blocks within
+    /// it, 0 when `o` is in a blocking cell.
+    ///
+    /// Amanatides–Woo traversal, accelerated by the distance transform: in a cell
+    /// whose `clear` value `k ≥ 3` the ray jumps `k − 1.001` cells at once (all of
+    /// them free by construction), then traverses cell by cell again. The range is
+    /// always the exact entry distance into the first blocking cell.
     pub fn ray_cast_grid_dir(&self, o: Vec2, dg: Vec2, t_max: f64) -> f64 {
+        let p0 = self.to_cells(o);
+        let t_max_cells = t_max / self.resolution;
+        let mut t = 0.0f64; // cell units travelled from p0
+        let mut p = p0;
+        'jump: loop {
+            let mut i = floor_i64(p.x);
+            let mut j = floor_i64(p.y);
+            if self.blocked(i, j) {
+                return t * self.resolution;
+            }
+            let k = self.clear[j as usize * self.width + i as usize];
+            if k >= 3 {
+                t += k as f64 - 1.001;
+                if t >= t_max_cells {
+                    return t_max;
+                }
+                p = p0 + dg * t;
+                continue 'jump;
+            }
+            // Per axis: step, parameter of the next boundary (from p), per cell.
+            let (step_i, mut next_x, dt_x) = axis_setup(p.x, dg.x, i);
+            let (step_j, mut next_y, dt_y) = axis_setup(p.y, dg.y, j);
+            loop {
+                let tn;
+                if next_x < next_y {
+                    tn = next_x;
+                    i += step_i;
+                    next_x += dt_x;
+                } else {
+                    tn = next_y;
+                    j += step_j;
+                    next_y += dt_y;
+                }
+                if t + tn >= t_max_cells {
+                    return t_max;
+                }
+                if self.blocked(i, j) {
+                    return (t + tn) * self.resolution;
+                }
+                let k = self.clear[j as usize * self.width + i as usize];
+                if k >= 3 {
+                    // Entered a roomy cell: jump from its boundary.
+                    t += tn + k as f64 - 1.001;
+                    if t >= t_max_cells {
+                        return t_max;
+                    }
+                    p = p0 + dg * t;
+                    continue 'jump;
+                }
+            }
+        }
+    }
+
+    /// The plain Amanatides–Woo traversal, cell by cell (the reference the
+    /// accelerated [`ray_cast_grid_dir`](Self::ray_cast_grid_dir) is tested against).
+    pub fn ray_cast_plain(&self, o: Vec2, d: Vec2, t_max: f64) -> f64 {
+        let dg = self.dir_to_grid(d);
         let p = self.to_cells(o);
         let t_max_cells = t_max / self.resolution;
-        let mut i = p.x.floor() as i64;
-        let mut j = p.y.floor() as i64;
+        let mut i = floor_i64(p.x);
+        let mut j = floor_i64(p.y);
         if self.blocked(i, j) {
             return 0.0;
         }
-        // Per axis: step direction, parameter of the next boundary, parameter per cell.
         let (step_i, mut next_x, dt_x) = axis_setup(p.x, dg.x, i);
         let (step_j, mut next_y, dt_y) = axis_setup(p.y, dg.y, j);
         loop {
@@ -147,8 +214,8 @@ impl OccupancyGrid {
     pub fn disc_blocked(&self, c: Vec2, r: f64) -> bool {
         let p = self.to_cells(c);
         let rc = r / self.resolution;
-        let (i0, i1) = ((p.x - rc).floor() as i64, (p.x + rc).floor() as i64);
-        let (j0, j1) = ((p.y - rc).floor() as i64, (p.y + rc).floor() as i64);
+        let (i0, i1) = (floor_i64(p.x - rc), floor_i64(p.x + rc));
+        let (j0, j1) = (floor_i64(p.y - rc), floor_i64(p.y + rc));
         let r2 = rc * rc;
         for j in j0..=j1 {
             // Distance from p to the row's band [j, j+1].
@@ -164,6 +231,42 @@ impl OccupancyGrid {
         }
         false
     }
+}
+
+/// Two-pass chessboard (Chebyshev) distance transform of the free cells, with
+/// everything outside the grid counted as blocking.
+fn chessboard_transform(w: usize, h: usize, blocked: &[bool]) -> Vec<u16> {
+    let mut d = vec![0u16; w * h];
+    let at = |d: &[u16], i: i64, j: i64| -> u16 {
+        if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 { 0 } else { d[j as usize * w + i as usize] }
+    };
+    for j in 0..h as i64 {
+        for i in 0..w as i64 {
+            let c = j as usize * w + i as usize;
+            if !blocked[c] {
+                let m = at(&d, i - 1, j).min(at(&d, i - 1, j - 1)).min(at(&d, i, j - 1)).min(at(
+                    &d,
+                    i + 1,
+                    j - 1,
+                ));
+                d[c] = m.saturating_add(1);
+            }
+        }
+    }
+    for j in (0..h as i64).rev() {
+        for i in (0..w as i64).rev() {
+            let c = j as usize * w + i as usize;
+            if !blocked[c] {
+                let m = at(&d, i + 1, j).min(at(&d, i + 1, j + 1)).min(at(&d, i, j + 1)).min(at(
+                    &d,
+                    i - 1,
+                    j + 1,
+                ));
+                d[c] = d[c].min(m.saturating_add(1));
+            }
+        }
+    }
+    d
 }
 
 /// Amanatides–Woo set-up for one axis: `(step, t of the first boundary crossing,
@@ -220,6 +323,54 @@ mod tests {
         let g = column_grid(PI / 2.0, Vec2::new(1.0, 1.0));
         let t = g.ray_cast(Vec2::new(0.5, 1.2), Vec2::new(0.0, 1.0), 5.0);
         assert!((t - 0.5).abs() < 1e-9, "{t}");
+    }
+
+    #[test]
+    fn accelerated_traversal_equals_plain_traversal() {
+        // A 200 × 150 grid with scattered blocks, rotated and shifted: the jumping
+        // traversal must return exactly what the cell-by-cell one does.
+        let (w, h) = (200, 150);
+        let mut cells = vec![Cell::Free; w * h];
+        let mut x = 99u64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..60 {
+            let (ci, cj) = ((rnd() * w as f64) as usize, (rnd() * h as f64) as usize);
+            let (bw, bh) = (1 + (rnd() * 6.0) as usize, 1 + (rnd() * 6.0) as usize);
+            for j in cj..(cj + bh).min(h) {
+                for i in ci..(ci + bw).min(w) {
+                    cells[j * w + i] = if rnd() < 0.2 { Cell::Unknown } else { Cell::Occupied };
+                }
+            }
+        }
+        let g = OccupancyGrid::new(w, h, 0.05, Vec2::new(-3.0, 1.0), 0.4, cells);
+        let mut checked = 0;
+        for _ in 0..20_000 {
+            let o = g.origin().0 + Vec2::new(rnd() * 10.0, rnd() * 7.5).rotate_cs(0.4f64.cos(), 0.4f64.sin());
+            let d = Vec2::from_angle(rnd() * 2.0 * PI);
+            let t_max = 0.5 + rnd() * 6.0;
+            let (a, b) = (g.ray_cast(o, d, t_max), g.ray_cast_plain(o, d, t_max));
+            assert!((a - b).abs() < 1e-9, "{a} vs {b} from {o:?} along {d:?}");
+            checked += (a < t_max) as u32;
+        }
+        assert!(checked > 5_000, "too few hits to be a test: {checked}");
+    }
+
+    #[test]
+    fn distance_transform_is_chebyshev() {
+        let mut cells = vec![Cell::Free; 7 * 7];
+        cells[3 * 7 + 3] = Cell::Occupied;
+        let g = OccupancyGrid::new(7, 7, 1.0, Vec2::default(), 0.0, cells);
+        // Centre blocked; its ring is 1; the border ring is 1 (outside blocks).
+        assert_eq!(g.clear[3 * 7 + 3], 0);
+        assert_eq!(g.clear[2 * 7 + 2], 1);
+        assert_eq!(g.clear[1 * 7 + 3], 2);
+        assert_eq!(g.clear[0], 1);
+        assert_eq!(g.clear[1 * 7 + 1], 2);
     }
 
     #[test]

@@ -21,7 +21,7 @@
 //! Amanatides–Woo traversal, stopping at the nearest shape hit so far. Nothing is
 //! allocated per scan.
 
-use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, fast_atan2};
+use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, ceil_i64, fast_atan2, floor_i64};
 use super::world::World;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -43,20 +43,6 @@ pub struct LidarConfig {
 /// Margin added to every culling sector (radians): covers the error of the two
 /// `fast_atan2` calls that bound it, with room to spare.
 const SECTOR_MARGIN: f64 = 3.0 * FAST_ATAN2_MAX_ERR;
-
-/// `⌊x⌋` for |x| < 2⁶², without a libm call (baseline x86-64 has no `roundsd`).
-#[inline]
-fn floor_i64(x: f64) -> i64 {
-    let i = x as i64;
-    if (i as f64) > x { i - 1 } else { i }
-}
-
-/// `⌈x⌉` for |x| < 2⁶².
-#[inline]
-fn ceil_i64(x: f64) -> i64 {
-    let i = x as i64;
-    if (i as f64) < x { i + 1 } else { i }
-}
 
 /// A lidar with its precomputed beam directions and range buffer.
 #[derive(Debug, Clone)]
