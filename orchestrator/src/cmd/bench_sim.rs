@@ -5,6 +5,10 @@
 //! on one thread. Actions come from a precomputed table so the figure is the
 //! simulator's, not the random generator's. Prints one human line, and with
 //! `--json` one JSON object as the last line.
+//!
+//! Besides wall-clock steps/s it reports steps per second of CPU time the
+//! benchmark thread actually got (Linux `/proc/thread-self/schedstat`), which
+//! stays meaningful on a machine shared with other work.
 
 use crate::cli::BenchSimArgs;
 use anyhow::{Context, bail};
@@ -41,12 +45,14 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
         Outcome::Timeout => counts[2] += 1,
         Outcome::Running => {}
     };
+    let cpu0;
     let (steps, elapsed) = if args.envs == 1 {
         let mut env = first;
         let mut obs = vec![0.0f32; obs_dim];
         env.reset(Some(0), &mut obs);
         let (mut k, mut steps) = (0usize, 0u64);
         let t0 = Instant::now();
+        cpu0 = thread_cpu_seconds();
         loop {
             for _ in 0..CHUNK {
                 let s = env.step(&table[2 * k..2 * k + 2], &mut obs);
@@ -71,6 +77,7 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
         let row = 2 * args.envs;
         let (mut k, mut steps) = (0usize, 0u64);
         let t0 = Instant::now();
+        cpu0 = thread_cpu_seconds();
         loop {
             for _ in 0..CHUNK.div_ceil(args.envs as u64) {
                 venv.step(&table[k * row..(k + 1) * row])?;
@@ -89,9 +96,15 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     };
     let secs = elapsed.as_secs_f64();
     let sps = steps as f64 / secs;
+    let cpu = thread_cpu_seconds().zip(cpu0).map(|(b, a)| b - a).filter(|c| *c > 0.0);
+    let cpu_sps = cpu.map(|c| steps as f64 / c);
     let episodes: u64 = counts.iter().sum();
+    let cpu_note = match (cpu, cpu_sps) {
+        (Some(c), Some(r)) => format!(", {r:.0} steps per CPU-second ({c:.2} s on CPU)"),
+        _ => String::new(),
+    };
     println!(
-        "bench sim: {scene_name}, {} beams, {} env(s): {sps:.0} steps/s ({steps} steps in {secs:.2} s; \
+        "bench sim: {scene_name}, {} beams, {} env(s): {sps:.0} steps/s{cpu_note} ({steps} steps in {secs:.2} s; \
          {episodes} episodes: {} success, {} collision, {} timeout; one thread)",
         args.beams, args.envs, counts[0], counts[1], counts[2]
     );
@@ -101,6 +114,8 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
             "{}",
             serde_json::json!({
                 "steps_per_sec": sps,
+                "steps_per_cpu_sec": cpu_sps,
+                "cpu_seconds": cpu,
                 "beams": args.beams,
                 "scene": scene,
                 "scene_name": scene_name,
@@ -132,4 +147,11 @@ fn action_table(n: usize) -> Vec<f32> {
             (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
         })
         .collect()
+}
+
+/// CPU time this thread has run, in seconds (Linux; `None` elsewhere).
+fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
 }
