@@ -384,3 +384,65 @@ fn scene_pictures_in_docs_are_current() {
         assert!(now.starts_with("<svg") && now.trim_end().ends_with("</svg>"));
     }
 }
+
+/// Every sampled episode of the built-in scenes is solvable well inside the step
+/// budget: the shortest collision-free path (Dijkstra on a 5 cm, 8-connected
+/// lattice of robot positions, static layout) from start to goal is at most 60 %
+/// of the distance the robot can drive in `max_steps` at full speed.
+#[test]
+fn sampled_episodes_are_solvable_within_the_step_budget() {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    for n in 1..=3 {
+        let cfg = NavConfig { scene: n, ..NavConfig::default() };
+        let budget = cfg.max_steps as f64 * cfg.dt * cfg.max_linear_velocity;
+        let mut e = env(cfg.clone());
+        let scene = Scene::builtin(n).unwrap();
+        let w = World::new(scene.world.arena(), scene.world.static_shapes().to_vec(), vec![], None);
+        let (res, m) = (0.05, 160usize);
+        let free: Vec<bool> = (0..m * m)
+            .map(|k| {
+                let p = Vec2::new((k % m) as f64 * res + res / 2.0, (k / m) as f64 * res + res / 2.0);
+                !w.disc_collides(p, cfg.robot_radius + 0.01)
+            })
+            .collect();
+        let cell = |p: Vec2| ((p.y / res) as usize).min(m - 1) * m + ((p.x / res) as usize).min(m - 1);
+        let mut obs = vec![0.0f32; 64];
+        let mut worst: f64 = 0.0;
+        for seed in 0..40 {
+            e.reset(Some(seed), &mut obs);
+            let s = e.robot_state();
+            let (src, dst) = (cell(Vec2::new(s.x, s.y)), cell(e.goal()));
+            let mut dist = vec![f64::INFINITY; m * m];
+            let mut heap = BinaryHeap::new();
+            dist[src] = 0.0;
+            heap.push((Reverse(0u64), src));
+            while let Some((Reverse(dq), k)) = heap.pop() {
+                let d = dq as f64 * 1e-6;
+                if k == dst {
+                    break;
+                }
+                if d > dist[k] + 1e-9 {
+                    continue;
+                }
+                let (i, j) = ((k % m) as i64, (k / m) as i64);
+                for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                    let (a, b) = (i + di, j + dj);
+                    if a < 0 || b < 0 || a >= m as i64 || b >= m as i64 {
+                        continue;
+                    }
+                    let q = b as usize * m + a as usize;
+                    let nd = d + res * if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
+                    if free[q] && nd < dist[q] {
+                        dist[q] = nd;
+                        heap.push((Reverse((nd * 1e6) as u64), q));
+                    }
+                }
+            }
+            assert!(dist[dst].is_finite(), "scene {n} seed {seed}: goal unreachable");
+            worst = worst.max(dist[dst] / budget);
+        }
+        assert!(worst <= 0.6, "scene {n}: a shortest path uses {:.0} % of the step budget", worst * 100.0);
+        println!("scene {n}: longest shortest path = {:.0} % of the step budget", worst * 100.0);
+    }
+}
