@@ -95,6 +95,8 @@ fn bad_map_files_are_explained() {
     assert!(err(b"P5\n4 4\n255\n\0\0").contains("needs 16"));
     assert!(err(b"P2\n0 4\n255\n").contains("width"));
     assert!(err(b"P2\n2 2\n").contains("maxval"));
+    assert!(err(b"P5\n65536 65536\n255\n\0").contains("too large"));
+    assert!(err(b"P5\n9000 9000\n255\n\0").contains("needs 81000000"));
     let e = err(b"P2\nx 2\n255\n");
     assert!(e.contains("m.pgm") && e.contains("width") && e.contains("`x`"), "{e}");
 

@@ -221,6 +221,9 @@ fn unquote(v: &str) -> &str {
     v
 }
 
+/// Largest map accepted (pixels): 10,000 × 10,000 cells, a 500 m square at 5 cm.
+pub const MAX_PIXELS: usize = 100_000_000;
+
 /// Parses a PGM image, P2 (ASCII) or P5 (binary, 1 or 2 bytes per pixel).
 pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, SimError> {
     let err = |key: &str, msg: String| SimError::format(path, key, msg);
@@ -248,7 +251,15 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, SimError> {
     let height = header("height", 1 << 16)? as usize;
     let maxval = header("maxval", 65535)? as u32;
     let n = width * height;
-    let mut pixels = Vec::with_capacity(n);
+    if n > MAX_PIXELS {
+        return Err(err(
+            "width",
+            format!("{width}×{height} image too large; allowed: at most {MAX_PIXELS} pixels"),
+        ));
+    }
+    // Never reserve more than the file could hold (a lying header must not
+    // allocate gigabytes).
+    let mut pixels = Vec::with_capacity(n.min(bytes.len()));
     if binary {
         // Exactly one whitespace byte separates the header from the raster.
         pos += 1;
