@@ -12,14 +12,17 @@
 //! testing every beam against every shape, the scan goes *obstacle by obstacle*.
 //! Each obstacle's bounding circle, seen from the robot, covers an angular sector
 //! `φ ± asin(R/d)`; only the beams inside it are tested, exactly, against the
-//! shape. Obstacles beyond `max_range + R` are skipped outright, and each arena
-//! wall only touches the beams within `acos(dist / max_range)` of its normal.
-//! Sector bounds use [`fast_atan2`] with a margin larger than its error bound, so
-//! culling never drops a beam that hits. Circles — most obstacles — are intersected
-//! in the robot frame, where beam directions are the precomputed constants, so a
-//! scan rotates nothing per beam. Grid worlds trace each beam with the exact
-//! Amanatides–Woo traversal, stopping at the nearest shape hit so far. Nothing is
-//! allocated per scan.
+//! shape. Obstacles beyond `max_range + R` are skipped outright. Each arena wall
+//! touches only the beams between the bearings of its two corners (from inside a
+//! box every beam meets exactly one wall first) and within `acos(dist /
+//! max_range)` of its normal. Sector bounds use [`fast_atan2`] with a margin
+//! larger than its error bound, so culling never drops a beam that hits.
+//! Everything is intersected in the robot frame, where the beam directions are
+//! precomputed constants: circles directly, rectangles and polygons through their
+//! front-facing edges only (their outlines transformed once per scan, not per
+//! beam). The inner loops are branch-free. Grid worlds trace each beam with the
+//! exact Amanatides–Woo traversal (see `grid`), stopping at the nearest shape hit
+//! so far. Nothing is allocated per scan.
 
 use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, ceil_i64, fast_atan2, floor_i64};
 use super::world::World;
@@ -247,7 +250,7 @@ impl Lidar {
                     let mut best = *rg;
                     for &[ax, ay, ex, ey, a_cross_e] in eb {
                         // o = 0: t·d = a + u·e  ⇒  t = (a×e)/(d×e), u = (a×d)/(d×e).
-                        // A parallel edge gives ±∞/NaN, which the tests reject.
+                        // A parallel edge gives u = ±∞ or NaN: rejected by the test.
                         let inv = 1.0 / (x * ey - y * ex);
                         let t = a_cross_e * inv;
                         let u = (ax * y - ay * x) * inv;
@@ -283,10 +286,12 @@ impl Lidar {
     /// Adds Gaussian noise `N(0, noise_std²)` to the last scan, clamped to
     /// `[min_range, max_range]`. A no-op when `noise_std` is 0.
     pub fn apply_noise<R: Rng>(&mut self, rng: &mut R) {
-        if self.cfg.noise_std <= 0.0 {
+        let Ok(normal) = Normal::new(0.0, self.cfg.noise_std) else {
+            return; // negative or non-finite: validation rejects these configs
+        };
+        if self.cfg.noise_std == 0.0 {
             return;
         }
-        let normal = Normal::new(0.0, self.cfg.noise_std).expect("noise_std validated ≥ 0 and finite");
         let (lo, hi) = (self.cfg.min_range, self.cfg.max_range);
         for r in &mut self.ranges {
             *r = (*r + normal.sample(rng)).clamp(lo, hi);

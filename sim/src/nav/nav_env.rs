@@ -51,53 +51,55 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavConfig {
-    /// Built-in scene: 1, 2 or 3 (used when neither `scene_file` nor `map` is set).
+    /// Built-in scene: 1, 2 or 3 (used when neither `scene_file` nor `map` is set). Default: `2`.
     pub scene: u32,
-    /// A scene TOML file to load instead of a built-in scene.
+    /// A scene TOML file to load instead of a built-in scene. Default: `none`.
     pub scene_file: Option<PathBuf>,
-    /// A ROS `map.yaml` to use as the world instead of a scene.
+    /// A ROS `map.yaml` to use as the world instead of a scene. Default: `none`.
     pub map: Option<PathBuf>,
-    /// Robot disc radius (m).
+    /// Robot disc radius (m). Default: `0.2`.
     pub robot_radius: f64,
-    /// Control period (s).
+    /// Control period (s). Default: `0.1`.
     pub dt: f64,
-    /// Exact-arc sub-steps per control period (acceleration applied per sub-step).
+    /// Exact-arc sub-steps per control period (acceleration applied per sub-step). Default: `1`.
     pub substeps: u32,
-    /// `V_max_l` (m/s): action 1.0 asks for this linear speed.
+    /// `V_max_l` (m/s): action 1.0 asks for this linear speed. Default: `0.5`.
     pub max_linear_velocity: f64,
-    /// `V_max_a` (rad/s): action 1.0 asks for this angular speed.
+    /// `V_max_a` (rad/s): action 1.0 asks for this angular speed. Default: `2.0`.
     pub max_angular_velocity: f64,
-    /// m/s².
+    /// Linear acceleration limit (m/s²). Default: `1.0`.
     pub max_linear_acceleration: f64,
-    /// rad/s².
+    /// Angular acceleration limit (rad/s²). Default: `4.0`.
     pub max_angular_acceleration: f64,
-    /// Lidar beams over the field of view.
+    /// Lidar beams over the field of view. Default: `60`.
     pub beams: usize,
-    /// Lidar field of view (degrees), in (0, 360].
+    /// Lidar field of view (degrees), in (0, 360]. Default: `360.0`.
     pub fov_deg: f64,
-    /// Lidar minimum and maximum range (m).
+    /// Lidar minimum range (m); closer readings are raised to it. Default: `0.12`.
     pub min_range: f64,
+    /// Lidar maximum range (m); observations are ranges divided by it. Default: `3.5`.
     pub max_range: f64,
-    /// Standard deviation of Gaussian range noise (m); 0 = exact.
+    /// Standard deviation of Gaussian range noise (m); 0 = exact. Default: `0.0`.
     pub range_noise_std: f64,
-    /// Success when the robot centre is this close to the goal (m).
+    /// Success when the robot centre is this close to the goal (m). Default: `0.3`.
     pub goal_radius: f64,
-    /// Free space required around the start, beyond the robot radius (m).
+    /// Free space required around the start, beyond the robot radius (m). Default: `0.2`.
     pub start_clearance: f64,
-    /// Free space required around the goal, beyond the robot radius (m).
+    /// Free space required around the goal, beyond the robot radius (m). Default: `0.2`.
     pub goal_clearance: f64,
-    /// Bounds of the sampled start–goal distance (m).
+    /// Smallest sampled start–goal distance (m). Default: `1.5`.
     pub min_goal_distance: f64,
+    /// Largest sampled start–goal distance (m). Default: `6.0`.
     pub max_goal_distance: f64,
-    /// Steps before the episode is truncated (timeout).
+    /// Steps before the episode is truncated (timeout). Default: `300`.
     pub max_steps: u32,
-    /// `R_s` of eq. 19.
+    /// `R_s` of eq. 19. Default: `100.0`.
     pub reward_success: f64,
-    /// `R_m` of eq. 19 (per metre of remaining distance, every move; negative).
+    /// `R_m` of eq. 19 (per metre of remaining distance, every move; negative). Default: `-0.1`.
     pub reward_move: f64,
-    /// `R_f` of eq. 19.
+    /// `R_f` of eq. 19. Default: `-100.0`.
     pub reward_failure: f64,
-    /// Optional shaping (not in the paper): reward per metre of progress; 0 = off.
+    /// Optional shaping (not in the paper): reward per metre of progress; 0 = off. Default: `0.0`.
     pub progress_weight: f64,
 }
 
