@@ -10,6 +10,7 @@ pub mod env;
 pub mod error;
 pub mod nav;
 pub mod pendulum;
+pub mod tracking;
 pub mod vec_env;
 
 pub use env::{BoxSpace, Env, Outcome, Step};
