@@ -368,9 +368,9 @@ mod tests {
         // Centre blocked; its ring is 1; the border ring is 1 (outside blocks).
         assert_eq!(g.clear[3 * 7 + 3], 0);
         assert_eq!(g.clear[2 * 7 + 2], 1);
-        assert_eq!(g.clear[1 * 7 + 3], 2);
+        assert_eq!(g.clear[7 + 3], 2);
         assert_eq!(g.clear[0], 1);
-        assert_eq!(g.clear[1 * 7 + 1], 2);
+        assert_eq!(g.clear[7 + 1], 2);
     }
 
     #[test]
