@@ -164,4 +164,9 @@ fn nav_env_runs_on_a_ros_map() {
     let scene_path = data("map_scene.toml");
     let s = Scene::load(&scene_path).unwrap();
     assert!(s.world.grid().is_some() && s.world.static_shapes().len() == 1);
+    let cfg = NavConfig { scene_file: Some(scene_path), ..NavConfig::default() };
+    let mut e = NavEnv::new(cfg).unwrap();
+    e.reset(Some(1), &mut obs);
+    assert_eq!(e.scene_name(), "ROS map room");
+    assert!(e.observation_space().contains(&obs));
 }

@@ -18,8 +18,11 @@
 //!   the heading (CCW positive), current linear (m/s) and angular (rad/s) velocity.
 //! * **Reward** eq. 19 (see `reward`).
 //! * **Determinism.** All randomness comes from one ChaCha8 stream seeded by
-//!   `reset(Some(seed))`, and every computation is sequential `f64`, so the same
-//!   seed and actions give a bit-identical episode on every run and machine.
+//!   `reset(Some(seed))`, and every computation is sequential `f64` (no threads,
+//!   no hash-map order, no FMA contraction), so the same seed and actions give a
+//!   bit-identical episode on every run. Across platforms, results can differ in
+//!   the last bit where the C library's `sin`/`cos`/`atan2` do; one container
+//!   image gives identical episodes everywhere it runs.
 
 use super::diff_drive::{DiffDrive, DiffDriveConfig, RobotState};
 use super::geometry::{Vec2, wrap_angle};
