@@ -325,15 +325,16 @@ mod tests {
     }
 
     /// A world with every kind of shape and a grid, for the brute-force check.
-    fn mixed_world(with_grid: bool) -> World {
-        let grid = with_grid.then(|| {
+    fn mixed_world(grid_yaw: Option<f64>) -> World {
+        let grid = grid_yaw.map(|yaw| {
             let mut cells = vec![Cell::Free; 80 * 80];
             for j in 30..34 {
                 for i in 50..60 {
                     cells[j * 80 + i] = Cell::Occupied;
                 }
             }
-            Arc::new(OccupancyGrid::new(80, 80, 0.1, Vec2::new(0.0, 0.0), 0.0, cells))
+            // Rotated grids are shifted so they still cover most of the arena.
+            Arc::new(OccupancyGrid::new(80, 80, 0.1, Vec2::new(yaw * 3.0, -yaw * 1.5), yaw, cells))
         });
         World::new(
             Some(Arena { min: Vec2::new(0.0, 0.0), max: Vec2::new(8.0, 8.0) }),
@@ -355,8 +356,8 @@ mod tests {
     fn scan_equals_brute_force_reference() {
         // The culled scan must agree with the plain per-beam reference everywhere.
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        for with_grid in [false, true] {
-            let w = mixed_world(with_grid);
+        for grid_yaw in [None, Some(0.0), Some(0.3)] {
+            let w = mixed_world(grid_yaw);
             for (beams, fov) in [(60, 360.0), (180, 360.0), (7, 360.0), (20, 270.0), (1, 90.0), (45, 120.0)] {
                 let mut l = lidar(beams, fov);
                 for _ in 0..300 {
