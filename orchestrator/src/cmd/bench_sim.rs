@@ -68,10 +68,9 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
             }
         }
     } else {
-        let mut envs = vec![first];
-        for _ in 1..args.envs {
-            envs.push(make()?);
-        }
+        // Clones share the (possibly large) map grid; VecEnv::reset seeds each
+        // env with its own seed.
+        let envs = vec![first; args.envs];
         let mut venv = VecEnv::new(envs)?;
         venv.reset(Some(0));
         let row = 2 * args.envs;
