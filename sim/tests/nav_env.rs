@@ -446,3 +446,36 @@ fn sampled_episodes_are_solvable_within_the_step_budget() {
         println!("scene {n}: longest shortest path = {:.0} % of the step budget", worst * 100.0);
     }
 }
+
+/// A recorded fingerprint of one fixed run (Scene 2, seed 7, 2000 scripted
+/// steps with resets): every observation and reward bit goes into an FNV-1a hash.
+/// The simulator's trigonometry comes from the pure-Rust `libm`, so the value is
+/// the same on every platform; it changes only when the simulator's behaviour
+/// does. After an intended change, print the new value with
+/// `cargo test -p roam-sim --release --test nav_env fingerprint -- --nocapture`
+/// and update it here (and say why in the commit).
+#[test]
+fn fixed_run_fingerprint_is_stable() {
+    const RECORDED: u64 = 0xba9b_6381_8577_19c5;
+    let mut e = env(NavConfig::default());
+    let mut obs = vec![0.0f32; 64];
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |bits: u32| {
+        for b in bits.to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    e.reset(Some(7), &mut obs);
+    obs.iter().for_each(|v| eat(v.to_bits()));
+    for a in actions(2000, 3).chunks(2) {
+        let s = e.step(a, &mut obs);
+        obs.iter().for_each(|v| eat(v.to_bits()));
+        eat(s.reward.to_bits());
+        if s.done() {
+            e.reset(None, &mut obs);
+            obs.iter().for_each(|v| eat(v.to_bits()));
+        }
+    }
+    println!("fingerprint = {h:#018x}");
+    assert_eq!(h, RECORDED, "the fixed run changed: fingerprint {h:#018x}");
+}

@@ -19,7 +19,7 @@
 //! only the sine and cosine of the new heading, which the lidar needs anyway, so an
 //! exact step costs one `sin_cos`.
 
-use super::geometry::wrap_angle;
+use super::geometry::{sin_cos, wrap_angle};
 
 /// Robot parameters (defaults: PAPER.md §1 plus roam's choices, see `NavConfig`).
 #[derive(Debug, Clone, PartialEq)]
@@ -73,7 +73,7 @@ impl DiffDrive {
     /// Places the robot (the heading is wrapped to `(−π, π]`).
     pub fn set_state(&mut self, mut s: RobotState) {
         s.yaw = wrap_angle(s.yaw);
-        let (sin, cos) = s.yaw.sin_cos();
+        let (sin, cos) = sin_cos(s.yaw);
         self.state = s;
         self.cos = cos;
         self.sin = sin;
@@ -94,7 +94,7 @@ impl DiffDrive {
             s.w += (w_t - s.w).clamp(-dw_max, dw_max);
             // Exact arc for constant (v, ω) over τ.
             let yaw1 = s.yaw + s.w * tau;
-            let (sin1, cos1) = yaw1.sin_cos();
+            let (sin1, cos1) = sin_cos(yaw1);
             let h = 0.5 * s.w * tau;
             if h.abs() > 1e-3 {
                 let k = s.v / s.w;

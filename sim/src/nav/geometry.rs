@@ -38,7 +38,7 @@ impl Vec2 {
     }
     /// The unit vector at angle `a` (radians, counter-clockwise from +x).
     pub fn from_angle(a: f64) -> Self {
-        let (s, c) = a.sin_cos();
+        let (s, c) = sin_cos(a);
         Self { x: c, y: s }
     }
     /// Rotates by the angle whose cosine and sine are `c`, `s`.
@@ -70,6 +70,21 @@ impl Neg for Vec2 {
     fn neg(self) -> Vec2 {
         Vec2::new(-self.x, -self.y)
     }
+}
+
+/// `(sin a, cos a)` from the pure-Rust `libm` port of musl, not the platform C
+/// library, so every machine computes the same bits (episodes replay identically
+/// across platforms). All trigonometry that feeds the simulation goes through
+/// [`sin_cos`] and [`atan2`].
+#[inline]
+pub fn sin_cos(a: f64) -> (f64, f64) {
+    libm::sincos(a)
+}
+
+/// `atan2(y, x)` from `libm` (see [`sin_cos`]).
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    libm::atan2(y, x)
 }
 
 /// Wraps an angle into `(−π, π]`.
@@ -138,7 +153,7 @@ pub struct Rect {
 
 impl Rect {
     pub fn new(center: Vec2, size: Vec2, angle: f64) -> Self {
-        let (sin, cos) = angle.sin_cos();
+        let (sin, cos) = sin_cos(angle);
         Self { center, half: size * 0.5, angle, cos, sin }
     }
     /// `p` in the rectangle's frame.

@@ -8,7 +8,7 @@
 //! within its radius. Unknown cells and everything outside the grid block both
 //! rays and the robot (the conservative reading of an unmapped area).
 
-use super::geometry::{Vec2, floor_i64};
+use super::geometry::{Vec2, floor_i64, sin_cos};
 
 /// State of one grid cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,7 +55,7 @@ impl OccupancyGrid {
         assert_eq!(cells.len(), width * height, "grid cells must be width × height");
         let blocked: Vec<bool> = cells.iter().map(|c| *c != Cell::Free).collect();
         let clear = chessboard_transform(width, height, &blocked);
-        let (sin, cos) = yaw.sin_cos();
+        let (sin, cos) = sin_cos(yaw);
         Self { width, height, resolution, origin, yaw, cos, sin, cells, blocked, clear }
     }
 

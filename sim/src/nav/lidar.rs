@@ -24,7 +24,7 @@
 //! exact Amanatides–Woo traversal (see `grid`), stopping at the nearest shape hit
 //! so far. Nothing is allocated per scan.
 
-use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, ceil_i64, fast_atan2, floor_i64};
+use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, ceil_i64, fast_atan2, floor_i64, sin_cos};
 use super::world::World;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -78,8 +78,8 @@ impl Lidar {
             start,
             step,
             inv_step: 1.0 / step,
-            dir_x: angles.iter().map(|a| a.cos()).collect(),
-            dir_y: angles.iter().map(|a| a.sin()).collect(),
+            dir_x: angles.iter().map(|a| sin_cos(*a).1).collect(),
+            dir_y: angles.iter().map(|a| sin_cos(*a).0).collect(),
             ranges: vec![cfg.max_range; n],
             edge_buf: Vec::with_capacity(16),
             cfg,
@@ -265,7 +265,7 @@ impl Lidar {
         // Occupancy grid: exact traversal per beam, bounded by the hits so far.
         if let Some(g) = world.grid() {
             let (_, yaw) = g.origin();
-            let (sy, cy) = yaw.sin_cos();
+            let (sy, cy) = sin_cos(yaw);
             // Beam direction in the grid frame = rotation by (heading − yaw).
             let (cg, sg) = (c * cy + s * sy, s * cy - c * sy);
             for i in 0..ranges.len() {

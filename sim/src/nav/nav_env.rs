@@ -19,13 +19,14 @@
 //! * **Reward** eq. 19 (see `reward`).
 //! * **Determinism.** All randomness comes from one ChaCha8 stream seeded by
 //!   `reset(Some(seed))`, and every computation is sequential `f64` (no threads,
-//!   no hash-map order, no FMA contraction), so the same seed and actions give a
-//!   bit-identical episode on every run. Across platforms, results can differ in
-//!   the last bit where the C library's `sin`/`cos`/`atan2` do; one container
-//!   image gives identical episodes everywhere it runs.
+//!   no hash-map order, no FMA contraction) with trigonometry from the pure-Rust
+//!   `libm` crate rather than the platform's C library, so the same seed and
+//!   actions give a bit-identical episode on every run and every platform (range
+//!   noise, when enabled, draws through `rand_distr`, whose Gaussian uses the
+//!   platform's `exp`/`ln`).
 
 use super::diff_drive::{DiffDrive, DiffDriveConfig, RobotState};
-use super::geometry::{Vec2, wrap_angle};
+use super::geometry::{Vec2, atan2, wrap_angle};
 use super::lidar::{Lidar, LidarConfig};
 use super::render::{SvgOverlay, render_svg};
 use super::reward::{RewardConfig, StepEvent, reward};
@@ -457,7 +458,7 @@ fn write_obs(lidar: &Lidar, max_range: f64, st: RobotState, goal: Vec2, obs: &mu
     }
     let to_goal = goal - Vec2::new(st.x, st.y);
     obs[n] = to_goal.norm() as f32;
-    obs[n + 1] = wrap_angle(to_goal.y.atan2(to_goal.x) - st.yaw) as f32;
+    obs[n + 1] = wrap_angle(atan2(to_goal.y, to_goal.x) - st.yaw) as f32;
     obs[n + 2] = st.v as f32;
     obs[n + 3] = st.w as f32;
 }
