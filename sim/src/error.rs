@@ -48,3 +48,31 @@ impl SimError {
         SimError::Format { path: path.into(), key: key.into(), message: message.into() }
     }
 }
+
+/// The tracking simulator's configuration errors are configuration errors of the
+/// crate: `?` turns one into the other, key, value and allowed range intact.
+impl From<crate::tracking::TrackingError> for SimError {
+    fn from(e: crate::tracking::TrackingError) -> Self {
+        match e {
+            crate::tracking::TrackingError::InvalidConfig { key, value, allowed } => {
+                SimError::Config { key, value, allowed }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tracking_errors_convert_keeping_key_value_range() {
+        let t = crate::tracking::TrackingError::InvalidConfig {
+            key: "mass".into(),
+            value: "-1".into(),
+            allowed: "finite and > 0".into(),
+        };
+        let s: SimError = t.into();
+        assert_eq!(s.to_string(), "invalid configuration: `mass` = -1; allowed: finite and > 0");
+    }
+}
