@@ -1,0 +1,139 @@
+//! Merges the expositions of several role processes into the orchestrator's one
+//! aggregate `/metrics` view.
+//!
+//! Cumulative samples (counters, histogram and summary buckets/sums/counts) are
+//! summed per label set across all sources, so `roam_env_steps_total` is the total
+//! of all actors and `roam_inference_latency_seconds_bucket{le}` the histogram of all
+//! inference servers. Gauges (and untyped samples) do not add up meaningfully —
+//! two actors' success rates are two numbers — so each is kept and labelled with its
+//! source's `role` and `instance` (labels a sample already carries are kept as-is).
+
+use std::collections::HashMap;
+
+use crate::exposition::{MetricKind, Sample};
+
+/// One scraped process.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// `learner`, `inference`, `actor`, `orchestrator`, …
+    pub role: String,
+    /// Distinguishes processes of one role, e.g. `actor-0`.
+    pub instance: String,
+    pub samples: Vec<Sample>,
+}
+
+impl Source {
+    pub fn new(role: impl Into<String>, instance: impl Into<String>, samples: Vec<Sample>) -> Self {
+        Self { role: role.into(), instance: instance.into(), samples }
+    }
+}
+
+/// The merged samples, in order of first appearance (encode them with
+/// [`crate::exposition::encode_samples`]).
+pub fn aggregate(sources: &[Source]) -> Vec<Sample> {
+    let mut out: Vec<Sample> = Vec::new();
+    // (name, sorted labels) → index in `out`, for cumulative samples only.
+    let mut sums: HashMap<(String, Vec<(String, String)>), usize> = HashMap::new();
+    // Families whose kind was fixed by the first source that exposed them; a later
+    // source declaring the same family differently is dropped (a name clash).
+    let mut kinds: HashMap<String, MetricKind> = HashMap::new();
+    for source in sources {
+        for sample in &source.samples {
+            let kind = *kinds.entry(sample.family.clone()).or_insert(sample.kind);
+            if kind != sample.kind {
+                tracing::warn!(
+                    family = %sample.family,
+                    role = %source.role,
+                    instance = %source.instance,
+                    "metric family declared with two types; dropping the later one"
+                );
+                continue;
+            }
+            if kind.is_cumulative() {
+                let mut key_labels = sample.labels.clone();
+                key_labels.sort();
+                match sums.get(&(sample.name.clone(), key_labels.clone())) {
+                    Some(&i) => out[i].value += sample.value,
+                    None => {
+                        sums.insert((sample.name.clone(), key_labels), out.len());
+                        out.push(sample.clone());
+                    }
+                }
+            } else {
+                let mut s = sample.clone();
+                if s.label("role").is_none() {
+                    s.labels.push(("role".into(), source.role.clone()));
+                }
+                if s.label("instance").is_none() {
+                    s.labels.push(("instance".into(), source.instance.clone()));
+                }
+                out.push(s);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exposition::{Samples, encode_samples, parse_exposition};
+
+    fn src(role: &str, instance: &str, text: &str) -> Source {
+        Source::new(role, instance, parse_exposition(text).unwrap())
+    }
+
+    #[test]
+    fn sums_counters_and_histograms_keeps_gauges_per_source() {
+        let a0 = "# TYPE roam_env_steps_total counter\nroam_env_steps_total 100\n\
+                  # TYPE roam_episodes_total counter\nroam_episodes_total{outcome=\"success\"} 2\n\
+                  # TYPE roam_success_rate gauge\nroam_success_rate 0.5\n";
+        let a1 = "# TYPE roam_env_steps_total counter\nroam_env_steps_total 50\n\
+                  # TYPE roam_episodes_total counter\nroam_episodes_total{outcome=\"success\"} 1\n\
+                  roam_episodes_total{outcome=\"collision\"} 4\n\
+                  # TYPE roam_success_rate gauge\nroam_success_rate 0.25\n";
+        let inf = "# TYPE lat histogram\nlat_bucket{le=\"0.1\"} 3\nlat_bucket{le=\"+Inf\"} 4\nlat_sum 1\nlat_count 4\n";
+        let inf2 = "# TYPE lat histogram\nlat_bucket{le=\"+Inf\"} 6\nlat_bucket{le=\"0.1\"} 1\nlat_sum 2\nlat_count 6\n";
+        let sup =
+            "# TYPE roam_process_restarts_total counter\nroam_process_restarts_total{role=\"actor\"} 2\n";
+        let merged = aggregate(&[
+            src("actor", "actor-0", a0),
+            src("actor", "actor-1", a1),
+            src("inference", "inference-0", inf),
+            src("inference", "inference-1", inf2),
+            src("orchestrator", "orchestrator", sup),
+        ]);
+        let s = Samples::new(parse_exposition(&encode_samples(&merged)).unwrap());
+        assert_eq!(s.get("roam_env_steps_total", &[]), Some(150.0));
+        assert_eq!(s.get("roam_episodes_total", &[("outcome", "success")]), Some(3.0));
+        assert_eq!(s.get("roam_episodes_total", &[("outcome", "collision")]), Some(4.0));
+        assert_eq!(s.get("roam_success_rate", &[("instance", "actor-0")]), Some(0.5));
+        assert_eq!(s.get("roam_success_rate", &[("instance", "actor-1"), ("role", "actor")]), Some(0.25));
+        assert_eq!(s.get("lat_bucket", &[("le", "0.1")]), Some(4.0));
+        assert_eq!(s.get("lat_bucket", &[("le", "+Inf")]), Some(10.0));
+        assert_eq!(s.get("lat_count", &[]), Some(10.0));
+        // A counter that already has a `role` label keeps its own.
+        assert_eq!(s.get("roam_process_restarts_total", &[("role", "actor")]), Some(2.0));
+        // One TYPE line per family even though four sources contributed.
+        let text = encode_samples(&merged);
+        assert_eq!(text.matches("# TYPE lat histogram").count(), 1);
+    }
+
+    #[test]
+    fn label_order_does_not_split_a_sum() {
+        let a = src("a", "a", "# TYPE c counter\nc{x=\"1\",y=\"2\"} 1\n");
+        let b = src("b", "b", "# TYPE c counter\nc{y=\"2\",x=\"1\"} 2\n");
+        let merged = aggregate(&[a, b]);
+        assert_eq!(merged.len(), 1);
+        assert_eq!(merged[0].value, 3.0);
+    }
+
+    #[test]
+    fn conflicting_types_keep_the_first() {
+        let a = src("a", "a", "# TYPE m counter\nm 1\n");
+        let b = src("b", "b", "# TYPE m gauge\nm 5\n");
+        let merged = aggregate(&[a, b]);
+        assert_eq!(merged.len(), 1);
+        assert_eq!(merged[0].value, 1.0);
+    }
+}

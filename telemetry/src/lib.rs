@@ -1,0 +1,34 @@
+//! roam's telemetry and operations plumbing, shared by every role and the
+//! orchestrator (DESIGN.md "Metrics"):
+//!
+//! - [`metrics`]: the Prometheus metrics of DESIGN.md as one set per role
+//!   ([`ActorMetrics`], [`LearnerMetrics`], [`InferenceMetrics`], [`SupervisorMetrics`]);
+//! - [`success_rate`]: the paper's sliding 50-episode success-rate window;
+//! - [`server`]: the `/metrics`, `/status`, `/healthz` HTTP server;
+//! - [`client`]: the GET client that polls health and scrapes metrics;
+//! - [`exposition`] and [`aggregate`]: parse children's expositions and merge them
+//!   into the orchestrator's aggregate view;
+//! - [`auth`]: the shared bearer token for gRPC (tonic interceptors) and `/metrics`.
+//!
+//! Async code here runs on tokio; nothing in it is on a training hot path.
+
+pub mod aggregate;
+pub mod auth;
+pub mod client;
+pub mod exposition;
+pub mod metrics;
+pub mod server;
+pub mod success_rate;
+
+pub use aggregate::{Source, aggregate};
+pub use auth::{ClientAuth, ServerAuth, Token};
+pub use client::{http_get, scrape};
+pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_exposition};
+pub use metrics::{
+    ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, encode_registry,
+    names,
+};
+pub use prometheus_client::registry::Registry;
+pub use server::{Endpoints, MetricsServer, ServerConfig, ServerError};
+pub use success_rate::SuccessWindow;
+pub use tokio_util::sync::CancellationToken;
