@@ -18,6 +18,12 @@ pub struct Cli {
 pub enum Command {
     /// Measure the hot paths (simulators, learner, transport).
     Bench(BenchArgs),
+    /// Test-only: a stand-in child process for the supervisor's tests.
+    #[command(hide = true)]
+    DummyChild(DummyChildArgs),
+    /// Test-only: supervise dummy children, as `up` supervises the roles.
+    #[command(hide = true)]
+    DummyUp(DummyUpArgs),
 }
 
 #[derive(Debug, Args)]
@@ -49,4 +55,44 @@ pub struct BenchSimArgs {
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
+}
+
+/// A process that serves `/healthz` and `/metrics` like a role, for tests.
+#[derive(Debug, Args)]
+pub struct DummyChildArgs {
+    /// Port of its metrics server on 127.0.0.1.
+    #[arg(long)]
+    pub port: u16,
+    /// Name written to the stop log.
+    #[arg(long, default_value = "dummy")]
+    pub name: String,
+    /// Exit with status 3 this many seconds after starting.
+    #[arg(long)]
+    pub crash_after: Option<f64>,
+    /// Answer 503 on /healthz forever.
+    #[arg(long)]
+    pub never_healthy: bool,
+    /// Ignore SIGTERM (the supervisor must SIGKILL it).
+    #[arg(long)]
+    pub ignore_sigterm: bool,
+    /// Append `<name>` to this file on SIGTERM, before exiting.
+    #[arg(long)]
+    pub stop_log: Option<std::path::PathBuf>,
+}
+
+/// Supervise dummy children with the real supervisor.
+#[derive(Debug, Args)]
+pub struct DummyUpArgs {
+    /// A child as NAME:ROLE:PORT; start order is the order given. Role `learner` is critical.
+    #[arg(long = "child", required = true)]
+    pub children: Vec<String>,
+    /// Passed to every child (`dummy-child --stop-log`).
+    #[arg(long)]
+    pub stop_log: Option<std::path::PathBuf>,
+    /// Grace period between SIGTERM and SIGKILL, in milliseconds.
+    #[arg(long, default_value_t = 5000)]
+    pub stop_timeout_ms: u64,
+    /// Serve the supervisor's /metrics and /status here.
+    #[arg(long)]
+    pub metrics_addr: Option<std::net::SocketAddr>,
 }

@@ -13,5 +13,7 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(bench) => match bench.command {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
         },
+        Command::DummyChild(args) => cmd::dummy::child(args),
+        Command::DummyUp(args) => cmd::dummy::up(args),
     }
 }

@@ -1,3 +1,4 @@
 //! One module per `orchestrator` subcommand.
 
 pub mod bench_sim;
+pub mod dummy;
