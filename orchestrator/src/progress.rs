@@ -7,7 +7,9 @@
 //! counter reset of a restarted child), [`ProgressTracker`] reads the samples, and
 //! [`format_progress`] is pure formatting.
 
-use roam_telemetry::{Samples, names};
+use std::time::{Duration, Instant};
+
+use roam_telemetry::{AggregateView, CancellationToken, Samples, names};
 
 /// Rate of a monotonically increasing counter from timed readings.
 #[derive(Debug, Clone, Default)]
@@ -36,7 +38,7 @@ impl RateMeter {
 }
 
 /// What the summary line shows; `None` where a role has not reported yet.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Progress {
     pub env_steps: f64,
     pub steps_per_s: Option<f64>,
@@ -120,6 +122,24 @@ pub fn format_progress(p: &Progress) -> String {
         lag,
         replay
     )
+}
+
+/// Logs the summary line every `every` until `shutdown`, from `view`'s scrapes.
+pub async fn log_progress(view: AggregateView, every: Duration, shutdown: CancellationToken) {
+    let start = Instant::now();
+    let mut tracker = ProgressTracker::default();
+    let mut tick = tokio::time::interval(every);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    tick.tick().await; // the first tick is immediate; nothing to show yet
+    loop {
+        tokio::select! {
+            _ = shutdown.cancelled() => return,
+            _ = tick.tick() => {}
+        }
+        let samples = Samples::new(view.collect().await);
+        let progress = tracker.observe(start.elapsed().as_secs_f64(), &samples);
+        tracing::info!(target: "progress", "{}", format_progress(&progress));
+    }
 }
 
 #[cfg(test)]

@@ -86,6 +86,21 @@ fn running(status: &StatusHandle, name: &str) -> Option<u32> {
     status.child(name).filter(|c| c.state == "running").and_then(|c| c.pid)
 }
 
+/// SIGKILLs any listed process still alive when dropped, so a failing assertion
+/// leaves no orphan holding the test harness's output pipe open.
+struct Reaper(Vec<u32>);
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        for &pid in &self.0 {
+            if alive(pid) {
+                // SAFETY: kill(2) on a pid this test started.
+                unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            }
+        }
+    }
+}
+
 fn kill(pid: u32, signal: i32) {
     // SAFETY: kill(2) on a pid we started.
     assert_eq!(unsafe { libc::kill(pid as i32, signal) }, 0, "kill({pid}, {signal})");
@@ -247,6 +262,7 @@ async fn sigterm_to_the_supervisor_stops_all_children_actors_first_learner_last(
     let children =
         [("learner", "learner"), ("inference", "inference"), ("actor-0", "actor"), ("actor-1", "actor")];
     let (mut supervisor, kids) = start_dummy_up(&children, &log).await;
+    let _reaper = Reaper(kids.clone());
     kill(supervisor.id().unwrap(), libc::SIGTERM);
     let status = tokio::time::timeout(PATIENCE, supervisor.wait()).await.expect("supervisor exits").unwrap();
     assert!(status.success(), "supervisor exit: {status}");
@@ -272,6 +288,7 @@ async fn sigterm_to_the_supervisor_stops_all_children_actors_first_learner_last(
 async fn kill_9_of_the_supervisor_takes_the_children_down() {
     let log = stop_log("pdeathsig");
     let (mut supervisor, kids) = start_dummy_up(&[("learner", "learner"), ("actor-0", "actor")], &log).await;
+    let _reaper = Reaper(kids.clone());
     kill(supervisor.id().unwrap(), libc::SIGKILL);
     supervisor.wait().await.unwrap();
     wait_for("the orphaned children to die", || kids.iter().all(|&p| !alive(p))).await;

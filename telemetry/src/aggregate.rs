@@ -9,8 +9,15 @@
 //! source's `role` and `instance` (labels a sample already carries are kept as-is).
 
 use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Duration;
 
-use crate::exposition::{MetricKind, Sample};
+use prometheus_client::registry::Registry;
+
+use crate::auth::Token;
+use crate::exposition::{MetricKind, Sample, encode_samples, parse_exposition};
+use crate::metrics::encode_registry;
+use crate::server::Endpoints;
 
 /// One scraped process.
 #[derive(Debug, Clone)]
@@ -72,6 +79,108 @@ pub fn aggregate(sources: &[Source]) -> Vec<Sample> {
         }
     }
     out
+}
+
+/// A child's `/metrics` URL to scrape.
+#[derive(Debug, Clone)]
+pub struct Target {
+    pub role: String,
+    pub instance: String,
+    pub url: String,
+}
+
+impl Target {
+    pub fn new(role: impl Into<String>, instance: impl Into<String>, url: impl Into<String>) -> Self {
+        Self { role: role.into(), instance: instance.into(), url: url.into() }
+    }
+}
+
+/// Name of the gauge [`AggregateView`] adds per target: 1 if its scrape succeeded
+/// (Prometheus's own `up`, for the targets the orchestrator scrapes).
+pub const SCRAPE_UP: &str = "roam_scrape_up";
+
+/// The orchestrator's aggregate `/metrics`: scrapes every [`Target`] concurrently,
+/// adds registries of its own process (the supervisor's metrics), and merges them.
+/// A target that does not answer (restarting, not started yet) is skipped and shows
+/// as `roam_scrape_up{role,instance} 0`.
+#[derive(Clone)]
+pub struct AggregateView {
+    targets: Arc<Vec<Target>>,
+    local: Vec<(String, String, Arc<Registry>)>,
+    token: Option<Token>,
+    timeout: Duration,
+}
+
+impl AggregateView {
+    pub fn new(targets: Vec<Target>) -> Self {
+        Self { targets: Arc::new(targets), local: Vec::new(), token: None, timeout: Duration::from_secs(2) }
+    }
+
+    /// Adds this process's own registry under `role`/`instance`.
+    pub fn with_local(mut self, role: &str, instance: &str, registry: Arc<Registry>) -> Self {
+        self.local.push((role.to_owned(), instance.to_owned(), registry));
+        self
+    }
+
+    /// Token sent to the targets (when their `/metrics` require one).
+    pub fn with_token(mut self, token: Option<Token>) -> Self {
+        self.token = token;
+        self
+    }
+
+    /// Per-target scrape timeout (default 2 s).
+    pub fn with_timeout(mut self, timeout: Duration) -> Self {
+        self.timeout = timeout;
+        self
+    }
+
+    /// Scrapes and merges once.
+    pub async fn collect(&self) -> Vec<Sample> {
+        let mut set = tokio::task::JoinSet::new();
+        for (i, t) in self.targets.iter().enumerate() {
+            let (url, token, timeout) = (t.url.clone(), self.token.clone(), self.timeout);
+            set.spawn(async move { (i, crate::client::scrape(&url, token.as_ref(), timeout).await) });
+        }
+        let mut scraped: Vec<Option<Vec<Sample>>> = vec![None; self.targets.len()];
+        while let Some(joined) = set.join_next().await {
+            let Ok((i, result)) = joined else { continue };
+            match result {
+                Ok(samples) => scraped[i] = Some(samples),
+                Err(e) => tracing::debug!("scrape failed: {e}"),
+            }
+        }
+        let mut sources = Vec::with_capacity(self.targets.len() + self.local.len() + 1);
+        for (role, instance, registry) in &self.local {
+            // Our own encoding always parses; an error here would be a bug, so skip loudly.
+            match parse_exposition(&encode_registry(registry)) {
+                Ok(samples) => sources.push(Source::new(role.clone(), instance.clone(), samples)),
+                Err(e) => tracing::error!("own registry {role}/{instance}: {e}"),
+            }
+        }
+        let mut up = Vec::with_capacity(self.targets.len());
+        for (t, samples) in self.targets.iter().zip(scraped) {
+            up.push(Sample {
+                name: SCRAPE_UP.into(),
+                labels: vec![("role".into(), t.role.clone()), ("instance".into(), t.instance.clone())],
+                value: if samples.is_some() { 1.0 } else { 0.0 },
+                family: SCRAPE_UP.into(),
+                kind: MetricKind::Gauge,
+            });
+            if let Some(samples) = samples {
+                sources.push(Source::new(t.role.clone(), t.instance.clone(), samples));
+            }
+        }
+        sources.push(Source::new("orchestrator", "orchestrator", up));
+        aggregate(&sources)
+    }
+
+    /// [`Endpoints`] serving the merged exposition on `/metrics`.
+    pub fn endpoints(self) -> Endpoints {
+        Endpoints::metrics_fn(move || {
+            let view = self.clone();
+            async move { encode_samples(&view.collect().await) }
+        })
+    }
 }
 
 #[cfg(test)]

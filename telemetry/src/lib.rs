@@ -20,7 +20,7 @@ pub mod metrics;
 pub mod server;
 pub mod success_rate;
 
-pub use aggregate::{Source, aggregate};
+pub use aggregate::{AggregateView, Source, Target, aggregate};
 pub use auth::{ClientAuth, ServerAuth, Token};
 pub use client::{http_get, scrape};
 pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_exposition};

@@ -6,8 +6,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use roam_telemetry::{
-    ActorMetrics, CancellationToken, Endpoints, MetricsServer, Registry, Samples, ServerConfig, ServerError,
-    Token, http_get, names, scrape,
+    ActorMetrics, AggregateView, CancellationToken, Endpoints, MetricsServer, Registry, Samples,
+    ServerConfig, ServerError, SupervisorMetrics, Target, Token, http_get, names, scrape,
 };
 
 const T: Duration = Duration::from_secs(10);
@@ -107,4 +107,47 @@ async fn client_errors_name_the_url() {
     assert!(e.to_string().contains(&url) && e.to_string().contains("line 1"), "{e}");
     shutdown.cancel();
     task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn aggregate_view_scrapes_children_and_marks_missing_ones() {
+    let shutdown = CancellationToken::new();
+    let mut targets = Vec::new();
+    let mut tasks = Vec::new();
+    for (i, steps) in [100u64, 250].into_iter().enumerate() {
+        let mut reg = Registry::default();
+        let actor = ActorMetrics::register(&mut reg);
+        actor.env_steps.inc_by(steps);
+        actor.record_episode(if i == 0 { "success" } else { "collision" }, 1.0);
+        let server = MetricsServer::bind(&any_port(), Endpoints::registry(Arc::new(reg))).await.unwrap();
+        targets.push(Target::new(
+            "actor",
+            format!("actor-{i}"),
+            format!("http://{}/metrics", server.local_addr()),
+        ));
+        tasks.push(server.spawn(shutdown.clone()));
+    }
+    let dead = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    targets.push(Target::new("learner", "learner", format!("http://{dead}/metrics")));
+    let mut own = Registry::default();
+    let sup = SupervisorMetrics::register(&mut own);
+    sup.record_restart("actor");
+
+    let view = AggregateView::new(targets).with_local("orchestrator", "orchestrator", Arc::new(own));
+    let server = MetricsServer::bind(&any_port(), view.endpoints()).await.unwrap();
+    let url = format!("http://{}/metrics", server.local_addr());
+    tasks.push(server.spawn(shutdown.clone()));
+
+    let s = Samples::new(scrape(&url, None, T).await.unwrap());
+    assert_eq!(s.get(names::ENV_STEPS_TOTAL, &[]), Some(350.0));
+    assert_eq!(s.sum(names::EPISODES_TOTAL, &[]), 2.0);
+    assert_eq!(s.get(names::SUCCESS_RATE, &[("instance", "actor-0")]), Some(1.0));
+    assert_eq!(s.get(names::SUCCESS_RATE, &[("instance", "actor-1")]), Some(0.0));
+    assert_eq!(s.get(names::PROCESS_RESTARTS_TOTAL, &[("role", "actor")]), Some(1.0));
+    assert_eq!(s.get("roam_scrape_up", &[("instance", "actor-1")]), Some(1.0));
+    assert_eq!(s.get("roam_scrape_up", &[("instance", "learner")]), Some(0.0));
+    shutdown.cancel();
+    for t in tasks {
+        t.await.unwrap().unwrap();
+    }
 }
