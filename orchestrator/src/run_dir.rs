@@ -47,19 +47,34 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
 }
 
 /// Columns of `episodes.csv`.
-pub const EPISODE_COLUMNS: [&str; 7] =
-    ["step", "actor", "return", "length", "outcome", "policy_version", "wall_time_s"];
+/// The first seven are those `orchestrator train` writes, so one plotting script
+/// reads both; `up` adds the policy version and the wall time.
+pub const EPISODE_COLUMNS: [&str; 9] = [
+    "env_step",
+    "actor",
+    "episode",
+    "return",
+    "length",
+    "outcome",
+    "success_rate_50",
+    "policy_version",
+    "wall_time_s",
+];
 
 /// One row of `episodes.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeRow {
     /// Environment steps of the whole run when the episode ended.
-    pub step: u64,
+    pub env_step: u64,
     pub actor: u32,
+    /// The actor's episode counter.
+    pub episode: u64,
     pub episode_return: f64,
     pub length: u32,
     /// `success`, `collision`, `timeout`.
     pub outcome: String,
+    /// The actor's success rate over its last 50 episodes, this one included.
+    pub success_rate_50: f64,
     /// Version of the policy that acted at the episode's end.
     pub policy_version: u64,
     /// Seconds since the run started.
@@ -392,11 +407,13 @@ pub struct EpisodeWriter(pub CsvWriter);
 impl EpisodeWriter {
     pub fn write(&mut self, row: &EpisodeRow) -> Result<(), RunDirError> {
         self.0.write_row(&[
-            &row.step,
+            &row.env_step,
             &row.actor,
+            &row.episode,
             &row.episode_return,
             &row.length,
             &row.outcome,
+            &format_args!("{:.4}", row.success_rate_50),
             &row.policy_version,
             &format_args!("{:.3}", row.wall_time_s),
         ])
@@ -458,11 +475,13 @@ mod tests {
         {
             let mut w = run.episodes_writer().unwrap();
             w.write(&EpisodeRow {
-                step: 10,
+                env_step: 10,
                 actor: 0,
+                episode: 1,
                 episode_return: 1.5,
                 length: 10,
                 outcome: "success".into(),
+                success_rate_50: 1.0,
                 policy_version: 2,
                 wall_time_s: 0.25,
             })
@@ -476,23 +495,25 @@ mod tests {
         {
             let mut w = run.episodes_writer().unwrap();
             w.write(&EpisodeRow {
-                step: 30,
+                env_step: 30,
                 actor: 1,
+                episode: 1,
                 episode_return: -2.0,
                 length: 20,
                 outcome: "a,\"b\"".into(),
+                success_rate_50: 0.0,
                 policy_version: 3,
                 wall_time_s: 1.0,
             })
             .unwrap();
-            assert!(matches!(w.0.write_row(&[&1]), Err(RunDirError::RowWidth { found: 1, expected: 7, .. })));
+            assert!(matches!(w.0.write_row(&[&1]), Err(RunDirError::RowWidth { found: 1, expected: 9, .. })));
         }
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(
             text,
-            "step,actor,return,length,outcome,policy_version,wall_time_s\n\
-             10,0,1.5,10,success,2,0.250\n\
-             30,1,-2,20,\"a,\"\"b\"\"\",3,1.000\n"
+            "env_step,actor,episode,return,length,outcome,success_rate_50,policy_version,wall_time_s\n\
+             10,0,1,1.5,10,success,1.0000,2,0.250\n\
+             30,1,1,-2,20,\"a,\"\"b\"\"\",0.0000,3,1.000\n"
         );
         let e = run.learner_writer(&["update", "critic_loss"]).unwrap();
         drop(e);
