@@ -92,7 +92,7 @@ pub struct DummyUpArgs {
     /// Grace period between SIGTERM and SIGKILL, in milliseconds.
     #[arg(long, default_value_t = 5000)]
     pub stop_timeout_ms: u64,
-    /// Serve the supervisor's /metrics and /status here.
+    /// Serve the aggregate /metrics (children + supervisor) and /status here.
     #[arg(long)]
     pub metrics_addr: Option<std::net::SocketAddr>,
 }

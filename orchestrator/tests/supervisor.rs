@@ -228,10 +228,17 @@ async fn a_child_deaf_to_sigterm_is_killed_after_the_grace_period() {
 
 /// Starts `orchestrator dummy-up` with the given NAME:ROLE children and waits until
 /// they are all healthy; returns the supervisor, its children's pids, the ports.
-async fn start_dummy_up(children: &[(&str, &str)], stop_log: &PathBuf) -> (tokio::process::Child, Vec<u32>) {
+async fn start_dummy_up(
+    children: &[(&str, &str)],
+    stop_log: &PathBuf,
+    metrics_port: Option<u16>,
+) -> (tokio::process::Child, Vec<u32>) {
     let ports: Vec<u16> = children.iter().map(|_| free_port()).collect();
     let mut cmd = tokio::process::Command::new(EXE);
     cmd.arg("dummy-up").arg("--stop-log").arg(stop_log);
+    if let Some(port) = metrics_port {
+        cmd.arg("--metrics-addr").arg(format!("127.0.0.1:{port}"));
+    }
     for ((name, role), port) in children.iter().zip(&ports) {
         cmd.arg("--child").arg(format!("{name}:{role}:{port}"));
     }
@@ -261,7 +268,7 @@ async fn sigterm_to_the_supervisor_stops_all_children_actors_first_learner_last(
     let log = stop_log("order");
     let children =
         [("learner", "learner"), ("inference", "inference"), ("actor-0", "actor"), ("actor-1", "actor")];
-    let (mut supervisor, kids) = start_dummy_up(&children, &log).await;
+    let (mut supervisor, kids) = start_dummy_up(&children, &log, None).await;
     let _reaper = Reaper(kids.clone());
     kill(supervisor.id().unwrap(), libc::SIGTERM);
     let status = tokio::time::timeout(PATIENCE, supervisor.wait()).await.expect("supervisor exits").unwrap();
@@ -287,7 +294,8 @@ async fn sigterm_to_the_supervisor_stops_all_children_actors_first_learner_last(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_of_the_supervisor_takes_the_children_down() {
     let log = stop_log("pdeathsig");
-    let (mut supervisor, kids) = start_dummy_up(&[("learner", "learner"), ("actor-0", "actor")], &log).await;
+    let (mut supervisor, kids) =
+        start_dummy_up(&[("learner", "learner"), ("actor-0", "actor")], &log, None).await;
     let _reaper = Reaper(kids.clone());
     kill(supervisor.id().unwrap(), libc::SIGKILL);
     supervisor.wait().await.unwrap();
@@ -297,5 +305,55 @@ async fn kill_9_of_the_supervisor_takes_the_children_down() {
         std::fs::read_to_string(&log).unwrap().lines().map(str::to_owned).collect();
     stopped.sort();
     assert_eq!(stopped, ["actor-0", "learner"]);
+    std::fs::remove_file(&log).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_aggregate_endpoint_merges_children_and_counts_a_restart() {
+    let log = stop_log("aggregate");
+    let port = free_port();
+    let children = [("learner", "learner"), ("actor-0", "actor"), ("actor-1", "actor")];
+    let (mut supervisor, kids) = start_dummy_up(&children, &log, Some(port)).await;
+    let mut reaper = Reaper(kids.clone());
+    let url = format!("http://127.0.0.1:{port}/metrics");
+    let scrape = || async {
+        let samples = roam_telemetry::scrape(&url, None, Duration::from_secs(5)).await.unwrap();
+        Samples::new(samples)
+    };
+    // The dummies count one env step per 10 ms each: the sum over all three grows.
+    let first = scrape().await.get("roam_env_steps_total", &[]).expect("summed env steps");
+    let s = loop {
+        let s = scrape().await;
+        if s.get("roam_env_steps_total", &[]).unwrap() > first {
+            break s;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(s.get("roam_scrape_up", &[("instance", "actor-1")]), Some(1.0));
+    assert_eq!(s.matching("roam_success_rate", &[("role", "actor")]).count(), 2, "one gauge per actor");
+    assert_eq!(s.get("roam_process_restarts_total", &[("role", "actor")]), None, "no restart yet");
+
+    // kill -9 of one actor: restarted and counted in the aggregate view.
+    let status_url = format!("http://127.0.0.1:{port}/status");
+    let status: serde_json::Value =
+        serde_json::from_str(&http_get(&status_url, None, PATIENCE).await.unwrap().body).unwrap();
+    let victim = status["children"][1]["pid"].as_u64().unwrap() as u32;
+    assert_eq!(status["children"][1]["name"], "actor-0");
+    kill(victim, libc::SIGKILL);
+    let start = Instant::now();
+    loop {
+        let s = scrape().await;
+        if s.get("roam_process_restarts_total", &[("role", "actor")]) == Some(1.0)
+            && s.get("roam_scrape_up", &[("instance", "actor-0")]) == Some(1.0)
+        {
+            break;
+        }
+        assert!(start.elapsed() < PATIENCE, "restart never showed in the aggregate");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    reaper.0.extend(children_of(supervisor.id().unwrap()));
+    kill(supervisor.id().unwrap(), libc::SIGTERM);
+    assert!(tokio::time::timeout(PATIENCE, supervisor.wait()).await.unwrap().unwrap().success());
+    assert!(reaper.0.iter().all(|&p| !alive(p)), "children left after shutdown");
     std::fs::remove_file(&log).unwrap();
 }

@@ -12,7 +12,8 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use roam_telemetry::{
-    ActorMetrics, CancellationToken, Endpoints, MetricsServer, Registry, ServerConfig, SupervisorMetrics,
+    ActorMetrics, AggregateView, CancellationToken, Endpoints, MetricsServer, Registry, ServerConfig,
+    SupervisorMetrics, Target,
 };
 use tokio::signal::unix::{SignalKind, signal};
 
@@ -76,6 +77,7 @@ pub fn child(args: DummyChildArgs) -> anyhow::Result<()> {
 pub fn up(args: DummyUpArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("locating the orchestrator binary")?;
     let mut specs = Vec::new();
+    let mut targets = Vec::new();
     for c in &args.children {
         let parts: Vec<&str> = c.split(':').collect();
         let [name, role, port] = parts[..] else { bail!("--child {c:?}: expected NAME:ROLE:PORT") };
@@ -87,6 +89,7 @@ pub fn up(args: DummyUpArgs) -> anyhow::Result<()> {
             child_args.push("--stop-log".into());
             child_args.push(log.display().to_string());
         }
+        targets.push(Target::new(role, name, format!("http://127.0.0.1:{port}/metrics")));
         let fast =
             Backoff { initial: Duration::from_millis(50), max: Duration::from_secs(1), ..Backoff::default() };
         specs.push(
@@ -112,7 +115,13 @@ pub fn up(args: DummyUpArgs) -> anyhow::Result<()> {
         let server = match args.metrics_addr {
             Some(addr) => {
                 let status = supervisor.status();
-                let endpoints = Endpoints::registry(Arc::new(registry)).with_status(move || {
+                // The aggregate view `up` serves: every child merged with our own metrics.
+                let view = AggregateView::new(targets).with_local(
+                    "orchestrator",
+                    "orchestrator",
+                    Arc::new(registry),
+                );
+                let endpoints = view.endpoints().with_status(move || {
                     let children = status.snapshot();
                     async move { serde_json::json!({ "children": children }) }
                 });
