@@ -137,7 +137,8 @@ fn valid_name(name: &str) -> bool {
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':')
 }
 
-type Parsed<'a> = (&'a str, Vec<(String, String)>, f64);
+type Labels = Vec<(String, String)>;
+type Parsed<'a> = (&'a str, Labels, f64);
 
 fn parse_sample_line(line: &str) -> Result<Parsed<'_>, &'static str> {
     let name_end = line.find(|c: char| c == '{' || c.is_whitespace()).ok_or("sample without a value")?;
@@ -168,7 +169,7 @@ fn parse_sample_line(line: &str) -> Result<Parsed<'_>, &'static str> {
 
 /// Parses `k="v",k2="v2"}` (the opening brace already consumed); returns the labels
 /// and the text after the closing brace.
-fn parse_labels(mut s: &str) -> Result<(Vec<(String, String)>, &str), &'static str> {
+fn parse_labels(mut s: &str) -> Result<(Labels, &str), &'static str> {
     let mut labels = Vec::new();
     loop {
         s = s.trim_start();

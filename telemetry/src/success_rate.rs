@@ -119,7 +119,7 @@ mod tests {
         let mut x: u64 = 12345;
         for _ in 0..1000 {
             x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let success = (x >> 33) % 3 == 0;
+            let success = (x >> 33).is_multiple_of(3);
             let ret = ((x >> 20) % 1000) as f64 / 7.0 - 50.0;
             w.record(success, ret);
             all.push((success, ret));
