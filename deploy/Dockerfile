@@ -5,7 +5,8 @@
 #   docker build -f deploy/Dockerfile -t roam:dev .
 
 # ---- builder: the whole workspace, release build of the orchestrator only ----
-FROM rust:1.90-bookworm AS builder
+# The toolchain the project is built and tested with (rustc 1.95; MSRV 1.90).
+FROM rust:1.95-bookworm AS builder
 WORKDIR /src
 COPY . .
 # Cache the registry and target folder between builds (BuildKit); copy the binary out

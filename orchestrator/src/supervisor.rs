@@ -14,6 +14,60 @@
 //! [`crate::signals`]), when a critical child exits for good (success: the run is
 //! over, e.g. the learner reached its budget; failure: an error), or when every
 //! child has exited for good.
+//!
+//! How `orchestrator up` puts it together with the aggregate metrics endpoint, the
+//! progress line and signal handling (ports and role flags illustrative):
+//!
+//! ```no_run
+//! # async fn up() -> anyhow::Result<()> {
+//! use std::sync::Arc;
+//! use std::time::Duration;
+//! use roam_orchestrator::backoff::RestartPolicy;
+//! use roam_orchestrator::child::{ChildSpec, HealthCheck};
+//! use roam_orchestrator::supervisor::{Supervisor, SupervisorConfig};
+//! use roam_orchestrator::{progress, signals};
+//! use roam_telemetry::{AggregateView, CancellationToken, MetricsServer, Registry, ServerConfig};
+//! use roam_telemetry::{SupervisorMetrics, Target};
+//!
+//! let exe = std::env::current_exe()?;
+//! let role = |name: &str, role: &str, port: u16, args: &[&str]| {
+//!     let spec = ChildSpec::new(name, role, &exe)
+//!         .args([role, "--metrics-addr", &format!("127.0.0.1:{port}")])
+//!         .args(args.iter().copied())
+//!         .health(HealthCheck::http(format!("http://127.0.0.1:{port}/healthz")));
+//!     let target = Target::new(role, name, format!("http://127.0.0.1:{port}/metrics"));
+//!     (spec, target)
+//! };
+//! let (learner, t0) = role("learner", "learner", 9501, &[]);
+//! let (inference, t1) = role("inference", "inference", 9502, &[]);
+//! let (actor, t2) = role("actor-0", "actor", 9503, &["--id", "0"]);
+//! // Start order = dependency order; stop order is the reverse (actors first).
+//! let specs = vec![
+//!     learner.restart(RestartPolicy::never()).critical(true),
+//!     inference.restart(RestartPolicy::always()),
+//!     actor.restart(RestartPolicy::always()),
+//! ];
+//!
+//! let shutdown = CancellationToken::new();
+//! signals::cancel_on_signals(shutdown.clone())?;
+//! let mut registry = Registry::default();
+//! let supervisor = Supervisor::new(SupervisorConfig::default(), SupervisorMetrics::register(&mut registry));
+//! let view = AggregateView::new(vec![t0, t1, t2]).with_local("orchestrator", "orchestrator", Arc::new(registry));
+//! let status = supervisor.status();
+//! let endpoints = view.clone().endpoints().with_status(move || {
+//!     let children = status.snapshot();
+//!     async move { serde_json::json!({ "children": children }) }
+//! });
+//! let stop_aux = CancellationToken::new();
+//! let server = MetricsServer::bind(&ServerConfig::default(), endpoints).await?.spawn(stop_aux.clone());
+//! tokio::spawn(progress::log_progress(view, Duration::from_secs(5), stop_aux.clone()));
+//!
+//! let report = supervisor.run(specs, shutdown).await; // learner done, Ctrl-C, or an error
+//! stop_aux.cancel();
+//! server.await??;
+//! println!("{}", serde_json::to_string(&report?)?);
+//! # Ok(()) }
+//! ```
 
 use std::collections::HashSet;
 use std::process::ExitStatus;
