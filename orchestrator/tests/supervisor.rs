@@ -357,3 +357,15 @@ async fn the_aggregate_endpoint_merges_children_and_counts_a_restart() {
     assert!(reaper.0.iter().all(|&p| !alive(p)), "children left after shutdown");
     std::fs::remove_file(&log).unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ctrl_c_stops_the_supervisor_like_sigterm() {
+    let log = stop_log("sigint");
+    let (mut supervisor, kids) = start_dummy_up(&[("actor-0", "actor")], &log, None).await;
+    let _reaper = Reaper(kids.clone());
+    kill(supervisor.id().unwrap(), libc::SIGINT);
+    assert!(tokio::time::timeout(PATIENCE, supervisor.wait()).await.unwrap().unwrap().success());
+    assert!(kids.iter().all(|&p| !alive(p)));
+    assert_eq!(std::fs::read_to_string(&log).unwrap(), "actor-0\n");
+    std::fs::remove_file(&log).unwrap();
+}

@@ -1,7 +1,7 @@
 //! Merges the expositions of several role processes into the orchestrator's one
 //! aggregate `/metrics` view.
 //!
-//! Cumulative samples (counters, histogram and summary buckets/sums/counts) are
+//! Cumulative samples (counters, histogram buckets/sums/counts, summary sums/counts) are
 //! summed per label set across all sources, so `roam_env_steps_total` is the total
 //! of all actors and `roam_inference_latency_seconds_bucket{le}` the histogram of all
 //! inference servers. Gauges (and untyped samples) do not add up meaningfully —
@@ -56,7 +56,10 @@ pub fn aggregate(sources: &[Source]) -> Vec<Sample> {
                 );
                 continue;
             }
-            if kind.is_cumulative() {
+            // A summary's quantiles are not counts: they stay per source like gauges.
+            let cumulative =
+                kind.is_cumulative() && !(kind == MetricKind::Summary && sample.label("quantile").is_some());
+            if cumulative {
                 let mut key_labels = sample.labels.clone();
                 key_labels.sort();
                 match sums.get(&(sample.name.clone(), key_labels.clone())) {
@@ -226,6 +229,16 @@ mod tests {
         // One TYPE line per family even though four sources contributed.
         let text = encode_samples(&merged);
         assert_eq!(text.matches("# TYPE lat histogram").count(), 1);
+    }
+
+    #[test]
+    fn summary_quantiles_stay_per_source() {
+        let text = "# TYPE s summary\ns{quantile=\"0.5\"} 0.2\ns_sum 3\ns_count 10\n";
+        let merged = aggregate(&[src("a", "a-0", text), src("a", "a-1", text)]);
+        let s = Samples::new(merged);
+        assert_eq!(s.get("s_count", &[]), Some(20.0));
+        assert_eq!(s.get("s", &[("quantile", "0.5"), ("instance", "a-1")]), Some(0.2));
+        assert_eq!(s.matching("s", &[]).count(), 2);
     }
 
     #[test]
