@@ -14,5 +14,7 @@ fn main() -> anyhow::Result<()> {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
             BenchCommand::Transport(args) => cmd::bench_transport::run(args),
         },
+        Command::DummyChild(args) => cmd::dummy::child(args),
+        Command::DummyUp(args) => cmd::dummy::up(args),
     }
 }

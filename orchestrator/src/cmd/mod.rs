@@ -2,3 +2,4 @@
 
 pub mod bench_sim;
 pub mod bench_transport;
+pub mod dummy;
