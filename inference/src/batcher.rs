@@ -83,7 +83,7 @@ impl Batcher {
         // Swap only here, between batches: a batch is computed by exactly one version.
         if let Some(v) = slot.swap_if_ready() {
             stats.weight_swaps.fetch_add(1, Ordering::Relaxed);
-            stats.policy_version.store(v, Ordering::Relaxed);
+            stats.set_policy_version(v);
             tracing::debug!(version = v, "policy swapped in");
         }
         self.obs.clear();
@@ -91,6 +91,8 @@ impl Batcher {
         if !self.take(ep)? {
             ep.wait(self.cfg.idle_poll())?;
             if !self.take(ep)? {
+                // Rejected requests never make a batch: keep their metric current while idle.
+                stats.sync_rejections();
                 return Ok(0);
             }
         }
@@ -125,20 +127,22 @@ impl Batcher {
             let n = t.batch * self.act_dim;
             ep.respond(t, &out[row..row + n], version)?;
             row += n;
-            stats.latency_us.observe(taken.elapsed().as_micros() as u64);
+            stats.observe_latency_us(taken.elapsed().as_micros() as u64);
         }
         let answered = self.tickets.len();
         stats.batches.fetch_add(1, Ordering::Relaxed);
         stats.requests.fetch_add(answered as u64, Ordering::Relaxed);
         stats.rows.fetch_add(rows as u64, Ordering::Relaxed);
-        stats.batch_size.observe(rows as u64);
-        self.prune();
+        stats.observe_batch(rows);
+        self.prune(stats);
         Ok(answered)
     }
 
-    fn prune(&mut self) {
+    /// Once a second: forget silent actors, copy rejections into the metrics.
+    fn prune(&mut self, stats: &InferenceStats) {
         let now = Instant::now();
         if now.duration_since(self.last_prune) >= ACTOR_TTL {
+            stats.sync_rejections();
             self.recent_actors.retain(|_, t| now.duration_since(*t) < ACTOR_TTL);
             self.last_prune = now;
         }

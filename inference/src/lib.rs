@@ -15,7 +15,6 @@ pub mod policy;
 pub mod stats;
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 
 use roam_proto::transport::grpc::{self, GrpcWeightsSource};
 use roam_proto::transport::{
@@ -107,7 +106,7 @@ pub fn run(
     {
         return Err(InferenceError::Policy("the spare policy's shape differs from the active one".into()));
     }
-    stats.policy_version.store(policies.version, Ordering::Relaxed);
+    stats.set_policy_version(policies.version);
     // The weights thread stops with the role, and also when serving fails.
     let shutdown = shutdown.child_token();
     let InferenceTransport { mut obs, weights } = transport;

@@ -1,12 +1,16 @@
-//! Counters and histograms of the inference role, as plain atomics so the telemetry
-//! crate can export them (`roam_inference_batch_size`, `roam_inference_latency_seconds`,
-//! `roam_policy_version`, `roam_rejected_messages_total{reason}`) without this crate
-//! serving HTTP. Everything is `Relaxed`: the figures are monitoring, not control.
+//! Counters and histograms of the inference role, as plain atomics readable at any
+//! time (tests, `bench transport`, `/status`), and — when built `with_metrics` — fed
+//! into the role's `roam_telemetry::metrics::InferenceMetrics` as they happen
+//! (`roam_inference_batch_size`, `roam_inference_latency_seconds`,
+//! `roam_policy_version`, `roam_rejected_messages_total{reason}`), which the role
+//! serves with `roam_telemetry::server::MetricsServer`; this crate serves no HTTP.
+//! Everything is `Relaxed`: the figures are monitoring, not control.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use roam_proto::validate::RejectCounters;
+use roam_proto::validate::{RejectCounters, RejectReason};
+use roam_telemetry::metrics::InferenceMetrics;
 
 /// Upper bounds of the batch-size histogram buckets (rows), Prometheus `le` style.
 pub const BATCH_BUCKETS: [u64; 10] = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512];
@@ -88,6 +92,10 @@ pub struct InferenceStats {
     pub latency_us: Histogram<12>,
     /// Rejected messages by reason, shared with the transport endpoints.
     pub rejected: Arc<RejectCounters>,
+    /// The Prometheus metrics these figures also go to, if the role serves any.
+    pub metrics: Option<InferenceMetrics>,
+    /// Rejections already copied into `metrics` (the counters are synced as deltas).
+    exported_rejections: [AtomicU64; 5],
 }
 
 impl InferenceStats {
@@ -102,6 +110,49 @@ impl InferenceStats {
             batch_size: Histogram::new(BATCH_BUCKETS),
             latency_us: Histogram::new(LATENCY_BUCKETS_US),
             rejected,
+            metrics: None,
+            exported_rejections: std::array::from_fn(|_| AtomicU64::new(0)),
+        }
+    }
+
+    /// Stats that also feed the role's Prometheus metrics.
+    pub fn with_metrics(rejected: Arc<RejectCounters>, metrics: InferenceMetrics) -> Self {
+        InferenceStats { metrics: Some(metrics), ..Self::new(rejected) }
+    }
+
+    /// One answered batch of `rows` rows.
+    pub fn observe_batch(&self, rows: usize) {
+        self.batch_size.observe(rows as u64);
+        if let Some(m) = &self.metrics {
+            m.batch_size.observe(rows as f64);
+        }
+    }
+
+    /// One answered request, `us` after it was taken off the transport.
+    pub fn observe_latency_us(&self, us: u64) {
+        self.latency_us.observe(us);
+        if let Some(m) = &self.metrics {
+            m.latency_seconds.observe(us as f64 * 1e-6);
+        }
+    }
+
+    /// The version now answering.
+    pub fn set_policy_version(&self, v: u64) {
+        self.policy_version.store(v, Ordering::Relaxed);
+        if let Some(m) = &self.metrics {
+            m.policy_version.set(v as i64);
+        }
+    }
+
+    /// Copies rejections counted by the transport since the last call into the metrics.
+    pub fn sync_rejections(&self) {
+        let Some(m) = &self.metrics else { return };
+        for (i, r) in RejectReason::ALL.iter().enumerate() {
+            let now = self.rejected.get(*r);
+            let before = self.exported_rejections[i].swap(now, Ordering::Relaxed);
+            if now > before {
+                m.rejected.inc_by(r.as_str(), now - before);
+            }
         }
     }
 

@@ -357,3 +357,41 @@ fn run_over_grpc_serves_the_published_weights() {
 fn run_over_shm_serves_the_published_weights_and_cleans_up() {
     serve_from_config(TransportKind::Shm, "s");
 }
+
+#[test]
+fn stats_feed_the_roles_prometheus_metrics() {
+    let mut registry = prometheus_client::registry::Registry::default();
+    let metrics = roam_telemetry::metrics::InferenceMetrics::register(&mut registry);
+    let counters = Arc::new(RejectCounters::default());
+    let stats = Arc::new(InferenceStats::with_metrics(counters.clone(), metrics.clone()));
+    let (ep, conn) = inproc::inference_link(limits(), counters.clone());
+    let stop = CancellationToken::new();
+    let server = {
+        let (stats, stop) = (stats.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let p = Policies { version: 3, ..policies() };
+            run(
+                &InferenceConfig::default(),
+                p,
+                InferenceTransport { obs: Box::new(ep), weights: None },
+                stats,
+                stop,
+            )
+        })
+    };
+    let mut c = conn.client(0);
+    for _ in 0..5 {
+        c.act(&[1.0, 2.0, 3.0], 1, &mut [0.0; AD]).unwrap();
+    }
+    assert!(c.act(&[f32::NAN, 2.0, 3.0], 1, &mut [0.0; AD]).is_err());
+    stop.cancel();
+    server.join().unwrap().unwrap();
+    stats.sync_rejections();
+    assert_eq!(metrics.rejected.get("non_finite"), 1);
+    let mut text = String::new();
+    prometheus_client::encoding::text::encode(&mut text, &registry).unwrap();
+    assert!(text.contains("roam_inference_batch_size_count 5"), "{text}");
+    assert!(text.contains("roam_inference_latency_seconds_count 5"), "{text}");
+    assert!(text.contains("roam_policy_version 3"), "{text}");
+    assert!(text.contains("roam_rejected_messages_total{reason=\"non_finite\"} 1"), "{text}");
+}
