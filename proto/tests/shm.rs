@@ -208,3 +208,38 @@ fn segments_of_a_killed_role_are_removed() {
     roam_proto::shm::cleanup_dead_nodes(&links.cfg).unwrap();
     assert_clean(&links, &prefix, &root);
 }
+
+#[test]
+fn many_actors_share_one_server() {
+    let (links, prefix, root) = links("many");
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut ep = links.obs_endpoint(counters.clone()).unwrap();
+        // More clients than iceoryx2's default service limits allow.
+        let clients: Vec<_> = (0..24).map(|id| links.action_client(id).unwrap()).collect();
+        let server = std::thread::spawn(move || {
+            echo(&mut ep, 24 * 3);
+            ep
+        });
+        let actors: Vec<_> = clients
+            .into_iter()
+            .enumerate()
+            .map(|(id, mut c)| {
+                std::thread::spawn(move || {
+                    for k in 0..3 {
+                        let obs = obs_rows(2, (id * 10 + k) as f32);
+                        let mut a = vec![0.0; 2 * ACT_DIM];
+                        c.act(&obs, 2, &mut a).unwrap();
+                        assert_eq!(a, expected_actions(&obs, 2));
+                    }
+                })
+            })
+            .collect();
+        let ep = server.join().unwrap();
+        for a in actors {
+            a.join().unwrap();
+        }
+        drop(ep);
+    }
+    assert_clean(&links, &prefix, &root);
+}
