@@ -197,3 +197,30 @@ fn weights_stream_delivers_the_newest_version() {
     assert!(w.flat.iter().all(|&x| x == 0.25));
     stop.cancel();
 }
+
+#[test]
+fn actor_client_survives_an_inference_server_restart() {
+    let counters = Arc::new(RejectCounters::default());
+    let (ep, addr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), CancellationToken::new()).unwrap();
+    let serve = |mut ep: grpc::GrpcObsEndpoint, n| {
+        std::thread::spawn(move || {
+            echo(&mut ep, n);
+            ep
+        })
+    };
+    let first = serve(ep, 1);
+    let mut c = GrpcActionClient::connect(&addr.to_string(), 0, T).unwrap();
+    let obs = obs_rows(1, 1.0);
+    let mut a = vec![0.0; ACT_DIM];
+    c.act(&obs, 1, &mut a).unwrap();
+    drop(first.join().unwrap()); // the server goes away
+    let (ep, addr2) =
+        grpc::serve_inference(&addr.to_string(), limits(), counters, CancellationToken::new()).unwrap();
+    assert_eq!(addr, addr2);
+    let second = serve(ep, 1);
+    let obs = obs_rows(1, 2.0);
+    c.act(&obs, 1, &mut a).unwrap();
+    assert_eq!(a, expected_actions(&obs, 1));
+    drop(second.join().unwrap());
+}

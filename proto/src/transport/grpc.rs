@@ -272,11 +272,12 @@ impl ObsEndpoint for GrpcObsEndpoint {
 
 // ---------------------------------------------------------------- inference client
 
-/// An actor's gRPC client: one bidirectional `Act` stream.
+/// An actor's gRPC client: one bidirectional `Act` stream, reopened when it breaks.
 pub struct GrpcActionClient {
     rt: Runtime,
     tx: mpsc::Sender<pb::ObsBatch>,
     inbound: Streaming<pb::ActionBatch>,
+    addr: String,
     actor_id: u32,
     seq: u64,
     timeout: Duration,
@@ -287,20 +288,61 @@ impl GrpcActionClient {
     /// for the connection and later for each answer.
     pub fn connect(addr: &str, actor_id: u32, timeout: Duration) -> Result<Self, TransportError> {
         let rt = runtime(0, "roam-grpc-act")?;
-        let (tx, rx) = mpsc::channel(2);
-        let inbound = rt.block_on(async {
-            let ch = connect_channel(addr, timeout).await?;
-            let mut client = InferenceClient::new(ch)
-                .max_decoding_message_size(MAX_MESSAGE_BYTES)
-                .max_encoding_message_size(MAX_MESSAGE_BYTES);
-            let resp = tokio::time::timeout(timeout, client.act(ReceiverStream::new(rx)))
-                .await
-                .map_err(|_| TransportError::Timeout(timeout))?
-                .map_err(from_status)?;
-            Ok::<_, TransportError>(resp.into_inner())
-        })?;
-        Ok(GrpcActionClient { rt, tx, inbound, actor_id, seq: 0, timeout })
+        let (tx, inbound) = rt.block_on(open_act_stream(addr, timeout))?;
+        Ok(GrpcActionClient { rt, tx, inbound, addr: addr.to_string(), actor_id, seq: 0, timeout })
     }
+
+    /// One round trip on the current stream.
+    fn round_trip(&mut self, msg: pb::ObsBatch) -> Result<pb::ActionBatch, TransportError> {
+        let (tx, inbound, timeout) = (&self.tx, &mut self.inbound, self.timeout);
+        self.rt.block_on(async {
+            tx.send(msg).await.map_err(|_| TransportError::Disconnected("Act stream closed".into()))?;
+            match tokio::time::timeout(timeout, inbound.message()).await {
+                Err(_) => Err(TransportError::Timeout(timeout)),
+                Ok(Err(s)) => Err(from_status(s)),
+                Ok(Ok(None)) => {
+                    Err(TransportError::Disconnected("inference server ended the Act stream".into()))
+                }
+                Ok(Ok(Some(m))) => Ok(m),
+            }
+        })
+    }
+
+    /// Opens a new stream, retrying with back-off until `timeout` has passed (a
+    /// restarted inference server takes a moment to listen again).
+    fn reconnect(&mut self) -> Result<(), TransportError> {
+        let deadline = std::time::Instant::now() + self.timeout;
+        let mut backoff = Duration::from_millis(20);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.rt.block_on(open_act_stream(&self.addr, left.max(Duration::from_millis(100)))) {
+                Ok((tx, inbound)) => {
+                    (self.tx, self.inbound) = (tx, inbound);
+                    tracing::info!(addr = %self.addr, actor = self.actor_id, "Act stream reopened");
+                    return Ok(());
+                }
+                Err(e) if std::time::Instant::now() >= deadline => return Err(e),
+                Err(_) => std::thread::sleep(backoff.min(left)),
+            }
+            backoff = (backoff * 2).min(Duration::from_millis(500));
+        }
+    }
+}
+
+async fn open_act_stream(
+    addr: &str,
+    timeout: Duration,
+) -> Result<(mpsc::Sender<pb::ObsBatch>, Streaming<pb::ActionBatch>), TransportError> {
+    let (tx, rx) = mpsc::channel(2);
+    let ch = connect_channel(addr, timeout).await?;
+    let mut client = InferenceClient::new(ch)
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let resp = tokio::time::timeout(timeout, client.act(ReceiverStream::new(rx)))
+        .await
+        .map_err(|_| TransportError::Timeout(timeout))?
+        .map_err(from_status)?;
+    Ok((tx, resp.into_inner()))
 }
 
 impl ActionClient for GrpcActionClient {
@@ -313,18 +355,16 @@ impl ActionClient for GrpcActionClient {
             batch: batch as u32,
             obs: obs.to_vec(),
         };
-        let (tx, inbound, timeout) = (&self.tx, &mut self.inbound, self.timeout);
-        let reply = self.rt.block_on(async {
-            tx.send(msg).await.map_err(|_| TransportError::Disconnected("Act stream closed".into()))?;
-            match tokio::time::timeout(timeout, inbound.message()).await {
-                Err(_) => Err(TransportError::Timeout(timeout)),
-                Ok(Err(s)) => Err(from_status(s)),
-                Ok(Ok(None)) => {
-                    Err(TransportError::Disconnected("inference server ended the Act stream".into()))
-                }
-                Ok(Ok(Some(m))) => Ok(m),
+        // A broken stream (inference server restarted) is reopened once and the batch
+        // resent: inference is stateless, so a resend cannot double-count anything.
+        let reply = match self.round_trip(msg.clone()) {
+            Err(e @ (TransportError::Disconnected(_) | TransportError::Status(_))) => {
+                tracing::warn!(actor = self.actor_id, "Act stream lost ({e}); reconnecting");
+                self.reconnect()?;
+                self.round_trip(msg)?
             }
-        })?;
+            other => other?,
+        };
         if reply.actions.len() != actions.len() {
             return Err(TransportError::Other(format!(
                 "{} action floats returned, caller expects {}",
