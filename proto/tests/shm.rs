@@ -111,7 +111,8 @@ fn act_round_trip_rejection_and_cleanup() {
 
 #[test]
 fn act_without_a_server_is_an_error_not_a_hang() {
-    let (links, prefix, root) = links("noserver");
+    let (mut links, prefix, root) = links("noserver");
+    links.timeout = Duration::from_millis(200);
     {
         let mut c = links.action_client(0).unwrap();
         match c.act(&obs_rows(1, 0.0), 1, &mut [0.0; ACT_DIM]) {
@@ -240,6 +241,50 @@ fn many_actors_share_one_server() {
             a.join().unwrap();
         }
         drop(ep);
+    }
+    assert_clean(&links, &prefix, &root);
+}
+
+#[test]
+fn actor_client_survives_an_inference_server_restart() {
+    let (links, prefix, root) = links("restart");
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut c = links.action_client(0).unwrap();
+        for round in 0..2 {
+            let mut ep = links.obs_endpoint(counters.clone()).unwrap();
+            let server = std::thread::spawn(move || {
+                echo(&mut ep, 1);
+                ep
+            });
+            let obs = obs_rows(1, round as f32);
+            let mut a = vec![0.0; ACT_DIM];
+            c.act(&obs, 1, &mut a).unwrap();
+            assert_eq!(a, expected_actions(&obs, 1));
+            drop(server.join().unwrap()); // the server goes away; the next round starts a new one
+        }
+    }
+    assert_clean(&links, &prefix, &root);
+}
+
+#[test]
+fn actor_waits_for_a_server_that_comes_up_late() {
+    let (links, prefix, root) = links("late");
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut c = links.action_client(0).unwrap();
+        let links2 = ShmLinks::new(links.cfg.clone(), limits());
+        let server = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            let mut ep = links2.obs_endpoint(counters).unwrap();
+            echo(&mut ep, 1);
+            ep
+        });
+        let obs = obs_rows(1, 3.0);
+        let mut a = vec![0.0; ACT_DIM];
+        c.act(&obs, 1, &mut a).unwrap();
+        assert_eq!(a, expected_actions(&obs, 1));
+        drop(server.join().unwrap());
     }
     assert_clean(&links, &prefix, &root);
 }

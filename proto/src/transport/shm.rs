@@ -164,6 +164,7 @@ impl ShmLinks {
             seq: 0,
             spin: self.spin,
             timeout: self.timeout,
+            run: self.cfg.run.clone(),
         })
     }
 
@@ -255,24 +256,37 @@ pub struct ShmActionClient {
     seq: u64,
     spin: Spin,
     timeout: Duration,
+    run: String,
 }
 
 impl ActionClient for ShmActionClient {
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError> {
         self.seq += 1;
-        let mut req = self.client.loan_slice_uninit(obs.len()).map_err(ice("loaning a request"))?;
-        *req.user_header_mut() = ObsHeader {
+        let header = ObsHeader {
             seq: self.seq,
             actor_id: self.actor_id,
             dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
             batch: batch as u32,
             _pad: 0,
         };
-        let req = req.write_from_slice(obs);
-        let pending = req.send().map_err(ice("sending a request"))?;
-        if pending.number_of_server_connections() == 0 {
-            return Err(TransportError::Disconnected("no inference server on roam/<run>/obs".into()));
-        }
+        // No server yet (starting, or restarting under the supervisor): retry until the timeout.
+        let start = Instant::now();
+        let pending = loop {
+            let mut req = self.client.loan_slice_uninit(obs.len()).map_err(ice("loaning a request"))?;
+            *req.user_header_mut() = header;
+            let req = req.write_from_slice(obs);
+            let pending = req.send().map_err(ice("sending a request"))?;
+            if pending.number_of_server_connections() > 0 {
+                break pending;
+            }
+            if start.elapsed() >= self.timeout {
+                return Err(TransportError::Disconnected(format!(
+                    "no inference server on roam/{}/obs within {:?}",
+                    self.run, self.timeout
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        };
         let mut got = None;
         let mut fail = None;
         let ready = self.spin.wait_until(self.timeout, || match pending.receive() {
