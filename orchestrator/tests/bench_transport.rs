@@ -1,0 +1,58 @@
+//! `orchestrator bench transport` as a user runs it: the JSON last line and bad input.
+
+use std::process::Command;
+
+fn orchestrator(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_orchestrator"))
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn json_last_line_has_round_trip_and_broadcast_figures() {
+    for transport in ["inproc", "shm", "grpc"] {
+        let out = orchestrator(&[
+            "bench",
+            "transport",
+            "--transport",
+            transport,
+            "--batch",
+            "4",
+            "--seconds",
+            "0.1",
+            "--json",
+        ]);
+        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let rt = &v["round_trip"][0];
+        assert_eq!(rt["transport"], transport);
+        assert_eq!(rt["batch"], 4);
+        assert!(rt["n"].as_u64().unwrap() > 0);
+        assert!(rt["p50_us"].as_f64().unwrap() > 0.0);
+        assert!(rt["p99_us"].as_f64().unwrap() >= rt["p50_us"].as_f64().unwrap());
+        let w = &v["weights"][0];
+        assert_eq!(w["floats"], 72706);
+        assert_eq!(w["n"], 30);
+        assert!(v["raw_forward_rows_per_s_batch64"].as_f64().unwrap() > 0.0);
+    }
+}
+
+#[test]
+fn bad_arguments_are_named() {
+    let out = orchestrator(&["bench", "transport", "--seconds", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds 0 is not in (0, 600]"));
+    let out = orchestrator(&["bench", "transport", "--batch", "1000"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--batch 1000 is not in 1..=256"));
+    let out = orchestrator(&["bench", "transport", "--transport", "pigeon"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not one of grpc, shm, inproc"));
+    let out = orchestrator(&["bench", "transport", "--policy", "cnn"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear"));
+}
