@@ -1,3 +1,24 @@
 //! roam's global planner (PAPER.md §4): a probabilistic roadmap whose edges are
 //! judged by the learned critic (eq. 27), followed hop by hop with the local RL
-//! policy; and POMDP belief-space compression (PAPER.md §2).
+//! policy; and state-space reduction (PAPER.md §2): NMF of laser scans and POMDP
+//! belief-space compression (pruning, eqs. 14–17, the error bound eq. 18, VDC-NMF).
+//!
+//! The learning core (`roam-rl`) is not a dependency of the algorithms here: the
+//! planner is generic over the two small traits of [`policy`] ([`LocalPolicy`],
+//! [`ActionValue`]) so a trained TD3 actor/critic, or the hand-written controllers
+//! of [`policy`], plug in alike.
+
+pub mod error;
+//TMP pub mod experiment;
+//TMP pub mod navigator;
+//TMP pub mod nmf;
+pub mod policy;
+//TMP pub mod pomdp;
+pub mod prm;
+//TMP pub mod render;
+pub mod search;
+
+pub use error::PlanError;
+//TMP pub use navigator::{HopReport, NavReport, Navigator, NavigatorConfig};
+pub use policy::{ActionValue, ClearanceCritic, GoToGoal, LocalPolicy, ObsTransform};
+pub use prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
