@@ -9,16 +9,16 @@
 //! of [`policy`], plug in alike.
 
 pub mod error;
-//TMP pub mod experiment;
-//TMP pub mod navigator;
+pub mod experiment;
+pub mod navigator;
 //TMP pub mod nmf;
 pub mod policy;
 //TMP pub mod pomdp;
 pub mod prm;
-//TMP pub mod render;
+pub mod render;
 pub mod search;
 
 pub use error::PlanError;
-//TMP pub use navigator::{HopReport, NavReport, Navigator, NavigatorConfig};
+pub use navigator::{HopReport, NavReport, Navigator, NavigatorConfig};
 pub use policy::{ActionValue, ClearanceCritic, GoToGoal, LocalPolicy, ObsTransform};
 pub use prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};

@@ -1,0 +1,191 @@
+//! The PRM experiment of PAPER.md §4: the same scene, sampled points and queries,
+//! with edges judged by value linkage (eq. 27) and by straight-line collision
+//! checking; each found path is then driven hop by hop with the local policy.
+//! Pure: returns the numbers (and the roadmaps for pictures); printing and files
+//! are the caller's business (`examples/prm_experiment.rs`).
+//!
+//! Queries are the start/goal pairs of `NavEnv::reset(Some(seed))` for
+//! `seed = query_seed, query_seed + 1, …` (free, with the env's clearance and
+//! distance bounds, random start heading), so both strategies answer the same
+//! queries.
+
+use crate::error::PlanError;
+use crate::navigator::{Navigator, NavigatorConfig};
+use crate::policy::{ActionValue, LocalPolicy};
+use crate::prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
+use roam_sim::nav::{NavEnv, RobotState, Vec2};
+use roam_sim::{Env, Outcome};
+
+/// Experiment parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrmExperimentConfig {
+    pub prm: PrmConfig,
+    pub linkage: ValueLinkageConfig,
+    /// Extra margin of the straight-line check beyond the robot radius (m). Default: `0.05`.
+    pub straight_line_margin: f64,
+    pub navigator: NavigatorConfig,
+    /// Start/goal queries. Default: `20`.
+    pub queries: usize,
+    /// Seed of the first query. Default: `1000`.
+    pub query_seed: u64,
+}
+
+impl Default for PrmExperimentConfig {
+    fn default() -> Self {
+        Self {
+            prm: PrmConfig::default(),
+            linkage: ValueLinkageConfig::default(),
+            straight_line_margin: 0.05,
+            navigator: NavigatorConfig { record_trajectory: false, ..Default::default() },
+            queries: 20,
+            query_seed: 1000,
+        }
+    }
+}
+
+/// Results of one strategy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrategyResult {
+    pub strategy: &'static str,
+    /// Directed edges of the roadmap (a straight-line link counts twice).
+    pub edges: usize,
+    /// Directed pairs judged while building.
+    pub pairs_checked: usize,
+    pub queries: usize,
+    pub paths_found: usize,
+    /// Mean length of the found paths (m); 0 when none.
+    pub mean_path_length: f64,
+    pub hops: usize,
+    pub hop_successes: usize,
+    /// Queries whose every hop succeeded.
+    pub goals_reached: usize,
+}
+
+impl StrategyResult {
+    pub fn hop_success_rate(&self) -> f64 {
+        if self.hops == 0 { 0.0 } else { self.hop_successes as f64 / self.hops as f64 }
+    }
+}
+
+/// Both strategies side by side, and the roadmaps (for pictures).
+#[derive(Debug, Clone)]
+pub struct PrmComparison {
+    pub value_linkage: StrategyResult,
+    pub straight_line: StrategyResult,
+    pub value_map: Roadmap,
+    pub straight_map: Roadmap,
+}
+
+/// The start/goal queries of the experiment.
+pub fn queries(env: &NavEnv, n: usize, first_seed: u64) -> Vec<(RobotState, Vec2)> {
+    let mut env = env.clone();
+    let mut obs = vec![0.0; env.config().obs_dim()];
+    (0..n as u64)
+        .map(|i| {
+            env.reset(Some(first_seed + i), &mut obs);
+            (env.robot_state(), env.goal())
+        })
+        .collect()
+}
+
+/// Runs the comparison on `env`'s scene with `policy` (hops, and `π` of eq. 27)
+/// and `critic` (`Q` of eq. 27).
+pub fn compare_prm<P: LocalPolicy, C: ActionValue>(
+    env: &NavEnv,
+    policy: &mut P,
+    critic: &mut C,
+    cfg: &PrmExperimentConfig,
+) -> Result<PrmComparison, PlanError> {
+    let world = env.world().clone();
+    let qs = queries(env, cfg.queries, cfg.query_seed);
+    let prm = PrmConfig { robot_radius: env.config().robot_radius, ..cfg.prm.clone() };
+
+    let mut vl = ValueLinkage::new(env.clone(), &mut *policy, &mut *critic, cfg.linkage.clone())?;
+    let mut value_map = Roadmap::build(&world, &prm, &mut vl)?;
+    let value_paths = answer(&mut value_map, &qs, &mut vl)?;
+    drop(vl);
+
+    let mut sl = StraightLineCheck::new(world.clone(), prm.robot_radius, cfg.straight_line_margin);
+    let mut straight_map = Roadmap::build(&world, &prm, &mut sl)?;
+    let straight_paths = answer(&mut straight_map, &qs, &mut sl)?;
+
+    let mut nav = Navigator::new(&mut *policy, cfg.navigator.clone());
+    let mut env = env.clone();
+    let value_linkage = drive(&mut nav, &mut env, "value-linkage", &value_map, &qs, &value_paths);
+    let straight_line = drive(&mut nav, &mut env, "straight-line", &straight_map, &qs, &straight_paths);
+    Ok(PrmComparison { value_linkage, straight_line, value_map, straight_map })
+}
+
+fn answer(
+    map: &mut Roadmap,
+    qs: &[(RobotState, Vec2)],
+    strategy: &mut impl EdgeValidity,
+) -> Result<Vec<Option<Vec<Vec2>>>, PlanError> {
+    qs.iter()
+        .map(|(s, g)| Ok(map.query(Vec2::new(s.x, s.y), *g, strategy)?.map(|p| p.waypoints)))
+        .collect()
+}
+
+fn drive<P: LocalPolicy>(
+    nav: &mut Navigator<P>,
+    env: &mut NavEnv,
+    strategy: &'static str,
+    map: &Roadmap,
+    qs: &[(RobotState, Vec2)],
+    paths: &[Option<Vec<Vec2>>],
+) -> StrategyResult {
+    let mut r = StrategyResult {
+        strategy,
+        edges: map.edge_count(),
+        pairs_checked: map.stats().pairs_checked,
+        queries: qs.len(),
+        paths_found: 0,
+        mean_path_length: 0.0,
+        hops: 0,
+        hop_successes: 0,
+        goals_reached: 0,
+    };
+    let mut total_len = 0.0;
+    for ((start, _), path) in qs.iter().zip(paths) {
+        let Some(wps) = path else { continue };
+        r.paths_found += 1;
+        total_len += wps.windows(2).map(|w| (w[1] - w[0]).norm()).sum::<f64>();
+        let rep = nav.follow(env, *start, wps);
+        r.hops += rep.hops.len();
+        r.hop_successes += rep.hops.iter().filter(|h| h.outcome == Outcome::Success).count();
+        r.goals_reached += rep.reached_goal as usize;
+    }
+    if r.paths_found > 0 {
+        r.mean_path_length = total_len / r.paths_found as f64;
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{ClearanceCritic, GoToGoal};
+    use roam_sim::nav::{NavConfig, Scene};
+
+    #[test]
+    fn both_strategies_plan_and_drive_on_scene_2() {
+        let env = NavEnv::with_scene(NavConfig::default(), Scene::builtin(2).unwrap()).unwrap();
+        let mut critic = ClearanceCritic::for_env(&env);
+        let cfg = PrmExperimentConfig {
+            prm: PrmConfig { samples: 80, ..Default::default() },
+            queries: 8,
+            ..Default::default()
+        };
+        let c = compare_prm(&env, &mut GoToGoal::default(), &mut critic, &cfg).unwrap();
+        for r in [&c.value_linkage, &c.straight_line] {
+            assert_eq!(r.queries, 8);
+            assert!(r.paths_found >= 6, "{r:?}");
+            assert!(r.edges > 100, "{r:?}");
+            assert!(r.hop_success_rate() > 0.8, "{r:?}");
+        }
+        // Value linkage judges each direction: about twice the pairs.
+        assert!(c.value_linkage.pairs_checked > c.straight_line.pairs_checked);
+        // Same sampled points in both roadmaps.
+        assert_eq!(c.value_map.nodes(), c.straight_map.nodes());
+    }
+}
