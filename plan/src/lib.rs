@@ -11,11 +11,13 @@
 pub mod error;
 pub mod experiment;
 pub mod navigator;
-//TMP pub mod nmf;
+pub mod dense;
+pub mod nmf;
 pub mod policy;
 //TMP pub mod pomdp;
 pub mod prm;
 pub mod render;
+pub mod scan_reduction;
 pub mod search;
 
 pub use error::PlanError;

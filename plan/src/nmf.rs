@@ -1,0 +1,317 @@
+//! Non-negative matrix factorisation with the Lee–Seung multiplicative update
+//! rules (PAPER.md §2): `V ≈ W·H` with `V` (n × s, non-negative), `W` (n × r),
+//! `H` (r × s), all entries ≥ 0.
+//!
+//! Used twice: laser-scan reduction (`V`'s columns are scans of `n` beams; a
+//! scan `v` reduces to the `r` features `h = transform(v)`, see
+//! [`crate::scan_reduction`]) and the compression matrix of VDC-NMF
+//! ([`crate::pomdp::compression`]).
+//!
+//! Updates (Lee & Seung 2001), for the Frobenius objective `‖V − WH‖²`:
+//! `H ← H ⊙ (WᵀV) ⊘ (WᵀWH)`, `W ← W ⊙ (VHᵀ) ⊘ (WHHᵀ)`; for the generalised KL
+//! divergence `D(V‖WH) = Σ V log(V/WH) − V + WH`:
+//! `H_aμ ← H_aμ · Σ_i W_ia V_iμ/(WH)_iμ / Σ_i W_ia`,
+//! `W_ia ← W_ia · Σ_μ H_aμ V_iμ/(WH)_iμ / Σ_μ H_aμ`.
+//! Each update is a majorise–minimise step, so the objective never increases, and
+//! multiplying non-negative numbers keeps the factors non-negative. A zero
+//! denominator only arises with a zero numerator (a zero row/column), and then the
+//! entry is left as it is (no `ε` is added, which would break monotonicity).
+//!
+//! Dependency-free (only [`crate::dense::Matrix`]); DESIGN gives state reduction
+//! to `roam-rl`, so this file moves there at merge.
+
+use crate::dense::Matrix;
+use crate::error::PlanError;
+
+/// The objective the updates minimise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Objective {
+    /// `‖V − WH‖²_F`.
+    #[default]
+    Frobenius,
+    /// Generalised Kullback–Leibler divergence `D(V‖WH)`.
+    KullbackLeibler,
+}
+
+/// NMF parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NmfConfig {
+    /// `r`: the number of features. Default: `20` (the paper's laser dimension).
+    pub rank: usize,
+    /// Update sweeps (one H and one W update each). Default: `300`.
+    pub iters: usize,
+    pub objective: Objective,
+    /// Seed of the initial factors. Default: `0`.
+    pub seed: u64,
+}
+
+impl Default for NmfConfig {
+    fn default() -> Self {
+        Self { rank: 20, iters: 300, objective: Objective::Frobenius, seed: 0 }
+    }
+}
+
+/// A fitted basis `W` (what [`Nmf::transform`] needs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Nmf {
+    w: Matrix,
+    /// `WᵀW` (r × r), cached for [`Nmf::transform`].
+    wtw: Matrix,
+}
+
+/// The result of [`fit`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct NmfFit {
+    pub model: Nmf,
+    pub h: Matrix,
+    /// Final objective value (`‖V − WH‖_F` for Frobenius, `D(V‖WH)` for KL).
+    pub error: f64,
+    /// Objective after each sweep (non-increasing).
+    pub history: Vec<f64>,
+}
+
+/// SplitMix64: a tiny seeded generator for the initial factors (keeps this file
+/// free of crate dependencies).
+fn splitmix(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn check_input(v: &Matrix, rank: usize) -> Result<(), PlanError> {
+    if rank == 0 || rank > v.rows().max(1) * v.cols().max(1) {
+        return Err(PlanError::config("rank", rank, "1 ..= rows·cols of V"));
+    }
+    if v.rows() == 0 || v.cols() == 0 {
+        return Err(PlanError::shape("V (non-empty)", 1, 0));
+    }
+    if let Some(x) = v.data().iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+        return Err(PlanError::Distribution(format!("NMF input has an entry {x}; entries must be finite and ≥ 0")));
+    }
+    Ok(())
+}
+
+/// `V ≈ W·H` by multiplicative updates; returns `(W, H, error)` via [`NmfFit`].
+pub fn fit(v: &Matrix, cfg: &NmfConfig) -> Result<NmfFit, PlanError> {
+    check_input(v, cfg.rank)?;
+    let (n, s, r) = (v.rows(), v.cols(), cfg.rank);
+    // Initial entries uniform in (0.5, 1.5)·√(mean V / r): W·H then has about V's
+    // scale, and no entry starts at 0 (a zero never moves under the updates).
+    let mean = v.data().iter().sum::<f64>() / (n * s) as f64;
+    let scale = (mean.max(1e-12) / r as f64).sqrt();
+    let mut st = cfg.seed ^ 0x6e6d_665f_696e_6974;
+    let mut w = Matrix::zeros(n, r);
+    let mut h = Matrix::zeros(r, s);
+    w.data_mut().iter_mut().for_each(|x| *x = scale * (0.5 + splitmix(&mut st)));
+    h.data_mut().iter_mut().for_each(|x| *x = scale * (0.5 + splitmix(&mut st)));
+    let mut history = Vec::with_capacity(cfg.iters);
+    for _ in 0..cfg.iters {
+        match cfg.objective {
+            Objective::Frobenius => {
+                let num = w.tmul(v); // WᵀV
+                let den = w.tmul(&w).mul(&h); // WᵀWH
+                scale_by(&mut h, &num, &den);
+                let num = v.mult(&h); // VHᵀ
+                let den = w.mul(&h.mult(&h)); // WHHᵀ
+                scale_by(&mut w, &num, &den);
+            }
+            Objective::KullbackLeibler => {
+                kl_update_h(v, &w, &mut h);
+                kl_update_w(v, &mut w, &h);
+            }
+        }
+        history.push(objective(v, &w, &h, cfg.objective));
+    }
+    let error = history.last().copied().unwrap_or_else(|| objective(v, &w, &h, cfg.objective));
+    let wtw = w.tmul(&w);
+    Ok(NmfFit { model: Nmf { w, wtw }, h, error, history })
+}
+
+/// `(W, H, ‖V − WH‖_F)` with the Frobenius updates and seed 0.
+pub fn factorize(v: &Matrix, rank: usize, iters: usize) -> Result<(Matrix, Matrix, f64), PlanError> {
+    let f = fit(v, &NmfConfig { rank, iters, ..Default::default() })?;
+    Ok((f.model.w, f.h, f.error))
+}
+
+/// `x ← x ⊙ num ⊘ den` (entries with `den = 0` kept).
+fn scale_by(x: &mut Matrix, num: &Matrix, den: &Matrix) {
+    for ((x, n), d) in x.data_mut().iter_mut().zip(num.data()).zip(den.data()) {
+        if *d > 0.0 {
+            *x *= n / d;
+        }
+    }
+}
+
+fn kl_update_h(v: &Matrix, w: &Matrix, h: &mut Matrix) {
+    let ratio = kl_ratio(v, &w.mul(h));
+    let num = w.tmul(&ratio); // Σ_i W_ia V_iμ/(WH)_iμ
+    let colsum: Vec<f64> = (0..w.cols()).map(|a| (0..w.rows()).map(|i| w[(i, a)]).sum()).collect();
+    for a in 0..h.rows() {
+        if colsum[a] > 0.0 {
+            for m in 0..h.cols() {
+                h[(a, m)] *= num[(a, m)] / colsum[a];
+            }
+        }
+    }
+}
+
+fn kl_update_w(v: &Matrix, w: &mut Matrix, h: &Matrix) {
+    let ratio = kl_ratio(v, &w.mul(h));
+    let num = ratio.mult(h); // Σ_μ V_iμ/(WH)_iμ H_aμ
+    let rowsum: Vec<f64> = (0..h.rows()).map(|a| h.row(a).iter().sum()).collect();
+    for i in 0..w.rows() {
+        for a in 0..w.cols() {
+            if rowsum[a] > 0.0 {
+                w[(i, a)] *= num[(i, a)] / rowsum[a];
+            }
+        }
+    }
+}
+
+/// `V ⊘ WH` with `0/0 = 0`.
+fn kl_ratio(v: &Matrix, wh: &Matrix) -> Matrix {
+    let mut r = v.clone();
+    for (x, d) in r.data_mut().iter_mut().zip(wh.data()) {
+        *x = if *d > 0.0 { *x / d } else { 0.0 };
+    }
+    r
+}
+
+/// The objective value: `‖V − WH‖_F` or `D(V‖WH)`.
+pub fn objective(v: &Matrix, w: &Matrix, h: &Matrix, obj: Objective) -> f64 {
+    let wh = w.mul(h);
+    match obj {
+        Objective::Frobenius => v.frobenius_distance(&wh),
+        Objective::KullbackLeibler => v
+            .data()
+            .iter()
+            .zip(wh.data())
+            .map(|(a, b)| if *a > 0.0 { a * (a / b).ln() - a + b } else { *b })
+            .sum(),
+    }
+}
+
+impl Nmf {
+    /// A model from a given basis (n × r, non-negative).
+    pub fn from_basis(w: Matrix) -> Result<Nmf, PlanError> {
+        check_input(&w, w.cols().max(1))?;
+        let wtw = w.tmul(&w);
+        Ok(Nmf { w, wtw })
+    }
+    pub fn basis(&self) -> &Matrix {
+        &self.w
+    }
+    /// `n`: the input dimension.
+    pub fn input_dim(&self) -> usize {
+        self.w.rows()
+    }
+    pub fn rank(&self) -> usize {
+        self.w.cols()
+    }
+
+    /// `h = argmin_{h ≥ 0} ‖v − Wh‖²` (W fixed) by `iters` multiplicative updates
+    /// `h ← h ⊙ (Wᵀv) ⊘ (WᵀWh)` from `h = 1·√(mean v / r)` — the same rule as
+    /// `fit`'s H step, so the residual never increases.
+    pub fn transform(&self, v: &[f64], iters: usize) -> Vec<f64> {
+        let mut h = vec![0.0; self.rank()];
+        let mut scratch = vec![0.0; 2 * self.rank()];
+        self.transform_into(v, iters, &mut h, &mut scratch);
+        h
+    }
+
+    /// [`Nmf::transform`] into caller buffers (`h`: r, `scratch`: 2r); no allocation.
+    pub fn transform_into(&self, v: &[f64], iters: usize, h: &mut [f64], scratch: &mut [f64]) {
+        let r = self.rank();
+        let (wtv, den) = scratch.split_at_mut(r);
+        wtv.fill(0.0);
+        for (i, vi) in v.iter().enumerate() {
+            for (x, a) in wtv.iter_mut().zip(self.w.row(i)) {
+                *x += a * vi;
+            }
+        }
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        h.fill((mean.max(1e-12) / r as f64).sqrt());
+        for _ in 0..iters {
+            for (a, d) in den.iter_mut().enumerate() {
+                *d = self.wtw.row(a).iter().zip(h.iter()).map(|(x, y)| x * y).sum();
+            }
+            for ((x, n), d) in h.iter_mut().zip(wtv.iter()).zip(den.iter()) {
+                if *d > 0.0 {
+                    *x *= n / d;
+                }
+            }
+        }
+    }
+
+    /// `W·h`.
+    pub fn reconstruct(&self, h: &[f64]) -> Vec<f64> {
+        self.w.mul_vec(h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_nonneg(rows: usize, cols: usize, seed: u64) -> Matrix {
+        let mut st = seed;
+        Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| splitmix(&mut st)).collect()).unwrap()
+    }
+
+    #[test]
+    fn objective_never_increases_and_factors_stay_nonnegative() {
+        for objective in [Objective::Frobenius, Objective::KullbackLeibler] {
+            for seed in 0..4 {
+                let v = random_nonneg(30, 40, 100 + seed);
+                let f = fit(&v, &NmfConfig { rank: 5, iters: 150, objective, seed }).unwrap();
+                for w in f.history.windows(2) {
+                    assert!(w[1] <= w[0] * (1.0 + 1e-12) + 1e-12, "{objective:?} seed {seed}: {} → {}", w[0], w[1]);
+                }
+                assert!(f.history[149] < 0.9 * f.history[0]);
+                assert!(f.model.basis().data().iter().chain(f.h.data()).all(|x| *x >= 0.0));
+            }
+        }
+    }
+
+    #[test]
+    fn recovers_an_exactly_low_rank_matrix() {
+        let (w0, h0) = (random_nonneg(20, 3, 1), random_nonneg(3, 50, 2));
+        let v = w0.mul(&h0);
+        let (w, h, err) = factorize(&v, 3, 2000).unwrap();
+        assert!(err / v.frobenius_norm() < 1e-2, "relative error {}", err / v.frobenius_norm());
+        assert_eq!((w.rows(), w.cols(), h.rows(), h.cols()), (20, 3, 3, 50));
+        // Same seed, same factors.
+        let (w2, _, err2) = factorize(&v, 3, 2000).unwrap();
+        assert_eq!((w, err), (w2, err2));
+    }
+
+    #[test]
+    fn transform_matches_fit_and_reduces_residual() {
+        let v = random_nonneg(24, 60, 7);
+        let f = fit(&v, &NmfConfig { rank: 6, iters: 400, ..Default::default() }).unwrap();
+        let col = v.column(3);
+        let res = |h: &[f64]| {
+            f.model.reconstruct(h).iter().zip(&col).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt()
+        };
+        let mut prev = f64::INFINITY;
+        for iters in [0, 5, 50, 500] {
+            let h = f.model.transform(&col, iters);
+            assert!(h.iter().all(|x| *x >= 0.0));
+            let r = res(&h);
+            assert!(r <= prev * (1.0 + 1e-12), "{iters}: {r} > {prev}");
+            prev = r;
+        }
+        // With enough iterations, transform's fit of a training column is as good as fit's H.
+        assert!(prev <= res(&f.h.column(3)) * 1.05 + 1e-9);
+    }
+
+    #[test]
+    fn bad_input_is_rejected() {
+        let v = Matrix::from_vec(2, 2, vec![1.0, -1.0, 0.0, 2.0]).unwrap();
+        assert!(fit(&v, &NmfConfig { rank: 1, ..Default::default() }).unwrap_err().to_string().contains("-1"));
+        let v = random_nonneg(3, 3, 0);
+        assert!(fit(&v, &NmfConfig { rank: 0, ..Default::default() }).unwrap_err().to_string().contains("rank"));
+    }
+}
