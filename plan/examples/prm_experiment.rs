@@ -19,7 +19,9 @@ fn main() -> anyhow::Result<()> {
     let mut policy = GoToGoal::default();
     let cfg = PrmExperimentConfig::default();
     let c = compare_prm(&env, &mut policy, &mut critic, &cfg)?;
-    println!("| strategy | directed edges | pairs checked | paths found | mean length (m) | hops | hop success | goals reached |");
+    println!(
+        "| strategy | directed edges | pairs checked | paths found | mean length (m) | hops | hop success | goals reached |"
+    );
     println!("|---|---|---|---|---|---|---|---|");
     for r in [&c.value_linkage, &c.straight_line] {
         println!(

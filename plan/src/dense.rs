@@ -130,6 +130,50 @@ impl Matrix {
     }
 }
 
+/// Solves `A·X = B` (A square) by Gaussian elimination with partial pivoting;
+/// `None` when A is singular to working precision.
+pub fn solve(a: &Matrix, b: &Matrix) -> Option<Matrix> {
+    let n = a.rows();
+    assert!(a.cols() == n && b.rows() == n, "solve shapes");
+    let (mut a, mut x) = (a.clone(), b.clone());
+    let scale = a.data().iter().fold(0.0f64, |m, v| m.max(v.abs())).max(f64::MIN_POSITIVE);
+    for c in 0..n {
+        let p = (c..n).max_by(|&i, &j| a[(i, c)].abs().total_cmp(&a[(j, c)].abs()))?;
+        if a[(p, c)].abs() <= 1e-13 * scale {
+            return None;
+        }
+        if p != c {
+            for j in 0..n {
+                a.data.swap(p * n + j, c * n + j);
+            }
+            for j in 0..x.cols {
+                x.data.swap(p * x.cols + j, c * x.cols + j);
+            }
+        }
+        for i in (c + 1)..n {
+            let f = a[(i, c)] / a[(c, c)];
+            if f != 0.0 {
+                for j in c..n {
+                    a[(i, j)] -= f * a[(c, j)];
+                }
+                for j in 0..x.cols {
+                    x[(i, j)] -= f * x[(c, j)];
+                }
+            }
+        }
+    }
+    for c in (0..n).rev() {
+        for j in 0..x.cols {
+            let mut v = x[(c, j)];
+            for k in (c + 1)..n {
+                v -= a[(c, k)] * x[(k, j)];
+            }
+            x[(c, j)] = v / a[(c, c)];
+        }
+    }
+    Some(x)
+}
+
 impl std::ops::Index<(usize, usize)> for Matrix {
     type Output = f64;
     fn index(&self, (i, j): (usize, usize)) -> &f64 {
@@ -156,5 +200,10 @@ mod tests {
         assert_eq!(a.mul_vec(&[1.0, 1.0, 1.0]), vec![6.0, 15.0]);
         assert_eq!(a.tmul_vec(&[1.0, 1.0]), vec![5.0, 7.0, 9.0]);
         assert!(Matrix::from_vec(2, 2, vec![1.0]).is_err());
+        let m = Matrix::from_vec(3, 3, vec![0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0]).unwrap();
+        let rhs = Matrix::from_vec(3, 1, vec![1.0, 2.0, 3.0]).unwrap();
+        let x = solve(&m, &rhs).unwrap();
+        assert!(m.mul(&x).frobenius_distance(&rhs) < 1e-12);
+        assert!(solve(&Matrix::zeros(2, 2), &Matrix::zeros(2, 1)).is_none());
     }
 }

@@ -121,9 +121,7 @@ fn answer(
     qs: &[(RobotState, Vec2)],
     strategy: &mut impl EdgeValidity,
 ) -> Result<Vec<Option<Vec<Vec2>>>, PlanError> {
-    qs.iter()
-        .map(|(s, g)| Ok(map.query(Vec2::new(s.x, s.y), *g, strategy)?.map(|p| p.waypoints)))
-        .collect()
+    qs.iter().map(|(s, g)| Ok(map.query(Vec2::new(s.x, s.y), *g, strategy)?.map(|p| p.waypoints))).collect()
 }
 
 fn drive<P: LocalPolicy>(

@@ -8,13 +8,13 @@
 //! [`ActionValue`]) so a trained TD3 actor/critic, or the hand-written controllers
 //! of [`policy`], plug in alike.
 
+pub mod dense;
 pub mod error;
 pub mod experiment;
 pub mod navigator;
-pub mod dense;
 pub mod nmf;
 pub mod policy;
-//TMP pub mod pomdp;
+pub mod pomdp;
 pub mod prm;
 pub mod render;
 pub mod scan_reduction;

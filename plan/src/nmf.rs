@@ -88,7 +88,9 @@ fn check_input(v: &Matrix, rank: usize) -> Result<(), PlanError> {
         return Err(PlanError::shape("V (non-empty)", 1, 0));
     }
     if let Some(x) = v.data().iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-        return Err(PlanError::Distribution(format!("NMF input has an entry {x}; entries must be finite and ≥ 0")));
+        return Err(PlanError::Distribution(format!(
+            "NMF input has an entry {x}; entries must be finite and ≥ 0"
+        )));
     }
     Ok(())
 }
@@ -267,7 +269,12 @@ mod tests {
                 let v = random_nonneg(30, 40, 100 + seed);
                 let f = fit(&v, &NmfConfig { rank: 5, iters: 150, objective, seed }).unwrap();
                 for w in f.history.windows(2) {
-                    assert!(w[1] <= w[0] * (1.0 + 1e-12) + 1e-12, "{objective:?} seed {seed}: {} → {}", w[0], w[1]);
+                    assert!(
+                        w[1] <= w[0] * (1.0 + 1e-12) + 1e-12,
+                        "{objective:?} seed {seed}: {} → {}",
+                        w[0],
+                        w[1]
+                    );
                 }
                 assert!(f.history[149] < 0.9 * f.history[0]);
                 assert!(f.model.basis().data().iter().chain(f.h.data()).all(|x| *x >= 0.0));
@@ -310,8 +317,12 @@ mod tests {
     #[test]
     fn bad_input_is_rejected() {
         let v = Matrix::from_vec(2, 2, vec![1.0, -1.0, 0.0, 2.0]).unwrap();
-        assert!(fit(&v, &NmfConfig { rank: 1, ..Default::default() }).unwrap_err().to_string().contains("-1"));
+        assert!(
+            fit(&v, &NmfConfig { rank: 1, ..Default::default() }).unwrap_err().to_string().contains("-1")
+        );
         let v = random_nonneg(3, 3, 0);
-        assert!(fit(&v, &NmfConfig { rank: 0, ..Default::default() }).unwrap_err().to_string().contains("rank"));
+        assert!(
+            fit(&v, &NmfConfig { rank: 0, ..Default::default() }).unwrap_err().to_string().contains("rank")
+        );
     }
 }

@@ -195,6 +195,7 @@ impl ActionValue for ClearanceCritic {
         let steps = theta.abs() / self.w_max / self.dt + rho / self.v_max / self.dt;
         let prox = (1.0 - clearance / self.safe_distance).max(0.0);
         let steer = (action[1] as f64 - (1.5 * theta).clamp(-1.0, 1.0)).powi(2);
-        (self.success * self.gamma.powf(steps) - self.proximity_weight * prox - self.action_weight * steer) as f32
+        (self.success * self.gamma.powf(steps) - self.proximity_weight * prox - self.action_weight * steer)
+            as f32
     }
 }

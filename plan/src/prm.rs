@@ -397,7 +397,11 @@ pub struct Roadmap {
 impl Roadmap {
     /// Learning phase: samples `cfg.samples` free points and links k-nearest
     /// pairs that `strategy` accepts.
-    pub fn build(world: &World, cfg: &PrmConfig, strategy: &mut impl EdgeValidity) -> Result<Roadmap, PlanError> {
+    pub fn build(
+        world: &World,
+        cfg: &PrmConfig,
+        strategy: &mut impl EdgeValidity,
+    ) -> Result<Roadmap, PlanError> {
         cfg.validate()?;
         let (lo, hi) = world.extent();
         let m = cfg.robot_radius + cfg.clearance;
@@ -452,7 +456,12 @@ impl Roadmap {
     }
 
     /// Tries `u ↔ v` for the k nearest `v` of `u`, each directed pair once.
-    fn link_neighbours(&mut self, u: usize, strategy: &mut impl EdgeValidity, seen: &mut HashSet<(usize, usize)>) {
+    fn link_neighbours(
+        &mut self,
+        u: usize,
+        strategy: &mut impl EdgeValidity,
+        seen: &mut HashSet<(usize, usize)>,
+    ) {
         let near = self.grid.knn(&self.nodes, self.nodes[u], self.cfg.k, self.cfg.max_edge_length, Some(u));
         for v in near {
             let len = (self.nodes[v] - self.nodes[u]).norm();
@@ -551,8 +560,8 @@ impl Roadmap {
 mod tests {
     use super::*;
     use crate::policy::{ClearanceCritic, GoToGoal};
-    use roam_sim::nav::{NavConfig, Scene, Shape};
     use roam_sim::nav::world::Arena;
+    use roam_sim::nav::{NavConfig, Scene, Shape};
 
     fn brute_knn(points: &[Vec2], p: Vec2, k: usize, max_dist: f64, skip: usize) -> Vec<usize> {
         let mut v: Vec<(f64, usize)> = points
@@ -577,7 +586,11 @@ mod tests {
             }
             for (i, p) in pts.iter().enumerate().step_by(7) {
                 for (k, md) in [(1, 10.0), (10, 2.5), (25, 0.8)] {
-                    assert_eq!(g.knn(&pts, *p, k, md, Some(i)), brute_knn(&pts, *p, k, md, i), "cell {cell} k {k}");
+                    assert_eq!(
+                        g.knn(&pts, *p, k, md, Some(i)),
+                        brute_knn(&pts, *p, k, md, i),
+                        "cell {cell} k {k}"
+                    );
                 }
             }
         }
@@ -658,7 +671,8 @@ mod tests {
         let mut check = StraightLineCheck::new(w.clone(), 0.2, 0.0);
         let e = Roadmap::build(&w, &PrmConfig { k: 0, ..Default::default() }, &mut check).unwrap_err();
         assert!(e.to_string().contains("`k` = 0"), "{e}");
-        let e = Roadmap::build(&w, &PrmConfig { clearance: 5.0, ..Default::default() }, &mut check).unwrap_err();
+        let e =
+            Roadmap::build(&w, &PrmConfig { clearance: 5.0, ..Default::default() }, &mut check).unwrap_err();
         assert!(e.to_string().contains("smaller than the robot disc"), "{e}");
     }
 
@@ -670,7 +684,8 @@ mod tests {
     fn value_linkage_rejects_pairs_behind_obstacles_and_accepts_open_ones() {
         let env = scene2_env();
         let critic = ClearanceCritic::for_env(&env);
-        let mut vl = ValueLinkage::new(env, GoToGoal::default(), critic, ValueLinkageConfig::default()).unwrap();
+        let mut vl =
+            ValueLinkage::new(env, GoToGoal::default(), critic, ValueLinkageConfig::default()).unwrap();
         // Across the disc obstacle at (4, 4), r = 0.5: blocked.
         let (a, b) = (Vec2::new(3.0, 4.0), Vec2::new(5.0, 4.0));
         assert!(vl.weight(a, b) < 0.0);
@@ -707,7 +722,8 @@ mod tests {
             let n = raw.len() - 4;
             out.copy_from_slice(&[raw[n], raw[n + 1], 1.0]);
         });
-        let mut vl = ValueLinkage::new(env, Dim(3), Dim(3), ValueLinkageConfig::default()).unwrap().with_transform(t);
+        let mut vl =
+            ValueLinkage::new(env, Dim(3), Dim(3), ValueLinkageConfig::default()).unwrap().with_transform(t);
         let w = vl.weight(Vec2::new(1.0, 1.0), Vec2::new(1.0, 2.5));
         assert!((w - 1.5).abs() < 1e-5, "mean ρ = {w}");
     }

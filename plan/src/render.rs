@@ -32,7 +32,8 @@ pub struct RoadmapPicture<'a> {
 
 /// The world and the roadmap as one SVG document.
 pub fn roadmap_svg(world: &World, pic: &RoadmapPicture) -> String {
-    let base = render_svg(world, &SvgOverlay { title: pic.title, trajectory: pic.trajectory, ..Default::default() });
+    let base =
+        render_svg(world, &SvgOverlay { title: pic.title, trajectory: pic.trajectory, ..Default::default() });
     let (lo, hi) = world.extent();
     let title_h = if pic.title.is_some() { TITLE_H } else { 0.0 };
     let px = |p: Vec2| ((p.x - lo.x) * SCALE + MARGIN, (hi.y - p.y) * SCALE + MARGIN + title_h);
@@ -58,7 +59,8 @@ pub fn roadmap_svg(world: &World, pic: &RoadmapPicture) -> String {
         let (x, y) = px(*p);
         let end = i == 0 || i + 1 == pic.path.len();
         let (fill, r) = if end { ("#3b3", pic.robot_radius * SCALE) } else { ("#e60", 4.0) };
-        let _ = writeln!(s, r##"<circle cx="{x:.1}" cy="{y:.1}" r="{r:.1}" fill="{fill}" fill-opacity="0.8"/>"##);
+        let _ =
+            writeln!(s, r##"<circle cx="{x:.1}" cy="{y:.1}" r="{r:.1}" fill="{fill}" fill-opacity="0.8"/>"##);
     }
     s.push_str("</svg>\n");
     s
@@ -76,11 +78,17 @@ mod tests {
         for title in [None, Some("t")] {
             let reference =
                 render_svg(&w, &SvgOverlay { title, robot: Some((p, 0.0, 0.2)), ..Default::default() });
-            let ours = roadmap_svg(&w, &RoadmapPicture { title, path: &[p], robot_radius: 0.2, ..Default::default() });
+            let ours = roadmap_svg(
+                &w,
+                &RoadmapPicture { title, path: &[p], robot_radius: 0.2, ..Default::default() },
+            );
             let (lo, hi) = w.extent();
             let th = if title.is_some() { TITLE_H } else { 0.0 };
             let (x, y) = ((p.x - lo.x) * SCALE + MARGIN, (hi.y - p.y) * SCALE + MARGIN + th);
-            assert!(reference.contains(&format!(r#"cx="{x:.2}" cy="{y:.2}""#)), "sim's renderer moved: {reference}");
+            assert!(
+                reference.contains(&format!(r#"cx="{x:.2}" cy="{y:.2}""#)),
+                "sim's renderer moved: {reference}"
+            );
             assert!(ours.contains(&format!(r#"cx="{x:.1}" cy="{y:.1}""#)));
             assert!(ours.ends_with("</svg>\n") && ours.matches("</svg>").count() == 1);
         }

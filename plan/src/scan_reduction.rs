@@ -73,7 +73,12 @@ pub struct ReductionComparison {
 
 /// Fits NMF of rank `features` on `train`, reduces each `test` scan with
 /// `transform` (200 updates), and compares with min-pooling into `features` bins.
-pub fn compare_reductions(train: &Matrix, test: &Matrix, features: usize, iters: usize) -> Result<ReductionComparison, PlanError> {
+pub fn compare_reductions(
+    train: &Matrix,
+    test: &Matrix,
+    features: usize,
+    iters: usize,
+) -> Result<ReductionComparison, PlanError> {
     if train.rows() != test.rows() {
         return Err(PlanError::shape("test scan length", train.rows(), test.rows()));
     }

@@ -50,7 +50,9 @@ impl PartialOrd for Entry {
 /// Whether every edge costs at least the Euclidean distance between its ends
 /// (up to rounding), i.e. whether A*'s heuristic is admissible.
 pub fn euclidean_admissible(adj: &[Vec<(usize, f64)>], pos: &[Vec2]) -> bool {
-    adj.iter().enumerate().all(|(u, es)| es.iter().all(|&(v, c)| c >= (pos[v] - pos[u]).norm() * (1.0 - 1e-12)))
+    adj.iter()
+        .enumerate()
+        .all(|(u, es)| es.iter().all(|&(v, c)| c >= (pos[v] - pos[u]).norm() * (1.0 - 1e-12)))
 }
 
 /// The cheapest path `start → goal`, or `None` when the goal is unreachable.
@@ -139,7 +141,13 @@ mod tests {
                         let sum: f64 = a
                             .nodes
                             .windows(2)
-                            .map(|w| adj[w[0]].iter().filter(|e| e.0 == w[1]).map(|e| e.1).fold(f64::INFINITY, f64::min))
+                            .map(|w| {
+                                adj[w[0]]
+                                    .iter()
+                                    .filter(|e| e.0 == w[1])
+                                    .map(|e| e.1)
+                                    .fold(f64::INFINITY, f64::min)
+                            })
                             .sum();
                         assert!((sum - a.cost).abs() < 1e-9);
                     }

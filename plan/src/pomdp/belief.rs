@@ -1,0 +1,178 @@
+//! Belief updates with zero-probability pruning (paper §3.1.1, eqs. 14–17).
+//!
+//! * `ω(b)` (eq. 14): the states all of whose variable values have non-zero
+//!   marginal probability under `b` — the Cartesian product of the per-variable
+//!   supports, a superset of `b`'s support that a factored belief can enumerate
+//!   without touching the rest of `S`.
+//! * `ω'(b)` (eq. 15): next states reachable from some `s ∈ ω(b)` under `a` that
+//!   can emit `z`. (The paper writes "∀ s ∈ ω(b)", but a next state reachable
+//!   from *any* current state carries mass; ∃ is what the update needs.)
+//! * `P(z|a,b)` (eq. 16) and `b'_fc` (eq. 17) sum over `ω(b)` and `ω'(b)` only.
+//!
+//! States outside `ω(b)` have `b(s) = 0` and states outside `ω'(b)` get
+//! `b'(s') = 0`, so pruning changes the work, not the belief (tests check this
+//! against the plain update over all of `S`).
+
+use super::Pomdp;
+
+/// `P(X_i = x | b)` for every variable `i` and value `x`.
+pub fn marginals(p: &Pomdp, b: &[f64]) -> Vec<Vec<f64>> {
+    let mut m: Vec<Vec<f64>> = p.dims.iter().map(|d| vec![0.0; *d]).collect();
+    for (s, bs) in b.iter().enumerate() {
+        if *bs != 0.0 {
+            for (i, v) in p.state_values(s).into_iter().enumerate() {
+                m[i][v] += bs;
+            }
+        }
+    }
+    m
+}
+
+/// `ω(b)` of eq. 14, ascending.
+pub fn omega(p: &Pomdp, b: &[f64]) -> Vec<usize> {
+    let supports: Vec<Vec<usize>> =
+        marginals(p, b).iter().map(|m| (0..m.len()).filter(|&x| m[x] != 0.0).collect()).collect();
+    let mut states = vec![0usize];
+    // Mixed radix, variable 0 fastest: build from the last variable down.
+    for (i, sup) in supports.iter().enumerate().rev() {
+        let d = p.dims[i];
+        states = states.iter().flat_map(|&base| sup.iter().map(move |&x| base * d + x)).collect();
+    }
+    states.sort_unstable();
+    states
+}
+
+/// `ω'(b)` of eq. 15 for action `a` and observation `z`, ascending.
+pub fn omega_next(p: &Pomdp, omega_b: &[usize], a: usize, z: usize) -> Vec<usize> {
+    let mut mark = vec![false; p.n_states];
+    for &s in omega_b {
+        for &(s2, _) in &p.trans[a][s] {
+            if p.obs[a][(s2, z)] != 0.0 {
+                mark[s2] = true;
+            }
+        }
+    }
+    (0..p.n_states).filter(|&s| mark[s]).collect()
+}
+
+/// The plain (unpruned) update: `b'(s') = η O(z|s',a) Σ_s T(s'|s,a) b(s)` over all
+/// of `S`; returns `(b', P(z|a,b))`, or `None` when `P(z|a,b) = 0`.
+pub fn update_exact(p: &Pomdp, b: &[f64], a: usize, z: usize) -> Option<(Vec<f64>, f64)> {
+    let mut next = vec![0.0; p.n_states];
+    for s in 0..p.n_states {
+        for &(s2, t) in &p.trans[a][s] {
+            next[s2] += t * b[s];
+        }
+    }
+    for (s2, x) in next.iter_mut().enumerate() {
+        *x *= p.obs[a][(s2, z)];
+    }
+    normalise(next)
+}
+
+/// Work counters of one pruned update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PruneStats {
+    /// `|ω(b)|`.
+    pub omega: usize,
+    /// `|ω'(b)|`.
+    pub omega_next: usize,
+}
+
+/// Eq. 16: `P(z|a,b) = Σ_{s'∈ω'(b)} O(z|s',a) Σ_{s∈ω(b)} T(s'|s,a) b(s)`.
+pub fn observation_probability(p: &Pomdp, b: &[f64], a: usize, z: usize) -> f64 {
+    let w = omega(p, b);
+    let pred = predict(p, b, &w, a);
+    omega_next(p, &w, a, z).iter().map(|&s2| p.obs[a][(s2, z)] * pred[s2]).sum()
+}
+
+/// `Σ_{s∈ω(b)} T(s'|s,a) b(s)` for every `s'` (zero off the successors).
+fn predict(p: &Pomdp, b: &[f64], omega_b: &[usize], a: usize) -> Vec<f64> {
+    let mut pred = vec![0.0; p.n_states];
+    for &s in omega_b {
+        for &(s2, t) in &p.trans[a][s] {
+            pred[s2] += t * b[s];
+        }
+    }
+    pred
+}
+
+/// Eq. 17: `b'_fc(s') = η O(z|s',a) Σ_{s∈ω(b)} T(s'|s,a) b(s)` for `s' ∈ ω'(b)`
+/// (zero elsewhere), with `η = 1 / P(z|a,b)` of eq. 16. Returns
+/// `(b', P(z|a,b), stats)`, or `None` when `z` cannot be observed.
+pub fn update_pruned(p: &Pomdp, b: &[f64], a: usize, z: usize) -> Option<(Vec<f64>, f64, PruneStats)> {
+    let w = omega(p, b);
+    let pred = predict(p, b, &w, a);
+    let w2 = omega_next(p, &w, a, z);
+    let mut next = vec![0.0; p.n_states];
+    for &s2 in &w2 {
+        next[s2] = p.obs[a][(s2, z)] * pred[s2];
+    }
+    let stats = PruneStats { omega: w.len(), omega_next: w2.len() };
+    normalise(next).map(|(b, pz)| (b, pz, stats))
+}
+
+fn normalise(mut v: Vec<f64>) -> Option<(Vec<f64>, f64)> {
+    let s: f64 = v.iter().sum();
+    if s <= 0.0 {
+        return None;
+    }
+    v.iter_mut().for_each(|x| *x /= s);
+    Some((v, s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pomdp::corridor::corridor;
+
+    fn point_belief(p: &Pomdp, x: &[usize]) -> Vec<f64> {
+        let mut b = vec![0.0; p.n_states];
+        b[p.state_index(x)] = 1.0;
+        b
+    }
+
+    #[test]
+    fn omega_is_the_product_of_marginal_supports() {
+        let p = corridor(8).flatten().unwrap();
+        let mut b = vec![0.0; p.n_states];
+        b[p.state_index(&[2, 0])] = 0.5;
+        b[p.state_index(&[3, 1])] = 0.5;
+        // Supports {2, 3} × {0, 1}: four states, a superset of b's two.
+        let w = omega(&p, &b);
+        let mut want: Vec<usize> =
+            [[2, 0], [3, 0], [2, 1], [3, 1]].iter().map(|x| p.state_index(x)).collect();
+        want.sort_unstable();
+        assert_eq!(w, want);
+        assert!(b.iter().enumerate().all(|(s, x)| *x == 0.0 || w.contains(&s)));
+        // ω': from {2,3} moving right, the range sensor reading z = 3 (pos' = 4 exactly, or 3/5 off by one).
+        let w2 = omega_next(&p, &w, 1, 3);
+        let pos: Vec<usize> = w2.iter().map(|&s| p.state_values(s)[0]).collect();
+        assert!(pos.iter().all(|x| (3..=5).contains(x)), "{pos:?}");
+    }
+
+    #[test]
+    fn pruning_never_changes_the_belief() {
+        let p = corridor(8).flatten().unwrap();
+        let mut b = point_belief(&p, &[0, 0]);
+        // A trajectory of actions and plausible observations (deterministic).
+        let script = [(1, 6), (1, 5), (1, 5), (2, 4), (1, 3), (0, 4), (1, 2), (1, 1), (1, 0), (2, 0)];
+        let mut saved_work = false;
+        for (a, z) in script {
+            let (be, pe) = update_exact(&p, &b, a, z).unwrap();
+            let (bp, pp, st) = update_pruned(&p, &b, a, z).unwrap();
+            assert!((pe - pp).abs() < 1e-12);
+            assert!((observation_probability(&p, &b, a, z) - pe).abs() < 1e-12);
+            assert!(be.iter().zip(&bp).all(|(x, y)| (x - y).abs() < 1e-12), "{be:?} vs {bp:?}");
+            assert!(st.omega <= p.n_states && st.omega_next <= p.n_states);
+            saved_work |= st.omega < p.n_states;
+            b = bp;
+        }
+        assert!(saved_work, "a localised belief must prune something");
+        // Observation probabilities over z sum to 1.
+        let total: f64 = (0..p.n_obs).map(|z| observation_probability(&p, &b, 1, z)).sum();
+        assert!((total - 1.0).abs() < 1e-12);
+        // An impossible observation: range 0 right after starting at the left wall.
+        assert!(update_pruned(&p, &point_belief(&p, &[0, 0]), 2, 0).is_none());
+    }
+}
