@@ -1,1 +1,60 @@
-fn main() {}
+//! Cost of the global planner's hot parts (criterion): one eq. 27 evaluation
+//! (m = 8 headings: 8 lidar probes + batched policy/critic) with the hand-written
+//! stand-ins, building a Scene 2 roadmap (150 points, k = 10) with value linkage
+//! and with straight-line checks, a roadmap query, and NMF transform of a scan.
+//!
+//! Run: `cargo bench -p roam-plan --bench prm`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use roam_plan::nmf::{NmfConfig, fit};
+use roam_plan::policy::{ClearanceCritic, GoToGoal};
+use roam_plan::prm::{PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
+use roam_plan::scan_reduction::record_scans;
+use roam_sim::nav::{NavConfig, NavEnv, Scene, Vec2};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn env() -> NavEnv {
+    NavEnv::with_scene(NavConfig::default(), Scene::builtin(2).expect("scene 2")).expect("default config")
+}
+
+fn bench(c: &mut Criterion) {
+    let env = env();
+    let critic = ClearanceCritic::for_env(&env);
+    let mut g = c.benchmark_group("prm");
+    g.sample_size(10).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_millis(500));
+
+    let mut vl =
+        ValueLinkage::new(env.clone(), GoToGoal::default(), critic.clone(), ValueLinkageConfig::default()).unwrap();
+    g.bench_function("eq27_weight_m8", |b| {
+        b.iter(|| black_box(vl.weight(black_box(Vec2::new(1.0, 1.0)), black_box(Vec2::new(2.5, 1.2)))))
+    });
+
+    let cfg = PrmConfig::default();
+    g.bench_function("build_value_linkage_150", |b| {
+        b.iter(|| Roadmap::build(env.world(), &cfg, &mut vl).unwrap().edge_count())
+    });
+    let mut sl = StraightLineCheck::new(env.world().clone(), cfg.robot_radius, 0.05);
+    g.bench_function("build_straight_line_150", |b| {
+        b.iter(|| Roadmap::build(env.world(), &cfg, &mut sl).unwrap().edge_count())
+    });
+    let mut map = Roadmap::build(env.world(), &cfg, &mut sl).unwrap();
+    g.bench_function("query_straight_line", |b| {
+        b.iter(|| map.query(Vec2::new(0.6, 0.6), Vec2::new(7.3, 7.3), &mut sl).unwrap().map(|p| p.length))
+    });
+
+    let scans = record_scans(&env, 300, 0, 5);
+    let model = fit(&scans, &NmfConfig { rank: 20, iters: 150, ..Default::default() }).unwrap().model;
+    let v = scans.column(0);
+    let (mut h, mut scratch) = (vec![0.0; 20], vec![0.0; 40]);
+    g.bench_function("nmf_transform_60_to_20_x200", |b| {
+        b.iter(|| {
+            model.transform_into(black_box(&v), 200, &mut h, &mut scratch);
+            h[0]
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -73,8 +73,10 @@ impl<T: ActionValue + ?Sized> ActionValue for &mut T {
 /// reduction). `out_dim` is the length of the output slice it writes.
 pub struct ObsTransform {
     out_dim: usize,
-    f: Box<dyn FnMut(&[f32], &mut [f32]) + Send>,
+    f: TransformFn,
 }
+
+type TransformFn = Box<dyn FnMut(&[f32], &mut [f32]) + Send>;
 
 impl ObsTransform {
     pub fn new(out_dim: usize, f: impl FnMut(&[f32], &mut [f32]) + Send + 'static) -> Self {

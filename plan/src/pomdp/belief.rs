@@ -59,9 +59,9 @@ pub fn omega_next(p: &Pomdp, omega_b: &[usize], a: usize, z: usize) -> Vec<usize
 /// of `S`; returns `(b', P(z|a,b))`, or `None` when `P(z|a,b) = 0`.
 pub fn update_exact(p: &Pomdp, b: &[f64], a: usize, z: usize) -> Option<(Vec<f64>, f64)> {
     let mut next = vec![0.0; p.n_states];
-    for s in 0..p.n_states {
-        for &(s2, t) in &p.trans[a][s] {
-            next[s2] += t * b[s];
+    for (row, bs) in p.trans[a].iter().zip(b) {
+        for &(s2, t) in row {
+            next[s2] += t * bs;
         }
     }
     for (s2, x) in next.iter_mut().enumerate() {

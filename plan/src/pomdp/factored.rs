@@ -71,7 +71,7 @@ impl FactoredPomdp {
             }
             for (c, row) in cpt.table.chunks(size).enumerate() {
                 let sum: f64 = row.iter().sum();
-                if row.iter().any(|p| !(*p >= 0.0)) || (sum - 1.0).abs() > 1e-9 {
+                if row.iter().any(|p| super::bad_prob(*p)) || (sum - 1.0).abs() > 1e-9 {
                     return Err(PlanError::Distribution(format!(
                         "{what}: parent configuration {c} sums to {sum}"
                     )));
@@ -130,11 +130,11 @@ impl FactoredPomdp {
         for a in 0..self.n_actions {
             for s in 0..n {
                 let x = &values[s];
-                for s2 in 0..n {
+                for (s2, x2) in values.iter().enumerate() {
                     let p: f64 = self.transition[a]
                         .iter()
                         .enumerate()
-                        .map(|(i, cpt)| cpt.table[config(&cpt.parents, x, &dims) * dims[i] + values[s2][i]])
+                        .map(|(i, cpt)| cpt.table[config(&cpt.parents, x, &dims) * dims[i] + x2[i]])
                         .product();
                     if p > 0.0 {
                         flat.trans[a][s].push((s2, p));

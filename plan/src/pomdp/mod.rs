@@ -23,6 +23,11 @@ pub mod factored;
 use crate::dense::Matrix;
 use crate::error::PlanError;
 
+/// A negative or NaN probability.
+pub(crate) fn bad_prob(p: f64) -> bool {
+    p.is_nan() || p < 0.0
+}
+
 /// A flat discrete POMDP.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pomdp {
@@ -55,11 +60,11 @@ impl Pomdp {
             for s in 0..n {
                 let row = &self.trans[a][s];
                 let sum: f64 = row.iter().map(|e| e.1).sum();
-                if row.iter().any(|e| e.0 >= n || !(e.1 >= 0.0)) || (sum - 1.0).abs() > 1e-9 {
+                if row.iter().any(|e| e.0 >= n || bad_prob(e.1)) || (sum - 1.0).abs() > 1e-9 {
                     return Err(PlanError::Distribution(format!("T(·|s={s}, a={a}) sums to {sum}")));
                 }
                 let sum: f64 = self.obs[a].row(s).iter().sum();
-                if self.obs[a].row(s).iter().any(|p| !(*p >= 0.0)) || (sum - 1.0).abs() > 1e-9 {
+                if self.obs[a].row(s).iter().any(|p| bad_prob(*p)) || (sum - 1.0).abs() > 1e-9 {
                     return Err(PlanError::Distribution(format!("O(·|s'={s}, a={a}) sums to {sum}")));
                 }
             }
