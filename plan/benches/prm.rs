@@ -25,7 +25,8 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_millis(500));
 
     let mut vl =
-        ValueLinkage::new(env.clone(), GoToGoal::default(), critic.clone(), ValueLinkageConfig::default()).unwrap();
+        ValueLinkage::new(env.clone(), GoToGoal::default(), critic.clone(), ValueLinkageConfig::default())
+            .unwrap();
     g.bench_function("eq27_weight_m8", |b| {
         b.iter(|| black_box(vl.weight(black_box(Vec2::new(1.0, 1.0)), black_box(Vec2::new(2.5, 1.2)))))
     });

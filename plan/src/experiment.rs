@@ -11,8 +11,9 @@
 
 use crate::error::PlanError;
 use crate::navigator::{Navigator, NavigatorConfig};
-use crate::policy::{ActionValue, LocalPolicy};
+use crate::policy::{ActionValue, ClearanceCritic, GoToGoal, LocalPolicy};
 use crate::prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
+use crate::render::{RoadmapPicture, roadmap_svg};
 use roam_sim::nav::{NavEnv, RobotState, Vec2};
 use roam_sim::{Env, Outcome};
 
@@ -116,6 +117,62 @@ pub fn compare_prm<P: LocalPolicy, C: ActionValue>(
     Ok(PrmComparison { value_linkage, straight_line, value_map, straight_map })
 }
 
+/// The picture of `docs/plots/prm_scene2.svg`: the default experiment on Scene 2
+/// with the stand-ins ([`GoToGoal`], [`ClearanceCritic`]); the value-linkage
+/// roadmap solid, the straight-line one dashed underneath, the first query the
+/// value-linkage roadmap answers, and its driven trajectory. Returns the
+/// comparison too. `cargo run --release -p roam-plan --example prm_experiment`
+/// rewrites the file; a test checks it is current.
+pub fn scene2_picture() -> Result<(PrmComparison, String), PlanError> {
+    let scene = roam_sim::nav::Scene::builtin(2).map_err(|e| PlanError::Sampling(e.to_string()))?;
+    let env =
+        NavEnv::with_scene(Default::default(), scene).map_err(|e| PlanError::Sampling(e.to_string()))?;
+    let mut critic = ClearanceCritic::for_env(&env);
+    let mut policy = GoToGoal::default();
+    let cfg = PrmExperimentConfig::default();
+    let c = compare_prm(&env, &mut policy, &mut critic, &cfg)?;
+    let mut map = c.value_map.clone();
+    let mut vl = ValueLinkage::new(env.clone(), &mut policy, &mut critic, cfg.linkage.clone())?;
+    let mut shown = None;
+    for (s, g) in queries(&env, cfg.queries, cfg.query_seed) {
+        if let Some(p) = map.query(Vec2::new(s.x, s.y), g, &mut vl)? {
+            shown = Some((s, p.waypoints));
+            break;
+        }
+    }
+    drop(vl);
+    let (path, traj) = match shown {
+        Some((s, path)) => {
+            let mut nav = Navigator::new(&mut policy, NavigatorConfig::default());
+            let traj = nav.follow(&mut env.clone(), s, &path).trajectory;
+            (path, traj)
+        }
+        None => (Vec::new(), Vec::new()),
+    };
+    let edges = c.value_map.undirected_edges();
+    let other = c.straight_map.undirected_edges();
+    let title = format!(
+        "Scene 2 PRM, {} points, k = {}: value linkage (solid, {} links) vs straight line (dashed, {} links)",
+        c.value_map.nodes().len(),
+        cfg.prm.k,
+        edges.len(),
+        other.len()
+    );
+    let svg = roadmap_svg(
+        env.world(),
+        &RoadmapPicture {
+            title: Some(&title),
+            nodes: c.value_map.nodes(),
+            edges: &edges,
+            other_edges: &other,
+            path: &path,
+            trajectory: &traj,
+            robot_radius: env.config().robot_radius,
+        },
+    );
+    Ok((c, svg))
+}
+
 fn answer(
     map: &mut Roadmap,
     qs: &[(RobotState, Vec2)],
@@ -185,5 +242,17 @@ mod tests {
         assert!(c.value_linkage.pairs_checked > c.straight_line.pairs_checked);
         // Same sampled points in both roadmaps.
         assert_eq!(c.value_map.nodes(), c.straight_map.nodes());
+    }
+
+    #[test]
+    fn committed_roadmap_picture_is_current() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/plots/prm_scene2.svg");
+        let committed = std::fs::read_to_string(&path).expect("docs/plots/prm_scene2.svg");
+        let (_, svg) = scene2_picture().unwrap();
+        assert!(
+            committed == svg,
+            "{} is stale: run `cargo run --release -p roam-plan --example prm_experiment`",
+            path.display()
+        );
     }
 }

@@ -17,6 +17,8 @@
 //! goal and drives; [`ClearanceCritic`] is an analytic "Q" — high when the goal is
 //! near and the straight corridor to it is free in the scan, low when an obstacle
 //! blocks the corridor, decreasing with distance and with obstacle proximity.
+//! Their trigonometry goes through `libm` (as the simulator's does), so results —
+//! and the committed roadmap picture — are the same on every platform.
 
 use roam_sim::nav::geometry::wrap_angle;
 
@@ -117,7 +119,7 @@ impl LocalPolicy for GoToGoal {
         let n = obs.len() - 4;
         let theta = obs[n + 1];
         action[1] = (self.gain * theta).clamp(-1.0, 1.0);
-        action[0] = if theta.abs() > self.turn_in_place { 0.0 } else { self.speed * theta.cos() };
+        action[0] = if theta.abs() > self.turn_in_place { 0.0 } else { self.speed * libm::cosf(theta) };
     }
 }
 
@@ -184,7 +186,7 @@ impl ActionValue for ClearanceCritic {
                 continue; // no return: nothing seen along this beam
             }
             let d = wrap_angle(phi - theta);
-            let (along, lateral) = (r * d.cos(), (r * d.sin()).abs());
+            let (along, lateral) = (r * libm::cos(d), (r * libm::sin(d)).abs());
             // Points past the goal (plus the robot's own radius) do not block it.
             if along <= 0.0 || along >= rho + self.robot_radius {
                 continue;
@@ -197,7 +199,8 @@ impl ActionValue for ClearanceCritic {
         let steps = theta.abs() / self.w_max / self.dt + rho / self.v_max / self.dt;
         let prox = (1.0 - clearance / self.safe_distance).max(0.0);
         let steer = (action[1] as f64 - (1.5 * theta).clamp(-1.0, 1.0)).powi(2);
-        (self.success * self.gamma.powf(steps) - self.proximity_weight * prox - self.action_weight * steer)
-            as f32
+        (self.success * libm::pow(self.gamma, steps)
+            - self.proximity_weight * prox
+            - self.action_weight * steer) as f32
     }
 }
