@@ -151,7 +151,10 @@ pub struct ClearanceCritic {
 }
 
 impl ClearanceCritic {
-    /// Reads beam geometry, speeds and rewards from a NavEnv.
+    /// Reads beam geometry, speeds and rewards from a NavEnv. Stand-in constants:
+    /// `margin` 0.1 m (with 0.05 m, 2 of 116 hops on the Scene 2 experiment
+    /// grazed an obstacle: the go-to-goal controller strays a few cm from the
+    /// segment), `safe_distance` 0.3 m, γ 0.99, proximity weight 20, action weight 5.
     pub fn for_env(env: &roam_sim::NavEnv) -> Self {
         let cfg = env.config();
         let lidar = env.lidar();
@@ -159,7 +162,7 @@ impl ClearanceCritic {
             beam_angles: (0..lidar.beams()).map(|i| lidar.beam_angle(i)).collect(),
             max_range: cfg.max_range,
             robot_radius: cfg.robot_radius,
-            margin: 0.05,
+            margin: 0.1,
             safe_distance: 0.3,
             gamma: 0.99,
             v_max: cfg.max_linear_velocity,
