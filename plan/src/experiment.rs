@@ -226,22 +226,25 @@ mod tests {
     fn both_strategies_plan_and_drive_on_scene_2() {
         let env = NavEnv::with_scene(NavConfig::default(), Scene::builtin(2).unwrap()).unwrap();
         let mut critic = ClearanceCritic::for_env(&env);
-        let cfg = PrmExperimentConfig {
-            prm: PrmConfig { samples: 80, ..Default::default() },
-            queries: 8,
-            ..Default::default()
-        };
-        let c = compare_prm(&env, &mut GoToGoal::default(), &mut critic, &cfg).unwrap();
-        for r in [&c.value_linkage, &c.straight_line] {
-            assert_eq!(r.queries, 8);
-            assert!(r.paths_found >= 6, "{r:?}");
-            assert!(r.edges > 100, "{r:?}");
-            assert!(r.hop_success_rate() > 0.8, "{r:?}");
+        for seed in 0..3 {
+            let cfg = PrmExperimentConfig {
+                prm: PrmConfig { samples: 80, seed, ..Default::default() },
+                queries: 8,
+                query_seed: 1000 + 100 * seed,
+                ..Default::default()
+            };
+            let c = compare_prm(&env, &mut GoToGoal::default(), &mut critic, &cfg).unwrap();
+            for r in [&c.value_linkage, &c.straight_line] {
+                assert_eq!(r.queries, 8);
+                assert!(r.paths_found >= 6, "seed {seed}: {r:?}");
+                assert!(r.edges > 100, "seed {seed}: {r:?}");
+                assert!(r.hop_success_rate() > 0.8, "seed {seed}: {r:?}");
+            }
+            // Value linkage judges each direction: about twice the pairs.
+            assert!(c.value_linkage.pairs_checked > c.straight_line.pairs_checked);
+            // Same sampled points in both roadmaps.
+            assert_eq!(c.value_map.nodes(), c.straight_map.nodes());
         }
-        // Value linkage judges each direction: about twice the pairs.
-        assert!(c.value_linkage.pairs_checked > c.straight_line.pairs_checked);
-        // Same sampled points in both roadmaps.
-        assert_eq!(c.value_map.nodes(), c.straight_map.nodes());
     }
 
     #[test]
