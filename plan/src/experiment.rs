@@ -17,8 +17,10 @@ use crate::render::{RoadmapPicture, roadmap_svg};
 use roam_sim::nav::{NavEnv, RobotState, Vec2};
 use roam_sim::{Env, Outcome};
 
-/// Experiment parameters.
-#[derive(Debug, Clone, PartialEq)]
+/// Experiment parameters: a TOML document with `[prm]`, `[linkage]`,
+/// `[navigator]` tables and the scalar keys below ([`PrmExperimentConfig::from_toml_str`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PrmExperimentConfig {
     pub prm: PrmConfig,
     pub linkage: ValueLinkageConfig,
@@ -41,6 +43,23 @@ impl Default for PrmExperimentConfig {
             queries: 20,
             query_seed: 1000,
         }
+    }
+}
+
+impl PrmExperimentConfig {
+    /// Parses and validates a TOML document; errors name the key and value.
+    pub fn from_toml_str(text: &str) -> Result<Self, PlanError> {
+        let cfg: PrmExperimentConfig = toml::from_str(text).map_err(|e| {
+            PlanError::config("prm experiment config", e.message(), "see PrmExperimentConfig")
+        })?;
+        cfg.prm.validate()?;
+        if !(cfg.straight_line_margin.is_finite() && cfg.straight_line_margin >= 0.0) {
+            return Err(PlanError::config("straight_line_margin", cfg.straight_line_margin, "[0, ∞)"));
+        }
+        if cfg.navigator.hop_max_steps == 0 {
+            return Err(PlanError::config("navigator.hop_max_steps", 0, "≥ 1"));
+        }
+        Ok(cfg)
     }
 }
 
@@ -245,6 +264,27 @@ mod tests {
             // Same sampled points in both roadmaps.
             assert_eq!(c.value_map.nodes(), c.straight_map.nodes());
         }
+    }
+
+    #[test]
+    fn config_parses_from_toml_and_rejects_bad_keys() {
+        let cfg = PrmExperimentConfig::from_toml_str(
+            "queries = 5\n[prm]\nsamples = 60\nk = 6\nsearch = \"dijkstra\"\n[linkage]\nheadings = 4\n",
+        )
+        .unwrap();
+        assert_eq!((cfg.queries, cfg.prm.samples, cfg.prm.k, cfg.linkage.headings), (5, 60, 6, 4));
+        assert_eq!(cfg.prm.search, crate::search::SearchAlgorithm::Dijkstra);
+        assert_eq!(cfg.prm.clearance, PrmConfig::default().clearance);
+        let e = PrmExperimentConfig::from_toml_str("[prm]\nsampels = 3\n").unwrap_err().to_string();
+        assert!(e.contains("sampels"), "{e}");
+        let e = PrmExperimentConfig::from_toml_str("[prm]\nk = 0\n").unwrap_err().to_string();
+        assert!(e.contains("`k` = 0"), "{e}");
+        // A bad value-linkage config is an error at construction.
+        let env = NavEnv::with_scene(NavConfig::default(), Scene::builtin(2).unwrap()).unwrap();
+        let c = ClearanceCritic::for_env(&env);
+        let bad = ValueLinkageConfig { headings: 0, ..Default::default() };
+        let e = ValueLinkage::new(env, GoToGoal::default(), c, bad).err().unwrap().to_string();
+        assert!(e.contains("`headings` = 0"), "{e}");
     }
 
     #[test]

@@ -10,8 +10,9 @@ use crate::policy::{LocalPolicy, ObsTransform};
 use roam_sim::nav::{NavEnv, RobotState, Vec2};
 use roam_sim::{Env, Outcome};
 
-/// Navigator parameters.
-#[derive(Debug, Clone, PartialEq)]
+/// Navigator parameters (TOML; defaults for missing keys, unknown keys are errors).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct NavigatorConfig {
     /// Steps one hop may take before it counts as a timeout (also capped by the
     /// env's own `max_steps`). Default: `150` (15 s at 0.1 s: a 2.5 m hop with turns).

@@ -27,8 +27,10 @@ use roam_sim::nav::{NavEnv, RobotState, Vec2, World};
 use std::collections::HashSet;
 use std::f64::consts::PI;
 
-/// Roadmap parameters (learning and query phase).
-#[derive(Debug, Clone, PartialEq)]
+/// Roadmap parameters (learning and query phase). Deserialises from TOML;
+/// missing keys take the defaults, unknown keys are errors.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PrmConfig {
     /// Points sampled in the learning phase. Default: `150` (an 8 m × 8 m scene).
     pub samples: usize,
@@ -158,8 +160,9 @@ impl EdgeValidity for StraightLineCheck {
     }
 }
 
-/// Parameters of eq. 27.
-#[derive(Debug, Clone, PartialEq)]
+/// Parameters of eq. 27 (TOML as [`PrmConfig`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ValueLinkageConfig {
     /// `m`: headings sampled at `q`. Default: `8`.
     pub headings: usize,

@@ -12,7 +12,8 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 /// Which algorithm [`shortest_path`] runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SearchAlgorithm {
     /// A* with `h(u) = ‖pos[u] − pos[goal]‖` (admissible when every edge costs at
     /// least its Euclidean length).
