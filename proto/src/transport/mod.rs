@@ -14,7 +14,7 @@
 //! on iceoryx2 ports with `yield_now` (then backs off to short sleeps, see [`Spin`]). The gRPC path
 //! runs tonic on a tokio runtime owned by the endpoint and hands messages to the
 //! synchronous side through channels. Every endpoint validates what it receives
-//! ([`crate::validate`]) and counts rejections in the [`RejectCounters`] it was given.
+//! ([`crate::validate`]) and counts rejections in the [`crate::validate::RejectCounters`] it was given.
 //!
 //! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
 //! ports (for iceoryx2 that removes the shared-memory segments it created).
