@@ -3,3 +3,5 @@
 //! Pure computation, no I/O except explicit checkpoint load/save: the MLP engine
 //! (`nn`), the algorithms of the paper (TD3, DDPG, Double DQN), replay with a
 //! samples-per-insert rate limiter, exploration noise, and laser-state reduction.
+
+pub mod nn;

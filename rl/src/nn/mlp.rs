@@ -1,0 +1,553 @@
+//! A dense multilayer perceptron with explicit forward and backward passes.
+//!
+//! This is the engine the DESIGN's measurements chose over a framework: fixed
+//! topology, `f32`, matrix products through the `gemm` crate, every buffer
+//! preallocated (a forward or backward pass at a batch size seen before allocates
+//! nothing).
+//!
+//! Layout, chosen for speed and for PyTorch compatibility:
+//! - activations are row-major `batch × features`;
+//! - each layer's weight is stored as PyTorch's `nn.Linear.weight`, `[out, in]`
+//!   row-major, followed by its bias `[out]`, all layers in one flat parameter vector
+//!   (and one flat gradient vector of the same layout). Optimisers, Polyak averaging
+//!   and weight broadcasts therefore work on one slice, and safetensors export
+//!   needs no transposes: `Y = X·Wᵀ` is expressed to `gemm` through strides.
+//!
+//! Layer `l` of the network is index `2·l` of the equivalent
+//! `torch.nn.Sequential(Linear, act, Linear, act, …)`, so the tensor names are
+//! `"{2l}.weight"` / `"{2l}.bias"` (see [`Mlp::tensor_layout`]).
+
+use gemm::Parallelism;
+use rand::Rng;
+use serde::Deserialize;
+use std::ops::Range;
+
+/// An element-wise activation applied after a layer's affine map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    Relu,
+    Tanh,
+    Identity,
+}
+
+impl Activation {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Activation::Relu => "relu",
+            Activation::Tanh => "tanh",
+            Activation::Identity => "identity",
+        }
+    }
+}
+
+/// Errors of the MLP engine (bad shapes or values handed in from outside).
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum NnError {
+    #[error("parameter vector has {got} entries, the network needs {expected}")]
+    ParamLen { expected: usize, got: usize },
+    #[error("parameter {index} is not finite ({value})")]
+    NonFinite { index: usize, value: f32 },
+    #[error("tensor `{name}` has shape {got:?}, the network needs {expected:?}")]
+    Shape { name: String, expected: Vec<usize>, got: Vec<usize> },
+    #[error("network needs at least one layer, got dims {0:?}")]
+    NoLayers(Vec<usize>),
+}
+
+/// A dense network `dims[0] → dims[1] → … → dims[L]`.
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    dims: Vec<usize>,
+    acts: Vec<Activation>,
+    /// Start of layer `l`'s weight in `params`; its bias follows at `w_off + out·in`.
+    w_off: Vec<usize>,
+    params: Vec<f32>,
+    grads: Vec<f32>,
+    /// Rows of the last forward pass (what `backward` differentiates).
+    batch: usize,
+    /// Rows the buffers can hold.
+    cap: usize,
+    input: Vec<f32>,
+    /// Post-activation output of each layer, `cap × dims[l+1]`.
+    outs: Vec<Vec<f32>>,
+    /// Two ping-pong buffers for the backward pass, `cap × max width`.
+    delta_a: Vec<f32>,
+    delta_b: Vec<f32>,
+    input_grad: Vec<f32>,
+    par: Parallelism,
+}
+
+/// `dst[m×n] = A[m×k]·B[k×n]` (row-major `dst` with row stride `dst_rs`), `A` and
+/// `B` given by row/column strides so transposes are free. `accumulate` adds to
+/// `dst` instead of overwriting it (gemm's `read_dst`, so nothing is zeroed first).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    dst_rs: usize,
+    accumulate: bool,
+    a: &[f32],
+    a_rs: usize,
+    a_cs: usize,
+    b: &[f32],
+    b_rs: usize,
+    b_cs: usize,
+    par: Parallelism,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // The safety argument of the raw-pointer call: every index gemm touches lies
+    // inside the slices (checked, not assumed; the checks are a few integer ops).
+    assert!((m - 1) * dst_rs + n <= dst.len(), "matmul: dst too small");
+    if k > 0 {
+        assert!((m - 1) * a_rs + (k - 1) * a_cs < a.len(), "matmul: lhs too small");
+        assert!((k - 1) * b_rs + (n - 1) * b_cs < b.len(), "matmul: rhs too small");
+    }
+    // SAFETY: bounds checked above; `dst` does not alias `a` or `b` (distinct borrows).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            dst_rs as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            1.0f32,
+            1.0f32,
+            false,
+            false,
+            false,
+            par,
+        );
+    }
+}
+
+pub(crate) fn parallelism(threads: usize) -> Parallelism {
+    if threads <= 1 { Parallelism::None } else { Parallelism::Rayon(threads) }
+}
+
+impl Mlp {
+    /// A network with `hidden` activations on every layer but the last, which gets
+    /// `output`; parameters initialised as PyTorch's `nn.Linear` does by default
+    /// (kaiming-uniform with a = √5, i.e. `U(−1/√fan_in, 1/√fan_in)` for the weight,
+    /// and the same bound for the bias).
+    pub fn new(dims: &[usize], hidden: Activation, output: Activation, rng: &mut impl Rng) -> Self {
+        let layers = dims.len().saturating_sub(1);
+        let mut acts = vec![hidden; layers];
+        if let Some(last) = acts.last_mut() {
+            *last = output;
+        }
+        Self::with_activations(dims, &acts, rng).expect("dims has at least two entries")
+    }
+
+    /// A network with one activation per layer.
+    pub fn with_activations(dims: &[usize], acts: &[Activation], rng: &mut impl Rng) -> Result<Self, NnError> {
+        if dims.len() < 2 || acts.len() != dims.len() - 1 || dims.contains(&0) {
+            return Err(NnError::NoLayers(dims.to_vec()));
+        }
+        let mut w_off = Vec::with_capacity(acts.len());
+        let mut n = 0;
+        for l in 0..acts.len() {
+            w_off.push(n);
+            n += dims[l + 1] * dims[l] + dims[l + 1];
+        }
+        let mut params = vec![0.0; n];
+        for l in 0..acts.len() {
+            let (inn, out) = (dims[l], dims[l + 1]);
+            let bound = 1.0 / (inn as f32).sqrt();
+            for p in &mut params[w_off[l]..w_off[l] + out * inn + out] {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+        let mut mlp = Self {
+            dims: dims.to_vec(),
+            acts: acts.to_vec(),
+            w_off,
+            grads: vec![0.0; n],
+            params,
+            batch: 0,
+            cap: 0,
+            input: Vec::new(),
+            outs: vec![Vec::new(); acts.len()],
+            delta_a: Vec::new(),
+            delta_b: Vec::new(),
+            input_grad: Vec::new(),
+            par: Parallelism::None,
+        };
+        mlp.reserve(1);
+        Ok(mlp)
+    }
+
+    /// Grows the buffers to hold `batch` rows (no-op when they already do). Call it
+    /// once with the largest batch to keep every later pass allocation-free.
+    pub fn reserve(&mut self, batch: usize) {
+        if batch <= self.cap {
+            return;
+        }
+        let width = *self.dims.iter().max().unwrap();
+        self.cap = batch;
+        self.input.resize(batch * self.dims[0], 0.0);
+        for (l, o) in self.outs.iter_mut().enumerate() {
+            o.resize(batch * self.dims[l + 1], 0.0);
+        }
+        self.delta_a.resize(batch * width, 0.0);
+        self.delta_b.resize(batch * width, 0.0);
+        self.input_grad.resize(batch * self.dims[0], 0.0);
+    }
+
+    /// Threads the matrix products may use (1 = the calling thread only).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.par = parallelism(threads);
+    }
+
+    pub fn in_dim(&self) -> usize {
+        self.dims[0]
+    }
+
+    pub fn out_dim(&self) -> usize {
+        *self.dims.last().unwrap()
+    }
+
+    pub fn dims(&self) -> &[usize] {
+        &self.dims
+    }
+
+    pub fn activations(&self) -> &[Activation] {
+        &self.acts
+    }
+
+    pub fn num_layers(&self) -> usize {
+        self.acts.len()
+    }
+
+    /// Multiply–adds of one forward pass per row (for FLOP accounting).
+    pub fn macs_per_row(&self) -> usize {
+        self.dims.windows(2).map(|w| w[0] * w[1]).sum()
+    }
+
+    pub fn params_len(&self) -> usize {
+        self.params.len()
+    }
+
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// Gradients of the last [`Mlp::backward`], same layout as [`Mlp::params`].
+    pub fn grads(&self) -> &[f32] {
+        &self.grads
+    }
+
+    /// Parameters and gradients together, for an optimiser step.
+    pub fn params_and_grads(&mut self) -> (&mut [f32], &[f32]) {
+        (&mut self.params, &self.grads)
+    }
+
+    /// Copies the flat parameter vector (the broadcast format) into `out`.
+    pub fn copy_params_into(&self, out: &mut [f32]) {
+        out.copy_from_slice(&self.params);
+    }
+
+    /// Replaces every parameter from a flat vector (as [`Mlp::copy_params_into`]
+    /// writes it); rejects a wrong length or a non-finite value and then leaves the
+    /// network unchanged.
+    pub fn load_params(&mut self, flat: &[f32]) -> Result<(), NnError> {
+        if flat.len() != self.params.len() {
+            return Err(NnError::ParamLen { expected: self.params.len(), got: flat.len() });
+        }
+        if let Some((index, &value)) = flat.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(NnError::NonFinite { index, value });
+        }
+        self.params.copy_from_slice(flat);
+        Ok(())
+    }
+
+    /// Copies the parameters of a network of the same shape (target-network init).
+    pub fn copy_params_from(&mut self, other: &Mlp) {
+        assert_eq!(self.dims, other.dims, "copy_params_from: shapes differ");
+        self.params.copy_from_slice(&other.params);
+    }
+
+    /// PyTorch `state_dict` names (relative to the module), shapes and ranges in the
+    /// flat parameter vector: `0.weight [h1, in]`, `0.bias [h1]`, `2.weight`, …
+    pub fn tensor_layout(&self) -> Vec<(String, Vec<usize>, Range<usize>)> {
+        let mut v = Vec::with_capacity(2 * self.acts.len());
+        for l in 0..self.acts.len() {
+            let (inn, out) = (self.dims[l], self.dims[l + 1]);
+            let w = self.w_off[l];
+            v.push((format!("{}.weight", 2 * l), vec![out, inn], w..w + out * inn));
+            v.push((format!("{}.bias", 2 * l), vec![out], w + out * inn..w + out * inn + out));
+        }
+        v
+    }
+
+    /// Output of the last forward pass, `batch × out_dim`.
+    pub fn output(&self) -> &[f32] {
+        &self.outs[self.acts.len() - 1][..self.batch * self.out_dim()]
+    }
+
+    /// Runs the network on `batch` rows of `x` (row-major, `batch × in_dim`) and
+    /// returns the `batch × out_dim` output; keeps what `backward` needs.
+    ///
+    /// Panics if `x.len() != batch · in_dim` (a caller bug: roles validate
+    /// messages before they reach the network).
+    pub fn forward(&mut self, x: &[f32], batch: usize) -> &[f32] {
+        assert_eq!(x.len(), batch * self.dims[0], "Mlp::forward: input length != batch × in_dim");
+        self.reserve(batch);
+        self.batch = batch;
+        self.input[..x.len()].copy_from_slice(x);
+        for l in 0..self.acts.len() {
+            let (inn, out) = (self.dims[l], self.dims[l + 1]);
+            let (prev, cur) = self.outs.split_at_mut(l);
+            let xin: &[f32] = if l == 0 { &self.input[..batch * inn] } else { &prev[l - 1][..batch * inn] };
+            let y = &mut cur[0][..batch * out];
+            let w = &self.params[self.w_off[l]..self.w_off[l] + out * inn];
+            let b = &self.params[self.w_off[l] + out * inn..self.w_off[l] + out * inn + out];
+            // Y = X·Wᵀ: W is [out, in] row-major, so Wᵀ has row stride 1, column stride in.
+            matmul(batch, out, inn, y, out, false, xin, inn, 1, w, 1, inn, self.par);
+            // Bias and activation fused into one pass over Y.
+            match self.acts[l] {
+                Activation::Relu => {
+                    for row in y.chunks_exact_mut(out) {
+                        for (v, bj) in row.iter_mut().zip(b) {
+                            *v = (*v + bj).max(0.0);
+                        }
+                    }
+                }
+                Activation::Tanh => {
+                    for row in y.chunks_exact_mut(out) {
+                        for (v, bj) in row.iter_mut().zip(b) {
+                            *v = (*v + bj).tanh();
+                        }
+                    }
+                }
+                Activation::Identity => {
+                    for row in y.chunks_exact_mut(out) {
+                        for (v, bj) in row.iter_mut().zip(b) {
+                            *v += bj;
+                        }
+                    }
+                }
+            }
+        }
+        self.output()
+    }
+
+    /// Backpropagates `d_out = ∂loss/∂output` (`batch × out_dim`) of the last forward
+    /// pass into the parameter gradients (overwritten, not accumulated).
+    pub fn backward(&mut self, d_out: &[f32]) {
+        self.backprop(d_out, true, false);
+    }
+
+    /// As [`Mlp::backward`], and also returns `∂loss/∂input` (`batch × in_dim`).
+    pub fn backward_with_input_grad(&mut self, d_out: &[f32]) -> &[f32] {
+        self.backprop(d_out, true, true);
+        &self.input_grad[..self.batch * self.dims[0]]
+    }
+
+    /// Only `∂loss/∂input`, parameter gradients untouched: the critic's part of the
+    /// actor update (dQ/da), where the critic's own weights do not learn.
+    pub fn input_grad(&mut self, d_out: &[f32]) -> &[f32] {
+        self.backprop(d_out, false, true);
+        &self.input_grad[..self.batch * self.dims[0]]
+    }
+
+    fn backprop(&mut self, d_out: &[f32], param_grads: bool, input_grad: bool) {
+        let batch = self.batch;
+        let layers = self.acts.len();
+        assert_eq!(d_out.len(), batch * self.out_dim(), "Mlp::backward: d_out length != batch × out_dim");
+        self.delta_a[..d_out.len()].copy_from_slice(d_out);
+        for l in (0..layers).rev() {
+            let (inn, out) = (self.dims[l], self.dims[l + 1]);
+            let y = &self.outs[l][..batch * out];
+            let dz = &mut self.delta_a[..batch * out];
+            // ∂/∂pre-activation from ∂/∂output, using the stored post-activation output.
+            match self.acts[l] {
+                Activation::Relu => {
+                    for (d, &v) in dz.iter_mut().zip(y) {
+                        *d = if v > 0.0 { *d } else { 0.0 };
+                    }
+                }
+                Activation::Tanh => {
+                    for (d, &v) in dz.iter_mut().zip(y) {
+                        *d *= 1.0 - v * v;
+                    }
+                }
+                Activation::Identity => {}
+            }
+            let dz = &self.delta_a[..batch * out];
+            let xin: &[f32] = if l == 0 { &self.input[..batch * inn] } else { &self.outs[l - 1][..batch * inn] };
+            let w_off = self.w_off[l];
+            if param_grads {
+                let (gw, gb) = self.grads[w_off..w_off + out * inn + out].split_at_mut(out * inn);
+                // dW[out×in] = dZᵀ·X: dZᵀ has row stride 1 and column stride out.
+                matmul(out, inn, batch, gw, inn, false, dz, 1, out, xin, inn, 1, self.par);
+                gb.fill(0.0);
+                for row in dz.chunks_exact(out) {
+                    for (g, d) in gb.iter_mut().zip(row) {
+                        *g += d;
+                    }
+                }
+            }
+            if l > 0 || input_grad {
+                let w = &self.params[w_off..w_off + out * inn];
+                let dst = if l > 0 { &mut self.delta_b[..batch * inn] } else { &mut self.input_grad[..batch * inn] };
+                // dX[B×in] = dZ·W.
+                matmul(batch, inn, out, dst, inn, false, dz, out, 1, w, inn, 1, self.par);
+                if l > 0 {
+                    std::mem::swap(&mut self.delta_a, &mut self.delta_b);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Loss = Σ c ⊙ output (a fixed random projection), evaluated in f64.
+    fn loss(net: &mut Mlp, x: &[f32], batch: usize, c: &[f32]) -> f64 {
+        net.forward(x, batch).iter().zip(c).map(|(o, c)| *o as f64 * *c as f64).sum()
+    }
+
+    fn close(a: f64, b: f64, what: &str) {
+        let tol = 2e-2 * a.abs().max(b.abs()) + 2e-3;
+        assert!((a - b).abs() <= tol, "{what}: analytic {a} vs numeric {b}");
+    }
+
+    fn check(acts: &[Activation], seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let dims = [5, 7, 6, 3];
+        let mut net = Mlp::with_activations(&dims[..acts.len() + 1], acts, &mut rng).unwrap();
+        let batch = 4;
+        let x: Vec<f32> = (0..batch * 5).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let out = net.out_dim();
+        let c: Vec<f32> = (0..batch * out).map(|_| rng.random_range(-1.0..1.0)).collect();
+        loss(&mut net, &x, batch, &c);
+        let dx = net.backward_with_input_grad(&c).to_vec();
+        let grads = net.grads().to_vec();
+        let eps = 1e-3f32;
+        for i in 0..net.params_len() {
+            let p0 = net.params()[i];
+            net.params_mut()[i] = p0 + eps;
+            let lp = loss(&mut net, &x, batch, &c);
+            net.params_mut()[i] = p0 - eps;
+            let lm = loss(&mut net, &x, batch, &c);
+            net.params_mut()[i] = p0;
+            close(grads[i] as f64, (lp - lm) / (2.0 * eps as f64), &format!("{acts:?} param {i}"));
+        }
+        let mut xp = x.clone();
+        for i in 0..x.len() {
+            xp[i] = x[i] + eps;
+            let lp = loss(&mut net, &xp, batch, &c);
+            xp[i] = x[i] - eps;
+            let lm = loss(&mut net, &xp, batch, &c);
+            xp[i] = x[i];
+            close(dx[i] as f64, (lp - lm) / (2.0 * eps as f64), &format!("{acts:?} input {i}"));
+        }
+        // Input-only gradient equals the full pass's input gradient.
+        loss(&mut net, &x, batch, &c);
+        let dx2 = net.input_grad(&c).to_vec();
+        assert_eq!(dx, dx2);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_for_every_activation() {
+        use Activation::*;
+        for (s, acts) in [
+            vec![Relu, Relu, Identity],
+            vec![Tanh, Tanh, Tanh],
+            vec![Relu, Relu, Tanh],
+            vec![Identity],
+            vec![Tanh],
+            vec![Relu, Identity],
+        ]
+        .iter()
+        .enumerate()
+        {
+            check(acts, 10 + s as u64);
+        }
+    }
+
+    #[test]
+    fn pytorch_default_init_bounds() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let net = Mlp::new(&[16, 64, 1], Activation::Relu, Activation::Identity, &mut rng);
+        for (name, _, r) in net.tensor_layout() {
+            let fan_in = if name.starts_with("0.") { 16.0f32 } else { 64.0 };
+            let bound = 1.0 / fan_in.sqrt();
+            let s = &net.params()[r];
+            assert!(s.iter().all(|v| v.abs() <= bound), "{name}");
+            // Uniform over the interval: the extremes are actually used.
+            assert!(s.iter().cloned().fold(0.0f32, f32::max) > 0.8 * bound, "{name}");
+        }
+    }
+
+    #[test]
+    fn forward_matches_naive_and_batch_rows_are_independent() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut net = Mlp::new(&[3, 4, 2], Activation::Tanh, Activation::Identity, &mut rng);
+        let x = [0.1f32, -0.4, 0.7, 1.0, 0.0, -1.0];
+        let y = net.forward(&x, 2).to_vec();
+        let p = net.params().to_vec();
+        for r in 0..2 {
+            let h: Vec<f32> = (0..4)
+                .map(|j| ((0..3).map(|k| p[j * 3 + k] * x[r * 3 + k]).sum::<f32>() + p[12 + j]).tanh())
+                .collect();
+            for o in 0..2 {
+                let v = (0..4).map(|j| p[16 + o * 4 + j] * h[j]).sum::<f32>() + p[24 + o];
+                assert!((v - y[r * 2 + o]).abs() < 1e-5);
+            }
+        }
+        let y1 = net.forward(&x[3..], 1).to_vec();
+        assert!((y1[0] - y[2]).abs() < 1e-6 && (y1[1] - y[3]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn load_params_rejects_bad_vectors() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut net = Mlp::new(&[3, 4, 2], Activation::Relu, Activation::Identity, &mut rng);
+        let n = net.params_len();
+        assert_eq!(net.load_params(&vec![0.0; n - 1]), Err(NnError::ParamLen { expected: n, got: n - 1 }));
+        let mut bad = vec![0.5; n];
+        bad[7] = f32::NAN;
+        assert!(matches!(net.load_params(&bad), Err(NnError::NonFinite { index: 7, .. })));
+        let mut flat = vec![0.0; n];
+        net.copy_params_into(&mut flat);
+        flat[0] = 0.25;
+        net.load_params(&flat).unwrap();
+        assert_eq!(net.params()[0], 0.25);
+    }
+
+    #[test]
+    fn multithreaded_products_agree() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut a = Mlp::new(&[24, 256, 256, 2], Activation::Relu, Activation::Tanh, &mut rng);
+        let mut b = a.clone();
+        b.set_threads(2);
+        let x: Vec<f32> = (0..64 * 24).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let ya = a.forward(&x, 64).to_vec();
+        let yb = b.forward(&x, 64).to_vec();
+        for (u, v) in ya.iter().zip(&yb) {
+            assert!((u - v).abs() < 1e-5);
+        }
+    }
+}

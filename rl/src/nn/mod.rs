@@ -1,0 +1,14 @@
+//! The MLP engine: dense layers with explicit forward/backward ([`mlp`]),
+//! optimisers ([`adam`], [`sgd`]), Polyak target averaging ([`polyak`]) and losses
+//! ([`loss`]). All of it works on flat `f32` parameter vectors.
+
+pub mod adam;
+pub mod loss;
+pub mod mlp;
+pub mod polyak;
+pub mod sgd;
+
+pub use adam::{Adam, AdamConfig};
+pub use mlp::{Activation, Mlp, NnError};
+pub use polyak::polyak_update;
+pub use sgd::{Sgd, SgdConfig};
