@@ -5,3 +5,8 @@
 //! samples-per-insert rate limiter, exploration noise, and laser-state reduction.
 
 pub mod nn;
+pub mod noise;
+pub mod ou_noise;
+pub mod rate_limiter;
+pub mod reduction;
+pub mod replay;

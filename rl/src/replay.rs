@@ -1,0 +1,239 @@
+//! Uniform experience replay (PAPER.md §3, DDPG's "experience playback"): a ring
+//! buffer over flat `f32` storage, one contiguous array per field, so inserting a
+//! transition copies a few floats and never allocates, and sampling gathers rows
+//! into a preallocated [`Batch`].
+//!
+//! Many actors: the buffer has a plain `&mut self` API. The learner role owns one
+//! buffer and its [`crate::rate_limiter::RateLimiter`] behind one `Mutex` (a push or
+//! a sample holds the lock for microseconds: a memcpy of a few hundred floats per
+//! row), and actors' transition batches go through [`Replay::push`]. One lock keeps
+//! the samples-per-insert accounting exact; if it ever shows up in profiles, shard
+//! into several buffers with one limiter each.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ReplayError {
+    #[error("transition field `{field}` has {got} values, the buffer stores {expected}")]
+    Dim { field: &'static str, expected: usize, got: usize },
+    #[error("transition field `{field}` holds a non-finite value")]
+    NonFinite { field: &'static str },
+    #[error("cannot sample from an empty replay buffer")]
+    Empty,
+    #[error("replay capacity must be at least 1")]
+    ZeroCapacity,
+}
+
+/// One transition `(s, a, r, s', terminated)`. A truncated (timeout) step is stored
+/// with `terminated = false`: its target still bootstraps.
+#[derive(Debug, Clone, Copy)]
+pub struct Transition<'a> {
+    pub obs: &'a [f32],
+    pub action: &'a [f32],
+    pub reward: f32,
+    pub next_obs: &'a [f32],
+    pub terminated: bool,
+}
+
+/// A sampled minibatch, row-major; `done[i]` is 1.0 for a true terminal, else 0.0.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    pub size: usize,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub obs: Vec<f32>,
+    pub action: Vec<f32>,
+    pub reward: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    pub done: Vec<f32>,
+}
+
+impl Batch {
+    pub fn new(size: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            size,
+            obs_dim,
+            act_dim,
+            obs: vec![0.0; size * obs_dim],
+            action: vec![0.0; size * act_dim],
+            reward: vec![0.0; size],
+            next_obs: vec![0.0; size * obs_dim],
+            done: vec![0.0; size],
+        }
+    }
+}
+
+/// The ring buffer.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    capacity: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    terminated: Vec<f32>,
+    rng: ChaCha8Rng,
+    inserted: u64,
+}
+
+fn check(field: &'static str, x: &[f32], expected: usize) -> Result<(), ReplayError> {
+    if x.len() != expected {
+        return Err(ReplayError::Dim { field, expected, got: x.len() });
+    }
+    if !x.iter().all(|v| v.is_finite()) {
+        return Err(ReplayError::NonFinite { field });
+    }
+    Ok(())
+}
+
+impl Replay {
+    /// A buffer of `capacity` transitions; all storage is allocated here. `seed`
+    /// fixes the sampling stream.
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize, seed: u64) -> Result<Self, ReplayError> {
+        if capacity == 0 {
+            return Err(ReplayError::ZeroCapacity);
+        }
+        Ok(Self {
+            capacity,
+            obs_dim,
+            act_dim,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            action: vec![0.0; capacity * act_dim],
+            reward: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * obs_dim],
+            terminated: vec![0.0; capacity],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            inserted: 0,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Transitions inserted since creation (including overwritten ones).
+    pub fn inserted(&self) -> u64 {
+        self.inserted
+    }
+
+    /// Stores a transition, overwriting the oldest once full. Rejects wrong
+    /// dimensions and non-finite numbers (they would poison the networks).
+    pub fn push(&mut self, t: Transition<'_>) -> Result<(), ReplayError> {
+        check("obs", t.obs, self.obs_dim)?;
+        check("action", t.action, self.act_dim)?;
+        check("next_obs", t.next_obs, self.obs_dim)?;
+        check("reward", std::slice::from_ref(&t.reward), 1)?;
+        let i = self.next;
+        let (o, a) = (self.obs_dim, self.act_dim);
+        self.obs[i * o..(i + 1) * o].copy_from_slice(t.obs);
+        self.action[i * a..(i + 1) * a].copy_from_slice(t.action);
+        self.next_obs[i * o..(i + 1) * o].copy_from_slice(t.next_obs);
+        self.reward[i] = t.reward;
+        self.terminated[i] = if t.terminated { 1.0 } else { 0.0 };
+        self.next = (i + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        self.inserted += 1;
+        Ok(())
+    }
+
+    /// Fills `batch` with `batch.size` transitions drawn uniformly with replacement.
+    pub fn sample(&mut self, batch: &mut Batch) -> Result<(), ReplayError> {
+        if self.len == 0 {
+            return Err(ReplayError::Empty);
+        }
+        assert!(batch.obs_dim == self.obs_dim && batch.act_dim == self.act_dim, "batch shape != replay shape");
+        let (o, a) = (self.obs_dim, self.act_dim);
+        for r in 0..batch.size {
+            let i = self.rng.random_range(0..self.len);
+            batch.obs[r * o..(r + 1) * o].copy_from_slice(&self.obs[i * o..(i + 1) * o]);
+            batch.next_obs[r * o..(r + 1) * o].copy_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            batch.action[r * a..(r + 1) * a].copy_from_slice(&self.action[i * a..(i + 1) * a]);
+            batch.reward[r] = self.reward[i];
+            batch.done[r] = self.terminated[i];
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(v: f32, term: bool) -> ([f32; 2], [f32; 1], [f32; 2], bool) {
+        ([v, -v], [v / 10.0], [v + 1.0, -v - 1.0], term)
+    }
+
+    #[test]
+    fn ring_overwrites_oldest_and_samples_consistent_rows() {
+        let mut r = Replay::new(3, 2, 1, 7).unwrap();
+        for k in 0..5 {
+            let (o, a, n, term) = t(k as f32, k % 2 == 0);
+            r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term }).unwrap();
+        }
+        assert_eq!(r.len(), 3);
+        assert_eq!(r.inserted(), 5);
+        let mut b = Batch::new(64, 2, 1);
+        r.sample(&mut b).unwrap();
+        let mut seen = [false; 5];
+        for i in 0..64 {
+            let k = b.reward[i];
+            assert!(k >= 2.0, "oldest transitions were overwritten");
+            seen[k as usize] = true;
+            assert_eq!(b.obs[2 * i], k);
+            assert_eq!(b.next_obs[2 * i + 1], -k - 1.0);
+            assert_eq!(b.action[i], k / 10.0);
+            assert_eq!(b.done[i], if (k as usize) % 2 == 0 { 1.0 } else { 0.0 });
+        }
+        assert!(seen[2] && seen[3] && seen[4]);
+    }
+
+    #[test]
+    fn rejects_bad_transitions_and_empty_sampling() {
+        let mut r = Replay::new(2, 2, 1, 0).unwrap();
+        let mut b = Batch::new(1, 2, 1);
+        assert_eq!(r.sample(&mut b), Err(ReplayError::Empty));
+        let e = r.push(Transition { obs: &[0.0], action: &[0.0], reward: 0.0, next_obs: &[0.0, 0.0], terminated: false });
+        assert_eq!(e, Err(ReplayError::Dim { field: "obs", expected: 2, got: 1 }));
+        let e = r.push(Transition {
+            obs: &[0.0, 0.0],
+            action: &[f32::NAN],
+            reward: 0.0,
+            next_obs: &[0.0, 0.0],
+            terminated: false,
+        });
+        assert_eq!(e, Err(ReplayError::NonFinite { field: "action" }));
+        assert!(r.is_empty());
+        assert_eq!(Replay::new(0, 1, 1, 0).unwrap_err(), ReplayError::ZeroCapacity);
+    }
+
+    #[test]
+    fn same_seed_same_samples() {
+        let mk = || {
+            let mut r = Replay::new(100, 2, 1, 42).unwrap();
+            for k in 0..100 {
+                let (o, a, n, term) = t(k as f32, false);
+                r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
+                    .unwrap();
+            }
+            let mut b = Batch::new(16, 2, 1);
+            r.sample(&mut b).unwrap();
+            b.reward
+        };
+        assert_eq!(mk(), mk());
+    }
+}
