@@ -10,3 +10,6 @@ pub mod ou_noise;
 pub mod rate_limiter;
 pub mod reduction;
 pub mod replay;
+pub mod checkpoint;
+pub mod agent;
+pub mod td3;

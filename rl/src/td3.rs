@@ -1,0 +1,441 @@
+//! TD3 — Twin Delayed Deep Deterministic policy gradient (Fujimoto et al. 2018;
+//! the paper's §4.2, eqs. 33–35), on the [`crate::nn`] engine.
+//!
+//! One update, top to bottom:
+//! 1. target policy smoothing (eq. 35): `ã = clip(π'(s') + clip(N(0, σ), −c, c), −1, 1)`;
+//! 2. clipped double-Q target (eq. 33): `y = r + γ·(1 − terminated)·min(Q1'(s', ã), Q2'(s', ã))`
+//!    — a timeout (`truncated`) is stored as not terminated and still bootstraps;
+//! 3. critic loss (eq. 34): `L = MSE(Q1(s, a), y) + MSE(Q2(s, a), y)`, one Adam step each;
+//! 4. every `policy_delay` updates: actor loss `−mean Q1(s, π(s))` (eq. 20), the
+//!    gradient `∂Q1/∂a` backpropagated through the critic into the actor, one Adam
+//!    step, then Polyak averaging of all three targets `θ' ← τθ + (1−τ)θ'`.
+//!
+//! Exploration: Gaussian noise `N(0, σ_explore)` on the normalised action.
+//!
+//! With `threads ≥ 2` the twin critics (their targets' forward passes and their
+//! updates) run side by side on two threads (`rayon::join`): the two critics are
+//! independent, which splits the work more evenly than parallelising each 256-row
+//! matrix product inside gemm. The actor's products use gemm's own threads.
+
+use crate::agent::{Agent, UpdateStats, concat_rows};
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss, polyak_update};
+use crate::noise::{GaussianNoise, clipped_normal};
+use crate::replay::Batch;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+/// TD3's hyperparameters. Defaults: the TD3 paper / DeepMind Acme.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Td3Config {
+    /// Actor learning rate (Adam).
+    pub actor_lr: f32,
+    /// Critic learning rate (Adam, each critic).
+    pub critic_lr: f32,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Discount γ.
+    pub gamma: f32,
+    /// Polyak coefficient τ of the target networks.
+    pub tau: f32,
+    /// σ of the target policy smoothing noise (eq. 35), in normalised action units.
+    pub policy_noise: f32,
+    /// Clip `c` of the smoothing noise (eq. 35).
+    pub noise_clip: f32,
+    /// Actor and targets are updated every `policy_delay` critic updates (`d`).
+    pub policy_delay: u32,
+    /// σ of the Gaussian exploration noise, in normalised action units.
+    pub exploration_noise: f32,
+    /// Hidden layer widths of actor and critics.
+    pub hidden: Vec<usize>,
+    /// Hidden activation (the actor's output is tanh, the critics' identity).
+    pub activation: Activation,
+    /// Threads for one update (1 = the calling thread).
+    pub threads: usize,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            batch_size: 256,
+            gamma: 0.99,
+            tau: 0.005,
+            policy_noise: 0.2,
+            noise_clip: 0.5,
+            policy_delay: 2,
+            exploration_noise: 0.1,
+            hidden: vec![256, 256],
+            activation: Activation::Relu,
+            threads: 1,
+        }
+    }
+}
+
+pub struct Td3 {
+    cfg: Td3Config,
+    obs_dim: usize,
+    act_dim: usize,
+    actor: Mlp,
+    actor_target: Mlp,
+    critic1: Mlp,
+    critic2: Mlp,
+    critic1_target: Mlp,
+    critic2_target: Mlp,
+    actor_opt: Adam,
+    critic1_opt: Adam,
+    critic2_opt: Adam,
+    explore: GaussianNoise,
+    rng: ChaCha8Rng,
+    updates: u64,
+    // Preallocated per-update buffers.
+    next_a: Vec<f32>,
+    smooth: Vec<f32>,
+    sa: Vec<f32>,
+    y: Vec<f32>,
+    dq1: Vec<f32>,
+    dq2: Vec<f32>,
+    grad_a: Vec<f32>,
+}
+
+pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
+    let mut d = vec![input];
+    d.extend_from_slice(hidden);
+    d.push(output);
+    d
+}
+
+/// One critic's regression step (eq. 34 for one term): forward, MSE, backward, Adam.
+fn critic_step(critic: &mut Mlp, opt: &mut Adam, sa: &[f32], y: &[f32], dq: &mut [f32], b: usize) -> (f32, f32) {
+    let q = critic.forward(sa, b);
+    let q_mean = q.iter().sum::<f32>() / b as f32;
+    let l = loss::mse(q, y, dq);
+    critic.backward(dq);
+    let (p, g) = critic.params_and_grads();
+    opt.step(p, g);
+    (l, q_mean)
+}
+
+impl Td3 {
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let act = cfg.activation;
+        let mut actor = Mlp::new(&dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
+        let cdims = dims(obs_dim + act_dim, &cfg.hidden, 1);
+        let mut critic1 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
+        let mut critic2 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
+        let b = cfg.batch_size;
+        for n in [&mut actor, &mut critic1, &mut critic2] {
+            n.reserve(b);
+        }
+        actor.set_threads(cfg.threads);
+        if cfg.threads < 2 {
+            critic1.set_threads(cfg.threads);
+            critic2.set_threads(cfg.threads);
+        }
+        let adam = |lr| AdamConfig { lr, ..AdamConfig::default() };
+        Self {
+            actor_opt: Adam::new(actor.params_len(), adam(cfg.actor_lr)),
+            critic1_opt: Adam::new(critic1.params_len(), adam(cfg.critic_lr)),
+            critic2_opt: Adam::new(critic2.params_len(), adam(cfg.critic_lr)),
+            actor_target: actor.clone(),
+            critic1_target: critic1.clone(),
+            critic2_target: critic2.clone(),
+            actor,
+            critic1,
+            critic2,
+            explore: GaussianNoise::new(cfg.exploration_noise, seed ^ 0x5eed_0001),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0002),
+            updates: 0,
+            next_a: vec![0.0; b * act_dim],
+            smooth: vec![0.0; b * act_dim],
+            sa: vec![0.0; b * (obs_dim + act_dim)],
+            y: vec![0.0; b],
+            dq1: vec![0.0; b],
+            dq2: vec![0.0; b],
+            grad_a: vec![0.0; b * act_dim],
+            obs_dim,
+            act_dim,
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &Td3Config {
+        &self.cfg
+    }
+
+    pub fn critics(&self) -> (&Mlp, &Mlp) {
+        (&self.critic1, &self.critic2)
+    }
+
+    /// Floating-point operations of one update averaged over the policy delay
+    /// (forward = 2·MACs per row; a backward with weight and input gradients = 2×
+    /// forward, input gradients only = 1×).
+    pub fn flops_per_update(&self) -> f64 {
+        let b = self.cfg.batch_size as f64;
+        let fa = 2.0 * self.actor.macs_per_row() as f64 * b;
+        let fc = 2.0 * self.critic1.macs_per_row() as f64 * b;
+        let critic = fa + 2.0 * fc + 2.0 * (fc + 2.0 * fc);
+        let actor = fa + fc + fc + 2.0 * fa;
+        critic + actor / self.cfg.policy_delay as f64
+    }
+
+    /// The clipped double-Q target `y` of eqs. 33 and 35 for the batch, into `self.y`.
+    fn compute_target(&mut self, batch: &Batch) {
+        let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
+        // Eq. 35: target policy smoothing.
+        clipped_normal(&mut self.rng, self.cfg.policy_noise, self.cfg.noise_clip, &mut self.smooth[..b * a]);
+        let ta = self.actor_target.forward(&batch.next_obs, b);
+        for ((n, t), s) in self.next_a.iter_mut().zip(ta).zip(&self.smooth) {
+            *n = (t + s).clamp(-1.0, 1.0);
+        }
+        concat_rows(&batch.next_obs, &self.next_a, o, a, &mut self.sa);
+        let (c1, c2, sa) = (&mut self.critic1_target, &mut self.critic2_target, &self.sa[..]);
+        if self.cfg.threads >= 2 {
+            rayon::join(|| c1.forward(sa, b).len(), || c2.forward(sa, b).len());
+        } else {
+            c1.forward(sa, b);
+            c2.forward(sa, b);
+        }
+        // Eq. 33: clipped double Q; `done` is 1 only for true terminals.
+        let (q1, q2) = (self.critic1_target.output(), self.critic2_target.output());
+        let g = self.cfg.gamma;
+        for i in 0..b {
+            self.y[i] = batch.reward[i] + g * (1.0 - batch.done[i]) * q1[i].min(q2[i]);
+        }
+    }
+
+    /// Eq. 34: both critics regress on `y`.
+    fn update_critics(&mut self, batch: &Batch) -> (f32, f32) {
+        let b = batch.size;
+        concat_rows(&batch.obs, &batch.action, self.obs_dim, self.act_dim, &mut self.sa);
+        let (sa, y) = (&self.sa[..], &self.y[..b]);
+        let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut self.dq1[..b]);
+        let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut self.dq2[..b]);
+        let ((l1, q1), (l2, _)) = if self.cfg.threads >= 2 {
+            rayon::join(|| critic_step(c1, o1, sa, y, d1, b), || critic_step(c2, o2, sa, y, d2, b))
+        } else {
+            (critic_step(c1, o1, sa, y, d1, b), critic_step(c2, o2, sa, y, d2, b))
+        };
+        (l1 + l2, q1)
+    }
+
+    /// Eq. 20 through Q1: `∂(−mean Q1(s, π(s)))/∂θ_π` by backprop through the
+    /// critic (its own weights untouched), then Adam on the actor.
+    fn update_actor(&mut self, batch: &Batch) -> f32 {
+        let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
+        let pi = self.actor.forward(&batch.obs, b);
+        concat_rows(&batch.obs, pi, o, a, &mut self.sa);
+        self.critic1.set_threads(self.cfg.threads);
+        let q = self.critic1.forward(&self.sa, b);
+        let actor_loss = -q.iter().sum::<f32>() / b as f32;
+        self.dq1[..b].fill(-1.0 / b as f32);
+        let dsa = self.critic1.input_grad(&self.dq1[..b]);
+        for (g, row) in self.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
+            g.copy_from_slice(&row[o..]);
+        }
+        if self.cfg.threads >= 2 {
+            self.critic1.set_threads(1);
+        }
+        self.actor.backward(&self.grad_a[..b * a]);
+        let (p, g) = self.actor.params_and_grads();
+        self.actor_opt.step(p, g);
+        actor_loss
+    }
+}
+
+impl Agent for Td3 {
+    fn name(&self) -> &'static str {
+        "td3"
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    fn batch_size(&self) -> usize {
+        self.cfg.batch_size
+    }
+
+    fn act(&mut self, obs: &[f32], explore: bool, action: &mut [f32]) {
+        action.copy_from_slice(self.actor.forward(obs, 1));
+        if explore {
+            self.explore.perturb(action);
+        }
+    }
+
+    fn update(&mut self, batch: &Batch) -> UpdateStats {
+        assert_eq!(batch.size, self.cfg.batch_size, "TD3: batch size != config batch_size");
+        self.compute_target(batch);
+        let (critic_loss, q_mean) = self.update_critics(batch);
+        self.updates += 1;
+        let mut actor_loss = None;
+        if self.updates % self.cfg.policy_delay as u64 == 0 {
+            actor_loss = Some(self.update_actor(batch));
+            let tau = self.cfg.tau;
+            polyak_update(&mut self.actor_target, &self.actor, tau);
+            polyak_update(&mut self.critic1_target, &self.critic1, tau);
+            polyak_update(&mut self.critic2_target, &self.critic2, tau);
+        }
+        UpdateStats { critic_loss, actor_loss, q_mean }
+    }
+
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    fn policy(&self) -> &Mlp {
+        &self.actor
+    }
+
+    fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
+        let mut m = BTreeMap::new();
+        m.insert("updates".into(), self.updates.to_string());
+        let mut t = mlp_tensors("actor", &self.actor);
+        t.extend(mlp_tensors("actor_target", &self.actor_target));
+        t.extend(mlp_tensors("critic1", &self.critic1));
+        t.extend(mlp_tensors("critic2", &self.critic2));
+        t.extend(mlp_tensors("critic1_target", &self.critic1_target));
+        t.extend(mlp_tensors("critic2_target", &self.critic2_target));
+        t.extend(adam_tensors("actor_optim", &self.actor_opt, &mut m));
+        t.extend(adam_tensors("critic1_optim", &self.critic1_opt, &mut m));
+        t.extend(adam_tensors("critic2_optim", &self.critic2_opt, &mut m));
+        (t, m)
+    }
+
+    fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        ck.load_mlp("actor", &mut self.actor)?;
+        ck.load_mlp("actor_target", &mut self.actor_target)?;
+        ck.load_mlp("critic1", &mut self.critic1)?;
+        ck.load_mlp("critic2", &mut self.critic2)?;
+        ck.load_mlp("critic1_target", &mut self.critic1_target)?;
+        ck.load_mlp("critic2_target", &mut self.critic2_target)?;
+        ck.load_adam("actor_optim", &mut self.actor_opt)?;
+        ck.load_adam("critic1_optim", &mut self.critic1_opt)?;
+        ck.load_adam("critic2_optim", &mut self.critic2_opt)?;
+        self.updates = ck.meta_u64("updates")?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn batch(rng: &mut ChaCha8Rng, b: usize, o: usize, a: usize) -> Batch {
+        let mut bt = Batch::new(b, o, a);
+        for v in bt.obs.iter_mut().chain(bt.next_obs.iter_mut()).chain(bt.action.iter_mut()) {
+            *v = rng.random_range(-1.0..1.0);
+        }
+        for (i, r) in bt.reward.iter_mut().enumerate() {
+            *r = rng.random_range(-1.0..1.0);
+            bt.done[i] = if i % 3 == 0 { 1.0 } else { 0.0 };
+        }
+        bt
+    }
+
+    /// The actor gradient (dQ/da backpropagated through the critic into the actor)
+    /// matches finite differences of `−mean Q1(s, π(s))` w.r.t. the actor's weights.
+    #[test]
+    fn actor_gradient_through_critic_matches_finite_differences() {
+        let cfg = Td3Config { hidden: vec![6, 5], batch_size: 4, ..Default::default() };
+        let mut td3 = Td3::new(3, 2, cfg, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let bt = batch(&mut rng, 4, 3, 2);
+        let objective = |td3: &mut Td3| -> f64 {
+            let pi = td3.actor.forward(&bt.obs, 4).to_vec();
+            let mut sa = vec![0.0; 4 * 5];
+            concat_rows(&bt.obs, &pi, 3, 2, &mut sa);
+            -td3.critic1.forward(&sa, 4).iter().map(|q| *q as f64).sum::<f64>() / 4.0
+        };
+        // Analytic gradient, without the optimiser step: replicate update_actor's backprop.
+        objective(&mut td3);
+        let pi = td3.actor.output().to_vec();
+        concat_rows(&bt.obs, &pi, 3, 2, &mut td3.sa);
+        td3.critic1.forward(&td3.sa, 4);
+        let dsa = td3.critic1.input_grad(&[-0.25; 4]).to_vec();
+        let ga: Vec<f32> = dsa.chunks_exact(5).flat_map(|r| r[3..].to_vec()).collect();
+        td3.actor.forward(&bt.obs, 4);
+        td3.actor.backward(&ga);
+        let grads = td3.actor.grads().to_vec();
+        let eps = 1e-3;
+        for i in 0..td3.actor.params_len() {
+            let p0 = td3.actor.params()[i];
+            td3.actor.params_mut()[i] = p0 + eps;
+            let lp = objective(&mut td3);
+            td3.actor.params_mut()[i] = p0 - eps;
+            let lm = objective(&mut td3);
+            td3.actor.params_mut()[i] = p0;
+            let num = (lp - lm) / (2.0 * eps as f64);
+            let tol = 2e-2 * num.abs().max(grads[i].abs() as f64) + 1e-3;
+            assert!((num - grads[i] as f64).abs() <= tol, "param {i}: {} vs {num}", grads[i]);
+        }
+    }
+
+    #[test]
+    fn target_cuts_at_terminal_and_takes_the_min_of_twins() {
+        let cfg = Td3Config { hidden: vec![8, 8], batch_size: 6, gamma: 0.9, ..Default::default() };
+        let mut td3 = Td3::new(3, 2, cfg, 4);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let bt = batch(&mut rng, 6, 3, 2);
+        td3.compute_target(&bt);
+        let y = td3.y.clone();
+        let next_sa = td3.sa.clone();
+        let q1 = td3.critic1_target.forward(&next_sa, 6).to_vec();
+        let q2 = td3.critic2_target.forward(&next_sa, 6).to_vec();
+        for i in 0..6 {
+            let boot = if bt.done[i] == 1.0 { 0.0 } else { 0.9 * q1[i].min(q2[i]) };
+            assert!((y[i] - (bt.reward[i] + boot)).abs() < 1e-6);
+        }
+        // Smoothing noise keeps the target action in bounds.
+        assert!(td3.next_a.iter().all(|v| (-1.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn policy_delay_and_checkpoint_resume_are_exact() {
+        let cfg = Td3Config { hidden: vec![16, 16], batch_size: 8, ..Default::default() };
+        let mut a = Td3::new(3, 1, cfg.clone(), 9);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let batches: Vec<Batch> = (0..6).map(|_| batch(&mut rng, 8, 3, 1)).collect();
+        let s1 = a.update(&batches[0]);
+        let s2 = a.update(&batches[1]);
+        assert!(s1.actor_loss.is_none() && s2.actor_loss.is_some());
+        let dir = std::env::temp_dir().join(format!("roam-td3-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("td3.safetensors");
+        a.save(&path).unwrap();
+        let mut b = Td3::new(3, 1, cfg, 123);
+        b.load(&path).unwrap();
+        b.rng = a.rng.clone();
+        for bt in &batches[2..] {
+            assert_eq!(a.update(bt), b.update(bt));
+        }
+        assert_eq!(a.actor.params(), b.actor.params());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn two_threads_compute_the_same_update() {
+        let cfg = Td3Config { hidden: vec![32, 32], batch_size: 16, ..Default::default() };
+        let mut a = Td3::new(5, 2, cfg.clone(), 3);
+        let mut b = Td3::new(5, 2, Td3Config { threads: 2, ..cfg }, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..4 {
+            let bt = batch(&mut rng, 16, 5, 2);
+            let (sa, sb) = (a.update(&bt), b.update(&bt));
+            assert!((sa.critic_loss - sb.critic_loss).abs() < 1e-4 * sa.critic_loss.abs().max(1.0));
+        }
+        for (x, y) in a.actor.params().iter().zip(b.actor.params()) {
+            assert!((x - y).abs() < 1e-4);
+        }
+    }
+}
