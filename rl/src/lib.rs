@@ -13,3 +13,5 @@ pub mod replay;
 pub mod checkpoint;
 pub mod agent;
 pub mod td3;
+pub mod ddpg;
+pub mod ddqn;

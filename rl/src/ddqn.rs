@@ -1,0 +1,307 @@
+//! Double DQN (van Hasselt et al. 2016) over a discretised action set, with the
+//! paper's ε-greedy schedule (§5, Fig. 2): ε starts at 1 and is multiplied by 0.96
+//! after every episode, down to a floor.
+//!
+//! The paper's eq. 4 is the tabular Q-learning update
+//! `Q(s, a) ← Q(s, a) + α(r + γ·max Q(s', ·) − Q(s, a))`; the deep version regresses
+//! `Q_θ(s, a)` on the target with a Huber loss, where Double DQN picks the next
+//! action with the online net and evaluates it with the target net:
+//! `y = r + γ·(1 − terminated)·Q_θ'(s', argmax_a Q_θ(s', a))`.
+//!
+//! Actions: each of the `act_dim` dimensions takes `bins` evenly spaced values in
+//! `[-1, 1]` (normalised), so the Q-network has `bins^act_dim` outputs; action
+//! index `k` is the mixed-radix number of the per-dimension bin indices (dimension
+//! 0 least significant). The agent hands out and stores continuous (normalised)
+//! actions like the other algorithms, so replay and trainer are shared; the update
+//! maps a stored action back to its index.
+
+use crate::agent::{Agent, UpdateStats};
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss, polyak_update};
+use crate::replay::Batch;
+use crate::td3::dims;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+/// Double DQN's hyperparameters.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DdqnConfig {
+    /// Learning rate (Adam).
+    pub lr: f32,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Discount γ.
+    pub gamma: f32,
+    /// Polyak coefficient of the target network (1.0 = hard copy).
+    pub tau: f32,
+    /// The target network is updated every this many updates.
+    pub target_update_every: u64,
+    /// Values per action dimension (≥ 2).
+    pub bins: usize,
+    /// ε at the start.
+    pub epsilon_start: f32,
+    /// ε is multiplied by this after each episode (the paper's 0.96).
+    pub epsilon_decay: f32,
+    /// ε never falls below this.
+    pub epsilon_min: f32,
+    /// Huber threshold of the loss (PyTorch's smooth-L1 `beta`).
+    pub huber_delta: f32,
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// Hidden activation.
+    pub activation: Activation,
+    /// Threads for the matrix products.
+    pub threads: usize,
+}
+
+impl Default for DdqnConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-3,
+            batch_size: 64,
+            gamma: 0.99,
+            tau: 1.0,
+            target_update_every: 500,
+            bins: 5,
+            epsilon_start: 1.0,
+            epsilon_decay: 0.96,
+            epsilon_min: 0.05,
+            huber_delta: 1.0,
+            hidden: vec![256, 256],
+            activation: Activation::Relu,
+            threads: 1,
+        }
+    }
+}
+
+pub struct Ddqn {
+    cfg: DdqnConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    n_actions: usize,
+    q: Mlp,
+    q_target: Mlp,
+    opt: Adam,
+    rng: ChaCha8Rng,
+    epsilon: f32,
+    updates: u64,
+    best: Vec<usize>,
+    y: Vec<f32>,
+    pred: Vec<f32>,
+    dpred: Vec<f32>,
+    grad: Vec<f32>,
+}
+
+impl Ddqn {
+    /// Panics if `cfg.bins < 2` (the config layer validates it first).
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: DdqnConfig, seed: u64) -> Self {
+        assert!(cfg.bins >= 2, "DDQN needs at least 2 bins per action dimension");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let n_actions = cfg.bins.pow(act_dim as u32);
+        let mut q = Mlp::new(&dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
+        q.reserve(cfg.batch_size);
+        q.set_threads(cfg.threads);
+        let b = cfg.batch_size;
+        Self {
+            opt: Adam::new(q.params_len(), AdamConfig { lr: cfg.lr, ..AdamConfig::default() }),
+            q_target: q.clone(),
+            q,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xd09_0001),
+            epsilon: cfg.epsilon_start,
+            updates: 0,
+            best: vec![0; b],
+            y: vec![0.0; b],
+            pred: vec![0.0; b],
+            dpred: vec![0.0; b],
+            grad: vec![0.0; b * n_actions],
+            obs_dim,
+            act_dim,
+            n_actions,
+            cfg,
+        }
+    }
+
+    pub fn epsilon(&self) -> f32 {
+        self.epsilon
+    }
+
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    /// The normalised continuous action of discrete index `k`.
+    pub fn action_of(&self, mut k: usize, out: &mut [f32]) {
+        let n = self.cfg.bins;
+        for o in out.iter_mut() {
+            *o = -1.0 + 2.0 * (k % n) as f32 / (n - 1) as f32;
+            k /= n;
+        }
+    }
+
+    /// The discrete index of a normalised action (nearest bin per dimension).
+    pub fn index_of(&self, a: &[f32]) -> usize {
+        let n = self.cfg.bins;
+        a.iter().rev().fold(0, |k, v| {
+            let j = (((v.clamp(-1.0, 1.0) + 1.0) * 0.5 * (n - 1) as f32).round() as usize).min(n - 1);
+            k * n + j
+        })
+    }
+}
+
+fn argmax(row: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, v) in row.iter().enumerate() {
+        if *v > row[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+impl Agent for Ddqn {
+    fn name(&self) -> &'static str {
+        "ddqn"
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    fn batch_size(&self) -> usize {
+        self.cfg.batch_size
+    }
+
+    fn act(&mut self, obs: &[f32], explore: bool, action: &mut [f32]) {
+        let k = if explore && self.rng.random::<f32>() < self.epsilon {
+            self.rng.random_range(0..self.n_actions)
+        } else {
+            argmax(self.q.forward(obs, 1))
+        };
+        self.action_of(k, action);
+    }
+
+    /// The paper's schedule: ε ← max(ε·0.96, ε_min) after every episode.
+    fn end_episode(&mut self) {
+        self.epsilon = (self.epsilon * self.cfg.epsilon_decay).max(self.cfg.epsilon_min);
+    }
+
+    fn update(&mut self, batch: &Batch) -> UpdateStats {
+        assert_eq!(batch.size, self.cfg.batch_size, "DDQN: batch size != config batch_size");
+        let (b, na, a) = (batch.size, self.n_actions, self.act_dim);
+        // Double DQN: the online net chooses a* at s', the target net evaluates it.
+        let qn = self.q.forward(&batch.next_obs, b);
+        for (best, row) in self.best.iter_mut().zip(qn.chunks_exact(na)) {
+            *best = argmax(row);
+        }
+        let qt = self.q_target.forward(&batch.next_obs, b);
+        for i in 0..b {
+            self.y[i] = batch.reward[i] + self.cfg.gamma * (1.0 - batch.done[i]) * qt[i * na + self.best[i]];
+        }
+        // Regress Q(s, a_taken) on y; the other outputs get zero gradient.
+        for i in 0..b {
+            self.best[i] = self.index_of(&batch.action[i * a..(i + 1) * a]);
+        }
+        let q = self.q.forward(&batch.obs, b);
+        for i in 0..b {
+            self.pred[i] = q[i * na + self.best[i]];
+        }
+        let q_mean = self.pred.iter().sum::<f32>() / b as f32;
+        let l = loss::huber(&self.pred, &self.y, self.cfg.huber_delta, &mut self.dpred);
+        self.grad.fill(0.0);
+        for i in 0..b {
+            self.grad[i * na + self.best[i]] = self.dpred[i];
+        }
+        self.q.backward(&self.grad);
+        let (p, g) = self.q.params_and_grads();
+        self.opt.step(p, g);
+        self.updates += 1;
+        if self.updates % self.cfg.target_update_every == 0 {
+            polyak_update(&mut self.q_target, &self.q, self.cfg.tau);
+        }
+        UpdateStats { critic_loss: l, actor_loss: None, q_mean }
+    }
+
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    fn policy(&self) -> &Mlp {
+        &self.q
+    }
+
+    fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
+        let mut m = BTreeMap::new();
+        m.insert("updates".into(), self.updates.to_string());
+        m.insert("epsilon".into(), self.epsilon.to_string());
+        let mut t = mlp_tensors("q", &self.q);
+        t.extend(mlp_tensors("q_target", &self.q_target));
+        t.extend(adam_tensors("q_optim", &self.opt, &mut m));
+        (t, m)
+    }
+
+    fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        ck.load_mlp("q", &mut self.q)?;
+        ck.load_mlp("q_target", &mut self.q_target)?;
+        ck.load_adam("q_optim", &mut self.opt)?;
+        self.updates = ck.meta_u64("updates")?;
+        self.epsilon = ck.meta_str("epsilon")?.parse().map_err(|_| CheckpointError::Meta {
+            path: ck.path.clone(),
+            key: "epsilon".into(),
+            what: "a number",
+        })?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_grid_roundtrips_and_epsilon_follows_the_paper() {
+        let mut d = Ddqn::new(3, 2, DdqnConfig { bins: 3, hidden: vec![8], ..Default::default() }, 0);
+        assert_eq!(d.n_actions(), 9);
+        let mut a = [0.0; 2];
+        for k in 0..9 {
+            d.action_of(k, &mut a);
+            assert!(a.iter().all(|v| [-1.0, 0.0, 1.0].contains(v)));
+            assert_eq!(d.index_of(&a), k);
+        }
+        d.action_of(5, &mut a);
+        assert_eq!(a, [1.0, 0.0]);
+        assert_eq!(d.epsilon(), 1.0);
+        d.end_episode();
+        assert!((d.epsilon() - 0.96).abs() < 1e-7);
+        for _ in 0..200 {
+            d.end_episode();
+        }
+        assert_eq!(d.epsilon(), 0.05);
+    }
+
+    #[test]
+    fn double_q_target_uses_online_argmax_and_target_value() {
+        let cfg = DdqnConfig { bins: 3, hidden: vec![8], batch_size: 4, gamma: 0.5, ..Default::default() };
+        let mut d = Ddqn::new(2, 1, cfg, 1);
+        // Make target and online nets differ.
+        d.q_target.params_mut().iter_mut().for_each(|p| *p *= -0.5);
+        let mut bt = Batch::new(4, 2, 1);
+        bt.next_obs.copy_from_slice(&[0.1, 0.2, -0.3, 0.4, 0.5, -0.6, 0.7, 0.8]);
+        bt.reward.copy_from_slice(&[1.0, 2.0, 3.0, 4.0]);
+        bt.done.copy_from_slice(&[0.0, 1.0, 0.0, 0.0]);
+        let online = d.q.forward(&bt.next_obs, 4).to_vec();
+        let target = d.q_target.forward(&bt.next_obs, 4).to_vec();
+        d.update(&bt);
+        for i in 0..4 {
+            let k = argmax(&online[i * 3..i * 3 + 3]);
+            let boot = if i == 1 { 0.0 } else { 0.5 * target[i * 3 + k] };
+            assert!((d.y[i] - (bt.reward[i] + boot)).abs() < 1e-6);
+        }
+    }
+}
