@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Measure the hot paths (simulators, learner, transport).
     Bench(BenchArgs),
+    /// Train in one process: env + algorithm + replay, periodic evaluation, CSV run directory.
+    Train(TrainArgs),
 }
 
 #[derive(Debug, Args)]
@@ -30,6 +32,8 @@ pub struct BenchArgs {
 pub enum BenchCommand {
     /// Environment steps per second of the navigation simulator.
     Sim(BenchSimArgs),
+    /// Learner updates per second (TD3 by default) and the fraction of f32 matmul peak.
+    Learner(BenchLearnerArgs),
 }
 
 #[derive(Debug, Args)]
@@ -47,6 +51,65 @@ pub struct BenchSimArgs {
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
     /// Print one JSON object on the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Environment (overrides env.kind).
+    #[arg(long)]
+    pub env: Option<crate::config::EnvKind>,
+    /// Navigation scene (overrides env.scene).
+    #[arg(long)]
+    pub scene: Option<u32>,
+    /// Algorithm (overrides algo.kind).
+    #[arg(long)]
+    pub algo: Option<crate::config::AlgoKind>,
+    /// Environment steps (overrides run.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed (overrides run.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// TOML config file layered over the embedded default.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Override any key: --set section.key=value (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run directory (default runs/<run.name or env-algo-seed-time>).
+    #[arg(long)]
+    pub run_dir: Option<std::path::PathBuf>,
+    /// Print one JSON object with the final figures on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchLearnerArgs {
+    /// Algorithm whose update is measured.
+    #[arg(long, value_enum, default_value_t = crate::config::AlgoKind::Td3)]
+    pub algo: crate::config::AlgoKind,
+    /// Hidden widths, comma separated.
+    #[arg(long, default_value = "256,256", value_delimiter = ',')]
+    pub hidden: Vec<usize>,
+    /// Minibatch size.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// Threads for one update.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Observation size (24 = 20 laser bins + 4, the paper's reduced state).
+    #[arg(long, default_value_t = 24)]
+    pub obs: usize,
+    /// Action size.
+    #[arg(long, default_value_t = 2)]
+    pub act: usize,
+    /// Seconds to measure for.
+    #[arg(long, default_value_t = 5.0)]
+    pub seconds: f64,
+    /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
 }

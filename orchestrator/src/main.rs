@@ -12,6 +12,8 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Bench(bench) => match bench.command {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
+            BenchCommand::Learner(args) => cmd::bench_learner::run(args),
         },
+        Command::Train(args) => cmd::train::run(args),
     }
 }

@@ -15,3 +15,4 @@ pub mod agent;
 pub mod td3;
 pub mod ddpg;
 pub mod ddqn;
+pub mod trainer;

@@ -6,11 +6,11 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// OU parameters; defaults are the DDPG paper's (θ = 0.15, σ = 0.2, Δt = 1e-2 as in
 /// the common implementations, μ = 0).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OuConfig {
     pub theta: f32,

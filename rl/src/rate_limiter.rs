@@ -13,7 +13,7 @@
 //! sample; actors block (back-pressure) when they may not insert. `error_buffer`
 //! must be at least `max(1, spi)` or both sides could wait for each other.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum RateLimiterError {
@@ -24,7 +24,7 @@ pub enum RateLimiterError {
 }
 
 /// The limiter's settings (the `[replay]` section of the config holds them).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RateLimiterConfig {
     /// Transitions inserted before the first update.

@@ -24,11 +24,11 @@ use crate::noise::{GaussianNoise, clipped_normal};
 use crate::replay::Batch;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// TD3's hyperparameters. Defaults: the TD3 paper / DeepMind Acme.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Td3Config {
     /// Actor learning rate (Adam).

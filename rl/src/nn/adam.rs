@@ -11,10 +11,10 @@
 //! the square root). The state is one flat vector per moment, matching the flat
 //! parameter vector of [`crate::nn::Mlp`].
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Adam's settings (PyTorch's defaults but the learning rate, which each algorithm sets).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdamConfig {
     pub lr: f32,

@@ -19,11 +19,11 @@
 
 use gemm::Parallelism;
 use rand::Rng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 /// An element-wise activation applied after a layer's affine map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Activation {
     Relu,
@@ -135,6 +135,25 @@ pub(crate) fn matmul(
 
 pub(crate) fn parallelism(threads: usize) -> Parallelism {
     if threads <= 1 { Parallelism::None } else { Parallelism::Rayon(threads) }
+}
+
+/// Measures the f32 matrix-multiply throughput of this machine with the same
+/// `gemm` call the engine uses: an `n×n×n` product repeated for at least
+/// `min_seconds`, on `threads` threads. Returns GFLOP/s (2·n³ per product). The
+/// learner benchmark reports its own throughput as a fraction of this.
+pub fn matmul_gflops(n: usize, threads: usize, min_seconds: f64) -> f64 {
+    let a: Vec<f32> = (0..n * n).map(|i| ((i % 17) as f32 - 8.0) * 0.01).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| ((i % 13) as f32 - 6.0) * 0.01).collect();
+    let mut c = vec![0.0f32; n * n];
+    let par = parallelism(threads);
+    matmul(n, n, n, &mut c, n, false, &a, n, 1, &b, n, 1, par);
+    let start = std::time::Instant::now();
+    let mut reps = 0u64;
+    while start.elapsed().as_secs_f64() < min_seconds {
+        matmul(n, n, n, &mut c, n, false, &a, n, 1, &b, n, 1, par);
+        reps += 1;
+    }
+    2.0 * (n as f64).powi(3) * reps as f64 / start.elapsed().as_secs_f64() / 1e9
 }
 
 impl Mlp {

@@ -1,9 +1,9 @@
 //! Stochastic gradient descent with optional momentum, as PyTorch's
 //! `torch.optim.SGD` (no dampening, no Nesterov): `b ← μ·b + g`, `θ ← θ − lr·b`.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SgdConfig {
     pub lr: f32,

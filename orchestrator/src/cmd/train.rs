@@ -1,0 +1,266 @@
+//! `orchestrator train`: the single-process trainer (`roam_rl::trainer`) with a run
+//! directory — the resolved `config.toml`, `episodes.csv`, `learner.csv`,
+//! `eval.csv` and a final checkpoint — a progress line on stderr every few seconds,
+//! and with `--json` one object with the final figures on stdout.
+
+use crate::cli::TrainArgs;
+use crate::config::{AlgoKind, Config, EnvKind};
+use anyhow::{Context, Result};
+use roam_rl::agent::Agent;
+use roam_rl::ddpg::Ddpg;
+use roam_rl::ddqn::Ddqn;
+use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::td3::Td3;
+use roam_rl::trainer::{self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig};
+use roam_sim::{Env, Pendulum};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// Builds the configured algorithm for the given (reduced) dimensions.
+pub fn make_agent(cfg: &Config, obs_dim: usize, act_dim: usize) -> Box<dyn Agent> {
+    let seed = cfg.run.seed;
+    match cfg.algo.kind {
+        AlgoKind::Td3 => Box::new(Td3::new(obs_dim, act_dim, cfg.algo.td3.clone(), seed)),
+        AlgoKind::Ddpg => Box::new(Ddpg::new(obs_dim, act_dim, cfg.algo.ddpg.clone(), seed)),
+        AlgoKind::Ddqn => Box::new(Ddqn::new(obs_dim, act_dim, cfg.algo.ddqn.clone(), seed)),
+    }
+}
+
+pub fn trainer_config(cfg: &Config) -> TrainerConfig {
+    TrainerConfig {
+        steps: cfg.run.steps,
+        random_steps: cfg.run.random_steps,
+        eval_every: cfg.run.eval_every,
+        eval_episodes: cfg.run.eval_episodes,
+        seed: cfg.run.seed,
+        eval_seed: 1_000_000 + cfg.run.seed * 1000,
+        replay_capacity: cfg.replay.capacity,
+        rate: cfg.rate_limiter(),
+        learner_log_every: cfg.run.learner_log_every,
+    }
+}
+
+/// Writes the three CSV files and the progress line.
+struct RunObserver {
+    episodes: BufWriter<File>,
+    learner: BufWriter<File>,
+    eval: BufWriter<File>,
+    error: Option<std::io::Error>,
+    start: Instant,
+    last_print: Instant,
+    total_steps: u64,
+    last_eval: Option<f64>,
+    success_rate_50: f64,
+    navigation: bool,
+}
+
+impl RunObserver {
+    fn new(dir: &Path, total_steps: u64, navigation: bool) -> Result<Self> {
+        let open = |name: &str, header: &str| -> Result<BufWriter<File>> {
+            let p = dir.join(name);
+            let mut w = BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?);
+            writeln!(w, "{header}")?;
+            Ok(w)
+        };
+        Ok(Self {
+            episodes: open("episodes.csv", "env_step,actor,episode,return,length,outcome,success_rate_50")?,
+            learner: open(
+                "learner.csv",
+                "env_step,updates,critic_loss,actor_loss,q_mean,updates_per_sec,replay_size",
+            )?,
+            eval: open("eval.csv", "env_step,updates,mean_return,std_return,mean_length,success_rate")?,
+            error: None,
+            start: Instant::now(),
+            last_print: Instant::now(),
+            total_steps,
+            last_eval: None,
+            success_rate_50: 0.0,
+            navigation,
+        })
+    }
+
+    fn keep(&mut self, r: std::io::Result<()>) {
+        if let (Err(e), None) = (r, &self.error) {
+            self.error = Some(e);
+        }
+    }
+
+    fn finish(mut self) -> Result<()> {
+        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush());
+        self.keep(r);
+        match self.error {
+            Some(e) => Err(e).context("writing the run's CSV files"),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Observer for RunObserver {
+    fn on_episode(&mut self, r: &EpisodeRecord) {
+        self.success_rate_50 = r.success_rate_50;
+        let w = writeln!(
+            self.episodes,
+            "{},0,{},{:.6},{},{},{:.4}",
+            r.env_step,
+            r.episode,
+            r.ret,
+            r.length,
+            r.outcome.as_str(),
+            r.success_rate_50
+        );
+        self.keep(w);
+    }
+
+    fn on_learner(&mut self, r: &LearnerRecord) {
+        let w = writeln!(
+            self.learner,
+            "{},{},{:.6},{:.6},{:.6},{:.1},{}",
+            r.env_step, r.updates, r.critic_loss, r.actor_loss, r.q_mean, r.updates_per_sec, r.replay_size
+        );
+        self.keep(w);
+    }
+
+    fn on_eval(&mut self, r: &EvalRecord) {
+        self.last_eval = Some(r.mean_return);
+        let w = writeln!(
+            self.eval,
+            "{},{},{:.6},{:.6},{:.2},{:.4}",
+            r.env_step, r.updates, r.mean_return, r.std_return, r.mean_length, r.success_rate
+        );
+        self.keep(w);
+    }
+
+    fn on_progress(&mut self, env_step: u64, updates: u64) {
+        if self.last_print.elapsed().as_secs_f64() < 3.0 {
+            return;
+        }
+        self.last_print = Instant::now();
+        let eval = self.last_eval.map_or("-".to_string(), |v| format!("{v:.1}"));
+        let sr = if self.navigation { format!("  success(50) {:.0}%", 100.0 * self.success_rate_50) } else { String::new() };
+        tracing::info!(
+            "step {env_step}/{}  updates {updates}  last eval {eval}{sr}  {:.1} s",
+            self.total_steps,
+            self.start.elapsed().as_secs_f64()
+        );
+    }
+}
+
+fn run_dir(cfg: &Config, explicit: Option<PathBuf>) -> PathBuf {
+    explicit.unwrap_or_else(|| {
+        let name = if cfg.run.name.is_empty() {
+            let t = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+            format!("{}-{}-s{}-{t}", cfg.env.kind.as_str(), cfg.algo.kind.as_str(), cfg.run.seed)
+        } else {
+            cfg.run.name.clone()
+        };
+        PathBuf::from("runs").join(name)
+    })
+}
+
+/// Trains on a concrete environment type (the generic half of `run`).
+fn train_on<E: Env>(
+    cfg: &Config,
+    mut env: E,
+    mut eval_env: E,
+    dir: &Path,
+    navigation: bool,
+) -> Result<(TrainSummary, Box<dyn Agent>)> {
+    let raw_dim = env.observation_space().dim();
+    let act_dim = env.action_space().dim();
+    let reducer: Option<MinPool> = if cfg.env.laser_bins > 0 {
+        Some(
+            MinPool::new(raw_dim, cfg.env.laser_beams, cfg.env.laser_bins)
+                .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
+        )
+    } else {
+        None
+    };
+    let obs_dim = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
+    let mut agent = make_agent(cfg, obs_dim, act_dim);
+    let mut obs = RunObserver::new(dir, cfg.run.steps, navigation)?;
+    let summary = trainer::train(
+        &mut env,
+        &mut eval_env,
+        agent.as_mut(),
+        reducer.as_ref().map(|r| r as &dyn StateReducer),
+        &trainer_config(cfg),
+        &mut obs,
+    )?;
+    obs.finish()?;
+    Ok((summary, agent))
+}
+
+pub fn run(args: TrainArgs) -> Result<()> {
+    let mut sets = args.set.clone();
+    if let Some(e) = args.env {
+        sets.push(format!("env.kind=\"{}\"", e.as_str()));
+    }
+    if let Some(s) = args.scene {
+        sets.push(format!("env.scene={s}"));
+    }
+    if let Some(a) = args.algo {
+        sets.push(format!("algo.kind=\"{}\"", a.as_str()));
+    }
+    if let Some(s) = args.steps {
+        sets.push(format!("run.steps={s}"));
+    }
+    if let Some(s) = args.seed {
+        sets.push(format!("run.seed={s}"));
+    }
+    let cfg = Config::load(args.config.as_deref(), &sets)?;
+    let dir = run_dir(&cfg, args.run_dir);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating run directory {}", dir.display()))?;
+    roam_rl::checkpoint::write_atomic(&dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
+    tracing::info!(
+        "training {} on {} for {} steps (seed {}), run directory {}",
+        cfg.algo.kind.as_str(),
+        cfg.env.kind.as_str(),
+        cfg.run.steps,
+        cfg.run.seed,
+        dir.display()
+    );
+
+    let (summary, agent, navigation) = match cfg.env.kind {
+        EnvKind::Pendulum => {
+            let (s, a) = train_on(&cfg, Pendulum::default(), Pendulum::default(), &dir, false)?;
+            (s, a, false)
+        }
+    };
+
+    if cfg.run.checkpoint {
+        let ck = dir.join("checkpoints");
+        std::fs::create_dir_all(&ck).with_context(|| format!("creating {}", ck.display()))?;
+        let name = format!("{}.safetensors", summary.updates);
+        agent.save(&ck.join(&name))?;
+        roam_rl::checkpoint::write_atomic(&ck.join("latest"), format!("{name}\n").as_bytes())?;
+    }
+    let fe = &summary.final_eval;
+    tracing::info!(
+        "done: final eval return {:.1} ± {:.1} over {} episodes, {} env steps, {} updates, {:.1} s",
+        fe.mean_return,
+        fe.std_return,
+        cfg.run.eval_episodes,
+        summary.env_steps,
+        summary.updates,
+        summary.wall_seconds
+    );
+    if args.json {
+        let out = serde_json::json!({
+            "env": cfg.env.kind.as_str(),
+            "algo": cfg.algo.kind.as_str(),
+            "seed": cfg.run.seed,
+            "final_eval_return": fe.mean_return,
+            "final_eval_std": fe.std_return,
+            "success_rate": if navigation { Some(summary.success_rate_50) } else { None },
+            "wall_seconds": summary.wall_seconds,
+            "env_steps": summary.env_steps,
+            "updates": summary.updates,
+            "episodes": summary.episodes,
+            "run_dir": dir.display().to_string(),
+        });
+        println!("{out}");
+    }
+    Ok(())
+}

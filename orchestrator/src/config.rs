@@ -1,0 +1,354 @@
+//! roam's TOML configuration: the typed sections, the embedded default
+//! (`config/default.toml`), layering (default ← `--config FILE` ← `--set k=v`) and
+//! validation with errors that name the key and the allowed values.
+//!
+//! The default file is complete and doubles as the schema: a key that is not in it
+//! is rejected with the list of keys its section allows. To add a section
+//! (`[learner]`, `[inference]`, …) add a field to [`Config`] and the section with
+//! every key to `default.toml`; layering and key checks need no change.
+
+use anyhow::{Context, Result, bail};
+use roam_rl::ddpg::DdpgConfig;
+use roam_rl::ddqn::DdqnConfig;
+use roam_rl::nn::Activation;
+use roam_rl::td3::Td3Config;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub run: RunConfig,
+    pub env: EnvConfig,
+    pub algo: AlgoConfig,
+    pub network: NetworkConfig,
+    pub replay: ReplayConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub name: String,
+    pub seed: u64,
+    pub steps: u64,
+    pub random_steps: u64,
+    pub eval_every: u64,
+    pub eval_episodes: usize,
+    pub learner_log_every: u64,
+    pub checkpoint: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum EnvKind {
+    Pendulum,
+}
+
+impl EnvKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EnvKind::Pendulum => "pendulum",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    pub kind: EnvKind,
+    pub scene: u32,
+    pub laser_bins: usize,
+    pub laser_beams: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum AlgoKind {
+    Td3,
+    Ddpg,
+    Ddqn,
+}
+
+impl AlgoKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AlgoKind::Td3 => "td3",
+            AlgoKind::Ddpg => "ddpg",
+            AlgoKind::Ddqn => "ddqn",
+        }
+    }
+}
+
+/// `[algo]`: which algorithm, and each algorithm's hyperparameters. The network
+/// shape comes from `[network]` and the thread count from `algo.threads`; the
+/// corresponding fields of the rl structs are filled from there.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgoConfig {
+    pub kind: AlgoKind,
+    pub threads: usize,
+    pub td3: Td3Config,
+    pub ddpg: DdpgConfig,
+    pub ddqn: DdqnConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    pub hidden: Vec<usize>,
+    pub activation: Activation,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayConfig {
+    pub capacity: usize,
+    pub min_size: usize,
+    pub samples_per_insert: f64,
+    pub error_buffer: f64,
+}
+
+/// Keys of the rl structs that `[network]` / `[algo]` own instead.
+const OWNED_ELSEWHERE: [(&str, &str); 3] =
+    [("hidden", "network.hidden"), ("activation", "network.activation"), ("threads", "algo.threads")];
+
+/// Rejects keys of `user` that the default (the schema) does not have.
+fn check_keys(user: &toml::Table, schema: &toml::Table, path: &str, source: &str) -> Result<()> {
+    for (k, v) in user {
+        let full = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+        if path.starts_with("algo.")
+            && let Some((_, owner)) = OWNED_ELSEWHERE.iter().find(|(key, _)| key == k)
+        {
+            bail!("{source}: `{full}` is set through `{owner}` for every algorithm");
+        }
+        match schema.get(k) {
+            None => {
+                let allowed: Vec<&str> = schema.keys().map(|s| s.as_str()).collect();
+                let section = if path.is_empty() { "top level".to_string() } else { format!("[{path}]") };
+                bail!("{source}: unknown key `{full}`; {section} allows: {}", allowed.join(", "));
+            }
+            Some(toml::Value::Table(s)) => match v {
+                toml::Value::Table(u) => check_keys(u, s, &full, source)?,
+                _ => bail!("{source}: `{full}` must be a table (section), got `{v}`"),
+            },
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
+
+/// Deep-merges `over` into `base`.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// Parses `section.key=value` (value as a TOML value; a bare word is a string).
+pub fn parse_set(s: &str) -> Result<toml::Table> {
+    let (key, value) = s.split_once('=').with_context(|| format!("--set `{s}`: expected section.key=value"))?;
+    let key = key.trim();
+    let value = value.trim();
+    let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(value.to_string()),
+    };
+    let mut parts: Vec<&str> = key.split('.').collect();
+    if parts.len() < 2 || parts.iter().any(|p| p.is_empty()) {
+        bail!("--set `{s}`: the key must be section.key (e.g. algo.td3.actor_lr)");
+    }
+    let last = parts.pop().unwrap();
+    let mut table = toml::Table::new();
+    table.insert(last.to_string(), parsed);
+    for p in parts.iter().rev() {
+        let mut outer = toml::Table::new();
+        outer.insert(p.to_string(), toml::Value::Table(table));
+        table = outer;
+    }
+    Ok(table)
+}
+
+impl Config {
+    /// Default ← `file` ← each `--set`, then typed and validated.
+    pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self> {
+        let mut merged: toml::Table = toml::from_str(DEFAULT_TOML).context("embedded default.toml")?;
+        let schema = merged.clone();
+        if let Some(path) = file {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+            let user: toml::Table =
+                toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
+            check_keys(&user, &schema, "", &path.display().to_string())?;
+            merge(&mut merged, user);
+        }
+        for s in sets {
+            let t = parse_set(s)?;
+            check_keys(&t, &schema, "", &format!("--set {s}"))?;
+            merge(&mut merged, t);
+        }
+        let text = toml::to_string(&merged)?;
+        let mut cfg: Config = toml::from_str(&text).context("invalid configuration (defaults + file + --set)")?;
+        cfg.propagate();
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Copies `[network]` and `algo.threads` into every algorithm's struct.
+    fn propagate(&mut self) {
+        let (h, a, t) = (&self.network.hidden, self.network.activation, self.algo.threads);
+        self.algo.td3.hidden = h.clone();
+        self.algo.td3.activation = a;
+        self.algo.td3.threads = t;
+        self.algo.ddpg.hidden = h.clone();
+        self.algo.ddpg.activation = a;
+        self.algo.ddpg.threads = t;
+        self.algo.ddqn.hidden = h.clone();
+        self.algo.ddqn.activation = a;
+        self.algo.ddqn.threads = t;
+    }
+
+    /// Range checks; each error names the key, the value and what is allowed.
+    pub fn validate(&self) -> Result<()> {
+        fn pos_f(key: &str, v: f32) -> Result<()> {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("`{key}` = {v}: must be a finite number > 0");
+            }
+            Ok(())
+        }
+        fn unit(key: &str, v: f32, lo_open: bool) -> Result<()> {
+            let ok = v.is_finite() && v <= 1.0 && if lo_open { v > 0.0 } else { v >= 0.0 };
+            if !ok {
+                let r = if lo_open { "(0, 1]" } else { "[0, 1]" };
+                bail!("`{key}` = {v}: must lie in {r}");
+            }
+            Ok(())
+        }
+        fn at_least(key: &str, v: u64, min: u64) -> Result<()> {
+            if v < min {
+                bail!("`{key}` = {v}: must be >= {min}");
+            }
+            Ok(())
+        }
+        at_least("run.steps", self.run.steps, 1)?;
+        at_least("run.eval_episodes", self.run.eval_episodes as u64, 1)?;
+        at_least("run.learner_log_every", self.run.learner_log_every, 1)?;
+        if !(1..=3).contains(&self.env.scene) {
+            bail!("`env.scene` = {}: must be 1, 2 or 3", self.env.scene);
+        }
+        if self.env.laser_bins > self.env.laser_beams {
+            bail!("`env.laser_bins` = {}: must be <= env.laser_beams = {}", self.env.laser_bins, self.env.laser_beams);
+        }
+        if !(1..=64).contains(&self.algo.threads) {
+            bail!("`algo.threads` = {}: must lie in 1..=64", self.algo.threads);
+        }
+        if self.network.hidden.is_empty() || self.network.hidden.contains(&0) {
+            bail!("`network.hidden` = {:?}: needs at least one layer, every width >= 1", self.network.hidden);
+        }
+        let t = &self.algo.td3;
+        pos_f("algo.td3.actor_lr", t.actor_lr)?;
+        pos_f("algo.td3.critic_lr", t.critic_lr)?;
+        at_least("algo.td3.batch_size", t.batch_size as u64, 1)?;
+        unit("algo.td3.gamma", t.gamma, false)?;
+        unit("algo.td3.tau", t.tau, true)?;
+        if !(t.policy_noise >= 0.0 && t.noise_clip >= 0.0 && t.exploration_noise >= 0.0) {
+            bail!("`algo.td3.policy_noise`, `noise_clip`, `exploration_noise` must be >= 0");
+        }
+        at_least("algo.td3.policy_delay", t.policy_delay as u64, 1)?;
+        let d = &self.algo.ddpg;
+        pos_f("algo.ddpg.actor_lr", d.actor_lr)?;
+        pos_f("algo.ddpg.critic_lr", d.critic_lr)?;
+        at_least("algo.ddpg.batch_size", d.batch_size as u64, 1)?;
+        unit("algo.ddpg.gamma", d.gamma, false)?;
+        unit("algo.ddpg.tau", d.tau, true)?;
+        pos_f("algo.ddpg.ou.dt", d.ou.dt)?;
+        if !(d.ou.theta >= 0.0 && d.ou.sigma >= 0.0) {
+            bail!("`algo.ddpg.ou.theta` and `algo.ddpg.ou.sigma` must be >= 0");
+        }
+        let q = &self.algo.ddqn;
+        pos_f("algo.ddqn.lr", q.lr)?;
+        at_least("algo.ddqn.batch_size", q.batch_size as u64, 1)?;
+        unit("algo.ddqn.gamma", q.gamma, false)?;
+        unit("algo.ddqn.tau", q.tau, true)?;
+        at_least("algo.ddqn.target_update_every", q.target_update_every, 1)?;
+        if !(2..=64).contains(&q.bins) {
+            bail!("`algo.ddqn.bins` = {}: must lie in 2..=64", q.bins);
+        }
+        unit("algo.ddqn.epsilon_start", q.epsilon_start, false)?;
+        unit("algo.ddqn.epsilon_decay", q.epsilon_decay, false)?;
+        unit("algo.ddqn.epsilon_min", q.epsilon_min, false)?;
+        pos_f("algo.ddqn.huber_delta", q.huber_delta)?;
+        at_least("replay.capacity", self.replay.capacity as u64, 1)?;
+        roam_rl::rate_limiter::RateLimiter::new(self.rate_limiter()).map_err(|e| anyhow::anyhow!("[replay] {e}"))?;
+        Ok(())
+    }
+
+    pub fn rate_limiter(&self) -> roam_rl::rate_limiter::RateLimiterConfig {
+        roam_rl::rate_limiter::RateLimiterConfig {
+            min_size: self.replay.min_size,
+            samples_per_insert: self.replay.samples_per_insert,
+            error_buffer: self.replay.error_buffer,
+        }
+    }
+
+    /// The resolved configuration as TOML (written to the run directory).
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string(self)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_loads_and_validates() {
+        let c = Config::load(None, &[]).unwrap();
+        assert_eq!(c.algo.td3, Td3Config::default());
+        assert_eq!(c.algo.ddqn, DdqnConfig::default());
+        assert_eq!(c.algo.ddpg, DdpgConfig::default());
+        // The resolved config reads back to the same thing.
+        let back: Config = toml::from_str(&c.to_toml().unwrap()).unwrap();
+        assert_eq!(back.algo.td3, c.algo.td3);
+    }
+
+    #[test]
+    fn set_overrides_and_errors_name_the_key() {
+        let c = Config::load(None, &["algo.td3.actor_lr=1e-3".into(), "network.hidden=[64, 64]".into()]).unwrap();
+        assert_eq!(c.algo.td3.actor_lr, 1e-3);
+        assert_eq!(c.algo.td3.hidden, vec![64, 64]);
+        let e = Config::load(None, &["algo.td3.lrr=1".into()]).unwrap_err().to_string();
+        assert!(e.contains("algo.td3.lrr") && e.contains("actor_lr"), "{e}");
+        let e = Config::load(None, &["algo.td3.gamma=1.5".into()]).unwrap_err().to_string();
+        assert!(e.contains("algo.td3.gamma") && e.contains("[0, 1]"), "{e}");
+        let e = Config::load(None, &["algo.kind=sac".into()]).unwrap_err();
+        let e = format!("{e:#}");
+        assert!(e.contains("sac") && e.contains("td3"), "{e}");
+        let e = Config::load(None, &["algo.td3.hidden=[3]".into()]).unwrap_err().to_string();
+        assert!(e.contains("network.hidden"), "{e}");
+        let e = Config::load(None, &["replay.error_buffer=0.5".into()]).unwrap_err().to_string();
+        assert!(e.contains("error_buffer"), "{e}");
+    }
+
+    #[test]
+    fn file_layer_is_checked() {
+        let dir = std::env::temp_dir().join(format!("roam-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("c.toml");
+        std::fs::write(&p, "[run]\nsteps = 500\n[algo.ddqn]\nbins = 3\n").unwrap();
+        let c = Config::load(Some(&p), &[]).unwrap();
+        assert_eq!((c.run.steps, c.algo.ddqn.bins, c.run.eval_episodes), (500, 3, 10));
+        std::fs::write(&p, "[runn]\nsteps = 500\n").unwrap();
+        let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+        assert!(e.contains("c.toml") && e.contains("runn") && e.contains("run") && e.contains("env"), "{e}");
+        std::fs::write(&p, "[run]\nsteps = \"many\"\n").unwrap();
+        let e = format!("{:#}", Config::load(Some(&p), &[]).unwrap_err());
+        assert!(e.contains("steps"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
