@@ -153,7 +153,8 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
 
 /// Parses `section.key=value` (value as a TOML value; a bare word is a string).
 pub fn parse_set(s: &str) -> Result<toml::Table> {
-    let (key, value) = s.split_once('=').with_context(|| format!("--set `{s}`: expected section.key=value"))?;
+    let (key, value) =
+        s.split_once('=').with_context(|| format!("--set `{s}`: expected section.key=value"))?;
     let key = key.trim();
     let value = value.trim();
     let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
@@ -181,7 +182,8 @@ impl Config {
         let mut merged: toml::Table = toml::from_str(DEFAULT_TOML).context("embedded default.toml")?;
         let schema = merged.clone();
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading config {}", path.display()))?;
             let user: toml::Table =
                 toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
             check_keys(&user, &schema, "", &path.display().to_string())?;
@@ -193,7 +195,8 @@ impl Config {
             merge(&mut merged, t);
         }
         let text = toml::to_string(&merged)?;
-        let mut cfg: Config = toml::from_str(&text).context("invalid configuration (defaults + file + --set)")?;
+        let mut cfg: Config =
+            toml::from_str(&text).context("invalid configuration (defaults + file + --set)")?;
         cfg.propagate();
         cfg.validate()?;
         Ok(cfg)
@@ -242,7 +245,11 @@ impl Config {
             bail!("`env.scene` = {}: must be 1, 2 or 3", self.env.scene);
         }
         if self.env.laser_bins > self.env.laser_beams {
-            bail!("`env.laser_bins` = {}: must be <= env.laser_beams = {}", self.env.laser_bins, self.env.laser_beams);
+            bail!(
+                "`env.laser_bins` = {}: must be <= env.laser_beams = {}",
+                self.env.laser_bins,
+                self.env.laser_beams
+            );
         }
         if !(1..=64).contains(&self.algo.threads) {
             bail!("`algo.threads` = {}: must lie in 1..=64", self.algo.threads);
@@ -284,7 +291,8 @@ impl Config {
         unit("algo.ddqn.epsilon_min", q.epsilon_min, false)?;
         pos_f("algo.ddqn.huber_delta", q.huber_delta)?;
         at_least("replay.capacity", self.replay.capacity as u64, 1)?;
-        roam_rl::rate_limiter::RateLimiter::new(self.rate_limiter()).map_err(|e| anyhow::anyhow!("[replay] {e}"))?;
+        roam_rl::rate_limiter::RateLimiter::new(self.rate_limiter())
+            .map_err(|e| anyhow::anyhow!("[replay] {e}"))?;
         Ok(())
     }
 
@@ -319,7 +327,8 @@ mod tests {
 
     #[test]
     fn set_overrides_and_errors_name_the_key() {
-        let c = Config::load(None, &["algo.td3.actor_lr=1e-3".into(), "network.hidden=[64, 64]".into()]).unwrap();
+        let c =
+            Config::load(None, &["algo.td3.actor_lr=1e-3".into(), "network.hidden=[64, 64]".into()]).unwrap();
         assert_eq!(c.algo.td3.actor_lr, 1e-3);
         assert_eq!(c.algo.td3.hidden, vec![64, 64]);
         let e = Config::load(None, &["algo.td3.lrr=1".into()]).unwrap_err().to_string();

@@ -15,7 +15,9 @@ use std::time::Duration;
 
 fn batch(rng: &mut ChaCha8Rng) -> Batch {
     let mut b = Batch::new(256, 24, 2);
-    for v in b.obs.iter_mut().chain(b.next_obs.iter_mut()).chain(b.action.iter_mut()).chain(b.reward.iter_mut()) {
+    for v in
+        b.obs.iter_mut().chain(b.next_obs.iter_mut()).chain(b.action.iter_mut()).chain(b.reward.iter_mut())
+    {
         *v = rng.random_range(-1.0..1.0);
     }
     b
@@ -46,7 +48,9 @@ fn actor_forward(c: &mut Criterion) {
     let mut g = c.benchmark_group("actor_forward_24x256x256x2");
     g.sample_size(20).measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500));
     for b in [1usize, 16, 64, 256] {
-        g.bench_function(format!("batch{b}"), |bench| bench.iter(|| black_box(actor.forward(&x[..b * 24], b)[0])));
+        g.bench_function(format!("batch{b}"), |bench| {
+            bench.iter(|| black_box(actor.forward(&x[..b * 24], b)[0]))
+        });
     }
     g.finish();
 }

@@ -60,7 +60,11 @@ pub trait Agent: Send {
         let ck = Checkpoint::load(path)?;
         let algo = ck.meta_str("algo")?;
         if algo != self.name() {
-            return Err(CheckpointError::Meta { path: path.to_path_buf(), key: "algo".into(), what: "this algorithm" });
+            return Err(CheckpointError::Meta {
+                path: path.to_path_buf(),
+                key: "algo".into(),
+                what: "this algorithm",
+            });
         }
         self.load_state(&ck)
     }
@@ -77,7 +81,8 @@ pub fn scale_action(norm: &[f32], low: &[f32], high: &[f32], out: &mut [f32]) {
 /// input).
 pub(crate) fn concat_rows(obs: &[f32], act: &[f32], obs_dim: usize, act_dim: usize, out: &mut [f32]) {
     let w = obs_dim + act_dim;
-    for ((row, o), a) in out.chunks_exact_mut(w).zip(obs.chunks_exact(obs_dim)).zip(act.chunks_exact(act_dim)) {
+    for ((row, o), a) in out.chunks_exact_mut(w).zip(obs.chunks_exact(obs_dim)).zip(act.chunks_exact(act_dim))
+    {
         row[..obs_dim].copy_from_slice(o);
         row[obs_dim..].copy_from_slice(a);
     }

@@ -54,7 +54,11 @@ pub fn mlp_tensors<'a>(prefix: &str, net: &'a Mlp) -> Vec<TensorRef<'a>> {
 
 /// Adam's moments under `prefix` (`prefix.exp_avg`, `prefix.exp_avg_sq`), and its
 /// step count as metadata `prefix.step`.
-pub fn adam_tensors<'a>(prefix: &str, opt: &'a Adam, meta: &mut BTreeMap<String, String>) -> Vec<TensorRef<'a>> {
+pub fn adam_tensors<'a>(
+    prefix: &str,
+    opt: &'a Adam,
+    meta: &mut BTreeMap<String, String>,
+) -> Vec<TensorRef<'a>> {
     meta.insert(format!("{prefix}.step"), opt.step.to_string());
     vec![
         TensorRef { name: format!("{prefix}.exp_avg"), shape: vec![opt.m.len()], data: &opt.m },
@@ -95,9 +99,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
 }
 
 /// Saves tensors and metadata to `path` (atomically).
-pub fn save(path: &Path, tensors: &[TensorRef<'_>], meta: &BTreeMap<String, String>) -> Result<(), CheckpointError> {
-    let bytes =
-        to_safetensors(tensors, meta).map_err(|msg| CheckpointError::Format { path: path.to_path_buf(), msg })?;
+pub fn save(
+    path: &Path,
+    tensors: &[TensorRef<'_>],
+    meta: &BTreeMap<String, String>,
+) -> Result<(), CheckpointError> {
+    let bytes = to_safetensors(tensors, meta)
+        .map_err(|msg| CheckpointError::Format { path: path.to_path_buf(), msg })?;
     write_atomic(path, &bytes)
 }
 
@@ -111,7 +119,8 @@ pub struct Checkpoint {
 
 impl Checkpoint {
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        let bytes =
+            std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
         Self::from_bytes(&bytes, path)
     }
 
@@ -208,7 +217,17 @@ mod tests {
         let mut ts = mlp_tensors("actor", &net);
         ts.extend(adam_tensors("actor_optim", &opt, &mut meta));
         let names: Vec<&str> = ts.iter().map(|t| t.name.as_str()).collect();
-        assert_eq!(&names[..6], ["actor.0.weight", "actor.0.bias", "actor.2.weight", "actor.2.bias", "actor.4.weight", "actor.4.bias"]);
+        assert_eq!(
+            &names[..6],
+            [
+                "actor.0.weight",
+                "actor.0.bias",
+                "actor.2.weight",
+                "actor.2.bias",
+                "actor.4.weight",
+                "actor.4.bias"
+            ]
+        );
         assert_eq!(ts[0].shape, vec![8, 4]);
         let dir = std::env::temp_dir().join(format!("roam-ckpt-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -86,7 +86,8 @@ impl Ddpg {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let act = cfg.activation;
         let mut actor = Mlp::new(&dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
-        let mut critic = Mlp::new(&dims(obs_dim + act_dim, &cfg.hidden, 1), act, Activation::Identity, &mut rng);
+        let mut critic =
+            Mlp::new(&dims(obs_dim + act_dim, &cfg.hidden, 1), act, Activation::Identity, &mut rng);
         let b = cfg.batch_size;
         for n in [&mut actor, &mut critic] {
             n.reserve(b);
@@ -219,7 +220,13 @@ mod tests {
     #[test]
     fn critic_learns_a_fixed_target_and_timeouts_bootstrap() {
         // With γ = 0 the critic regresses on r: the loss must fall.
-        let cfg = DdpgConfig { hidden: vec![32, 32], batch_size: 32, gamma: 0.0, critic_lr: 1e-2, ..Default::default() };
+        let cfg = DdpgConfig {
+            hidden: vec![32, 32],
+            batch_size: 32,
+            gamma: 0.0,
+            critic_lr: 1e-2,
+            ..Default::default()
+        };
         let mut d = Ddpg::new(2, 1, cfg, 0);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut bt = Batch::new(32, 2, 1);

@@ -101,7 +101,8 @@ impl Ddqn {
         assert!(cfg.bins >= 2, "DDQN needs at least 2 bins per action dimension");
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n_actions = cfg.bins.pow(act_dim as u32);
-        let mut q = Mlp::new(&dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
+        let mut q =
+            Mlp::new(&dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
         q.reserve(cfg.batch_size);
         q.set_threads(cfg.threads);
         let b = cfg.batch_size;

@@ -4,15 +4,15 @@
 //! (`nn`), the algorithms of the paper (TD3, DDPG, Double DQN), replay with a
 //! samples-per-insert rate limiter, exploration noise, and laser-state reduction.
 
+pub mod agent;
+pub mod checkpoint;
+pub mod ddpg;
+pub mod ddqn;
 pub mod nn;
 pub mod noise;
 pub mod ou_noise;
 pub mod rate_limiter;
 pub mod reduction;
 pub mod replay;
-pub mod checkpoint;
-pub mod agent;
 pub mod td3;
-pub mod ddpg;
-pub mod ddqn;
 pub mod trainer;

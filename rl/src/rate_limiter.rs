@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 pub enum RateLimiterError {
     #[error("samples_per_insert = {0}: must be a finite number > 0")]
     Ratio(f64),
-    #[error("error_buffer = {got}: must be >= max(1, samples_per_insert) = {min}, or learner and actors deadlock")]
+    #[error(
+        "error_buffer = {got}: must be >= max(1, samples_per_insert) = {min}, or learner and actors deadlock"
+    )]
     ErrorBuffer { got: f64, min: f64 },
 }
 
@@ -61,7 +63,13 @@ impl RateLimiter {
             return Err(RateLimiterError::ErrorBuffer { got: cfg.error_buffer, min });
         }
         let offset = spi * cfg.min_size as f64;
-        Ok(Self { cfg, inserts: 0, samples: 0, min_diff: offset - cfg.error_buffer, max_diff: offset + cfg.error_buffer })
+        Ok(Self {
+            cfg,
+            inserts: 0,
+            samples: 0,
+            min_diff: offset - cfg.error_buffer,
+            max_diff: offset + cfg.error_buffer,
+        })
     }
 
     pub fn config(&self) -> &RateLimiterConfig {
@@ -121,10 +129,12 @@ mod tests {
 
     #[test]
     fn ratio_is_held_after_min_size() {
-        let rl = drive(RateLimiterConfig { min_size: 100, samples_per_insert: 1.0, error_buffer: 10.0 }, 1100);
+        let rl =
+            drive(RateLimiterConfig { min_size: 100, samples_per_insert: 1.0, error_buffer: 10.0 }, 1100);
         // Updates = inserts after min size (+ the error buffer's initial burst).
         assert!((rl.samples() as i64 - 1010).abs() <= 1, "{}", rl.samples());
-        let rl = drive(RateLimiterConfig { min_size: 100, samples_per_insert: 0.25, error_buffer: 2.0 }, 1100);
+        let rl =
+            drive(RateLimiterConfig { min_size: 100, samples_per_insert: 0.25, error_buffer: 2.0 }, 1100);
         assert!((rl.samples() as f64 - 0.25 * 1000.0).abs() <= 3.0, "{}", rl.samples());
         let rl = drive(RateLimiterConfig { min_size: 10, samples_per_insert: 4.0, error_buffer: 8.0 }, 110);
         assert!((rl.samples() as f64 - 4.0 * 100.0).abs() <= 9.0, "{}", rl.samples());
@@ -132,8 +142,9 @@ mod tests {
 
     #[test]
     fn nothing_before_min_size_and_inserts_block_when_learner_lags() {
-        let mut rl = RateLimiter::new(RateLimiterConfig { min_size: 5, samples_per_insert: 1.0, error_buffer: 3.0 })
-            .unwrap();
+        let mut rl =
+            RateLimiter::new(RateLimiterConfig { min_size: 5, samples_per_insert: 1.0, error_buffer: 3.0 })
+                .unwrap();
         for _ in 0..5 {
             assert!(!rl.can_sample());
             rl.on_insert(1);
@@ -150,9 +161,11 @@ mod tests {
 
     #[test]
     fn rejects_deadlocking_settings() {
-        let e = RateLimiter::new(RateLimiterConfig { min_size: 1, samples_per_insert: 2.0, error_buffer: 1.0 });
+        let e =
+            RateLimiter::new(RateLimiterConfig { min_size: 1, samples_per_insert: 2.0, error_buffer: 1.0 });
         assert_eq!(e.unwrap_err(), RateLimiterError::ErrorBuffer { got: 1.0, min: 2.0 });
-        let e = RateLimiter::new(RateLimiterConfig { min_size: 1, samples_per_insert: 0.0, error_buffer: 1.0 });
+        let e =
+            RateLimiter::new(RateLimiterConfig { min_size: 1, samples_per_insert: 0.0, error_buffer: 1.0 });
         assert_eq!(e.unwrap_err(), RateLimiterError::Ratio(0.0));
     }
 }

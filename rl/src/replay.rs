@@ -156,7 +156,10 @@ impl Replay {
         if self.len == 0 {
             return Err(ReplayError::Empty);
         }
-        assert!(batch.obs_dim == self.obs_dim && batch.act_dim == self.act_dim, "batch shape != replay shape");
+        assert!(
+            batch.obs_dim == self.obs_dim && batch.act_dim == self.act_dim,
+            "batch shape != replay shape"
+        );
         let (o, a) = (self.obs_dim, self.act_dim);
         for r in 0..batch.size {
             let i = self.rng.random_range(0..self.len);
@@ -183,7 +186,8 @@ mod tests {
         let mut r = Replay::new(3, 2, 1, 7).unwrap();
         for k in 0..5 {
             let (o, a, n, term) = t(k as f32, k % 2 == 0);
-            r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term }).unwrap();
+            r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
+                .unwrap();
         }
         assert_eq!(r.len(), 3);
         assert_eq!(r.inserted(), 5);
@@ -207,7 +211,13 @@ mod tests {
         let mut r = Replay::new(2, 2, 1, 0).unwrap();
         let mut b = Batch::new(1, 2, 1);
         assert_eq!(r.sample(&mut b), Err(ReplayError::Empty));
-        let e = r.push(Transition { obs: &[0.0], action: &[0.0], reward: 0.0, next_obs: &[0.0, 0.0], terminated: false });
+        let e = r.push(Transition {
+            obs: &[0.0],
+            action: &[0.0],
+            reward: 0.0,
+            next_obs: &[0.0, 0.0],
+            terminated: false,
+        });
         assert_eq!(e, Err(ReplayError::Dim { field: "obs", expected: 2, got: 1 }));
         let e = r.push(Transition {
             obs: &[0.0, 0.0],

@@ -110,7 +110,14 @@ pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> 
 }
 
 /// One critic's regression step (eq. 34 for one term): forward, MSE, backward, Adam.
-fn critic_step(critic: &mut Mlp, opt: &mut Adam, sa: &[f32], y: &[f32], dq: &mut [f32], b: usize) -> (f32, f32) {
+fn critic_step(
+    critic: &mut Mlp,
+    opt: &mut Adam,
+    sa: &[f32],
+    y: &[f32],
+    dq: &mut [f32],
+    b: usize,
+) -> (f32, f32) {
     let q = critic.forward(sa, b);
     let q_mean = q.iter().sum::<f32>() / b as f32;
     let l = loss::mse(q, y, dq);

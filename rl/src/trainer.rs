@@ -220,19 +220,20 @@ pub fn train<E: Env>(
     let mut evals = Vec::new();
     let mut acc = (0.0f64, 0.0f64, 0u64, 0.0f64, 0u64, 0.0f64); // critic, actor, actor n, q, n, seconds
 
-    let mut run_eval = |agent: &mut dyn Agent, step: u64, observer: &mut dyn Observer, evals: &mut Vec<EvalRecord>| {
-        let (mean, std, len, succ) = evaluate(eval_env, agent, reducer, cfg.eval_episodes, cfg.eval_seed);
-        let r = EvalRecord {
-            env_step: step,
-            updates: agent.updates(),
-            mean_return: mean,
-            std_return: std,
-            mean_length: len,
-            success_rate: succ,
+    let mut run_eval =
+        |agent: &mut dyn Agent, step: u64, observer: &mut dyn Observer, evals: &mut Vec<EvalRecord>| {
+            let (mean, std, len, succ) = evaluate(eval_env, agent, reducer, cfg.eval_episodes, cfg.eval_seed);
+            let r = EvalRecord {
+                env_step: step,
+                updates: agent.updates(),
+                mean_return: mean,
+                std_return: std,
+                mean_length: len,
+                success_rate: succ,
+            };
+            observer.on_eval(&r);
+            evals.push(r);
         };
-        observer.on_eval(&r);
-        evals.push(r);
-    };
 
     for step in 1..=cfg.steps {
         if step <= cfg.random_steps {
@@ -311,8 +312,11 @@ pub fn train<E: Env>(
         }
     }
     run_eval(agent, cfg.steps, observer, &mut evals);
-    let success_rate_50 =
-        if window.is_empty() { 0.0 } else { window.iter().filter(|w| **w).count() as f64 / window.len() as f64 };
+    let success_rate_50 = if window.is_empty() {
+        0.0
+    } else {
+        window.iter().filter(|w| **w).count() as f64 / window.len() as f64
+    };
     Ok(TrainSummary {
         env_steps: cfg.steps,
         updates: agent.updates(),

@@ -15,7 +15,8 @@ use roam_rl::td3::{Td3, Td3Config};
 use std::time::Instant;
 
 pub fn run(args: BenchLearnerArgs) -> Result<()> {
-    if args.batch == 0 || args.hidden.is_empty() || args.hidden.contains(&0) || args.obs == 0 || args.act == 0 {
+    if args.batch == 0 || args.hidden.is_empty() || args.hidden.contains(&0) || args.obs == 0 || args.act == 0
+    {
         bail!("--batch, --obs, --act and every --hidden width must be >= 1");
     }
     if !(1..=64).contains(&args.threads) {
@@ -25,17 +26,32 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
     let mut flops = None;
     let mut agent: Box<dyn Agent> = match args.algo {
         AlgoKind::Td3 => {
-            let cfg = Td3Config { hidden: args.hidden.clone(), batch_size: b, threads: args.threads, ..Default::default() };
+            let cfg = Td3Config {
+                hidden: args.hidden.clone(),
+                batch_size: b,
+                threads: args.threads,
+                ..Default::default()
+            };
             let t = Td3::new(o, a, cfg, 0);
             flops = Some(t.flops_per_update());
             Box::new(t)
         }
         AlgoKind::Ddpg => {
-            let cfg = DdpgConfig { hidden: args.hidden.clone(), batch_size: b, threads: args.threads, ..Default::default() };
+            let cfg = DdpgConfig {
+                hidden: args.hidden.clone(),
+                batch_size: b,
+                threads: args.threads,
+                ..Default::default()
+            };
             Box::new(Ddpg::new(o, a, cfg, 0))
         }
         AlgoKind::Ddqn => {
-            let cfg = DdqnConfig { hidden: args.hidden.clone(), batch_size: b, threads: args.threads, ..Default::default() };
+            let cfg = DdqnConfig {
+                hidden: args.hidden.clone(),
+                batch_size: b,
+                threads: args.threads,
+                ..Default::default()
+            };
             Box::new(Ddqn::new(o, a, cfg, 0))
         }
     };

@@ -1,5 +1,5 @@
 //! One module per `orchestrator` subcommand.
 
-pub mod bench_sim;
 pub mod bench_learner;
+pub mod bench_sim;
 pub mod train;

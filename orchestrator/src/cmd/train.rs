@@ -11,7 +11,9 @@ use roam_rl::ddpg::Ddpg;
 use roam_rl::ddqn::Ddqn;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::Td3;
-use roam_rl::trainer::{self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig};
+use roam_rl::trainer::{
+    self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig,
+};
 use roam_sim::{Env, Pendulum};
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -60,7 +62,8 @@ impl RunObserver {
     fn new(dir: &Path, total_steps: u64, navigation: bool) -> Result<Self> {
         let open = |name: &str, header: &str| -> Result<BufWriter<File>> {
             let p = dir.join(name);
-            let mut w = BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?);
+            let mut w =
+                BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?);
             writeln!(w, "{header}")?;
             Ok(w)
         };
@@ -138,7 +141,11 @@ impl Observer for RunObserver {
         }
         self.last_print = Instant::now();
         let eval = self.last_eval.map_or("-".to_string(), |v| format!("{v:.1}"));
-        let sr = if self.navigation { format!("  success(50) {:.0}%", 100.0 * self.success_rate_50) } else { String::new() };
+        let sr = if self.navigation {
+            format!("  success(50) {:.0}%", 100.0 * self.success_rate_50)
+        } else {
+            String::new()
+        };
         tracing::info!(
             "step {env_step}/{}  updates {updates}  last eval {eval}{sr}  {:.1} s",
             self.total_steps,

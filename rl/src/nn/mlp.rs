@@ -171,7 +171,11 @@ impl Mlp {
     }
 
     /// A network with one activation per layer.
-    pub fn with_activations(dims: &[usize], acts: &[Activation], rng: &mut impl Rng) -> Result<Self, NnError> {
+    pub fn with_activations(
+        dims: &[usize],
+        acts: &[Activation],
+        rng: &mut impl Rng,
+    ) -> Result<Self, NnError> {
         if dims.len() < 2 || acts.len() != dims.len() - 1 || dims.contains(&0) {
             return Err(NnError::NoLayers(dims.to_vec()));
         }
@@ -410,7 +414,8 @@ impl Mlp {
                 Activation::Identity => {}
             }
             let dz = &self.delta_a[..batch * out];
-            let xin: &[f32] = if l == 0 { &self.input[..batch * inn] } else { &self.outs[l - 1][..batch * inn] };
+            let xin: &[f32] =
+                if l == 0 { &self.input[..batch * inn] } else { &self.outs[l - 1][..batch * inn] };
             let w_off = self.w_off[l];
             if param_grads {
                 let (gw, gb) = self.grads[w_off..w_off + out * inn + out].split_at_mut(out * inn);
@@ -425,7 +430,11 @@ impl Mlp {
             }
             if l > 0 || input_grad {
                 let w = &self.params[w_off..w_off + out * inn];
-                let dst = if l > 0 { &mut self.delta_b[..batch * inn] } else { &mut self.input_grad[..batch * inn] };
+                let dst = if l > 0 {
+                    &mut self.delta_b[..batch * inn]
+                } else {
+                    &mut self.input_grad[..batch * inn]
+                };
                 // dX[B×in] = dZ·W.
                 matmul(batch, inn, out, dst, inn, false, dz, out, 1, w, inn, 1, self.par);
                 if l > 0 {
