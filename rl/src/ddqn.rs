@@ -223,7 +223,7 @@ impl Agent for Ddqn {
         let (p, g) = self.q.params_and_grads();
         self.opt.step(p, g);
         self.updates += 1;
-        if self.updates % self.cfg.target_update_every == 0 {
+        if self.updates.is_multiple_of(self.cfg.target_update_every) {
             polyak_update(&mut self.q_target, &self.q, self.cfg.tau);
         }
         UpdateStats { critic_loss: l, actor_loss: None, q_mean }

@@ -59,7 +59,7 @@ impl RateLimiter {
             return Err(RateLimiterError::Ratio(spi));
         }
         let min = spi.max(1.0);
-        if !(cfg.error_buffer >= min) {
+        if cfg.error_buffer.is_nan() || cfg.error_buffer < min {
             return Err(RateLimiterError::ErrorBuffer { got: cfg.error_buffer, min });
         }
         let offset = spi * cfg.min_size as f64;

@@ -285,7 +285,7 @@ impl Agent for Td3 {
         let (critic_loss, q_mean) = self.update_critics(batch);
         self.updates += 1;
         let mut actor_loss = None;
-        if self.updates % self.cfg.policy_delay as u64 == 0 {
+        if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
             actor_loss = Some(self.update_actor(batch));
             let tau = self.cfg.tau;
             polyak_update(&mut self.actor_target, &self.actor, tau);

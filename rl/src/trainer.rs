@@ -202,7 +202,7 @@ pub fn train<E: Env>(
         return Err(TrainError::ActDim { agent: agent.act_dim(), env: act_dim });
     }
     let (low, high) = (env.action_space().low.clone(), env.action_space().high.clone());
-    let mut replay = Replay::new(cfg.replay_capacity, obs_dim, act_dim, cfg.seed ^ 0x7e91_a1)?;
+    let mut replay = Replay::new(cfg.replay_capacity, obs_dim, act_dim, cfg.seed ^ 0x007e_91a1)?;
     let mut limiter = RateLimiter::new(cfg.rate)?;
     let mut batch = Batch::new(agent.batch_size(), obs_dim, act_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xac7_0001);
