@@ -44,12 +44,14 @@ pub struct RunConfig {
 #[serde(rename_all = "lowercase")]
 pub enum EnvKind {
     Pendulum,
+    Tracking,
 }
 
 impl EnvKind {
     pub fn as_str(self) -> &'static str {
         match self {
             EnvKind::Pendulum => "pendulum",
+            EnvKind::Tracking => "tracking",
         }
     }
 }
@@ -61,6 +63,10 @@ pub struct EnvConfig {
     pub scene: u32,
     pub laser_bins: usize,
     pub laser_beams: usize,
+    /// `[env.tracking]`: the trajectory-tracking environment (`roam_sim::tracking`),
+    /// every key optional with the simulator's documented defaults.
+    #[serde(default)]
+    pub tracking: roam_sim::tracking::TrackingConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -114,10 +120,20 @@ pub struct ReplayConfig {
 const OWNED_ELSEWHERE: [(&str, &str); 3] =
     [("hidden", "network.hidden"), ("activation", "network.activation"), ("threads", "algo.threads")];
 
+/// Subtrees whose keys the owning crate's serde types check themselves
+/// (`deny_unknown_fields` there, errors name the field and the allowed ones).
+const OPEN_SUBTREES: [&str; 1] = ["env.tracking"];
+
 /// Rejects keys of `user` that the default (the schema) does not have.
 fn check_keys(user: &toml::Table, schema: &toml::Table, path: &str, source: &str) -> Result<()> {
     for (k, v) in user {
         let full = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+        if OPEN_SUBTREES.contains(&full.as_str()) {
+            if !v.is_table() {
+                bail!("{source}: `{full}` must be a table (section), got `{v}`");
+            }
+            continue;
+        }
         if path.starts_with("algo.")
             && let Some((_, owner)) = OWNED_ELSEWHERE.iter().find(|(key, _)| key == k)
         {
@@ -251,6 +267,9 @@ impl Config {
                 self.env.laser_beams
             );
         }
+        if self.env.kind == EnvKind::Tracking {
+            self.env.tracking.validate().map_err(|e| anyhow::anyhow!("[env.tracking] {e}"))?;
+        }
         if !(1..=64).contains(&self.algo.threads) {
             bail!("`algo.threads` = {}: must lie in 1..=64", self.algo.threads);
         }
@@ -358,6 +377,12 @@ mod tests {
         std::fs::write(&p, "[run]\nsteps = \"many\"\n").unwrap();
         let e = format!("{:#}", Config::load(Some(&p), &[]).unwrap_err());
         assert!(e.contains("steps"), "{e}");
+        std::fs::write(&p, "[env]\nkind = \"tracking\"\n[env.tracking]\nepisode_time = 30.0\n").unwrap();
+        let c = Config::load(Some(&p), &[]).unwrap();
+        assert_eq!((c.env.kind, c.env.tracking.episode_time), (EnvKind::Tracking, 30.0));
+        std::fs::write(&p, "[env.tracking]\nepisode_tim = 30.0\n").unwrap();
+        let e = format!("{:#}", Config::load(Some(&p), &[]).unwrap_err());
+        assert!(e.contains("episode_tim"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

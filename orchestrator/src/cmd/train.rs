@@ -234,6 +234,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
             let (s, a) = train_on(&cfg, Pendulum::default(), Pendulum::default(), &dir, false)?;
             (s, a, false)
         }
+        EnvKind::Tracking => {
+            let mk = || {
+                roam_sim::tracking::TrackingEnv::new(cfg.env.tracking.clone())
+                    .map_err(|e| anyhow::anyhow!("[env.tracking] {e}"))
+            };
+            let (s, a) = train_on(&cfg, mk()?, mk()?, &dir, false)?;
+            (s, a, false)
+        }
     };
 
     if cfg.run.checkpoint {
