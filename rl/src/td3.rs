@@ -12,20 +12,24 @@
 //!
 //! Exploration: Gaussian noise `N(0, σ_explore)` on the normalised action.
 //!
-//! With `threads ≥ 2` the twin critics (their targets' forward passes and their
-//! updates) run side by side on two threads (`rayon::join`): the two critics are
-//! independent, which splits the work more evenly than parallelising each 256-row
-//! matrix product inside gemm. The actor's products use gemm's own threads.
+//! With `threads = n ≥ 2` the update is data-parallel: the minibatch's rows are
+//! split into `n` contiguous shards, each thread runs steps 1–4's passes for its
+//! rows through the *same* parameters with its own [`Workspace`]s (rayon), the
+//! shards' gradients are summed, and one Adam step follows — the same arithmetic as
+//! one thread (up to float summation order), with no matrix product split across
+//! threads (gemm's own threading is slower than one thread at 256×256 here).
 
 use crate::agent::{Agent, UpdateStats, concat_rows};
 use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
-use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss, polyak_update};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp, Workspace, loss, polyak_update};
 use crate::noise::{GaussianNoise, clipped_normal};
 use crate::replay::Batch;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::ops::Range;
 
 /// TD3's hyperparameters. Defaults: the TD3 paper / DeepMind Acme.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -100,6 +104,42 @@ pub struct Td3 {
     dq1: Vec<f32>,
     dq2: Vec<f32>,
     grad_a: Vec<f32>,
+    /// Per-thread workspaces of the data-parallel update (empty with one thread).
+    shards: Vec<Shard>,
+}
+
+/// One thread's share of a data-parallel update: a workspace per network and the
+/// row buffers for its block of the minibatch.
+struct Shard {
+    actor: Workspace,
+    actor_target: Workspace,
+    critic1: Workspace,
+    critic2: Workspace,
+    critic1_target: Workspace,
+    critic2_target: Workspace,
+    next_a: Vec<f32>,
+    sa: Vec<f32>,
+    y: Vec<f32>,
+    dq: Vec<f32>,
+    grad_a: Vec<f32>,
+}
+
+/// Rows of shard `i` of `n` over a batch of `b`.
+fn shard_rows(i: usize, n: usize, b: usize) -> Range<usize> {
+    i * b / n..(i + 1) * b / n
+}
+
+/// Sums the shards' gradients (selected by `ws`) into the first shard's buffer and
+/// takes the Adam step with it.
+fn sum_and_step(net: &mut Mlp, opt: &mut Adam, shards: &mut [Shard], ws: fn(&mut Shard) -> &mut Workspace) {
+    let (first, rest) = shards.split_first_mut().unwrap();
+    let g0 = ws(first).grads_mut();
+    for sh in rest {
+        for (a, b) in g0.iter_mut().zip(ws(sh).grads()) {
+            *a += b;
+        }
+    }
+    opt.step(net.params_mut(), g0);
 }
 
 pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
@@ -139,11 +179,25 @@ impl Td3 {
         for n in [&mut actor, &mut critic1, &mut critic2] {
             n.reserve(b);
         }
-        actor.set_threads(cfg.threads);
-        if cfg.threads < 2 {
-            critic1.set_threads(cfg.threads);
-            critic2.set_threads(cfg.threads);
-        }
+        let n = if cfg.threads >= 2 { cfg.threads.min(b.max(1)) } else { 0 };
+        let shards = (0..n)
+            .map(|i| {
+                let rows = shard_rows(i, n, b).len();
+                Shard {
+                    actor: actor.workspace(rows),
+                    actor_target: actor.workspace(rows),
+                    critic1: critic1.workspace(rows),
+                    critic2: critic2.workspace(rows),
+                    critic1_target: critic1.workspace(rows),
+                    critic2_target: critic2.workspace(rows),
+                    next_a: vec![0.0; rows * act_dim],
+                    sa: vec![0.0; rows * (obs_dim + act_dim)],
+                    y: vec![0.0; rows],
+                    dq: vec![0.0; rows],
+                    grad_a: vec![0.0; rows * act_dim],
+                }
+            })
+            .collect();
         let adam = |lr| AdamConfig { lr, ..AdamConfig::default() };
         Self {
             actor_opt: Adam::new(actor.params_len(), adam(cfg.actor_lr)),
@@ -165,6 +219,7 @@ impl Td3 {
             dq1: vec![0.0; b],
             dq2: vec![0.0; b],
             grad_a: vec![0.0; b * act_dim],
+            shards,
             obs_dim,
             act_dim,
             cfg,
@@ -201,13 +256,8 @@ impl Td3 {
             *n = (t + s).clamp(-1.0, 1.0);
         }
         concat_rows(&batch.next_obs, &self.next_a, o, a, &mut self.sa);
-        let (c1, c2, sa) = (&mut self.critic1_target, &mut self.critic2_target, &self.sa[..]);
-        if self.cfg.threads >= 2 {
-            rayon::join(|| c1.forward(sa, b).len(), || c2.forward(sa, b).len());
-        } else {
-            c1.forward(sa, b);
-            c2.forward(sa, b);
-        }
+        self.critic1_target.forward(&self.sa, b);
+        self.critic2_target.forward(&self.sa, b);
         // Eq. 33: clipped double Q; `done` is 1 only for true terminals.
         let (q1, q2) = (self.critic1_target.output(), self.critic2_target.output());
         let g = self.cfg.gamma;
@@ -223,11 +273,8 @@ impl Td3 {
         let (sa, y) = (&self.sa[..], &self.y[..b]);
         let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut self.dq1[..b]);
         let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut self.dq2[..b]);
-        let ((l1, q1), (l2, _)) = if self.cfg.threads >= 2 {
-            rayon::join(|| critic_step(c1, o1, sa, y, d1, b), || critic_step(c2, o2, sa, y, d2, b))
-        } else {
-            (critic_step(c1, o1, sa, y, d1, b), critic_step(c2, o2, sa, y, d2, b))
-        };
+        let (l1, q1) = critic_step(c1, o1, sa, y, d1, b);
+        let (l2, _) = critic_step(c2, o2, sa, y, d2, b);
         (l1 + l2, q1)
     }
 
@@ -237,7 +284,6 @@ impl Td3 {
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
         let pi = self.actor.forward(&batch.obs, b);
         concat_rows(&batch.obs, pi, o, a, &mut self.sa);
-        self.critic1.set_threads(self.cfg.threads);
         let q = self.critic1.forward(&self.sa, b);
         let actor_loss = -q.iter().sum::<f32>() / b as f32;
         self.dq1[..b].fill(-1.0 / b as f32);
@@ -245,13 +291,103 @@ impl Td3 {
         for (g, row) in self.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
             g.copy_from_slice(&row[o..]);
         }
-        if self.cfg.threads >= 2 {
-            self.critic1.set_threads(1);
-        }
         self.actor.backward(&self.grad_a[..b * a]);
         let (p, g) = self.actor.params_and_grads();
         self.actor_opt.step(p, g);
         actor_loss
+    }
+    /// Steps 1–3 data-parallel: each shard computes the target and both critics'
+    /// gradients for its rows; gradients are summed, then one Adam step per critic.
+    fn update_critics_parallel(&mut self, batch: &Batch) -> (f32, f32) {
+        let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
+        clipped_normal(&mut self.rng, self.cfg.policy_noise, self.cfg.noise_clip, &mut self.smooth[..b * a]);
+        let n = self.shards.len();
+        let (gamma, smooth) = (self.cfg.gamma, &self.smooth[..]);
+        let (actor_t, c1t, c2t) = (&self.actor_target, &self.critic1_target, &self.critic2_target);
+        let (c1, c2) = (&self.critic1, &self.critic2);
+        let inv_b = 1.0 / b as f32;
+        let (sse1, sse2, qsum) = self
+            .shards
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, sh)| {
+                let r = shard_rows(i, n, b);
+                let m = r.len();
+                let next_obs = &batch.next_obs[r.start * o..r.end * o];
+                // Eq. 35 on this shard's rows.
+                let ta = actor_t.forward_in(&mut sh.actor_target, next_obs, m);
+                for ((na, t), s) in sh.next_a.iter_mut().zip(ta).zip(&smooth[r.start * a..r.end * a]) {
+                    *na = (t + s).clamp(-1.0, 1.0);
+                }
+                concat_rows(next_obs, &sh.next_a, o, a, &mut sh.sa);
+                let q1t = c1t.forward_in(&mut sh.critic1_target, &sh.sa, m);
+                let q2t = c2t.forward_in(&mut sh.critic2_target, &sh.sa, m);
+                // Eq. 33.
+                for (j, y) in sh.y.iter_mut().enumerate() {
+                    let k = r.start + j;
+                    *y = batch.reward[k] + gamma * (1.0 - batch.done[k]) * q1t[j].min(q2t[j]);
+                }
+                // Eq. 34: each critic's MSE over the whole batch, this shard's share.
+                concat_rows(
+                    &batch.obs[r.start * o..r.end * o],
+                    &batch.action[r.start * a..r.end * a],
+                    o,
+                    a,
+                    &mut sh.sa,
+                );
+                let mut out = (0.0f64, 0.0f64, 0.0f64);
+                let q1 = c1.forward_in(&mut sh.critic1, &sh.sa, m);
+                for ((d, q), y) in sh.dq.iter_mut().zip(q1).zip(&sh.y) {
+                    let e = q - y;
+                    out.0 += (e * e) as f64;
+                    out.2 += *q as f64;
+                    *d = 2.0 * e * inv_b;
+                }
+                c1.backward_in(&mut sh.critic1, &sh.dq);
+                let q2 = c2.forward_in(&mut sh.critic2, &sh.sa, m);
+                for ((d, q), y) in sh.dq.iter_mut().zip(q2).zip(&sh.y) {
+                    let e = q - y;
+                    out.1 += (e * e) as f64;
+                    *d = 2.0 * e * inv_b;
+                }
+                c2.backward_in(&mut sh.critic2, &sh.dq);
+                out
+            })
+            .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
+        sum_and_step(&mut self.critic1, &mut self.critic1_opt, &mut self.shards, |s| &mut s.critic1);
+        sum_and_step(&mut self.critic2, &mut self.critic2_opt, &mut self.shards, |s| &mut s.critic2);
+        (((sse1 + sse2) / b as f64) as f32, (qsum / b as f64) as f32)
+    }
+
+    /// Step 4 data-parallel: each shard backpropagates `−mean Q1(s, π(s))` for its
+    /// rows through critic 1 into the actor; gradients summed, one Adam step.
+    fn update_actor_parallel(&mut self, batch: &Batch) -> f32 {
+        let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
+        let n = self.shards.len();
+        let (actor, c1) = (&self.actor, &self.critic1);
+        let d = -1.0 / b as f32;
+        let qsum = self
+            .shards
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, sh)| {
+                let r = shard_rows(i, n, b);
+                let m = r.len();
+                let obs = &batch.obs[r.start * o..r.end * o];
+                let pi = actor.forward_in(&mut sh.actor, obs, m);
+                concat_rows(obs, pi, o, a, &mut sh.sa);
+                let q: f64 = c1.forward_in(&mut sh.critic1, &sh.sa, m).iter().map(|v| *v as f64).sum();
+                sh.dq.fill(d);
+                let dsa = c1.input_grad_in(&mut sh.critic1, &sh.dq);
+                for (g, row) in sh.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
+                    g.copy_from_slice(&row[o..]);
+                }
+                actor.backward_in(&mut sh.actor, &sh.grad_a);
+                q
+            })
+            .sum::<f64>();
+        sum_and_step(&mut self.actor, &mut self.actor_opt, &mut self.shards, |s| &mut s.actor);
+        (-qsum / b as f64) as f32
     }
 }
 
@@ -281,12 +417,18 @@ impl Agent for Td3 {
 
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         assert_eq!(batch.size, self.cfg.batch_size, "TD3: batch size != config batch_size");
-        self.compute_target(batch);
-        let (critic_loss, q_mean) = self.update_critics(batch);
+        let parallel = !self.shards.is_empty();
+        let (critic_loss, q_mean) = if parallel {
+            self.update_critics_parallel(batch)
+        } else {
+            self.compute_target(batch);
+            self.update_critics(batch)
+        };
         self.updates += 1;
         let mut actor_loss = None;
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
-            actor_loss = Some(self.update_actor(batch));
+            actor_loss =
+                Some(if parallel { self.update_actor_parallel(batch) } else { self.update_actor(batch) });
             let tau = self.cfg.tau;
             polyak_update(&mut self.actor_target, &self.actor, tau);
             polyak_update(&mut self.critic1_target, &self.critic1, tau);

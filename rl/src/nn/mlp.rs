@@ -54,15 +54,12 @@ pub enum NnError {
     NoLayers(Vec<usize>),
 }
 
-/// A dense network `dims[0] → dims[1] → … → dims[L]`.
-#[derive(Debug, Clone)]
-pub struct Mlp {
-    dims: Vec<usize>,
-    acts: Vec<Activation>,
-    /// Start of layer `l`'s weight in `params`; its bias follows at `w_off + out·in`.
-    w_off: Vec<usize>,
-    params: Vec<f32>,
-    grads: Vec<f32>,
+/// The per-pass buffers of a network: layer outputs, backward deltas, input and
+/// parameter gradients. [`Mlp`] owns one (used by `forward` / `backward`); more
+/// can be made with [`Mlp::workspace`] so several threads run passes of the *same*
+/// parameters on different rows at once (data-parallel learner updates).
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
     /// Rows of the last forward pass (what `backward` differentiates).
     batch: usize,
     /// Rows the buffers can hold.
@@ -74,6 +71,36 @@ pub struct Mlp {
     delta_a: Vec<f32>,
     delta_b: Vec<f32>,
     input_grad: Vec<f32>,
+    /// Parameter gradients of the last backward pass, the layout of `Mlp::params`.
+    grads: Vec<f32>,
+}
+
+impl Workspace {
+    /// Parameter gradients of the last backward pass in this workspace.
+    pub fn grads(&self) -> &[f32] {
+        &self.grads
+    }
+
+    pub fn grads_mut(&mut self) -> &mut [f32] {
+        &mut self.grads
+    }
+
+    /// Output of the last forward pass in this workspace.
+    pub fn output(&self) -> &[f32] {
+        let o = self.outs.last().unwrap();
+        &o[..self.batch * (o.len() / self.cap.max(1))]
+    }
+}
+
+/// A dense network `dims[0] → dims[1] → … → dims[L]`.
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    dims: Vec<usize>,
+    acts: Vec<Activation>,
+    /// Start of layer `l`'s weight in `params`; its bias follows at `w_off + out·in`.
+    w_off: Vec<usize>,
+    params: Vec<f32>,
+    ws: Workspace,
     par: Parallelism,
 }
 
@@ -197,36 +224,47 @@ impl Mlp {
             dims: dims.to_vec(),
             acts: acts.to_vec(),
             w_off,
-            grads: vec![0.0; n],
             params,
-            batch: 0,
-            cap: 0,
-            input: Vec::new(),
-            outs: vec![Vec::new(); acts.len()],
-            delta_a: Vec::new(),
-            delta_b: Vec::new(),
-            input_grad: Vec::new(),
+            ws: Workspace::default(),
             par: Parallelism::None,
         };
-        mlp.reserve(1);
+        mlp.ws = mlp.workspace(1);
         Ok(mlp)
+    }
+
+    /// A fresh workspace for this network with room for `batch` rows.
+    pub fn workspace(&self, batch: usize) -> Workspace {
+        let mut ws = Workspace {
+            outs: vec![Vec::new(); self.acts.len()],
+            grads: vec![0.0; self.params.len()],
+            ..Workspace::default()
+        };
+        self.reserve_in(&mut ws, batch);
+        ws
+    }
+
+    /// Grows `ws` to hold `batch` rows (no-op when it already does).
+    pub fn reserve_in(&self, ws: &mut Workspace, batch: usize) {
+        if batch <= ws.cap {
+            return;
+        }
+        let width = *self.dims.iter().max().unwrap();
+        ws.cap = batch;
+        ws.input.resize(batch * self.dims[0], 0.0);
+        for (l, o) in ws.outs.iter_mut().enumerate() {
+            o.resize(batch * self.dims[l + 1], 0.0);
+        }
+        ws.delta_a.resize(batch * width, 0.0);
+        ws.delta_b.resize(batch * width, 0.0);
+        ws.input_grad.resize(batch * self.dims[0], 0.0);
     }
 
     /// Grows the buffers to hold `batch` rows (no-op when they already do). Call it
     /// once with the largest batch to keep every later pass allocation-free.
     pub fn reserve(&mut self, batch: usize) {
-        if batch <= self.cap {
-            return;
-        }
-        let width = *self.dims.iter().max().unwrap();
-        self.cap = batch;
-        self.input.resize(batch * self.dims[0], 0.0);
-        for (l, o) in self.outs.iter_mut().enumerate() {
-            o.resize(batch * self.dims[l + 1], 0.0);
-        }
-        self.delta_a.resize(batch * width, 0.0);
-        self.delta_b.resize(batch * width, 0.0);
-        self.input_grad.resize(batch * self.dims[0], 0.0);
+        let mut ws = std::mem::take(&mut self.ws);
+        self.reserve_in(&mut ws, batch);
+        self.ws = ws;
     }
 
     /// Threads the matrix products may use (1 = the calling thread only).
@@ -273,12 +311,12 @@ impl Mlp {
 
     /// Gradients of the last [`Mlp::backward`], same layout as [`Mlp::params`].
     pub fn grads(&self) -> &[f32] {
-        &self.grads
+        &self.ws.grads
     }
 
     /// Parameters and gradients together, for an optimiser step.
     pub fn params_and_grads(&mut self) -> (&mut [f32], &[f32]) {
-        (&mut self.params, &self.grads)
+        (&mut self.params, &self.ws.grads)
     }
 
     /// Copies the flat parameter vector (the broadcast format) into `out`.
@@ -321,7 +359,7 @@ impl Mlp {
 
     /// Output of the last forward pass, `batch × out_dim`.
     pub fn output(&self) -> &[f32] {
-        &self.outs[self.acts.len() - 1][..self.batch * self.out_dim()]
+        &self.ws.outs[self.acts.len() - 1][..self.ws.batch * self.out_dim()]
     }
 
     /// Runs the network on `batch` rows of `x` (row-major, `batch × in_dim`) and
@@ -330,14 +368,23 @@ impl Mlp {
     /// Panics if `x.len() != batch · in_dim` (a caller bug: roles validate
     /// messages before they reach the network).
     pub fn forward(&mut self, x: &[f32], batch: usize) -> &[f32] {
+        let mut ws = std::mem::take(&mut self.ws);
+        self.forward_in(&mut ws, x, batch);
+        self.ws = ws;
+        self.output()
+    }
+
+    /// [`Mlp::forward`] with the buffers of `ws` (the parameters are only read, so
+    /// several workspaces can run passes concurrently).
+    pub fn forward_in<'w>(&self, ws: &'w mut Workspace, x: &[f32], batch: usize) -> &'w [f32] {
         assert_eq!(x.len(), batch * self.dims[0], "Mlp::forward: input length != batch × in_dim");
-        self.reserve(batch);
-        self.batch = batch;
-        self.input[..x.len()].copy_from_slice(x);
+        self.reserve_in(ws, batch);
+        ws.batch = batch;
+        ws.input[..x.len()].copy_from_slice(x);
         for l in 0..self.acts.len() {
             let (inn, out) = (self.dims[l], self.dims[l + 1]);
-            let (prev, cur) = self.outs.split_at_mut(l);
-            let xin: &[f32] = if l == 0 { &self.input[..batch * inn] } else { &prev[l - 1][..batch * inn] };
+            let (prev, cur) = ws.outs.split_at_mut(l);
+            let xin: &[f32] = if l == 0 { &ws.input[..batch * inn] } else { &prev[l - 1][..batch * inn] };
             let y = &mut cur[0][..batch * out];
             let w = &self.params[self.w_off[l]..self.w_off[l] + out * inn];
             let b = &self.params[self.w_off[l] + out * inn..self.w_off[l] + out * inn + out];
@@ -368,37 +415,54 @@ impl Mlp {
                 }
             }
         }
-        self.output()
+        &ws.outs[self.acts.len() - 1][..batch * self.out_dim()]
     }
 
     /// Backpropagates `d_out = ∂loss/∂output` (`batch × out_dim`) of the last forward
     /// pass into the parameter gradients (overwritten, not accumulated).
     pub fn backward(&mut self, d_out: &[f32]) {
-        self.backprop(d_out, true, false);
+        let mut ws = std::mem::take(&mut self.ws);
+        self.backprop(&mut ws, d_out, true, false);
+        self.ws = ws;
+    }
+
+    /// [`Mlp::backward`] in `ws` (gradients land in `ws.grads()`).
+    pub fn backward_in(&self, ws: &mut Workspace, d_out: &[f32]) {
+        self.backprop(ws, d_out, true, false);
+    }
+
+    /// [`Mlp::input_grad`] in `ws`.
+    pub fn input_grad_in<'w>(&self, ws: &'w mut Workspace, d_out: &[f32]) -> &'w [f32] {
+        self.backprop(ws, d_out, false, true);
+        &ws.input_grad[..ws.batch * self.dims[0]]
     }
 
     /// As [`Mlp::backward`], and also returns `∂loss/∂input` (`batch × in_dim`).
     pub fn backward_with_input_grad(&mut self, d_out: &[f32]) -> &[f32] {
-        self.backprop(d_out, true, true);
-        &self.input_grad[..self.batch * self.dims[0]]
+        let mut ws = std::mem::take(&mut self.ws);
+        self.backprop(&mut ws, d_out, true, true);
+        self.ws = ws;
+        &self.ws.input_grad[..self.ws.batch * self.dims[0]]
     }
 
     /// Only `∂loss/∂input`, parameter gradients untouched: the critic's part of the
     /// actor update (dQ/da), where the critic's own weights do not learn.
     pub fn input_grad(&mut self, d_out: &[f32]) -> &[f32] {
-        self.backprop(d_out, false, true);
-        &self.input_grad[..self.batch * self.dims[0]]
+        let mut ws = std::mem::take(&mut self.ws);
+        self.backprop(&mut ws, d_out, false, true);
+        self.ws = ws;
+        &self.ws.input_grad[..self.ws.batch * self.dims[0]]
     }
 
-    fn backprop(&mut self, d_out: &[f32], param_grads: bool, input_grad: bool) {
-        let batch = self.batch;
+    fn backprop(&self, ws: &mut Workspace, d_out: &[f32], param_grads: bool, input_grad: bool) {
+        let batch = ws.batch;
         let layers = self.acts.len();
         assert_eq!(d_out.len(), batch * self.out_dim(), "Mlp::backward: d_out length != batch × out_dim");
-        self.delta_a[..d_out.len()].copy_from_slice(d_out);
+        ws.delta_a[..d_out.len()].copy_from_slice(d_out);
         for l in (0..layers).rev() {
             let (inn, out) = (self.dims[l], self.dims[l + 1]);
-            let y = &self.outs[l][..batch * out];
-            let dz = &mut self.delta_a[..batch * out];
+            let y = &ws.outs[l][..batch * out];
+            let dz = &mut ws.delta_a[..batch * out];
             // ∂/∂pre-activation from ∂/∂output, using the stored post-activation output.
             match self.acts[l] {
                 Activation::Relu => {
@@ -413,12 +477,11 @@ impl Mlp {
                 }
                 Activation::Identity => {}
             }
-            let dz = &self.delta_a[..batch * out];
-            let xin: &[f32] =
-                if l == 0 { &self.input[..batch * inn] } else { &self.outs[l - 1][..batch * inn] };
+            let dz = &ws.delta_a[..batch * out];
+            let xin: &[f32] = if l == 0 { &ws.input[..batch * inn] } else { &ws.outs[l - 1][..batch * inn] };
             let w_off = self.w_off[l];
             if param_grads {
-                let (gw, gb) = self.grads[w_off..w_off + out * inn + out].split_at_mut(out * inn);
+                let (gw, gb) = ws.grads[w_off..w_off + out * inn + out].split_at_mut(out * inn);
                 // dW[out×in] = dZᵀ·X: dZᵀ has row stride 1 and column stride out.
                 matmul(out, inn, batch, gw, inn, false, dz, 1, out, xin, inn, 1, self.par);
                 gb.fill(0.0);
@@ -430,15 +493,12 @@ impl Mlp {
             }
             if l > 0 || input_grad {
                 let w = &self.params[w_off..w_off + out * inn];
-                let dst = if l > 0 {
-                    &mut self.delta_b[..batch * inn]
-                } else {
-                    &mut self.input_grad[..batch * inn]
-                };
+                let dst =
+                    if l > 0 { &mut ws.delta_b[..batch * inn] } else { &mut ws.input_grad[..batch * inn] };
                 // dX[B×in] = dZ·W.
                 matmul(batch, inn, out, dst, inn, false, dz, out, 1, w, inn, 1, self.par);
                 if l > 0 {
-                    std::mem::swap(&mut self.delta_a, &mut self.delta_b);
+                    std::mem::swap(&mut ws.delta_a, &mut ws.delta_b);
                 }
             }
         }

@@ -9,6 +9,6 @@ pub mod polyak;
 pub mod sgd;
 
 pub use adam::{Adam, AdamConfig};
-pub use mlp::{Activation, Mlp, NnError, matmul_gflops};
+pub use mlp::{Activation, Mlp, NnError, Workspace, matmul_gflops};
 pub use polyak::polyak_update;
 pub use sgd::{Sgd, SgdConfig};
