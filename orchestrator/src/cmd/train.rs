@@ -140,6 +140,9 @@ impl Observer for RunObserver {
             return;
         }
         self.last_print = Instant::now();
+        // Keep the CSV files current for whoever tails them during a long run.
+        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush());
+        self.keep(r);
         let eval = self.last_eval.map_or("-".to_string(), |v| format!("{v:.1}"));
         let sr = if self.navigation {
             format!("  success(50) {:.0}%", 100.0 * self.success_rate_50)
