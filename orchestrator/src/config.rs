@@ -44,6 +44,7 @@ pub struct RunConfig {
 #[serde(rename_all = "lowercase")]
 pub enum EnvKind {
     Pendulum,
+    Nav,
     Tracking,
 }
 
@@ -51,6 +52,7 @@ impl EnvKind {
     pub fn as_str(self) -> &'static str {
         match self {
             EnvKind::Pendulum => "pendulum",
+            EnvKind::Nav => "nav",
             EnvKind::Tracking => "tracking",
         }
     }
@@ -63,6 +65,10 @@ pub struct EnvConfig {
     pub scene: u32,
     pub laser_bins: usize,
     pub laser_beams: usize,
+    /// `[env.nav]`: the lidar navigation environment (`roam_sim::nav`), every key
+    /// optional with the simulator's documented defaults; `env.scene` sets its scene.
+    #[serde(default)]
+    pub nav: roam_sim::nav::NavConfig,
     /// `[env.tracking]`: the trajectory-tracking environment (`roam_sim::tracking`),
     /// every key optional with the simulator's documented defaults.
     #[serde(default)]
@@ -122,7 +128,7 @@ const OWNED_ELSEWHERE: [(&str, &str); 3] =
 
 /// Subtrees whose keys the owning crate's serde types check themselves
 /// (`deny_unknown_fields` there, errors name the field and the allowed ones).
-const OPEN_SUBTREES: [&str; 1] = ["env.tracking"];
+const OPEN_SUBTREES: [&str; 2] = ["env.nav", "env.tracking"];
 
 /// Rejects keys of `user` that the default (the schema) does not have.
 fn check_keys(user: &toml::Table, schema: &toml::Table, path: &str, source: &str) -> Result<()> {
@@ -218,8 +224,20 @@ impl Config {
         Ok(cfg)
     }
 
-    /// Copies `[network]` and `algo.threads` into every algorithm's struct.
+    /// Beams the laser reduction pools: `env.laser_beams`, or for navigation with
+    /// `laser_beams = 0` the lidar's `env.nav.beams`.
+    pub fn laser_beams(&self) -> usize {
+        if self.env.laser_beams == 0 && self.env.kind == EnvKind::Nav {
+            self.env.nav.beams
+        } else {
+            self.env.laser_beams
+        }
+    }
+
+    /// Copies `[network]` and `algo.threads` into every algorithm's struct, and
+    /// `env.scene` into the navigation config.
     fn propagate(&mut self) {
+        self.env.nav.scene = self.env.scene;
         let (h, a, t) = (&self.network.hidden, self.network.activation, self.algo.threads);
         self.algo.td3.hidden = h.clone();
         self.algo.td3.activation = a;
@@ -260,12 +278,15 @@ impl Config {
         if !(1..=3).contains(&self.env.scene) {
             bail!("`env.scene` = {}: must be 1, 2 or 3", self.env.scene);
         }
-        if self.env.laser_bins > self.env.laser_beams {
+        let beams = self.laser_beams();
+        if self.env.laser_bins > beams {
             bail!(
-                "`env.laser_bins` = {}: must be <= env.laser_beams = {}",
-                self.env.laser_bins,
-                self.env.laser_beams
+                "`env.laser_bins` = {}: must be <= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)",
+                self.env.laser_bins
             );
+        }
+        if self.env.kind == EnvKind::Nav {
+            self.env.nav.validate().map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
         }
         if self.env.kind == EnvKind::Tracking {
             self.env.tracking.validate().map_err(|e| anyhow::anyhow!("[env.tracking] {e}"))?;
@@ -380,6 +401,12 @@ mod tests {
         std::fs::write(&p, "[env]\nkind = \"tracking\"\n[env.tracking]\nepisode_time = 30.0\n").unwrap();
         let c = Config::load(Some(&p), &[]).unwrap();
         assert_eq!((c.env.kind, c.env.tracking.episode_time), (EnvKind::Tracking, 30.0));
+        std::fs::write(&p, "[env]\nkind = \"nav\"\nscene = 3\nlaser_bins = 20\n[env.nav]\nbeams = 80\n")
+            .unwrap();
+        let c = Config::load(Some(&p), &[]).unwrap();
+        assert_eq!((c.env.nav.scene, c.laser_beams()), (3, 80));
+        let e = Config::load(Some(&p), &["env.laser_bins=81".into()]).unwrap_err().to_string();
+        assert!(e.contains("laser_bins") && e.contains("80"), "{e}");
         std::fs::write(&p, "[env.tracking]\nepisode_tim = 30.0\n").unwrap();
         let e = format!("{:#}", Config::load(Some(&p), &[]).unwrap_err());
         assert!(e.contains("episode_tim"), "{e}");

@@ -181,7 +181,7 @@ fn train_on<E: Env>(
     let act_dim = env.action_space().dim();
     let reducer: Option<MinPool> = if cfg.env.laser_bins > 0 {
         Some(
-            MinPool::new(raw_dim, cfg.env.laser_beams, cfg.env.laser_bins)
+            MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins)
                 .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
         )
     } else {
@@ -236,6 +236,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
         EnvKind::Pendulum => {
             let (s, a) = train_on(&cfg, Pendulum::default(), Pendulum::default(), &dir, false)?;
             (s, a, false)
+        }
+        EnvKind::Nav => {
+            let mk =
+                || roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"));
+            let (s, a) = train_on(&cfg, mk()?, mk()?, &dir, true)?;
+            (s, a, true)
         }
         EnvKind::Tracking => {
             let mk = || {
