@@ -46,12 +46,14 @@ impl Activation {
 pub enum NnError {
     #[error("parameter vector has {got} entries, the network needs {expected}")]
     ParamLen { expected: usize, got: usize },
-    #[error("parameter {index} is not finite ({value})")]
+    #[error("value {index} is not finite ({value})")]
     NonFinite { index: usize, value: f32 },
     #[error("tensor `{name}` has shape {got:?}, the network needs {expected:?}")]
     Shape { name: String, expected: Vec<usize>, got: Vec<usize> },
     #[error("network needs at least one layer, got dims {0:?}")]
     NoLayers(Vec<usize>),
+    #[error("input has {got} values, a batch of {batch} rows × {in_dim} inputs needs {expected}")]
+    Input { batch: usize, in_dim: usize, expected: usize, got: usize },
 }
 
 /// The per-pass buffers of a network: layer outputs, backward deltas, input and
@@ -374,6 +376,19 @@ impl Mlp {
         self.output()
     }
 
+    /// [`Mlp::forward`] for inputs from outside (e.g. an inference request): a
+    /// wrong length or a non-finite value is an error instead of a panic.
+    pub fn try_forward(&mut self, x: &[f32], batch: usize) -> Result<&[f32], NnError> {
+        let expected = batch * self.dims[0];
+        if x.len() != expected {
+            return Err(NnError::Input { batch, in_dim: self.dims[0], expected, got: x.len() });
+        }
+        if let Some((index, &value)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(NnError::NonFinite { index, value });
+        }
+        Ok(self.forward(x, batch))
+    }
+
     /// [`Mlp::forward`] with the buffers of `ws` (the parameters are only read, so
     /// several workspaces can run passes concurrently).
     pub fn forward_in<'w>(&self, ws: &'w mut Workspace, x: &[f32], batch: usize) -> &'w [f32] {
@@ -618,6 +633,12 @@ mod tests {
         let mut bad = vec![0.5; n];
         bad[7] = f32::NAN;
         assert!(matches!(net.load_params(&bad), Err(NnError::NonFinite { index: 7, .. })));
+        assert!(matches!(net.try_forward(&[0.0; 5], 2), Err(NnError::Input { expected: 6, got: 5, .. })));
+        assert!(matches!(
+            net.try_forward(&[0.0, f32::INFINITY, 0.0], 1),
+            Err(NnError::NonFinite { index: 1, .. })
+        ));
+        assert_eq!(net.try_forward(&[0.0; 6], 2).unwrap().len(), 4);
         let mut flat = vec![0.0; n];
         net.copy_params_into(&mut flat);
         flat[0] = 0.25;
