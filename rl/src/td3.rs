@@ -17,7 +17,8 @@
 //! rows through the *same* parameters with its own [`Workspace`]s (rayon), the
 //! shards' gradients are summed, and one Adam step follows — the same arithmetic as
 //! one thread (up to float summation order), with no matrix product split across
-//! threads (gemm's own threading is slower than one thread at 256×256 here).
+//! threads: each thread runs whole products on its rows, and the only
+//! synchronisation is three fork/joins per update.
 
 use crate::agent::{Agent, UpdateStats, concat_rows};
 use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
