@@ -2,4 +2,5 @@
 
 pub mod bench_learner;
 pub mod bench_sim;
+pub mod dummy;
 pub mod train;
