@@ -64,7 +64,8 @@ fn run_directory_and_json() {
         let run = std::path::Path::new(&run);
         let episodes = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
         assert_eq!(episodes.lines().count(), 1 + 2, "header + two 200-step episodes");
-        assert!(episodes.lines().nth(1).unwrap().ends_with(",200,timeout,0.0000"));
+        assert!(episodes.lines().nth(1).unwrap().contains(",200,timeout,0.0000,"), "{episodes}");
+        assert!(episodes.starts_with("env_step,actor,episode,return,length,outcome,success_rate_50,"));
         let eval = std::fs::read_to_string(run.join("eval.csv")).unwrap();
         assert_eq!(eval.lines().count(), 1 + 2, "evaluations at 200 and 400");
         assert!(std::fs::read_to_string(run.join("learner.csv")).unwrap().starts_with("env_step,updates,"));

@@ -75,6 +75,8 @@ pub enum TrainError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeRecord {
     pub env_step: u64,
+    /// Updates done when the episode ended (the single-process policy version).
+    pub updates: u64,
     pub episode: u64,
     pub ret: f64,
     pub length: u32,
@@ -292,6 +294,7 @@ pub fn train<E: Env>(
             window.push_back(s.outcome == Outcome::Success);
             observer.on_episode(&EpisodeRecord {
                 env_step: step,
+                updates: agent.updates(),
                 episode: episodes,
                 ret: ep_ret,
                 length: ep_len,

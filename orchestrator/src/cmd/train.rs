@@ -5,6 +5,7 @@
 
 use crate::cli::TrainArgs;
 use crate::config::{AlgoKind, Config, EnvKind};
+use crate::run_dir::{CsvWriter, EpisodeRow, EpisodeWriter, RunDir, RunDirError};
 use anyhow::{Context, Result};
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::Ddpg;
@@ -15,10 +16,8 @@ use roam_rl::trainer::{
     self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig,
 };
 use roam_sim::{Env, Pendulum};
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::path::Path;
+use std::time::Instant;
 
 /// Builds the configured algorithm for the given (reduced) dimensions.
 pub fn make_agent(cfg: &Config, obs_dim: usize, act_dim: usize) -> Box<dyn Agent> {
@@ -44,12 +43,19 @@ pub fn trainer_config(cfg: &Config) -> TrainerConfig {
     }
 }
 
-/// Writes the three CSV files and the progress line.
+/// Columns of `learner.csv` and `eval.csv` (episodes.csv uses the run directory's
+/// shared `EPISODE_COLUMNS`).
+const LEARNER_COLUMNS: [&str; 7] =
+    ["env_step", "updates", "critic_loss", "actor_loss", "q_mean", "updates_per_sec", "replay_size"];
+const EVAL_COLUMNS: [&str; 6] =
+    ["env_step", "updates", "mean_return", "std_return", "mean_length", "success_rate"];
+
+/// Writes the three CSV files (through the shared run directory) and the progress line.
 struct RunObserver {
-    episodes: BufWriter<File>,
-    learner: BufWriter<File>,
-    eval: BufWriter<File>,
-    error: Option<std::io::Error>,
+    episodes: EpisodeWriter,
+    learner: CsvWriter,
+    eval: CsvWriter,
+    error: Option<RunDirError>,
     start: Instant,
     last_print: Instant,
     total_steps: u64,
@@ -59,21 +65,11 @@ struct RunObserver {
 }
 
 impl RunObserver {
-    fn new(dir: &Path, total_steps: u64, navigation: bool) -> Result<Self> {
-        let open = |name: &str, header: &str| -> Result<BufWriter<File>> {
-            let p = dir.join(name);
-            let mut w =
-                BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?);
-            writeln!(w, "{header}")?;
-            Ok(w)
-        };
+    fn new(dir: &RunDir, total_steps: u64, navigation: bool) -> Result<Self> {
         Ok(Self {
-            episodes: open("episodes.csv", "env_step,actor,episode,return,length,outcome,success_rate_50")?,
-            learner: open(
-                "learner.csv",
-                "env_step,updates,critic_loss,actor_loss,q_mean,updates_per_sec,replay_size",
-            )?,
-            eval: open("eval.csv", "env_step,updates,mean_return,std_return,mean_length,success_rate")?,
+            episodes: dir.episodes_writer()?,
+            learner: dir.learner_writer(&LEARNER_COLUMNS)?,
+            eval: CsvWriter::open(&dir.path().join("eval.csv"), &EVAL_COLUMNS)?,
             error: None,
             start: Instant::now(),
             last_print: Instant::now(),
@@ -84,7 +80,7 @@ impl RunObserver {
         })
     }
 
-    fn keep(&mut self, r: std::io::Result<()>) {
+    fn keep(&mut self, r: Result<(), RunDirError>) {
         if let (Err(e), None) = (r, &self.error) {
             self.error = Some(e);
         }
@@ -103,35 +99,43 @@ impl RunObserver {
 impl Observer for RunObserver {
     fn on_episode(&mut self, r: &EpisodeRecord) {
         self.success_rate_50 = r.success_rate_50;
-        let w = writeln!(
-            self.episodes,
-            "{},0,{},{:.6},{},{},{:.4}",
-            r.env_step,
-            r.episode,
-            r.ret,
-            r.length,
-            r.outcome.as_str(),
-            r.success_rate_50
-        );
+        let w = self.episodes.write(&EpisodeRow {
+            env_step: r.env_step,
+            actor: 0,
+            episode: r.episode,
+            episode_return: r.ret,
+            length: r.length,
+            outcome: r.outcome.as_str().to_string(),
+            success_rate_50: r.success_rate_50,
+            policy_version: r.updates,
+            wall_time_s: self.start.elapsed().as_secs_f64(),
+        });
         self.keep(w);
     }
 
     fn on_learner(&mut self, r: &LearnerRecord) {
-        let w = writeln!(
-            self.learner,
-            "{},{},{:.6},{:.6},{:.6},{:.1},{}",
-            r.env_step, r.updates, r.critic_loss, r.actor_loss, r.q_mean, r.updates_per_sec, r.replay_size
-        );
+        let w = self.learner.write_row(&[
+            &r.env_step,
+            &r.updates,
+            &format_args!("{:.6}", r.critic_loss),
+            &format_args!("{:.6}", r.actor_loss),
+            &format_args!("{:.6}", r.q_mean),
+            &format_args!("{:.1}", r.updates_per_sec),
+            &r.replay_size,
+        ]);
         self.keep(w);
     }
 
     fn on_eval(&mut self, r: &EvalRecord) {
         self.last_eval = Some(r.mean_return);
-        let w = writeln!(
-            self.eval,
-            "{},{},{:.6},{:.6},{:.2},{:.4}",
-            r.env_step, r.updates, r.mean_return, r.std_return, r.mean_length, r.success_rate
-        );
+        let w = self.eval.write_row(&[
+            &r.env_step,
+            &r.updates,
+            &format_args!("{:.6}", r.mean_return),
+            &format_args!("{:.6}", r.std_return),
+            &format_args!("{:.2}", r.mean_length),
+            &format_args!("{:.4}", r.success_rate),
+        ]);
         self.keep(w);
     }
 
@@ -157,15 +161,14 @@ impl Observer for RunObserver {
     }
 }
 
-fn run_dir(cfg: &Config, explicit: Option<PathBuf>) -> PathBuf {
-    explicit.unwrap_or_else(|| {
-        let name = if cfg.run.name.is_empty() {
-            let t = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-            format!("{}-{}-s{}-{t}", cfg.env.kind.as_str(), cfg.algo.kind.as_str(), cfg.run.seed)
-        } else {
-            cfg.run.name.clone()
-        };
-        PathBuf::from("runs").join(name)
+/// `--run-dir DIR` as given, else `runs/<run.name>` (or `runs/<UTC time>`).
+fn run_dir(cfg: &Config, explicit: Option<&Path>) -> Result<RunDir> {
+    Ok(match explicit {
+        Some(p) => RunDir::create_or_open(p)?,
+        None => {
+            let name = if cfg.run.name.is_empty() { None } else { Some(cfg.run.name.as_str()) };
+            RunDir::create(Path::new("runs"), name)?
+        }
     })
 }
 
@@ -174,7 +177,7 @@ fn train_on<E: Env>(
     cfg: &Config,
     mut env: E,
     mut eval_env: E,
-    dir: &Path,
+    dir: &RunDir,
     navigation: bool,
 ) -> Result<(TrainSummary, Box<dyn Agent>)> {
     let raw_dim = env.observation_space().dim();
@@ -220,16 +223,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
         sets.push(format!("run.seed={s}"));
     }
     let cfg = Config::load(args.config.as_deref(), &sets)?;
-    let dir = run_dir(&cfg, args.run_dir);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating run directory {}", dir.display()))?;
-    roam_rl::checkpoint::write_atomic(&dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
+    let dir = run_dir(&cfg, args.run_dir.as_deref())?;
+    dir.write_config(&cfg.to_toml()?)?;
     tracing::info!(
         "training {} on {} for {} steps (seed {}), run directory {}",
         cfg.algo.kind.as_str(),
         cfg.env.kind.as_str(),
         cfg.run.steps,
         cfg.run.seed,
-        dir.display()
+        dir.path().display()
     );
 
     let (summary, agent, navigation) = match cfg.env.kind {
@@ -254,11 +256,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
 
     if cfg.run.checkpoint {
-        let ck = dir.join("checkpoints");
-        std::fs::create_dir_all(&ck).with_context(|| format!("creating {}", ck.display()))?;
-        let name = format!("{}.safetensors", summary.updates);
-        agent.save(&ck.join(&name))?;
-        roam_rl::checkpoint::write_atomic(&ck.join("latest"), format!("{name}\n").as_bytes())?;
+        agent.save(&dir.checkpoint_path(summary.updates))?;
+        dir.set_latest(summary.updates)?;
     }
     let fe = &summary.final_eval;
     tracing::info!(
@@ -282,7 +281,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             "env_steps": summary.env_steps,
             "updates": summary.updates,
             "episodes": summary.episodes,
-            "run_dir": dir.display().to_string(),
+            "run_dir": dir.path().display().to_string(),
         });
         println!("{out}");
     }
