@@ -87,7 +87,7 @@ pub struct TrainArgs {
     /// Override any key: --set section.key=value (repeatable).
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
-    /// Run directory (default runs/<run.name or env-algo-seed-time>).
+    /// Run directory (default runs/<run.name or UTC start time>); an existing run directory is reused.
     #[arg(long)]
     pub run_dir: Option<std::path::PathBuf>,
     /// Print one JSON object with the final figures on stdout.
