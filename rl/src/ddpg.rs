@@ -149,8 +149,9 @@ impl Agent for Ddpg {
         let ta = self.actor_target.forward(&batch.next_obs, b);
         concat_rows(&batch.next_obs, ta, o, a, &mut self.sa);
         let qt = self.critic_target.forward(&self.sa, b);
-        for i in 0..b {
-            self.y[i] = batch.reward[i] + self.cfg.gamma * (1.0 - batch.done[i]) * qt[i];
+        let g = self.cfg.gamma;
+        for (((y, r), d), q) in self.y.iter_mut().zip(&batch.reward).zip(&batch.done).zip(qt) {
+            *y = r + g * (1.0 - d) * q;
         }
         // 2. Eq. 21: critic regression.
         concat_rows(&batch.obs, &batch.action, o, a, &mut self.sa);

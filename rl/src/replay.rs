@@ -201,7 +201,7 @@ mod tests {
             assert_eq!(b.obs[2 * i], k);
             assert_eq!(b.next_obs[2 * i + 1], -k - 1.0);
             assert_eq!(b.action[i], k / 10.0);
-            assert_eq!(b.done[i], if (k as usize) % 2 == 0 { 1.0 } else { 0.0 });
+            assert_eq!(b.done[i], if (k as usize).is_multiple_of(2) { 1.0 } else { 0.0 });
         }
         assert!(seen[2] && seen[3] && seen[4]);
     }
