@@ -11,6 +11,7 @@
 pub mod batcher;
 pub mod config;
 pub mod hot_swap;
+pub mod mlp_policy;
 pub mod policy;
 pub mod stats;
 

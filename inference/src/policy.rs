@@ -1,6 +1,6 @@
 //! The network the inference server runs, behind a small trait so the batching and
 //! hot-swap machinery does not depend on one engine. `roam_rl::nn::Mlp` implements it
-//! (once it lands); [`LinearPolicy`] is a one-layer stand-in used by tests and by
+//! (`mlp_policy.rs`); [`LinearPolicy`] is a one-layer stand-in used by tests and by
 //! `bench transport` to isolate the transport from the network's cost.
 
 /// A deterministic policy: rows of observations in, rows of actions out.

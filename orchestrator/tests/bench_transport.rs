@@ -54,5 +54,5 @@ fn bad_arguments_are_named() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("not one of grpc, shm, inproc"));
     let out = orchestrator(&["bench", "transport", "--policy", "cnn"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear, mlp"));
 }
