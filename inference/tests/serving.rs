@@ -395,3 +395,26 @@ fn stats_feed_the_roles_prometheus_metrics() {
     assert!(text.contains("roam_policy_version 3"), "{text}");
     assert!(text.contains("roam_rejected_messages_total{reason=\"non_finite\"} 1"), "{text}");
 }
+
+#[test]
+fn mlp_policy_acts_as_its_forward_pass_and_refuses_wrong_weights() {
+    use rand::SeedableRng;
+    use roam_rl::nn::{Activation, Mlp};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let mut m = Mlp::new(&[OD, 8, AD], Activation::Relu, Activation::Tanh, &mut rng);
+    let obs = [0.1, -0.2, 0.3, 1.0, 0.5, -0.5];
+    let want = m.forward(&obs, 2).to_vec();
+    let p: &mut dyn Policy = &mut m;
+    assert_eq!((p.obs_dim(), p.act_dim()), (OD, AD));
+    let mut out = [0.0; 2 * AD];
+    p.act(&obs, 2, &mut out);
+    assert_eq!(out.to_vec(), want);
+    let n = p.params_len();
+    assert!(matches!(
+        p.load_params(3, &vec![0.0; n - 1]),
+        Err(roam_inference::PolicyError::Engine { version: 3, .. })
+    ));
+    p.load_params(4, &vec![0.0; n]).unwrap();
+    p.act(&obs, 2, &mut out);
+    assert_eq!(out, [0.0; 2 * AD]);
+}
