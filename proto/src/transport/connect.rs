@@ -13,6 +13,11 @@ use super::{
 };
 use crate::validate::{Limits, RejectCounters};
 
+/// An actor's ends: inference client and transition sink.
+pub type ActorEnds = (Box<dyn ActionClient>, Box<dyn TransitionSink>);
+/// The learner's ends: transition source, weights publisher, bound gRPC address if any.
+pub type LearnerEnds = (Box<dyn TransitionSource>, Box<dyn WeightsPublisher>, Option<SocketAddr>);
+
 fn needs_hub(link: &str) -> TransportError {
     TransportError::Other(format!(
         "transport.{link} = inproc: in-process links are built by the single-process runner (InprocHub)"
@@ -20,11 +25,7 @@ fn needs_hub(link: &str) -> TransportError {
 }
 
 /// An actor's two ends: its inference client and its transition sink.
-pub fn actor_ends(
-    cfg: &TransportConfig,
-    actor_id: u32,
-    limits: Limits,
-) -> Result<(Box<dyn ActionClient>, Box<dyn TransitionSink>), TransportError> {
+pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
     cfg.validate().map_err(TransportError::Other)?;
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
         TransportKind::Grpc => {
@@ -49,7 +50,7 @@ pub fn learner_ends(
     limits: Limits,
     counters: Arc<RejectCounters>,
     shutdown: &CancellationToken,
-) -> Result<(Box<dyn TransitionSource>, Box<dyn WeightsPublisher>, Option<SocketAddr>), TransportError> {
+) -> Result<LearnerEnds, TransportError> {
     cfg.validate().map_err(TransportError::Other)?;
     let (tk, wk) = (cfg.kind_for(Link::Transitions), cfg.kind_for(Link::Weights));
     if tk == TransportKind::Inproc {
@@ -114,7 +115,7 @@ impl InprocHub {
     }
 
     /// An actor's ends on this hub.
-    pub fn actor_ends(&self, actor_id: u32) -> (Box<dyn ActionClient>, Box<dyn TransitionSink>) {
+    pub fn actor_ends(&self, actor_id: u32) -> ActorEnds {
         (Box::new(self.actions.client(actor_id)), Box::new(self.transitions.sink()))
     }
 }
