@@ -5,6 +5,7 @@ pub mod backoff;
 pub mod child;
 pub mod cli;
 pub mod cmd;
+pub mod config;
 pub mod logging;
 pub mod progress;
 pub mod run_dir;

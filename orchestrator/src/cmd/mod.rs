@@ -1,4 +1,6 @@
 //! One module per `orchestrator` subcommand.
 
+pub mod bench_learner;
 pub mod bench_sim;
 pub mod dummy;
+pub mod train;
