@@ -102,6 +102,8 @@ pub struct DummyUpArgs {
     /// Serve the aggregate /metrics (children + supervisor) and /status here.
     #[arg(long)]
     pub metrics_addr: Option<std::net::SocketAddr>,
+}
+
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Environment (overrides env.kind).
