@@ -40,6 +40,8 @@ pub enum BenchCommand {
     Sim(BenchSimArgs),
     /// Learner updates per second (TD3 by default) and the fraction of f32 matmul peak.
     Learner(BenchLearnerArgs),
+    /// Inference round trip and weight-broadcast latency over each transport.
+    Transport(BenchTransportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -159,6 +161,26 @@ pub struct BenchLearnerArgs {
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f64,
     /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTransportArgs {
+    /// Transport to measure (grpc, shm or inproc); all three when absent.
+    #[arg(long)]
+    pub transport: Option<roam_proto::transport::TransportKind>,
+    /// Observation rows per request; 1, 16 and 64 when absent.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Seconds to measure each case for.
+    #[arg(long, default_value_t = 1.0)]
+    pub seconds: f64,
+    /// Policy the server runs: `linear` (trivial, isolates the transport) or `mlp`
+    /// (the default 24-256-256-2 actor network, when roam-rl provides it).
+    #[arg(long, default_value = "linear")]
+    pub policy: String,
+    /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
 }

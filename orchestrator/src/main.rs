@@ -13,6 +13,7 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(bench) => match bench.command {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
             BenchCommand::Learner(args) => cmd::bench_learner::run(args),
+            BenchCommand::Transport(args) => cmd::bench_transport::run(args),
         },
         Command::DummyChild(args) => cmd::dummy::child(args),
         Command::DummyUp(args) => cmd::dummy::up(args),

@@ -2,5 +2,6 @@
 
 pub mod bench_learner;
 pub mod bench_sim;
+pub mod bench_transport;
 pub mod dummy;
 pub mod train;
