@@ -25,6 +25,45 @@ pub struct Config {
     pub algo: AlgoConfig,
     pub network: NetworkConfig,
     pub replay: ReplayConfig,
+    /// `[transport]`: which transport carries each link and where (roam-proto).
+    pub transport: roam_proto::transport::TransportConfig,
+    /// `[inference]`: the inference server's dynamic batching (roam-inference).
+    pub inference: roam_inference::InferenceConfig,
+    /// `[learner]`: publish / checkpoint cadence and ingest (roam-learner).
+    pub learner: roam_learner::LearnerConfig,
+    /// `[actor]`: envs per actor, exploration noise, push batch (roam-actor).
+    pub actor: roam_actor::ActorConfig,
+    /// `[metrics]`: where each role and the orchestrator serve `/metrics`.
+    pub metrics: MetricsConfig,
+    /// `[up]`: `orchestrator up` (actor count, restarts, stop timeout).
+    pub up: UpConfig,
+}
+
+/// `[metrics]`: HTTP addresses of `/metrics`, `/healthz`, `/status`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsConfig {
+    /// The orchestrator's aggregate endpoint.
+    pub addr: String,
+    pub learner_addr: String,
+    pub inference_addr: String,
+    /// Actor i serves on 127.0.0.1:(actor_base_port + i).
+    pub actor_base_port: u16,
+    /// Environment variable holding a bearer token for the endpoints ("" = no auth).
+    pub token_env: String,
+}
+
+/// `[up]`: the process supervisor of `orchestrator up`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UpConfig {
+    /// Actor processes (ids 0..actors-1); also the actor-id limit of learner and inference.
+    pub actors: usize,
+    /// First restart delay of a crashed child, ms (doubles up to `restart_max_ms`).
+    pub restart_backoff_ms: u64,
+    pub restart_max_ms: u64,
+    /// How long a child gets after SIGTERM before SIGKILL, ms.
+    pub stop_timeout_ms: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -128,7 +167,7 @@ const OWNED_ELSEWHERE: [(&str, &str); 3] =
 
 /// Subtrees whose keys the owning crate's serde types check themselves
 /// (`deny_unknown_fields` there, errors name the field and the allowed ones).
-const OPEN_SUBTREES: [&str; 2] = ["env.nav", "env.tracking"];
+const OPEN_SUBTREES: [&str; 6] = ["env.nav", "env.tracking", "transport", "inference", "learner", "actor"];
 
 /// Rejects keys of `user` that the default (the schema) does not have.
 fn check_keys(user: &toml::Table, schema: &toml::Table, path: &str, source: &str) -> Result<()> {
@@ -234,6 +273,13 @@ impl Config {
         }
     }
 
+    /// Bins the laser is min-pooled into: `env.laser_bins`, except for an environment
+    /// without a lidar (pendulum, tracking) with `laser_beams = 0`, where there is
+    /// nothing to pool and the reduction is off.
+    pub fn laser_bins(&self) -> usize {
+        if self.env.kind != EnvKind::Nav && self.env.laser_beams == 0 { 0 } else { self.env.laser_bins }
+    }
+
     /// Copies `[network]` and `algo.threads` into every algorithm's struct, and
     /// `env.scene` into the navigation config.
     fn propagate(&mut self) {
@@ -279,7 +325,7 @@ impl Config {
             bail!("`env.scene` = {}: must be 1, 2 or 3", self.env.scene);
         }
         let beams = self.laser_beams();
-        if self.env.laser_bins > beams {
+        if self.laser_bins() > beams {
             bail!(
                 "`env.laser_bins` = {}: must be <= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)",
                 self.env.laser_bins
@@ -333,6 +379,36 @@ impl Config {
         at_least("replay.capacity", self.replay.capacity as u64, 1)?;
         roam_rl::rate_limiter::RateLimiter::new(self.rate_limiter())
             .map_err(|e| anyhow::anyhow!("[replay] {e}"))?;
+        self.transport.validate().map_err(|e| anyhow::anyhow!("[transport] {e}"))?;
+        self.inference.validate().map_err(|e| anyhow::anyhow!("[inference] {e}"))?;
+        self.learner.validate().map_err(|e| anyhow::anyhow!("[learner] {e}"))?;
+        self.actor.validate().map_err(|e| anyhow::anyhow!("[actor] {e}"))?;
+        if !(1..=256).contains(&self.up.actors) {
+            bail!("`up.actors` = {}: must lie in 1..=256", self.up.actors);
+        }
+        if self.up.restart_backoff_ms == 0 || self.up.restart_max_ms < self.up.restart_backoff_ms {
+            bail!(
+                "`up.restart_backoff_ms` = {} / `up.restart_max_ms` = {}: need 1 <= backoff <= max",
+                self.up.restart_backoff_ms,
+                self.up.restart_max_ms
+            );
+        }
+        at_least("up.stop_timeout_ms", self.up.stop_timeout_ms, 1)?;
+        for (k, a) in [
+            ("metrics.addr", &self.metrics.addr),
+            ("metrics.learner_addr", &self.metrics.learner_addr),
+            ("metrics.inference_addr", &self.metrics.inference_addr),
+        ] {
+            if a.parse::<std::net::SocketAddr>().is_err() {
+                bail!("`{k}` = {a:?}: must be an IP:port socket address, e.g. 127.0.0.1:9464");
+            }
+        }
+        if (self.metrics.actor_base_port as usize) + self.up.actors > 65535 {
+            bail!(
+                "`metrics.actor_base_port` = {}: base + up.actors must be <= 65535",
+                self.metrics.actor_base_port
+            );
+        }
         Ok(())
     }
 
@@ -411,5 +487,29 @@ mod tests {
         let e = format!("{:#}", Config::load(Some(&p), &[]).unwrap_err());
         assert!(e.contains("episode_tim"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn service_sections() {
+        let c = Config::load(None, &[]).unwrap();
+        assert_eq!((c.env.kind, c.env.scene, c.laser_bins(), c.up.actors), (EnvKind::Nav, 2, 20, 2));
+        assert_eq!(c.transport, roam_proto::transport::TransportConfig::default());
+        assert_eq!(c.learner, roam_learner::LearnerConfig::default());
+        assert_eq!(c.actor, roam_actor::ActorConfig::default());
+        let c = Config::load(
+            None,
+            &["transport.kind=shm".into(), "learner.publish_every=7".into(), "actor.envs=2".into()],
+        )
+        .unwrap();
+        assert_eq!(c.transport.kind, roam_proto::transport::TransportKind::Shm);
+        assert_eq!((c.learner.publish_every, c.actor.envs), (7, 2));
+        let e = Config::load(None, &["learner.publish_every=0".into()]).unwrap_err().to_string();
+        assert!(e.contains("learner.publish_every") && e.contains("1..=1000000"), "{e}");
+        let e = format!("{:#}", Config::load(None, &["actor.noise_sigmaa=1".into()]).unwrap_err());
+        assert!(e.contains("noise_sigmaa") && e.contains("noise_sigma"), "{e}");
+        let e = Config::load(None, &["metrics.addr=nowhere".into()]).unwrap_err().to_string();
+        assert!(e.contains("metrics.addr"), "{e}");
+        let e = Config::load(None, &["up.actorz=3".into()]).unwrap_err().to_string();
+        assert!(e.contains("up.actorz") && e.contains("actors"), "{e}");
     }
 }

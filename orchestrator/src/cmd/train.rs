@@ -179,9 +179,9 @@ fn train_on<E: Env>(
 ) -> Result<(TrainSummary, Box<dyn Agent>)> {
     let raw_dim = env.observation_space().dim();
     let act_dim = env.action_space().dim();
-    let reducer: Option<MinPool> = if cfg.env.laser_bins > 0 {
+    let reducer: Option<MinPool> = if cfg.laser_bins() > 0 {
         Some(
-            MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins)
+            MinPool::new(raw_dim, cfg.laser_beams(), cfg.laser_bins())
                 .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
         )
     } else {
