@@ -1,5 +1,398 @@
-//! The learner role: ingests transitions into the replay, runs TD3 (or DDPG)
-//! continuously, publishes versioned weights and writes checkpoints.
+//! The learner role (the paper's learner, DESIGN.md "learner"): ingests validated
+//! transition batches from every actor into the replay, runs TD3 or DDPG
+//! continuously under the samples-per-insert rate limiter, publishes the actor
+//! network with a strictly increasing version every `publish_every` updates,
+//! writes checkpoints atomically every `checkpoint_every` updates and on shutdown,
+//! and stops by itself once `steps` transitions were ingested.
+//!
+//! Threads: one (or `ingest_threads`) ingest thread(s) pull from the
+//! [`TransitionSource`] (which validated every message: a rejected batch never
+//! gets here) into a bounded channel; the calling thread owns the replay and the
+//! agent and alternates "insert while the limiter allows" with "update while the
+//! limiter allows". When updates lag, inserts stop, the channel fills, the
+//! transport queue fills and the actors' `push` blocks: back-pressure end to end.
+//!
+//! Observations arrive already reduced (the actor min-pools the laser before
+//! sending, so every flow carries the reduced state); the learner never reduces.
+//!
+//! Run directory: `episodes.csv`, `learner.csv`, `checkpoints/<version>.safetensors`
+//! and `checkpoints/latest` (the layout of `orchestrator::run_dir`).
 
 pub mod config;
 pub use config::LearnerConfig;
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
+
+use roam_proto::pb;
+use roam_proto::transport::{CancellationToken, TransitionSource, WeightsPublisher};
+use roam_proto::validate::RejectCounters;
+use roam_rl::agent::Agent;
+use roam_rl::checkpoint::{self, Checkpoint};
+use roam_rl::rate_limiter::{RateLimiter, RateLimiterConfig};
+use roam_rl::replay::{Batch, Replay, Transition};
+use roam_telemetry::{LearnerMetrics, SuccessWindow};
+
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    #[error("learner configuration: {0}")]
+    Config(String),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Checkpoint(#[from] roam_rl::checkpoint::CheckpointError),
+    #[error("transport: {0}")]
+    Transport(#[from] roam_proto::transport::TransportError),
+    #[error("replay: {0}")]
+    Replay(#[from] roam_rl::replay::ReplayError),
+}
+
+/// Everything the learner needs besides the agent and the transport.
+#[derive(Debug, Clone)]
+pub struct LearnerParams {
+    pub learner: LearnerConfig,
+    /// Stop after this many ingested transitions (`run.steps`).
+    pub steps: u64,
+    pub replay_capacity: usize,
+    pub rate: RateLimiterConfig,
+    pub seed: u64,
+    pub run_dir: PathBuf,
+    /// Resume from this checkpoint (written by this learner earlier).
+    pub resume_from: Option<PathBuf>,
+}
+
+/// The learner's transport ends.
+pub struct LearnerTransport {
+    pub source: Box<dyn TransitionSource>,
+    pub publisher: Box<dyn WeightsPublisher>,
+    /// The counters the endpoints count rejections in (exported as
+    /// `roam_rejected_messages_total{reason}`).
+    pub rejected: Arc<RejectCounters>,
+}
+
+/// What a finished (or stopped) learner did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnerReport {
+    pub env_steps: u64,
+    pub updates: u64,
+    pub version: u64,
+    pub episodes: u64,
+    pub replay_size: usize,
+    pub last_checkpoint: Option<PathBuf>,
+    /// Ended because `steps` was reached (else: shutdown or transport loss).
+    pub finished: bool,
+}
+
+/// Counters a checkpoint carries besides the agent's own state.
+const META_VERSION: &str = "learner.version";
+const META_STEPS: &str = "learner.env_steps";
+const META_EPISODES: &str = "learner.episodes";
+const META_INSERTS: &str = "learner.rate_inserts";
+const META_SAMPLES: &str = "learner.rate_samples";
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> LearnerError + '_ {
+    move |source| LearnerError::Io { path: path.to_path_buf(), source }
+}
+
+fn outcome_str(o: i32) -> &'static str {
+    match pb::EpisodeOutcome::try_from(o).unwrap_or(pb::EpisodeOutcome::Unspecified) {
+        pb::EpisodeOutcome::Success => "success",
+        pb::EpisodeOutcome::Collision => "collision",
+        pb::EpisodeOutcome::Timeout => "timeout",
+        pb::EpisodeOutcome::Unspecified => "none",
+    }
+}
+
+fn open_csv(path: &Path, header: &str, append: bool) -> Result<std::io::BufWriter<std::fs::File>, LearnerError> {
+    let exists = append && path.is_file();
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(append)
+        .write(true)
+        .truncate(!append)
+        .open(path)
+        .map_err(io(path))?;
+    let mut w = std::io::BufWriter::new(f);
+    if !exists {
+        writeln!(w, "{header}").map_err(io(path))?;
+    }
+    Ok(w)
+}
+
+/// The ingest thread: pulls validated batches and hands them to the update loop.
+fn ingest(mut source: Box<dyn TransitionSource>, tx: SyncSender<pb::TransitionBatch>, stop: CancellationToken) {
+    while !stop.is_cancelled() {
+        match source.recv_timeout(Duration::from_millis(50)) {
+            Ok(Some(mut b)) => loop {
+                match tx.try_send(b) {
+                    Ok(()) => break,
+                    Err(TrySendError::Full(back)) => {
+                        if stop.is_cancelled() {
+                            return;
+                        }
+                        b = back;
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                    Err(TrySendError::Disconnected(_)) => return,
+                }
+            },
+            Ok(None) => {}
+            Err(e) => {
+                tracing::warn!("transition source: {e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    }
+}
+
+struct State {
+    env_steps: u64,
+    episodes: u64,
+    version: u64,
+}
+
+fn save_checkpoint(
+    agent: &dyn Agent,
+    limiter: &RateLimiter,
+    st: &State,
+    p: &LearnerParams,
+) -> Result<PathBuf, LearnerError> {
+    let dir = p.run_dir.join("checkpoints");
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let (tensors, mut meta): (_, BTreeMap<String, String>) = agent.state();
+    meta.insert("algo".into(), agent.name().into());
+    meta.insert(META_VERSION.into(), st.version.to_string());
+    meta.insert(META_STEPS.into(), st.env_steps.to_string());
+    meta.insert(META_EPISODES.into(), st.episodes.to_string());
+    meta.insert(META_INSERTS.into(), limiter.inserts().to_string());
+    meta.insert(META_SAMPLES.into(), limiter.samples().to_string());
+    let path = dir.join(format!("{}.safetensors", st.version));
+    checkpoint::save(&path, &tensors, &meta)?;
+    checkpoint::write_atomic(&dir.join("latest"), format!("{}.safetensors\n", st.version).as_bytes())?;
+    // Keep the newest `keep_checkpoints` files.
+    let mut versions: Vec<u64> = std::fs::read_dir(&dir)
+        .map_err(io(&dir))?
+        .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".safetensors")?.parse().ok())
+        .collect();
+    versions.sort_unstable();
+    let n = versions.len().saturating_sub(p.learner.keep_checkpoints);
+    for v in &versions[..n] {
+        if *v != st.version {
+            let _ = std::fs::remove_file(dir.join(format!("{v}.safetensors")));
+        }
+    }
+    Ok(path)
+}
+
+/// Runs the learner until `params.steps` transitions were ingested (then writes the
+/// final checkpoint and returns `finished = true`) or `shutdown` is cancelled (then
+/// writes a checkpoint too). `agent` is TD3 or DDPG (actions in `[-1, 1]`).
+pub fn run(
+    params: &LearnerParams,
+    mut agent: Box<dyn Agent>,
+    transport: LearnerTransport,
+    metrics: LearnerMetrics,
+    shutdown: CancellationToken,
+) -> Result<LearnerReport, LearnerError> {
+    params.learner.validate().map_err(LearnerError::Config)?;
+    if agent.name() == "ddqn" {
+        return Err(LearnerError::Config(
+            "algo.kind = ddqn: Double DQN (discrete actions) is single-process only \
+             (`orchestrator train`); the service runs td3 | ddpg"
+                .into(),
+        ));
+    }
+    let (od, ad) = (agent.obs_dim(), agent.act_dim());
+    let limiter_init = RateLimiter::new(params.rate.clone()).map_err(|e| LearnerError::Config(e.to_string()))?;
+    let mut limiter = limiter_init;
+    let mut replay = Replay::new(params.replay_capacity, od, ad, params.seed)?;
+    let mut st = State { env_steps: 0, episodes: 0, version: 0 };
+    if let Some(path) = &params.resume_from {
+        let ck = Checkpoint::load(path)?;
+        agent.load(path)?;
+        st.version = ck.meta_u64(META_VERSION)?;
+        st.env_steps = ck.meta_u64(META_STEPS)?;
+        st.episodes = ck.meta_u64(META_EPISODES)?;
+        // The replay is not checkpointed (1 M transitions): a fresh limiter refills
+        // `min_size` before updating again and keeps the ratio from there on. The
+        // saved limiter counters stay in the checkpoint for the record.
+        tracing::info!(version = st.version, env_steps = st.env_steps, updates = agent.updates(), "resumed");
+    }
+    std::fs::create_dir_all(&params.run_dir).map_err(io(&params.run_dir))?;
+    let append = params.resume_from.is_some();
+    let ep_path = params.run_dir.join("episodes.csv");
+    let mut episodes_csv =
+        open_csv(&ep_path, "actor_id,env_index,return,length,outcome,policy_version,learner_version", append)?;
+    let lc_path = params.run_dir.join("learner.csv");
+    let mut learner_csv =
+        open_csv(&lc_path, "update,env_steps,critic_loss,actor_loss,q_mean,updates_per_s,replay_size,version", append)?;
+
+    let LearnerTransport { source, mut publisher, rejected } = transport;
+    let stop = shutdown.child_token();
+    let (tx, rx): (SyncSender<pb::TransitionBatch>, Receiver<pb::TransitionBatch>) =
+        sync_channel(params.learner.ingest_queue);
+    let ingest_thread = {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("learner-ingest".into())
+            .spawn(move || ingest(source, tx, stop))
+            .map_err(io(Path::new("learner-ingest thread")))?
+    };
+
+    // Version v of the weights: the initial weights (or the resumed ones) get v+1.
+    st.version += 1;
+    publisher.publish(st.version, agent.policy().params())?;
+    metrics.policy_version.set(st.version as i64);
+    let mut batch = Batch::new(agent.batch_size(), od, ad);
+    let mut window = SuccessWindow::new(50);
+    let mut last_checkpoint = None;
+    let (mut sum_critic, mut sum_actor, mut n_actor, mut sum_q, mut n_log) = (0f64, 0f64, 0u64, 0f64, 0u64);
+    let mut log_t = Instant::now();
+    let mut log_u = agent.updates();
+    let mut pending: Option<pb::TransitionBatch> = None;
+    let mut finished = false;
+    let result: Result<(), LearnerError> = (|| {
+        loop {
+            if shutdown.is_cancelled() {
+                break;
+            }
+            if st.env_steps >= params.steps {
+                finished = true;
+                break;
+            }
+            // 1. Insert while the limiter allows (keeping one batch back when it does not).
+            let mut got = false;
+            while limiter.can_insert() && st.env_steps < params.steps {
+                let b = match pending.take() {
+                    Some(b) => b,
+                    None => match rx.try_recv() {
+                        Ok(b) => b,
+                        Err(_) => break,
+                    },
+                };
+                got = true;
+                let n = b.count as usize;
+                for i in 0..n {
+                    replay.push(Transition {
+                        obs: &b.obs[i * od..(i + 1) * od],
+                        action: &b.actions[i * ad..(i + 1) * ad],
+                        reward: b.rewards[i],
+                        next_obs: &b.next_obs[i * od..(i + 1) * od],
+                        // Truncated steps are not terminal: they bootstrap from s'.
+                        terminated: b.terminated[i],
+                    })?;
+                }
+                limiter.on_insert(n as u64);
+                st.env_steps += n as u64;
+                metrics.observe_data_version(b.policy_version as i64);
+                for e in &b.episodes {
+                    let o = outcome_str(e.outcome);
+                    st.episodes += 1;
+                    window.record(o == "success", e.episode_return);
+                    writeln!(
+                        episodes_csv,
+                        "{},{},{},{},{},{},{}",
+                        e.actor_id, e.env_index, e.episode_return, e.length, o, e.policy_version, st.version
+                    )
+                    .map_err(io(&ep_path))?;
+                }
+            }
+            metrics.replay_size.set(replay.len() as i64);
+            // 2. Update while the limiter allows.
+            let mut updated = false;
+            while limiter.can_sample() && !shutdown.is_cancelled() {
+                replay.sample(&mut batch)?;
+                let s = agent.update(&batch);
+                limiter.on_sample();
+                metrics.updates.inc();
+                updated = true;
+                sum_critic += s.critic_loss as f64;
+                sum_q += s.q_mean as f64;
+                if let Some(a) = s.actor_loss {
+                    sum_actor += a as f64;
+                    n_actor += 1;
+                }
+                n_log += 1;
+                let u = agent.updates();
+                if u % params.learner.publish_every == 0 {
+                    st.version += 1;
+                    publisher.publish(st.version, agent.policy().params())?;
+                    metrics.policy_version.set(st.version as i64);
+                }
+                if u % params.learner.log_every == 0 {
+                    let dt = log_t.elapsed().as_secs_f64().max(1e-9);
+                    let ups = (u - log_u) as f64 / dt;
+                    let actor = if n_actor > 0 { format!("{}", sum_actor / n_actor as f64) } else { String::new() };
+                    writeln!(
+                        learner_csv,
+                        "{u},{},{},{actor},{},{ups:.1},{},{}",
+                        st.env_steps,
+                        sum_critic / n_log as f64,
+                        sum_q / n_log as f64,
+                        replay.len(),
+                        st.version
+                    )
+                    .map_err(io(&lc_path))?;
+                    learner_csv.flush().map_err(io(&lc_path))?;
+                    episodes_csv.flush().map_err(io(&ep_path))?;
+                    tracing::info!(
+                        updates = u,
+                        env_steps = st.env_steps,
+                        updates_per_s = ups,
+                        success_rate = window.success_rate(),
+                        version = st.version,
+                        "learner"
+                    );
+                    (sum_critic, sum_actor, n_actor, sum_q, n_log) = (0.0, 0.0, 0, 0.0, 0);
+                    (log_t, log_u) = (Instant::now(), u);
+                }
+                if params.learner.checkpoint_every > 0 && u % params.learner.checkpoint_every == 0 {
+                    last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
+                }
+            }
+            sync_rejections(&metrics, &rejected);
+            publisher.tick()?;
+            if !got && !updated {
+                // Nothing to do: wait for data (bounded, so shutdown stays prompt).
+                match rx.recv_timeout(Duration::from_millis(20)) {
+                    Ok(b) => pending = Some(b),
+                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
+            }
+        }
+        Ok(())
+    })();
+    stop.cancel();
+    let _ = ingest_thread.join();
+    sync_rejections(&metrics, &rejected);
+    episodes_csv.flush().map_err(io(&ep_path))?;
+    learner_csv.flush().map_err(io(&lc_path))?;
+    // The final checkpoint, also after an error in the loop (the state is consistent
+    // between updates).
+    last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
+    result?;
+    Ok(LearnerReport {
+        env_steps: st.env_steps,
+        updates: agent.updates(),
+        version: st.version,
+        episodes: st.episodes,
+        replay_size: replay.len(),
+        last_checkpoint,
+        finished,
+    })
+}
+
+/// Copies the endpoints' rejection counters into `roam_rejected_messages_total{reason}`.
+fn sync_rejections(metrics: &LearnerMetrics, rejected: &RejectCounters) {
+    for (reason, n) in rejected.snapshot() {
+        let have = metrics.rejected.get(reason);
+        if n > have {
+            metrics.rejected.inc_by(reason, n - have);
+        }
+    }
+}
