@@ -11,6 +11,7 @@
 pub mod batcher;
 pub mod config;
 pub mod hot_swap;
+pub mod mlp_policy;
 pub mod policy;
 pub mod stats;
 
@@ -23,6 +24,7 @@ use roam_proto::transport::{
 use roam_proto::validate::{Limits, RejectCounters};
 
 pub use config::InferenceConfig;
+pub use mlp_policy::MlpPolicy;
 pub use policy::{LinearPolicy, Policy, PolicyError};
 pub use stats::InferenceStats;
 

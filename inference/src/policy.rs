@@ -19,6 +19,8 @@ pub trait Policy: Send {
 pub enum PolicyError {
     #[error("weights of version {version} have {got} floats, the network takes {want}")]
     Length { version: u64, got: usize, want: usize },
+    #[error("weights of version {version}: {msg}")]
+    Invalid { version: u64, msg: String },
 }
 
 /// `a = W o + b` with `W` (act_dim × obs_dim, row-major) then `b` as its flat parameters.
