@@ -85,7 +85,8 @@ fn reduce_rows(reducer: Option<&MinPool>, raw: &[f32], raw_dim: usize, out: &mut
     }
 }
 
-/// Runs the actor until `shutdown` (or `max_steps`, or the learner going away).
+/// Runs the actor until `shutdown`, `max_steps`, or its peers going away
+/// (`Disconnected`: the learner ended the run), all of which return `Ok`.
 /// `envs` are K environments of one kind; `reducer` pools their laser.
 pub fn run<E: Env>(
     params: &ActorParams,
@@ -117,7 +118,9 @@ pub fn run<E: Env>(
     let od = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
     let sigma = params.actor.sigma_for(params.id as usize, params.actors);
     let noise = Normal::new(0.0f32, sigma.max(f32::MIN_POSITIVE)).expect("finite sigma");
-    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(params.id as u64 + 1)));
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        params.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(params.id as u64 + 1)),
+    );
     let random_steps = params.random_steps / params.actors.max(1) as u64;
     tracing::info!(id = params.id, envs = k, obs_dim = od, sigma, random_steps, "actor starts");
 
@@ -152,8 +155,9 @@ pub fn run<E: Env>(
         } else {
             let reply = match client.act(&obs, k, &mut act) {
                 Ok(r) => r,
-                Err(e) if shutdown.is_cancelled() => {
-                    tracing::debug!("act during shutdown: {e}");
+                Err(e) if shutdown.is_cancelled() || matches!(e, TransportError::Disconnected(_)) => {
+                    // Shutdown, or the inference server went away (the run ended).
+                    tracing::info!("actor {} stops: {e}", params.id);
                     break;
                 }
                 Err(e) => return Err(e.into()),
@@ -200,8 +204,9 @@ pub fn run<E: Env>(
         if out.count as usize + k > cap || out.episodes.len() + k > max_episodes {
             match sink.push(&out) {
                 Ok(()) => {}
-                Err(e) if shutdown.is_cancelled() => {
-                    tracing::debug!("push during shutdown: {e}");
+                Err(e) if shutdown.is_cancelled() || matches!(e, TransportError::Disconnected(_)) => {
+                    // Shutdown, or the learner finished the run and closed the stream.
+                    tracing::info!("actor {} stops: {e}", params.id);
                     break;
                 }
                 Err(e) => return Err(e.into()),

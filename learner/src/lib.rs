@@ -107,7 +107,11 @@ fn outcome_str(o: i32) -> &'static str {
     }
 }
 
-fn open_csv(path: &Path, header: &str, append: bool) -> Result<std::io::BufWriter<std::fs::File>, LearnerError> {
+fn open_csv(
+    path: &Path,
+    header: &str,
+    append: bool,
+) -> Result<std::io::BufWriter<std::fs::File>, LearnerError> {
     let exists = append && path.is_file();
     let f = std::fs::OpenOptions::new()
         .create(true)
@@ -124,7 +128,11 @@ fn open_csv(path: &Path, header: &str, append: bool) -> Result<std::io::BufWrite
 }
 
 /// The ingest thread: pulls validated batches and hands them to the update loop.
-fn ingest(mut source: Box<dyn TransitionSource>, tx: SyncSender<pb::TransitionBatch>, stop: CancellationToken) {
+fn ingest(
+    mut source: Box<dyn TransitionSource>,
+    tx: SyncSender<pb::TransitionBatch>,
+    stop: CancellationToken,
+) {
     while !stop.is_cancelled() {
         match source.recv_timeout(Duration::from_millis(50)) {
             Ok(Some(mut b)) => loop {
@@ -207,8 +215,8 @@ pub fn run(
         ));
     }
     let (od, ad) = (agent.obs_dim(), agent.act_dim());
-    let limiter_init = RateLimiter::new(params.rate.clone()).map_err(|e| LearnerError::Config(e.to_string()))?;
-    let mut limiter = limiter_init;
+    let mut limiter =
+        RateLimiter::new(params.rate.clone()).map_err(|e| LearnerError::Config(e.to_string()))?;
     let mut replay = Replay::new(params.replay_capacity, od, ad, params.seed)?;
     let mut st = State { env_steps: 0, episodes: 0, version: 0 };
     if let Some(path) = &params.resume_from {
@@ -225,11 +233,17 @@ pub fn run(
     std::fs::create_dir_all(&params.run_dir).map_err(io(&params.run_dir))?;
     let append = params.resume_from.is_some();
     let ep_path = params.run_dir.join("episodes.csv");
-    let mut episodes_csv =
-        open_csv(&ep_path, "actor_id,env_index,return,length,outcome,policy_version,learner_version", append)?;
+    let mut episodes_csv = open_csv(
+        &ep_path,
+        "actor_id,env_index,return,length,outcome,policy_version,learner_version",
+        append,
+    )?;
     let lc_path = params.run_dir.join("learner.csv");
-    let mut learner_csv =
-        open_csv(&lc_path, "update,env_steps,critic_loss,actor_loss,q_mean,updates_per_s,replay_size,version", append)?;
+    let mut learner_csv = open_csv(
+        &lc_path,
+        "update,env_steps,critic_loss,actor_loss,q_mean,updates_per_s,replay_size,version",
+        append,
+    )?;
 
     let LearnerTransport { source, mut publisher, rejected } = transport;
     let stop = shutdown.child_token();
@@ -247,6 +261,7 @@ pub fn run(
     st.version += 1;
     publisher.publish(st.version, agent.policy().params())?;
     metrics.policy_version.set(st.version as i64);
+    metrics.updates.inc_by(agent.updates());
     let mut batch = Batch::new(agent.batch_size(), od, ad);
     let mut window = SuccessWindow::new(50);
     let mut last_checkpoint = None;
@@ -326,7 +341,8 @@ pub fn run(
                 if u % params.learner.log_every == 0 {
                     let dt = log_t.elapsed().as_secs_f64().max(1e-9);
                     let ups = (u - log_u) as f64 / dt;
-                    let actor = if n_actor > 0 { format!("{}", sum_actor / n_actor as f64) } else { String::new() };
+                    let actor =
+                        if n_actor > 0 { format!("{}", sum_actor / n_actor as f64) } else { String::new() };
                     writeln!(
                         learner_csv,
                         "{u},{},{},{actor},{},{ups:.1},{},{}",

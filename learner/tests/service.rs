@@ -1,0 +1,205 @@
+//! The three roles in one test process over the in-process transport: actors step
+//! NavEnv (Scene 1, laser pooled to 20 bins in the actor), the inference server
+//! serves the learner's actor network, the learner ingests, updates, publishes and
+//! checkpoints; then a second learner resumes from the checkpoint. A second test
+//! feeds bad batches and checks that none reaches the replay.
+
+use std::sync::Arc;
+
+use roam_actor::{ActorConfig, ActorParams};
+use roam_inference::{InferenceConfig, InferenceStats, InferenceTransport, MlpPolicy, Policies};
+use roam_learner::{LearnerConfig, LearnerParams, LearnerTransport};
+use roam_proto::pb;
+use roam_proto::transport::{CancellationToken, InprocHub, TransitionSink};
+use roam_proto::validate::{Limits, RejectCounters};
+use roam_rl::agent::Agent;
+use roam_rl::rate_limiter::RateLimiterConfig;
+use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::td3::{Td3, Td3Config};
+use roam_sim::{Env, NavConfig, NavEnv};
+use roam_telemetry::{ActorMetrics, InferenceMetrics, LearnerMetrics, Registry};
+
+fn td3(od: usize, ad: usize) -> Td3 {
+    let cfg = Td3Config { batch_size: 32, hidden: vec![32, 32], ..Td3Config::default() };
+    Td3::new(od, ad, cfg, 5)
+}
+
+fn params(dir: &std::path::Path, steps: u64, resume: Option<std::path::PathBuf>) -> LearnerParams {
+    LearnerParams {
+        learner: LearnerConfig {
+            publish_every: 20,
+            checkpoint_every: 200,
+            log_every: 50,
+            ..Default::default()
+        },
+        steps,
+        replay_capacity: 100_000,
+        rate: RateLimiterConfig { min_size: 200, samples_per_insert: 0.25, error_buffer: 100.0 },
+        seed: 3,
+        run_dir: dir.to_path_buf(),
+        resume_from: resume,
+    }
+}
+
+/// One short service run; returns the learner's report and the actors' env steps.
+fn service_run(
+    dir: &std::path::Path,
+    steps: u64,
+    resume: Option<std::path::PathBuf>,
+) -> (roam_learner::LearnerReport, u64) {
+    let nav = NavConfig { scene: 1, ..NavConfig::default() };
+    let probe = NavEnv::new(nav.clone()).unwrap();
+    let (raw, ad) = (probe.observation_space().dim(), probe.action_space().dim());
+    let pool = MinPool::new(raw, nav.beams, 20).unwrap();
+    let od = pool.out_dim();
+    let mut limits = Limits::new(od, ad);
+    limits.max_actors = 2;
+    let counters = Arc::new(RejectCounters::default());
+    let mut hub = InprocHub::new(limits, counters.clone(), 8);
+    let shutdown = CancellationToken::new();
+    let agent = td3(od, ad);
+    let net = agent.policy().clone();
+
+    let mut reg = Registry::default();
+    let lm = LearnerMetrics::register(&mut reg);
+    let im = InferenceMetrics::register(&mut Registry::default());
+    let lt = LearnerTransport {
+        source: Box::new(hub.transition_source.take().unwrap()),
+        publisher: Box::new(hub.weights_publisher.take().unwrap()),
+        rejected: counters.clone(),
+    };
+    let it = InferenceTransport {
+        obs: Box::new(hub.obs_endpoint.take().unwrap()),
+        weights: Some(Box::new(hub.weights_source.take().unwrap())),
+    };
+    let inf = {
+        let s = shutdown.clone();
+        let stats = Arc::new(InferenceStats::with_metrics(counters.clone(), im));
+        let pol = Policies {
+            active: Box::new(MlpPolicy::new(net.clone(), 64)),
+            spare: Box::new(MlpPolicy::new(net, 64)),
+            version: 0,
+        };
+        std::thread::spawn(move || roam_inference::run(&InferenceConfig::default(), pol, it, stats, s))
+    };
+    let mut actors = Vec::new();
+    for id in 0..2u32 {
+        let (client, sink) = hub.actor_ends(id);
+        let s = shutdown.clone();
+        let nav = nav.clone();
+        let pool = pool.clone();
+        actors.push(std::thread::spawn(move || {
+            let p = ActorParams {
+                actor: ActorConfig { envs: 2, push_batch: 16, ..Default::default() },
+                id,
+                actors: 2,
+                random_steps: 300,
+                seed: 11,
+                max_steps: 0,
+            };
+            let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
+            let m = ActorMetrics::register(&mut Registry::default());
+            roam_actor::run(&p, envs, Some(pool), client, sink, m, s)
+        }));
+    }
+    drop(hub);
+    let report =
+        roam_learner::run(&params(dir, steps, resume), Box::new(agent), lt, lm.clone(), shutdown.clone())
+            .unwrap();
+    shutdown.cancel();
+    let mut actor_steps = 0;
+    for a in actors {
+        actor_steps += a.join().unwrap().unwrap().env_steps;
+    }
+    inf.join().unwrap().unwrap();
+    assert_eq!(lm.replay_size.get() as usize, report.replay_size);
+    (report, actor_steps)
+}
+
+#[test]
+fn roles_train_checkpoint_and_resume() {
+    let dir = std::env::temp_dir().join(format!("roam-learner-svc-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (r, actor_steps) = service_run(&dir, 1500, None);
+    assert!(r.finished, "{r:?}");
+    assert!(r.env_steps >= 1500 && actor_steps >= r.env_steps, "{r:?} actors {actor_steps}");
+    // samples_per_insert 0.25 after min_size 200: about (1500 - 200) / 4 updates.
+    assert!(r.updates >= 250, "{r:?}");
+    // Initial publish + one every 20 updates.
+    assert!(r.version > r.updates / 20, "{r:?}");
+    assert!(r.episodes > 0, "{r:?}");
+    let latest = std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap();
+    assert_eq!(latest.trim(), format!("{}.safetensors", r.version));
+    let ck = dir.join("checkpoints").join(latest.trim());
+    assert!(ck.is_file());
+    let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    assert_eq!(episodes.lines().count() as u64, r.episodes + 1);
+    let learner_csv = std::fs::read_to_string(dir.join("learner.csv")).unwrap();
+    assert!(learner_csv.lines().count() >= 1 + (r.updates / 50) as usize, "{learner_csv}");
+
+    // Resume: counters and version continue from the checkpoint.
+    let (r2, _) = service_run(&dir, 2500, Some(ck));
+    assert!(r2.finished && r2.env_steps >= 2500, "{r2:?}");
+    assert!(r2.updates > r.updates && r2.version > r.version, "{r:?} then {r2:?}");
+    assert!(r2.episodes > r.episodes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_batches_never_reach_the_replay() {
+    let dir = std::env::temp_dir().join(format!("roam-learner-bad-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (od, ad) = (4, 2);
+    let limits = Limits { max_actors: 2, ..Limits::new(od, ad) };
+    let counters = Arc::new(RejectCounters::default());
+    let mut hub = InprocHub::new(limits, counters.clone(), 8);
+    let mut reg = Registry::default();
+    let lm = LearnerMetrics::register(&mut reg);
+    let lt = LearnerTransport {
+        source: Box::new(hub.transition_source.take().unwrap()),
+        publisher: Box::new(hub.weights_publisher.take().unwrap()),
+        rejected: counters.clone(),
+    };
+    let good = |n: usize, seq: u64| pb::TransitionBatch {
+        actor_id: 0,
+        seq,
+        obs_dim: od as u32,
+        act_dim: ad as u32,
+        count: n as u32,
+        policy_version: 1,
+        obs: vec![0.5; n * od],
+        actions: vec![0.1; n * ad],
+        rewards: vec![1.0; n],
+        next_obs: vec![0.5; n * od],
+        terminated: vec![false; n],
+        truncated: vec![false; n],
+        episodes: vec![],
+    };
+    let mut sink = hub.transitions.sink();
+    let mut wrong_dim = good(3, 0);
+    wrong_dim.obs.pop();
+    let mut nan = good(3, 1);
+    nan.rewards[1] = f32::NAN;
+    let mut stranger = good(3, 2);
+    stranger.actor_id = 7;
+    let too_many = good(limits.max_transitions + 1, 3);
+    for b in [&wrong_dim, &nan, &stranger, &too_many] {
+        sink.push(b).unwrap();
+    }
+    sink.push(&good(5, 4)).unwrap();
+    // Steps = 5: the learner stops by itself after the one good batch.
+    let mut p = params(&dir, 5, None);
+    p.rate.min_size = 1000;
+    let agent = td3(od, ad);
+    let r = roam_learner::run(&p, Box::new(agent), lt, lm.clone(), CancellationToken::new()).unwrap();
+    assert!(r.finished);
+    assert_eq!((r.env_steps, r.replay_size, r.updates), (5, 5, 0), "{r:?}");
+    assert_eq!(lm.replay_size.get(), 5);
+    assert_eq!(counters.total(), 4);
+    let text = roam_telemetry::metrics::encode_registry(&reg);
+    for reason in ["dimension", "non_finite", "unknown_actor", "too_large"] {
+        assert_eq!(lm.rejected.get(reason), 1, "{reason}: {text}");
+        assert!(text.contains(&format!("roam_rejected_messages_total{{reason=\"{reason}\"}} 1")), "{text}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
