@@ -26,6 +26,47 @@ pub enum Command {
     DummyUp(DummyUpArgs),
     /// Train in one process: env + algorithm + replay, periodic evaluation, CSV run directory.
     Train(TrainArgs),
+    /// Service role: the learner (replay, updates, weights, checkpoints) of one run.
+    Learner(RoleLearnerArgs),
+    /// Service role: the inference server (batched actions for every actor).
+    Inference(RoleArgs),
+    /// Service role: one actor (K simulators, exploration, transitions to the learner).
+    Actor(RoleActorArgs),
+}
+
+/// Arguments every service role takes.
+#[derive(Debug, Args)]
+pub struct RoleArgs {
+    /// TOML config file layered over the embedded default (`up` passes <run-dir>/config.toml).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Override any key: --set section.key=value (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Serve /metrics, /healthz, /status here (overrides [metrics]).
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_addr: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct RoleLearnerArgs {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// Run directory: episodes.csv, learner.csv, checkpoints/.
+    #[arg(long)]
+    pub run_dir: std::path::PathBuf,
+    /// Resume from <run-dir>/checkpoints/latest (weights, optimiser state, counters, version).
+    #[arg(long)]
+    pub resume: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RoleActorArgs {
+    #[command(flatten)]
+    pub role: RoleArgs,
+    /// Actor id, 0..up.actors.
+    #[arg(long)]
+    pub id: u32,
 }
 
 #[derive(Debug, Args)]

@@ -18,5 +18,8 @@ fn main() -> anyhow::Result<()> {
         Command::DummyChild(args) => cmd::dummy::child(args),
         Command::DummyUp(args) => cmd::dummy::up(args),
         Command::Train(args) => cmd::train::run(args),
+        Command::Learner(args) => cmd::roles::learner(args),
+        Command::Inference(args) => cmd::roles::inference(args),
+        Command::Actor(args) => cmd::roles::actor(args),
     }
 }

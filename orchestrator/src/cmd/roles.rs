@@ -1,0 +1,263 @@
+//! `orchestrator learner | inference | actor`: each service role as its own process
+//! (what `up` spawns, and what an operator runs by hand against remote addresses).
+//! Thin: load the config, build the transport from `[transport]`, serve `/metrics`,
+//! `/healthz` (200 once the transport is bound / connected) and `/status`, turn
+//! SIGTERM/SIGINT into a cancellation, call the role's `run`.
+//!
+//! The transports own their tokio runtimes and block on them, so the role itself runs
+//! on the main thread outside any runtime; the metrics server and the signal handler
+//! run on a small runtime of their own.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use roam_proto::transport::{self, CancellationToken};
+use roam_proto::validate::{Limits, RejectCounters};
+use roam_rl::reduction::{MinPool, StateReducer};
+use roam_sim::Env;
+use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
+
+use crate::cli::{RoleActorArgs, RoleArgs, RoleLearnerArgs};
+use crate::config::{AlgoKind, Config, EnvKind};
+
+/// Observation/action dims as they travel (after the actor's laser reduction).
+pub struct Dims {
+    pub raw_obs: usize,
+    pub obs: usize,
+    pub act: usize,
+    pub pool: Option<MinPool>,
+}
+
+pub fn dims(cfg: &Config) -> Result<Dims> {
+    let (raw, act) = match cfg.env.kind {
+        EnvKind::Nav => {
+            let e = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
+            (e.observation_space().dim(), e.action_space().dim())
+        }
+        EnvKind::Pendulum => {
+            let e = roam_sim::Pendulum::new(Default::default());
+            (e.observation_space().dim(), e.action_space().dim())
+        }
+        EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
+    };
+    let pool = if cfg.laser_bins() > 0 {
+        Some(
+            MinPool::new(raw, cfg.laser_beams(), cfg.laser_bins())
+                .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
+        )
+    } else {
+        None
+    };
+    let obs = pool.as_ref().map_or(raw, |p| p.out_dim());
+    Ok(Dims { raw_obs: raw, obs, act, pool })
+}
+
+/// The message limits every role checks against (actor ids < `up.actors`).
+pub fn limits(cfg: &Config, d: &Dims) -> Limits {
+    let mut l = Limits::new(d.obs, d.act);
+    l.max_actors = cfg.up.actors as u32;
+    l.max_obs_rows = l.max_obs_rows.max(cfg.actor.envs);
+    l.max_transitions = l.max_transitions.max(cfg.actor.push_batch + cfg.actor.envs);
+    l
+}
+
+fn actor_network(cfg: &Config, d: &Dims) -> Result<Box<dyn roam_rl::agent::Agent>> {
+    if cfg.algo.kind == AlgoKind::Ddqn {
+        bail!(
+            "algo.kind = ddqn: Double DQN (discrete actions) is single-process only (`orchestrator train`); \
+             the service roles run algo.kind = td3 | ddpg"
+        );
+    }
+    Ok(crate::cmd::train::make_agent(cfg, d.obs, d.act))
+}
+
+fn load(args: &RoleArgs) -> Result<Config> {
+    Config::load(args.config.as_deref(), &args.set)
+}
+
+/// The role's metrics side: a runtime with the server and the signal handler.
+struct Side {
+    rt: tokio::runtime::Runtime,
+    stop: CancellationToken,
+    server: Option<tokio::task::JoinHandle<Result<(), roam_telemetry::ServerError>>>,
+    pub ready: Arc<AtomicBool>,
+    pub addr: SocketAddr,
+}
+
+fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationToken) -> Result<Side> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("metrics")
+        .enable_all()
+        .build()?;
+    let addr: SocketAddr = addr.parse().with_context(|| format!("metrics address {addr:?}: expected IP:port"))?;
+    let token = if cfg.metrics.token_env.is_empty() {
+        None
+    } else {
+        let var = cfg.metrics.token_env.clone();
+        roam_telemetry::Token::from_lookup(move |k| if k == "ROAM_TOKEN" { std::env::var(&var).ok() } else { None })
+            .with_context(|| format!("metrics.token_env = {:?}", cfg.metrics.token_env))?
+    };
+    let ready = Arc::new(AtomicBool::new(false));
+    let mut sc = ServerConfig::new(addr);
+    sc.token = token;
+    let endpoints = Endpoints::registry(Arc::new(registry)).with_ready(ready.clone());
+    let server = rt
+        .block_on(MetricsServer::bind(&sc, endpoints))
+        .with_context(|| format!("metrics server on {addr}"))?;
+    let addr = server.local_addr();
+    let stop = CancellationToken::new();
+    let handle = server.spawn(stop.clone());
+    {
+        let _g = rt.enter();
+        crate::signals::cancel_on_signals(shutdown.clone()).context("installing signal handlers")?;
+    }
+    tracing::info!("metrics on http://{addr}/metrics");
+    Ok(Side { rt, stop, server: Some(handle), ready, addr })
+}
+
+impl Side {
+    fn close(mut self) {
+        self.stop.cancel();
+        if let Some(h) = self.server.take() {
+            let _ = self.rt.block_on(h);
+        }
+        self.rt.shutdown_timeout(std::time::Duration::from_millis(500));
+    }
+}
+
+pub fn learner(args: RoleLearnerArgs) -> Result<()> {
+    let cfg = load(&args.role)?;
+    let d = dims(&cfg)?;
+    let agent = actor_network(&cfg, &d)?;
+    let run_dir = crate::run_dir::RunDir::create_or_open(&args.run_dir)
+        .with_context(|| format!("run directory {}", args.run_dir.display()))?;
+    let resume_from = if args.resume {
+        match run_dir.latest_checkpoint()? {
+            Some((v, p)) => {
+                tracing::info!("resuming from checkpoint version {v}: {}", p.display());
+                Some(p)
+            }
+            None => bail!("--resume: {} has no checkpoints/latest", args.run_dir.display()),
+        }
+    } else {
+        None
+    };
+    let shutdown = CancellationToken::new();
+    let mut registry = Registry::default();
+    let metrics = roam_telemetry::LearnerMetrics::register(&mut registry);
+    let addr = args.role.metrics_addr.clone().unwrap_or(cfg.metrics.learner_addr.clone());
+    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let counters = Arc::new(RejectCounters::default());
+    let (source, publisher, bound) = transport::learner_ends(&cfg.transport, limits(&cfg, &d), counters.clone(), &shutdown)
+        .context("learner transport ([transport])")?;
+    if let Some(a) = bound {
+        tracing::info!("learner gRPC on {a}");
+    }
+    side.ready.store(true, Ordering::SeqCst);
+    let params = roam_learner::LearnerParams {
+        learner: cfg.learner.clone(),
+        steps: cfg.run.steps,
+        replay_capacity: cfg.replay.capacity,
+        rate: cfg.rate_limiter(),
+        seed: cfg.run.seed,
+        run_dir: args.run_dir.clone(),
+        resume_from,
+    };
+    let t = roam_learner::LearnerTransport { source, publisher, rejected: counters };
+    let r = roam_learner::run(&params, agent, t, metrics, shutdown.clone());
+    shutdown.cancel();
+    side.close();
+    let r = r.context("learner")?;
+    tracing::info!(
+        "learner done: {} env steps, {} updates, version {}, {} episodes, finished = {}",
+        r.env_steps,
+        r.updates,
+        r.version,
+        r.episodes,
+        r.finished
+    );
+    Ok(())
+}
+
+pub fn inference(args: RoleArgs) -> Result<()> {
+    let cfg = load(&args)?;
+    let d = dims(&cfg)?;
+    let agent = actor_network(&cfg, &d)?;
+    let net = agent.policy().clone();
+    let shutdown = CancellationToken::new();
+    let mut registry = Registry::default();
+    let metrics = roam_telemetry::InferenceMetrics::register(&mut registry);
+    let addr = args.metrics_addr.clone().unwrap_or(cfg.metrics.inference_addr.clone());
+    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let counters = Arc::new(RejectCounters::default());
+    let mut lim = limits(&cfg, &d);
+    lim.weight_floats = net.params_len();
+    let (t, bound) = roam_inference::InferenceTransport::connect(&cfg.transport, lim, counters.clone(), &shutdown)
+        .context("inference transport ([transport])")?;
+    if let Some(a) = bound {
+        tracing::info!("inference gRPC on {a}");
+    }
+    side.ready.store(true, Ordering::SeqCst);
+    let rows = cfg.inference.max_batch_rows;
+    let policies = roam_inference::Policies {
+        active: Box::new(roam_inference::MlpPolicy::new(net.clone(), rows)),
+        spare: Box::new(roam_inference::MlpPolicy::new(net, rows)),
+        version: 0,
+    };
+    let stats = Arc::new(roam_inference::InferenceStats::with_metrics(counters, metrics));
+    let r = roam_inference::run(&cfg.inference, policies, t, stats, shutdown.clone());
+    shutdown.cancel();
+    side.close();
+    r.context("inference")
+}
+
+pub fn actor(args: RoleActorArgs) -> Result<()> {
+    let cfg = load(&args.role)?;
+    if args.id as usize >= cfg.up.actors {
+        bail!("--id {}: must be < up.actors = {}", args.id, cfg.up.actors);
+    }
+    let d = dims(&cfg)?;
+    let shutdown = CancellationToken::new();
+    let mut registry = Registry::default();
+    let metrics = roam_telemetry::ActorMetrics::register(&mut registry);
+    let addr = match &args.role.metrics_addr {
+        Some(a) => a.clone(),
+        None => format!("127.0.0.1:{}", cfg.metrics.actor_base_port as u32 + args.id),
+    };
+    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let (client, sink) = transport::actor_ends(&cfg.transport, args.id, limits(&cfg, &d))
+        .context("actor transport ([transport])")?;
+    side.ready.store(true, Ordering::SeqCst);
+    let params = roam_actor::ActorParams {
+        actor: cfg.actor.clone(),
+        id: args.id,
+        actors: cfg.up.actors,
+        random_steps: cfg.run.random_steps,
+        seed: cfg.run.seed.wrapping_add(7919 * args.id as u64),
+        max_steps: 0,
+    };
+    let k = cfg.actor.envs;
+    let r = match cfg.env.kind {
+        EnvKind::Nav => {
+            let envs = (0..k)
+                .map(|_| roam_sim::NavEnv::new(cfg.env.nav.clone()))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
+            roam_actor::run(&params, envs, d.pool, client, sink, metrics, shutdown.clone())
+        }
+        EnvKind::Pendulum => {
+            let envs = (0..k).map(|_| roam_sim::Pendulum::new(Default::default())).collect();
+            roam_actor::run(&params, envs, d.pool, client, sink, metrics, shutdown.clone())
+        }
+        EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
+    };
+    shutdown.cancel();
+    side.close();
+    let r = r.context("actor")?;
+    tracing::info!("actor {} done: {} env steps, {} episodes", args.id, r.env_steps, r.episodes);
+    let _ = d.raw_obs;
+    Ok(())
+}
