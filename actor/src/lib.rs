@@ -202,7 +202,18 @@ pub fn run<E: Env>(
         }
         // 4. Ship a full batch (blocks while the learner is behind).
         if out.count as usize + k > cap || out.episodes.len() + k > max_episodes {
-            match sink.push(&out) {
+            let mut pushed = sink.push(&out);
+            // A timeout is back-pressure from a busy learner, not a failure: retry.
+            while let Err(TransportError::Timeout(t)) = &pushed
+                && !shutdown.is_cancelled()
+            {
+                tracing::warn!(
+                    "actor {}: the learner took over {t:?} to accept a batch; retrying",
+                    params.id
+                );
+                pushed = sink.push(&out);
+            }
+            match pushed {
                 Ok(()) => {}
                 Err(e) if shutdown.is_cancelled() || matches!(e, TransportError::Disconnected(_)) => {
                     // Shutdown, or the learner finished the run and closed the stream.
@@ -219,6 +230,12 @@ pub fn run<E: Env>(
         // for envs whose episode ended).
         reduce_rows(reducer.as_ref(), vec.obs(), raw_dim, &mut obs);
     }
-    let _ = sink.finish();
+    // Ending the stream waits for the learner's summary: only worth it when the
+    // actor stopped by itself. On shutdown or a lost peer the sink is dropped instead
+    // (which aborts the stream), so SIGTERM never waits on a busy learner.
+    if !shutdown.is_cancelled() && params.max_steps > 0 && rep.env_steps >= params.max_steps {
+        let s = sink.finish()?;
+        tracing::info!(batches = s.batches, transitions = s.transitions, "actor {} finished", params.id);
+    }
     Ok(rep)
 }

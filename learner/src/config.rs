@@ -26,7 +26,7 @@ impl Default for LearnerConfig {
             publish_every: 50,
             checkpoint_every: 5000,
             keep_checkpoints: 3,
-            ingest_queue: 64,
+            ingest_queue: 4,
             ingest_threads: 1,
             log_every: 250,
         }

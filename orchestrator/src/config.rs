@@ -493,7 +493,8 @@ mod tests {
     fn service_sections() {
         let c = Config::load(None, &[]).unwrap();
         assert_eq!((c.env.kind, c.env.scene, c.laser_bins(), c.up.actors), (EnvKind::Nav, 2, 20, 2));
-        assert_eq!(c.transport, roam_proto::transport::TransportConfig::default());
+        assert_eq!(c.transport.kind, roam_proto::transport::TransportKind::Grpc);
+        assert_eq!(c.transport.transitions_queue, 4);
         assert_eq!(c.learner, roam_learner::LearnerConfig::default());
         assert_eq!(c.actor, roam_actor::ActorConfig::default());
         let c = Config::load(

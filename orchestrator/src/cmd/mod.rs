@@ -4,5 +4,5 @@ pub mod bench_learner;
 pub mod bench_sim;
 pub mod bench_transport;
 pub mod dummy;
-pub mod train;
 pub mod roles;
+pub mod train;

@@ -33,7 +33,8 @@ pub struct Dims {
 pub fn dims(cfg: &Config) -> Result<Dims> {
     let (raw, act) = match cfg.env.kind {
         EnvKind::Nav => {
-            let e = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
+            let e =
+                roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
             (e.observation_space().dim(), e.action_space().dim())
         }
         EnvKind::Pendulum => {
@@ -83,7 +84,6 @@ struct Side {
     stop: CancellationToken,
     server: Option<tokio::task::JoinHandle<Result<(), roam_telemetry::ServerError>>>,
     pub ready: Arc<AtomicBool>,
-    pub addr: SocketAddr,
 }
 
 fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationToken) -> Result<Side> {
@@ -92,13 +92,16 @@ fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationTok
         .thread_name("metrics")
         .enable_all()
         .build()?;
-    let addr: SocketAddr = addr.parse().with_context(|| format!("metrics address {addr:?}: expected IP:port"))?;
+    let addr: SocketAddr =
+        addr.parse().with_context(|| format!("metrics address {addr:?}: expected IP:port"))?;
     let token = if cfg.metrics.token_env.is_empty() {
         None
     } else {
         let var = cfg.metrics.token_env.clone();
-        roam_telemetry::Token::from_lookup(move |k| if k == "ROAM_TOKEN" { std::env::var(&var).ok() } else { None })
-            .with_context(|| format!("metrics.token_env = {:?}", cfg.metrics.token_env))?
+        roam_telemetry::Token::from_lookup(
+            move |k| if k == "ROAM_TOKEN" { std::env::var(&var).ok() } else { None },
+        )
+        .with_context(|| format!("metrics.token_env = {:?}", cfg.metrics.token_env))?
     };
     let ready = Arc::new(AtomicBool::new(false));
     let mut sc = ServerConfig::new(addr);
@@ -109,13 +112,13 @@ fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationTok
         .with_context(|| format!("metrics server on {addr}"))?;
     let addr = server.local_addr();
     let stop = CancellationToken::new();
-    let handle = server.spawn(stop.clone());
-    {
+    let handle = {
         let _g = rt.enter();
         crate::signals::cancel_on_signals(shutdown.clone()).context("installing signal handlers")?;
-    }
+        server.spawn(stop.clone())
+    };
     tracing::info!("metrics on http://{addr}/metrics");
-    Ok(Side { rt, stop, server: Some(handle), ready, addr })
+    Ok(Side { rt, stop, server: Some(handle), ready })
 }
 
 impl Side {
@@ -151,8 +154,9 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let addr = args.role.metrics_addr.clone().unwrap_or(cfg.metrics.learner_addr.clone());
     let side = side(&cfg, &addr, registry, &shutdown)?;
     let counters = Arc::new(RejectCounters::default());
-    let (source, publisher, bound) = transport::learner_ends(&cfg.transport, limits(&cfg, &d), counters.clone(), &shutdown)
-        .context("learner transport ([transport])")?;
+    let (source, publisher, bound) =
+        transport::learner_ends(&cfg.transport, limits(&cfg, &d), counters.clone(), &shutdown)
+            .context("learner transport ([transport])")?;
     if let Some(a) = bound {
         tracing::info!("learner gRPC on {a}");
     }
@@ -195,8 +199,9 @@ pub fn inference(args: RoleArgs) -> Result<()> {
     let counters = Arc::new(RejectCounters::default());
     let mut lim = limits(&cfg, &d);
     lim.weight_floats = net.params_len();
-    let (t, bound) = roam_inference::InferenceTransport::connect(&cfg.transport, lim, counters.clone(), &shutdown)
-        .context("inference transport ([transport])")?;
+    let (t, bound) =
+        roam_inference::InferenceTransport::connect(&cfg.transport, lim, counters.clone(), &shutdown)
+            .context("inference transport ([transport])")?;
     if let Some(a) = bound {
         tracing::info!("inference gRPC on {a}");
     }
@@ -240,24 +245,55 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         max_steps: 0,
     };
     let k = cfg.actor.envs;
-    let r = match cfg.env.kind {
+    let (cfg2, stop2) = (cfg.clone(), shutdown.clone());
+    let pool = d.pool.clone();
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let cfg = cfg2;
+    let shutdown2 = stop2;
+    let work = move || match cfg.env.kind {
         EnvKind::Nav => {
             let envs = (0..k)
                 .map(|_| roam_sim::NavEnv::new(cfg.env.nav.clone()))
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
-            roam_actor::run(&params, envs, d.pool, client, sink, metrics, shutdown.clone())
+            Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown2)?)
         }
         EnvKind::Pendulum => {
             let envs = (0..k).map(|_| roam_sim::Pendulum::new(Default::default())).collect();
-            roam_actor::run(&params, envs, d.pool, client, sink, metrics, shutdown.clone())
+            Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown2)?)
         }
         EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
     };
+    std::thread::Builder::new().name("actor".into()).spawn(move || {
+        let r: Result<roam_actor::ActorReport> = work();
+        let _ = done_tx.send(r);
+    })?;
+    // An actor holds no state worth saving: after SIGTERM it gets 1.2 s to leave its
+    // loop (it may sit in a back-pressured `push`), then the process exits anyway.
+    let mut cancelled_at: Option<std::time::Instant> = None;
+    let r = loop {
+        match done_rx.recv_timeout(std::time::Duration::from_millis(50)) {
+            Ok(r) => break Some(r),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => bail!("the actor thread panicked"),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if shutdown.is_cancelled() {
+            let t = *cancelled_at.get_or_insert_with(std::time::Instant::now);
+            if t.elapsed() > std::time::Duration::from_millis(1200) {
+                tracing::warn!(
+                    "actor {}: still blocked in the transport 1.2 s after shutdown; exiting",
+                    args.id
+                );
+                break None;
+            }
+        }
+    };
     shutdown.cancel();
     side.close();
-    let r = r.context("actor")?;
-    tracing::info!("actor {} done: {} env steps, {} episodes", args.id, r.env_steps, r.episodes);
+    if let Some(r) = r {
+        let r = r.context("actor")?;
+        tracing::info!("actor {} done: {} env steps, {} episodes", args.id, r.env_steps, r.episodes);
+    }
     let _ = d.raw_obs;
     Ok(())
 }
