@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use roam_actor::{ActorConfig, ActorParams};
-use roam_inference::{InferenceConfig, InferenceStats, InferenceTransport, MlpPolicy, Policies};
+use roam_inference::{InferenceConfig, InferenceStats, InferenceTransport, Policies};
 use roam_learner::{LearnerConfig, LearnerParams, LearnerTransport};
 use roam_proto::pb;
 use roam_proto::transport::{CancellationToken, InprocHub, TransitionSink};
@@ -76,8 +76,8 @@ fn service_run(
         let s = shutdown.clone();
         let stats = Arc::new(InferenceStats::with_metrics(counters.clone(), im));
         let pol = Policies {
-            active: Box::new(MlpPolicy::new(net.clone(), 64)),
-            spare: Box::new(MlpPolicy::new(net, 64)),
+            active: Box::new(reserved(net.clone(), 64)),
+            spare: Box::new(reserved(net, 64)),
             version: 0,
         };
         std::thread::spawn(move || roam_inference::run(&InferenceConfig::default(), pol, it, stats, s))
@@ -202,4 +202,10 @@ fn bad_batches_never_reach_the_replay() {
         assert!(text.contains(&format!("roam_rejected_messages_total{{reason=\"{reason}\"}} 1")), "{text}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The actor network with its buffers sized for the largest batch (no allocation while serving).
+fn reserved(mut net: roam_rl::nn::Mlp, rows: usize) -> roam_rl::nn::Mlp {
+    net.reserve(rows);
+    net
 }

@@ -208,8 +208,8 @@ pub fn inference(args: RoleArgs) -> Result<()> {
     side.ready.store(true, Ordering::SeqCst);
     let rows = cfg.inference.max_batch_rows;
     let policies = roam_inference::Policies {
-        active: Box::new(roam_inference::MlpPolicy::new(net.clone(), rows)),
-        spare: Box::new(roam_inference::MlpPolicy::new(net, rows)),
+        active: Box::new(reserved(net.clone(), rows)),
+        spare: Box::new(reserved(net, rows)),
         version: 0,
     };
     let stats = Arc::new(roam_inference::InferenceStats::with_metrics(counters, metrics));
@@ -296,4 +296,10 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
     }
     let _ = d.raw_obs;
     Ok(())
+}
+
+/// The actor network with its buffers sized for the largest batch (no allocation while serving).
+fn reserved(mut net: roam_rl::nn::Mlp, rows: usize) -> roam_rl::nn::Mlp {
+    net.reserve(rows);
+    net
 }
