@@ -1,0 +1,109 @@
+//! The three role subcommands as real processes over gRPC on 127.0.0.1: the learner
+//! ends the run by itself at `run.steps` (final checkpoint, exit 0), the actors stop
+//! when it goes away, the inference server stops on SIGTERM; then `--resume` continues
+//! the version and the counters from the checkpoint.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn spawn(args: &[&str], sets: &[String]) -> Child {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_orchestrator"));
+    c.args(args);
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if t.elapsed() > limit {
+            let _ = child.kill();
+            panic!("process did not exit within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until the address set by `key` accepts connections (as `up` waits on /healthz).
+fn port_open(sets: &[String], key: &str) {
+    let addr = sets.iter().find_map(|s| s.strip_prefix(key)).unwrap();
+    let t = Instant::now();
+    while std::net::TcpStream::connect(addr).is_err() {
+        assert!(t.elapsed() < Duration::from_secs(20), "{addr} never opened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn learner_log(child: Child) -> String {
+    String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr).into_owned()
+}
+
+/// One run of all roles; returns the learner's "done" log line.
+fn run_all(dir: &str, sets: &[String], resume: bool) -> String {
+    let mut largs = vec!["learner", "--run-dir", dir];
+    if resume {
+        largs.push("--resume");
+    }
+    let mut learner = spawn(&largs, sets);
+    port_open(sets, "transport.learner_addr=");
+    let mut inference = spawn(&["inference"], sets);
+    port_open(sets, "transport.inference_addr=");
+    let mut actors: Vec<Child> = (0..2).map(|i| spawn(&["actor", "--id", &i.to_string()], sets)).collect();
+    let st = wait(&mut learner, Duration::from_secs(60));
+    assert!(st.success(), "learner: {st:?}");
+    for a in &mut actors {
+        let s = wait(a, Duration::from_secs(10));
+        assert!(s.success(), "actor: {s:?}");
+    }
+    unsafe { libc::kill(inference.id() as i32, libc::SIGTERM) };
+    let s = wait(&mut inference, Duration::from_secs(5));
+    assert!(s.success(), "inference after SIGTERM: {s:?}");
+    let log = learner_log(learner);
+    log.lines().find(|l| l.contains("learner done")).unwrap_or_else(|| panic!("{log}")).to_string()
+}
+
+fn field(line: &str, after: &str) -> u64 {
+    let i = line.find(after).unwrap() + after.len();
+    line[i..].trim_start().split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn roles_over_grpc_finish_and_resume() {
+    let pid = std::process::id();
+    let base = 20000 + (pid % 20000) as u16;
+    let dir = std::env::temp_dir().join(format!("roam-roles-{pid}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let mut sets: Vec<String> = vec![
+        "env.scene=1".into(),
+        "network.hidden=[32,32]".into(),
+        "algo.td3.batch_size=32".into(),
+        "replay.min_size=200".into(),
+        "run.random_steps=200".into(),
+        "learner.publish_every=10".into(),
+        format!("transport.inference_addr=127.0.0.1:{base}"),
+        format!("transport.learner_addr=127.0.0.1:{}", base + 1),
+        format!("metrics.learner_addr=127.0.0.1:{}", base + 2),
+        format!("metrics.inference_addr=127.0.0.1:{}", base + 3),
+        format!("metrics.actor_base_port={}", base + 4),
+    ];
+    sets.push("run.steps=1000".into());
+    let done = run_all(d, &sets, false);
+    let (steps, updates, version) = (field(&done, "done:"), field(&done, "steps,"), field(&done, "version"));
+    assert!(steps >= 1000 && updates > 100 && version > updates / 10, "{done}");
+    let latest = std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap();
+    assert_eq!(latest.trim(), format!("{version}.safetensors"));
+    assert!(std::fs::read_to_string(dir.join("learner.csv")).unwrap().lines().count() > 1);
+
+    *sets.last_mut().unwrap() = "run.steps=2000".into();
+    let done2 = run_all(d, &sets, true);
+    let (steps2, updates2, version2) =
+        (field(&done2, "done:"), field(&done2, "steps,"), field(&done2, "version"));
+    assert!(steps2 >= 2000 && updates2 > updates && version2 > version, "{done} then {done2}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
