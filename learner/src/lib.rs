@@ -216,7 +216,7 @@ pub fn run(
     }
     let (od, ad) = (agent.obs_dim(), agent.act_dim());
     let mut limiter =
-        RateLimiter::new(params.rate.clone()).map_err(|e| LearnerError::Config(e.to_string()))?;
+        RateLimiter::new(params.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
     let mut replay = Replay::new(params.replay_capacity, od, ad, params.seed)?;
     let mut st = State { env_steps: 0, episodes: 0, version: 0 };
     if let Some(path) = &params.resume_from {
@@ -333,12 +333,12 @@ pub fn run(
                 }
                 n_log += 1;
                 let u = agent.updates();
-                if u % params.learner.publish_every == 0 {
+                if u.is_multiple_of(params.learner.publish_every) {
                     st.version += 1;
                     publisher.publish(st.version, agent.policy().params())?;
                     metrics.policy_version.set(st.version as i64);
                 }
-                if u % params.learner.log_every == 0 {
+                if u.is_multiple_of(params.learner.log_every) {
                     let dt = log_t.elapsed().as_secs_f64().max(1e-9);
                     let ups = (u - log_u) as f64 / dt;
                     let actor =
@@ -366,7 +366,7 @@ pub fn run(
                     (sum_critic, sum_actor, n_actor, sum_q, n_log) = (0.0, 0.0, 0, 0.0, 0);
                     (log_t, log_u) = (Instant::now(), u);
                 }
-                if params.learner.checkpoint_every > 0 && u % params.learner.checkpoint_every == 0 {
+                if params.learner.checkpoint_every > 0 && u.is_multiple_of(params.learner.checkpoint_every) {
                     last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
                 }
             }
