@@ -48,3 +48,21 @@ impl ActorConfig {
         self.noise_sigma * self.noise_spread.powf(id as f32 / (actors - 1) as f32)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sigma_spreads_geometrically_and_validation_names_the_key() {
+        let c = ActorConfig { noise_sigma: 0.4, noise_spread: 0.25, ..Default::default() };
+        assert_eq!(c.sigma_for(0, 1), 0.4);
+        assert!((c.sigma_for(0, 3) - 0.4).abs() < 1e-6);
+        assert!((c.sigma_for(1, 3) - 0.2).abs() < 1e-6);
+        assert!((c.sigma_for(2, 3) - 0.1).abs() < 1e-6);
+        let e = ActorConfig { envs: 0, ..Default::default() }.validate().unwrap_err();
+        assert!(e.contains("actor.envs") && e.contains("1..=1024"), "{e}");
+        let e = ActorConfig { noise_spread: 2.0, ..Default::default() }.validate().unwrap_err();
+        assert!(e.contains("actor.noise_spread"), "{e}");
+    }
+}
