@@ -12,11 +12,14 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Bench(bench) => match bench.command {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
-            BenchCommand::Transport(args) => cmd::bench_transport::run(args),
             BenchCommand::Learner(args) => cmd::bench_learner::run(args),
+            BenchCommand::Transport(args) => cmd::bench_transport::run(args),
         },
-        Command::Train(args) => cmd::train::run(args),
         Command::DummyChild(args) => cmd::dummy::child(args),
         Command::DummyUp(args) => cmd::dummy::up(args),
+        Command::Train(args) => cmd::train::run(args),
+        Command::Learner(args) => cmd::roles::learner(args),
+        Command::Inference(args) => cmd::roles::inference(args),
+        Command::Actor(args) => cmd::roles::actor(args),
     }
 }
