@@ -26,6 +26,9 @@ pub enum Command {
     DummyUp(DummyUpArgs),
     /// Train in one process: env + algorithm + replay, periodic evaluation, CSV run directory.
     Train(TrainArgs),
+    /// Run the whole service: learner, inference server and N actors as supervised
+    /// child processes, with aggregate /metrics and /status.
+    Up(UpArgs),
 }
 
 #[derive(Debug, Args)]
@@ -78,6 +81,9 @@ pub struct DummyChildArgs {
     /// Exit with status 3 this many seconds after starting.
     #[arg(long)]
     pub crash_after: Option<f64>,
+    /// Exit with status 0 this many seconds after starting (a learner at its budget).
+    #[arg(long)]
+    pub exit_after: Option<f64>,
     /// Answer 503 on /healthz forever.
     #[arg(long)]
     pub never_healthy: bool,
@@ -183,4 +189,33 @@ pub struct BenchTransportArgs {
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct UpArgs {
+    /// Actor processes (overrides up.actors).
+    #[arg(long)]
+    pub actors: Option<usize>,
+    /// TOML config file layered over the embedded default.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Transport of every link (overrides transport.kind).
+    #[arg(long)]
+    pub transport: Option<roam_proto::transport::TransportKind>,
+    /// Override any key: --set section.key=value (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run directory (default runs/<run.name or UTC start time>).
+    #[arg(long)]
+    pub run_dir: Option<std::path::PathBuf>,
+    /// Continue the run in --run-dir from its latest checkpoint (its config.toml
+    /// is used unless --config is given).
+    #[arg(long)]
+    pub resume: bool,
+    /// Test-only: supervise `dummy-child` processes in place of the roles.
+    #[arg(long, hide = true)]
+    pub dummy_roles: bool,
+    /// Test-only: extra arguments of the dummy learner (e.g. `--exit-after 1`).
+    #[arg(long, hide = true, allow_hyphen_values = true)]
+    pub dummy_learner_arg: Vec<String>,
 }

@@ -18,5 +18,6 @@ fn main() -> anyhow::Result<()> {
         Command::DummyChild(args) => cmd::dummy::child(args),
         Command::DummyUp(args) => cmd::dummy::up(args),
         Command::Train(args) => cmd::train::run(args),
+        Command::Up(args) => cmd::up::run(args),
     }
 }

@@ -40,6 +40,12 @@ pub fn child(args: DummyChildArgs) -> anyhow::Result<()> {
                 None => std::future::pending().await,
             }
         };
+        let finish = async {
+            match args.exit_after {
+                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
+                None => std::future::pending().await,
+            }
+        };
         let work = async {
             // Some "env steps" so the metrics move.
             loop {
@@ -54,6 +60,11 @@ pub fn child(args: DummyChildArgs) -> anyhow::Result<()> {
                 std::process::exit(3);
             }
             _ = work => {}
+            _ = finish => {
+                stop_server.cancel();
+                server.await??;
+                return Ok(());
+            }
         }
         if args.ignore_sigterm {
             // Deaf to further SIGTERMs (the handler stays installed): wait for SIGKILL.

@@ -5,3 +5,4 @@ pub mod bench_sim;
 pub mod bench_transport;
 pub mod dummy;
 pub mod train;
+pub mod up;

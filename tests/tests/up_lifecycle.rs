@@ -1,0 +1,170 @@
+//! `orchestrator up`'s process lifecycle with stand-in roles (`--dummy-roles`: each
+//! role is an `orchestrator dummy-child` that serves /healthz and /metrics like the
+//! real one): the aggregate /metrics and /status, restart of a kill -9'd actor
+//! counted in `roam_process_restarts_total{role="actor"}`, SIGTERM leaving no
+//! process behind, a clean learner exit ending the run with success, a learner
+//! crash ending it with an error, and a port in use refused up front.
+//!
+//! The same lifecycle with the real roles, training for real, is in `up_service.rs`.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use roam_tests::{Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until};
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("roam-up-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// `up --dummy-roles` on a free metrics port, every child port chosen by `up` (port 0).
+fn start_up(run_dir: &PathBuf, metrics_port: u16, extra: &[&str]) -> Child {
+    let mut cmd = Command::new(orchestrator_bin());
+    cmd.args(["up", "--dummy-roles", "--actors", "2", "--run-dir"])
+        .arg(run_dir)
+        .args(["--set", &format!("metrics.addr=127.0.0.1:{metrics_port}")])
+        .args(["--set", "metrics.learner_addr=127.0.0.1:0", "--set", "metrics.inference_addr=127.0.0.1:0"])
+        .args(["--set", "metrics.actor_base_port=0"])
+        .args(["--set", "transport.learner_addr=127.0.0.1:0", "--set", "transport.inference_addr=127.0.0.1:0"])
+        .args(["--set", "up.restart_backoff_ms=50", "--set", "up.stop_timeout_ms=3000"])
+        .args(extra)
+        .stdout(Stdio::null())
+        // A file, not a pipe: nobody reads while the run goes, and a full pipe would block.
+        .stderr(std::fs::File::create(log_path(run_dir)).unwrap());
+    cmd.spawn().expect("orchestrator up starts")
+}
+
+fn log_path(run_dir: &PathBuf) -> PathBuf {
+    run_dir.with_extension("log")
+}
+
+fn status(port: u16) -> Option<serde_json::Value> {
+    let (code, body) = http_get(&format!("http://127.0.0.1:{port}/status")).ok()?;
+    (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
+}
+
+fn all_healthy(s: &serde_json::Value) -> bool {
+    ["learner", "inference", "actor"].iter().all(|r| s["roles"][r]["all_healthy"] == true)
+}
+
+fn child_pid(s: &serde_json::Value, name: &str) -> Option<u32> {
+    s["children"].as_array()?.iter().find(|c| c["name"] == name)?["pid"].as_u64().map(|p| p as u32)
+}
+
+#[test]
+fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
+    let run_dir = tmp("life");
+    let port = free_port();
+    let mut up = start_up(&run_dir, port, &[]);
+    let mut reaper = Reaper(vec![up.id()]);
+
+    let mut s = serde_json::Value::Null;
+    assert!(
+        wait_until(LIMIT, || status(port).is_some_and(|v| {
+            s = v;
+            all_healthy(&s)
+        })),
+        "every role healthy in /status: {s}"
+    );
+    assert_eq!(s["actors"], 2);
+    assert!(s["run_dir"].as_str().unwrap().ends_with(run_dir.file_name().unwrap().to_str().unwrap()));
+    assert!(run_dir.join("config.toml").is_file(), "resolved config written");
+    let pids: Vec<u32> =
+        ["learner", "inference", "actor-0", "actor-1"].iter().map(|n| child_pid(&s, n).unwrap()).collect();
+    reaper.0.extend(&pids);
+
+    // The aggregate /metrics: the actors' env steps, summed, grow.
+    let metrics = format!("http://127.0.0.1:{port}/metrics");
+    let steps = || scrape(&metrics).unwrap().sum("roam_env_steps_total", &[]);
+    let first = steps();
+    assert!(wait_until(LIMIT, || steps() > first), "env steps grow");
+
+    // kill -9 an actor: restarted (new pid), counted, everything healthy again.
+    signal(pids[2], libc::SIGKILL);
+    assert!(
+        wait_until(LIMIT, || scrape(&metrics)
+            .unwrap()
+            .get("roam_process_restarts_total", &[("role", "actor")])
+            .is_some_and(|v| v >= 1.0)),
+        "the restart is counted"
+    );
+    assert!(
+        wait_until(LIMIT, || status(port).is_some_and(|v| {
+            s = v;
+            all_healthy(&s) && child_pid(&s, "actor-0").is_some_and(|p| p != pids[2])
+        })),
+        "actor-0 is back with a new pid: {s}"
+    );
+    assert_eq!(s["roles"]["actor"]["restarts"], 1);
+    let new_actor = child_pid(&s, "actor-0").unwrap();
+    reaper.0.push(new_actor);
+
+    // SIGTERM: up exits 0, no child of it is left, every child pid is gone.
+    signal(up.id(), libc::SIGTERM);
+    let out = wait_output(&mut up, &run_dir);
+    assert!(out.0, "up exits 0 on SIGTERM; stderr:\n{}", out.1);
+    assert!(children_of(up.id()).is_empty());
+    for pid in pids.iter().chain([&new_actor]) {
+        assert!(!alive(*pid), "child {pid} outlived up");
+    }
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
+/// Waits (bounded) for `up` of `run_dir` to exit: (success, its log).
+fn wait_output(child: &mut Child, run_dir: &PathBuf) -> (bool, String) {
+    let pid = child.id();
+    assert!(wait_until(LIMIT, || !alive(pid)), "process {pid} did not exit");
+    let ok = child.wait().unwrap().success();
+    let log = std::fs::read_to_string(log_path(run_dir)).unwrap_or_default();
+    let _ = std::fs::remove_file(log_path(run_dir));
+    (ok, log)
+}
+
+#[test]
+fn a_clean_learner_exit_ends_the_run_and_a_crash_fails_it() {
+    let run_dir = tmp("done");
+    let mut up =
+        start_up(&run_dir, free_port(), &["--dummy-learner-arg=--exit-after", "--dummy-learner-arg=3"]);
+    let _reaper = Reaper(vec![up.id()]);
+    let (ok, stderr) = wait_output(&mut up, &run_dir);
+    assert!(ok, "the learner finishing its budget ends up with success:\n{stderr}");
+    assert!(stderr.contains("finished its budget"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&run_dir);
+
+    let run_dir = tmp("crash");
+    let mut up =
+        start_up(&run_dir, free_port(), &["--dummy-learner-arg=--crash-after", "--dummy-learner-arg=3"]);
+    let _reaper = Reaper(vec![up.id()]);
+    let (ok, stderr) = wait_output(&mut up, &run_dir);
+    assert!(!ok, "a learner crash is an error");
+    assert!(stderr.contains("learner") && stderr.contains("exit code 3"), "{stderr}");
+    assert!(children_of(up.id()).is_empty());
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
+#[test]
+fn a_port_in_use_is_a_clear_error() {
+    let held = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy = held.local_addr().unwrap().port();
+    // The aggregate endpoint's port.
+    let run_dir = tmp("busy1");
+    let mut up = start_up(&run_dir, busy, &[]);
+    let _reaper = Reaper(vec![up.id()]);
+    let (ok, stderr) = wait_output(&mut up, &run_dir);
+    assert!(!ok);
+    assert!(stderr.contains("metrics.addr") && stderr.contains(&busy.to_string()), "{stderr}");
+    let _ = std::fs::remove_dir_all(&run_dir);
+    // A child's port.
+    let run_dir = tmp("busy2");
+    let mut up = start_up(&run_dir, free_port(), &["--set", &format!("metrics.learner_addr=127.0.0.1:{busy}")]);
+    let _reaper = Reaper(vec![up.id()]);
+    let (ok, stderr) = wait_output(&mut up, &run_dir);
+    assert!(!ok);
+    assert!(stderr.contains("metrics.learner_addr") && stderr.contains("in use"), "{stderr}");
+    assert!(children_of(up.id()).is_empty());
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
