@@ -64,6 +64,10 @@ pub struct UpConfig {
     pub restart_max_ms: u64,
     /// How long a child gets after SIGTERM before SIGKILL, ms.
     pub stop_timeout_ms: u64,
+    /// How long a starting child may take to answer `/healthz` with 200, ms.
+    pub health_timeout_ms: u64,
+    /// Interval of the progress summary line, ms.
+    pub progress_every_ms: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -394,6 +398,8 @@ impl Config {
             );
         }
         at_least("up.stop_timeout_ms", self.up.stop_timeout_ms, 1)?;
+        at_least("up.health_timeout_ms", self.up.health_timeout_ms, 1)?;
+        at_least("up.progress_every_ms", self.up.progress_every_ms, 100)?;
         for (k, a) in [
             ("metrics.addr", &self.metrics.addr),
             ("metrics.learner_addr", &self.metrics.learner_addr),

@@ -11,7 +11,9 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use roam_tests::{Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until};
+use roam_tests::{
+    Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until,
+};
 
 const LIMIT: Duration = Duration::from_secs(60);
 
@@ -29,7 +31,12 @@ fn start_up(run_dir: &PathBuf, metrics_port: u16, extra: &[&str]) -> Child {
         .args(["--set", &format!("metrics.addr=127.0.0.1:{metrics_port}")])
         .args(["--set", "metrics.learner_addr=127.0.0.1:0", "--set", "metrics.inference_addr=127.0.0.1:0"])
         .args(["--set", "metrics.actor_base_port=0"])
-        .args(["--set", "transport.learner_addr=127.0.0.1:0", "--set", "transport.inference_addr=127.0.0.1:0"])
+        .args([
+            "--set",
+            "transport.learner_addr=127.0.0.1:0",
+            "--set",
+            "transport.inference_addr=127.0.0.1:0",
+        ])
         .args(["--set", "up.restart_backoff_ms=50", "--set", "up.stop_timeout_ms=3000"])
         .args(extra)
         .stdout(Stdio::null())
@@ -160,7 +167,8 @@ fn a_port_in_use_is_a_clear_error() {
     let _ = std::fs::remove_dir_all(&run_dir);
     // A child's port.
     let run_dir = tmp("busy2");
-    let mut up = start_up(&run_dir, free_port(), &["--set", &format!("metrics.learner_addr=127.0.0.1:{busy}")]);
+    let mut up =
+        start_up(&run_dir, free_port(), &["--set", &format!("metrics.learner_addr=127.0.0.1:{busy}")]);
     let _reaper = Reaper(vec![up.id()]);
     let (ok, stderr) = wait_output(&mut up, &run_dir);
     assert!(!ok);

@@ -12,7 +12,7 @@
 //!    with success;
 //! 3. the aggregate `/metrics` (every child scraped and merged) and `/status` (JSON)
 //!    are served on `metrics.addr`, and a one-line progress summary is logged every
-//!    `up.progress_every_s`;
+//!    `up.progress_every_ms`;
 //! 4. Ctrl-C / SIGTERM stops the actors, then inference, then the learner (so it
 //!    writes its final checkpoint), each with SIGTERM, a grace period, SIGKILL;
 //! 5. after every child has exited the run's iceoryx2 resources are removed
@@ -25,7 +25,7 @@
 //! already in use is an error naming the key, before any child starts.
 
 use std::net::{SocketAddr, TcpListener};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -93,9 +93,6 @@ pub fn run(args: UpArgs) -> Result<()> {
     }
     let actor_ports = assign_ports(&mut cfg)?;
     let actors = cfg.up.actors;
-    if actors == 0 {
-        bail!("`up.actors` = 0: must be >= 1 (--actors N)");
-    }
     let metrics_addr: SocketAddr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
 
     let config_path = run_dir.config_path();
@@ -110,32 +107,33 @@ pub fn run(args: UpArgs) -> Result<()> {
     let config_arg = config_path.display().to_string();
     let mut specs = Vec::with_capacity(actors + 2);
     let mut targets = Vec::with_capacity(actors + 2);
-    let mut add = |name: String, role: &str, metrics: &str, role_args: Vec<String>, restart: RestartPolicy| {
-        let args: Vec<String> = if args.dummy_roles {
-            let port = metrics.rsplit_once(':').map(|(_, p)| p.to_owned()).unwrap_or_default();
-            let mut a = vec!["dummy-child".into(), "--port".into(), port, "--name".into(), name.clone()];
-            if role == "learner" {
-                a.extend(args.dummy_learner_arg.iter().cloned());
-            }
-            a
-        } else {
-            let mut a = vec![role.to_owned(), "--config".into(), config_arg.clone()];
-            a.extend(role_args);
-            a.extend(["--metrics-addr".into(), metrics.to_owned()]);
-            a
+    let mut add =
+        |name: String, role: &str, metrics: &str, role_args: Vec<String>, restart: RestartPolicy| {
+            let args: Vec<String> = if args.dummy_roles {
+                let port = metrics.rsplit_once(':').map(|(_, p)| p.to_owned()).unwrap_or_default();
+                let mut a = vec!["dummy-child".into(), "--port".into(), port, "--name".into(), name.clone()];
+                if role == "learner" {
+                    a.extend(args.dummy_learner_arg.iter().cloned());
+                }
+                a
+            } else {
+                let mut a = vec![role.to_owned(), "--config".into(), config_arg.clone()];
+                a.extend(role_args);
+                a.extend(["--metrics-addr".into(), metrics.to_owned()]);
+                a
+            };
+            targets.push(Target::new(role, name.clone(), format!("http://{metrics}/metrics")));
+            specs.push(
+                ChildSpec::new(name, role, &exe)
+                    .args(args)
+                    .health(HealthCheck::Http {
+                        url: format!("http://{metrics}/healthz"),
+                        timeout: Duration::from_millis(cfg.up.health_timeout_ms),
+                    })
+                    .restart(restart)
+                    .critical(role == "learner"),
+            );
         };
-        targets.push(Target::new(role, name.clone(), format!("http://{metrics}/metrics")));
-        specs.push(
-            ChildSpec::new(name, role, &exe)
-                .args(args)
-                .health(HealthCheck::Http {
-                    url: format!("http://{metrics}/healthz"),
-                    timeout: Duration::from_secs(cfg.up.health_timeout_s),
-                })
-                .restart(restart)
-                .critical(role == "learner"),
-        );
-    };
     let mut learner_args = vec!["--run-dir".to_owned(), run_path.display().to_string()];
     if args.resume {
         learner_args.push("--resume".into());
@@ -171,9 +169,12 @@ pub fn run(args: UpArgs) -> Result<()> {
         .iter()
         .any(|k| k.unwrap_or(cfg.transport.kind) == TransportKind::Shm);
     let shm = cfg.transport.shm.clone();
-    let supervisor_config =
-        SupervisorConfig { stop_timeout: Duration::from_millis(cfg.up.stop_timeout_ms), ..Default::default() };
-    let progress_every = Duration::from_secs_f64(cfg.up.progress_every_s);
+    let supervisor_config = SupervisorConfig {
+        stop_timeout: Duration::from_millis(cfg.up.stop_timeout_ms),
+        ..Default::default()
+    };
+    let progress_every = Duration::from_millis(cfg.up.progress_every_ms);
+    let run_dir_text = run_path.display().to_string();
 
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let outcome = rt.block_on(async move {
@@ -190,7 +191,7 @@ pub fn run(args: UpArgs) -> Result<()> {
             children: supervisor.status(),
             view: view.clone(),
             latest: latest.clone(),
-            run_dir: run_path.display().to_string(),
+            run_dir: run_dir_text,
             transport: transport_name(cfg.transport.kind),
             actors,
             started: Instant::now(),
@@ -227,7 +228,10 @@ pub fn run(args: UpArgs) -> Result<()> {
     let restarts: u32 = report.children.iter().map(|c| c.restarts).sum();
     match &report.reason {
         StopReason::CriticalFinished { name } => {
-            tracing::info!("up: {name} finished its budget; run complete ({restarts} restarts) in {}", run_path.display())
+            tracing::info!(
+                "up: {name} finished its budget; run complete ({restarts} restarts) in {}",
+                run_path.display()
+            )
         }
         StopReason::Requested => tracing::info!("up: stopped on request; run in {}", run_path.display()),
         StopReason::AllExited => tracing::info!("up: every child exited; run in {}", run_path.display()),
@@ -261,9 +265,9 @@ fn free_port(ip: std::net::IpAddr) -> Result<u16> {
 
 /// Fails with the key's name if `addr` cannot be bound now (in use, or not local).
 fn check_free(key: &str, addr: SocketAddr) -> Result<()> {
-    TcpListener::bind(addr)
-        .map(drop)
-        .with_context(|| format!("`{key}` = {addr}: the port is already in use (or the address is not local)"))
+    TcpListener::bind(addr).map(drop).with_context(|| {
+        format!("`{key}` = {addr}: the port is already in use (or the address is not local)")
+    })
 }
 
 /// Port 0 → a free port; fixed ports → checked free. Covers every address a child
@@ -290,11 +294,11 @@ fn assign_ports(cfg: &mut Config) -> Result<Vec<u16>> {
         return (0..cfg.up.actors).map(|_| free_port(metrics.ip())).collect();
     }
     for i in 0..cfg.up.actors {
-            let port = u16::try_from(cfg.metrics.actor_base_port as usize + i).with_context(|| {
-                format!("`metrics.actor_base_port` = {} + {i} actors exceeds 65535", cfg.metrics.actor_base_port)
-            })?;
-            let addr = SocketAddr::new(metrics.ip(), port);
-            check_free(&format!("metrics.actor_base_port (+{i}, actor {i})"), addr)?;
+        let port = u16::try_from(cfg.metrics.actor_base_port as usize + i).with_context(|| {
+            format!("`metrics.actor_base_port` = {} + {i} actors exceeds 65535", cfg.metrics.actor_base_port)
+        })?;
+        let addr = SocketAddr::new(metrics.ip(), port);
+        check_free(&format!("metrics.actor_base_port (+{i}, actor {i})"), addr)?;
     }
     Ok(Vec::new())
 }
