@@ -6,3 +6,4 @@ pub mod bench_transport;
 pub mod dummy;
 pub mod train;
 pub mod up;
+pub mod roles;
