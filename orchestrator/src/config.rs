@@ -426,9 +426,21 @@ impl Config {
         }
     }
 
-    /// The resolved configuration as TOML (written to the run directory).
+    /// The resolved configuration as TOML (written to the run directory). The copies
+    /// [`Config::propagate`] made into the algorithm structs are left out, so the file
+    /// loads again with [`Config::load`] (the roles of `up` read it back).
     pub fn to_toml(&self) -> Result<String> {
-        Ok(toml::to_string(self)?)
+        let mut table = toml::Table::try_from(self)?;
+        if let Some(toml::Value::Table(algo)) = table.get_mut("algo") {
+            for kind in ["td3", "ddpg", "ddqn"] {
+                if let Some(toml::Value::Table(t)) = algo.get_mut(kind) {
+                    for (key, _) in OWNED_ELSEWHERE {
+                        t.remove(key);
+                    }
+                }
+            }
+        }
+        Ok(toml::to_string(&table)?)
     }
 }
 
@@ -442,9 +454,14 @@ mod tests {
         assert_eq!(c.algo.td3, Td3Config::default());
         assert_eq!(c.algo.ddqn, DdqnConfig::default());
         assert_eq!(c.algo.ddpg, DdpgConfig::default());
-        // The resolved config reads back to the same thing.
-        let back: Config = toml::from_str(&c.to_toml().unwrap()).unwrap();
+        // The resolved config reads back to the same thing, through the checked loader.
+        let dir = std::env::temp_dir().join(format!("roam-cfg-back-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("resolved.toml");
+        std::fs::write(&p, c.to_toml().unwrap()).unwrap();
+        let back = Config::load(Some(&p), &[]).unwrap();
         assert_eq!(back.algo.td3, c.algo.td3);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

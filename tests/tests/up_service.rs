@@ -1,0 +1,347 @@
+//! The real service end to end: `orchestrator up --actors 2` with the real learner,
+//! inference server and actors, over gRPC and over shared memory, on Scene 1.
+//!
+//! - both transports: the aggregate `/metrics` is scraped and parsed; env steps,
+//!   learner updates and the policy version grow; the policy lag stays bounded;
+//!   SIGTERM ends the run with no process and no iceoryx2 file of the run left;
+//! - gRPC: kill -9 of an actor is repaired (restarted, counted in
+//!   `roam_process_restarts_total{role="actor"}`) and training continues;
+//! - bad messages sent by hand to a learner and an inference server started on
+//!   their own are answered INVALID_ARGUMENT, counted by reason, and the replay
+//!   size does not move.
+//!
+//! The runs are heavy for 2 cores, so the tests of this binary take turns (`HEAVY`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use roam_proto::pb;
+use roam_proto::tonic;
+use roam_tests::{
+    Reaper, Samples, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until,
+};
+
+static HEAVY: Mutex<()> = Mutex::new(());
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("roam-svc-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The settings every run here shares: Scene 1, a budget no test reaches, ports by `up`.
+fn common_sets(seed: u64) -> Vec<String> {
+    [
+        "env.scene=1".to_string(),
+        format!("run.seed={seed}"),
+        "run.steps=100000000".into(),
+        "metrics.learner_addr=127.0.0.1:0".into(),
+        "metrics.inference_addr=127.0.0.1:0".into(),
+        "metrics.actor_base_port=0".into(),
+        "transport.learner_addr=127.0.0.1:0".into(),
+        "transport.inference_addr=127.0.0.1:0".into(),
+        "up.restart_backoff_ms=100".into(),
+    ]
+    .into()
+}
+
+struct Run {
+    up: Child,
+    port: u16,
+    run_dir: PathBuf,
+    log: PathBuf,
+    prefix: String,
+    reaper: Reaper,
+}
+
+fn start(name: &str, transport: &str, seed: u64, extra: &[String]) -> Run {
+    let run_dir = tmp(name);
+    let log = run_dir.with_extension("log");
+    let port = free_port();
+    // Our own iceoryx2 prefix: this run's files are exactly those starting with it.
+    let prefix = format!("roamt{}{name}_", std::process::id());
+    let mut cmd = Command::new(orchestrator_bin());
+    cmd.args(["up", "--actors", "2", "--transport", transport, "--run-dir"]).arg(&run_dir);
+    for s in common_sets(seed)
+        .into_iter()
+        .chain([format!("metrics.addr=127.0.0.1:{port}"), format!("transport.shm.prefix={prefix}")])
+        .chain(extra.iter().cloned())
+    {
+        cmd.args(["--set", &s]);
+    }
+    let up = cmd
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("orchestrator up starts");
+    let reaper = Reaper(vec![up.id()]);
+    Run { up, port, run_dir, log, prefix, reaper }
+}
+
+impl Run {
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+    fn status(&self) -> Option<serde_json::Value> {
+        let (code, body) = http_get(&format!("http://127.0.0.1:{}/status", self.port)).ok()?;
+        (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
+    }
+    fn metrics(&self) -> Samples {
+        scrape(&format!("http://127.0.0.1:{}/metrics", self.port)).expect("aggregate /metrics parses")
+    }
+    fn wait_healthy(&mut self) -> serde_json::Value {
+        let mut s = serde_json::Value::Null;
+        let ok = wait_until(LIMIT, || {
+            self.status().is_some_and(|v| {
+                s = v;
+                ["learner", "inference", "actor"].iter().all(|r| s["roles"][r]["all_healthy"] == true)
+            })
+        });
+        assert!(ok, "every role healthy: {s}\n{}", self.log());
+        for c in s["children"].as_array().unwrap() {
+            self.reaper.0.push(c["pid"].as_u64().unwrap() as u32);
+        }
+        s
+    }
+    fn pid_of(&self, s: &serde_json::Value, name: &str) -> u32 {
+        s["children"].as_array().unwrap().iter().find(|c| c["name"] == name).unwrap()["pid"].as_u64().unwrap()
+            as u32
+    }
+    /// SIGTERM, bounded wait; asserts a clean exit and nothing left behind.
+    fn stop(mut self) {
+        let pids = self.reaper.0.clone();
+        signal(self.up.id(), libc::SIGTERM);
+        assert!(wait_until(LIMIT, || !alive(self.up.id())), "up exits after SIGTERM\n{}", self.log());
+        let ok = self.up.wait().unwrap().success();
+        assert!(ok, "up exits 0 after SIGTERM\n{}", self.log());
+        assert!(children_of(self.up.id()).is_empty());
+        for pid in pids {
+            assert!(!alive(pid), "process {pid} outlived up");
+        }
+        let left = iceoryx_files(&self.prefix);
+        assert!(left.is_empty(), "iceoryx2 resources of the run left behind: {left:?}");
+        assert!(
+            std::fs::read_dir(self.run_dir.join("checkpoints")).unwrap().count() > 0,
+            "the learner checkpointed on shutdown"
+        );
+        let _ = std::fs::remove_dir_all(&self.run_dir);
+        let _ = std::fs::remove_file(&self.log);
+    }
+}
+
+/// Files under /dev/shm and iceoryx2's root path (/tmp/iceoryx2) whose name starts with `prefix`.
+fn iceoryx_files(prefix: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let p = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(p.clone());
+            }
+            if p.is_dir() {
+                walk(&p, prefix, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(Path::new("/dev/shm"), prefix, &mut out);
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    out
+}
+
+/// env steps, updates, policy version (learner's) of one aggregate scrape.
+fn figures(s: &Samples) -> (f64, f64, f64) {
+    (
+        s.sum("roam_env_steps_total", &[]),
+        s.sum("roam_learner_updates_total", &[]),
+        s.max("roam_policy_version", &[("role", "learner")]).unwrap_or(0.0),
+    )
+}
+
+/// Waits until steps, updates and version all exceed `than`; returns the new figures.
+fn wait_growth(run: &Run, than: (f64, f64, f64)) -> (f64, f64, f64) {
+    let mut now = than;
+    let ok = wait_until(LIMIT, || {
+        now = figures(&run.metrics());
+        now.0 > than.0 && now.1 > than.1 && now.2 > than.2
+    });
+    assert!(ok, "steps/updates/version grow past {than:?}: now {now:?}\n{}", run.log());
+    now
+}
+
+/// The service trains over `transport`: figures grow twice, lag stays bounded.
+fn trains_over(run: &Run) {
+    let a = wait_growth(run, (0.0, 0.0, 0.0));
+    let b = wait_growth(run, a);
+    let m = run.metrics();
+    // The learner publishes every `learner.publish_every` updates and the actors act
+    // on the newest weights they have: their data lags by a few versions at most.
+    let lag = m.max("roam_policy_lag", &[]).expect("roam_policy_lag is exported");
+    assert!((0.0..=20.0).contains(&lag), "policy lag {lag} bounded (versions now {b:?})");
+}
+
+#[test]
+fn up_over_grpc_trains_survives_kill_9_of_an_actor_and_stops_clean() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start("grpc", "grpc", 1, &[]);
+    let s = run.wait_healthy();
+    assert_eq!(s["transport"], "grpc");
+    trains_over(&run);
+
+    let victim = run.pid_of(&s, "actor-0");
+    signal(victim, libc::SIGKILL);
+    let ok = wait_until(LIMIT, || {
+        run.metrics().get("roam_process_restarts_total", &[("role", "actor")]).is_some_and(|v| v >= 1.0)
+    });
+    assert!(ok, "the actor's restart is counted\n{}", run.log());
+    let s = run.wait_healthy();
+    assert_ne!(run.pid_of(&s, "actor-0"), victim, "actor-0 runs again as a new process");
+    // Training goes on after the restart.
+    let now = figures(&run.metrics());
+    wait_growth(&run, now);
+    run.stop();
+}
+
+#[test]
+fn up_over_shm_trains_and_leaves_no_shared_memory() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start("shm", "shm", 2, &[]);
+    let s = run.wait_healthy();
+    assert_eq!(s["transport"], "shm");
+    assert!(!iceoryx_files(&run.prefix).is_empty(), "the run does use shared memory under its prefix");
+    trains_over(&run);
+    run.stop();
+}
+
+// ---- bad messages, against roles started by hand ----------------------------
+
+fn role(args: &[&str], sets: &[String], log: &Path) -> Child {
+    let mut cmd = Command::new(orchestrator_bin());
+    cmd.args(args);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    cmd.stdout(Stdio::null()).stderr(std::fs::File::create(log).unwrap()).spawn().expect("role starts")
+}
+
+fn healthy(port: u16) -> bool {
+    http_get(&format!("http://127.0.0.1:{port}/healthz")).is_ok_and(|(c, _)| c == 200)
+}
+
+fn good_batch(obs_dim: usize, count: usize) -> pb::TransitionBatch {
+    pb::TransitionBatch {
+        actor_id: 0,
+        seq: 1,
+        obs_dim: obs_dim as u32,
+        act_dim: 2,
+        count: count as u32,
+        policy_version: 0,
+        obs: vec![0.1; count * obs_dim],
+        actions: vec![0.0; count * 2],
+        rewards: vec![0.0; count],
+        next_obs: vec![0.1; count * obs_dim],
+        terminated: vec![false; count],
+        truncated: vec![false; count],
+        episodes: vec![],
+    }
+}
+
+#[test]
+fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tmp("bad");
+    std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+    let (lm, im, lg, ig) = (free_port(), free_port(), free_port(), free_port());
+    let mut sets = common_sets(3);
+    sets.push(format!("transport.learner_addr=127.0.0.1:{lg}"));
+    sets.push(format!("transport.inference_addr=127.0.0.1:{ig}"));
+    let run_dir = dir.display().to_string();
+    let learner = role(
+        &["learner", "--run-dir", &run_dir, "--metrics-addr", &format!("127.0.0.1:{lm}")],
+        &sets,
+        &dir.join("learner.log"),
+    );
+    let mut reaper = Reaper(vec![learner.id()]);
+    assert!(wait_until(LIMIT, || healthy(lm)), "learner healthy");
+    let inference =
+        role(&["inference", "--metrics-addr", &format!("127.0.0.1:{im}")], &sets, &dir.join("inference.log"));
+    reaper.0.push(inference.id());
+    assert!(wait_until(LIMIT, || healthy(im)), "inference healthy");
+
+    let learner_metrics = format!("http://127.0.0.1:{lm}/metrics");
+    let inference_metrics = format!("http://127.0.0.1:{im}/metrics");
+    let replay = || scrape(&learner_metrics).unwrap().get("roam_replay_size", &[]).unwrap_or(0.0);
+    let replay_before = replay();
+    let obs_dim = 24; // 20 laser bins + 4 (the default reduced state)
+
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let push = |batch: pb::TransitionBatch| -> tonic::Status {
+        rt.block_on(async {
+            let mut client = pb::learner_client::LearnerClient::connect(format!("http://127.0.0.1:{lg}"))
+                .await
+                .expect("connect to the learner")
+                .max_encoding_message_size(64 << 20);
+            client.push(tokio_stream::iter([batch])).await.expect_err("a bad batch is refused")
+        })
+    };
+    let mut nan = good_batch(obs_dim, 4);
+    nan.rewards[2] = f32::NAN;
+    let mut wrong_dims = good_batch(obs_dim - 1, 4);
+    wrong_dims.obs_dim = (obs_dim - 1) as u32;
+    let oversized = good_batch(obs_dim, 4097);
+    for (what, batch) in [("non_finite", nan), ("dimension", wrong_dims), ("too_large", oversized)] {
+        let status = push(batch);
+        assert_eq!(status.code(), tonic::Code::InvalidArgument, "{what}: {status:?}");
+    }
+    let m = scrape(&learner_metrics).unwrap();
+    for reason in ["non_finite", "dimension", "too_large"] {
+        let n = m.get("roam_rejected_messages_total", &[("reason", reason)]).unwrap_or(0.0);
+        assert!(n >= 1.0, "learner counts the {reason} rejection: {n}");
+    }
+    assert_eq!(replay(), replay_before, "no rejected transition reached the replay");
+
+    // An ObsBatch with the wrong dimension and one with a NaN to the inference server.
+    let act = |batch: pb::ObsBatch| -> tonic::Status {
+        rt.block_on(async {
+            let mut client = pb::inference_client::InferenceClient::connect(format!("http://127.0.0.1:{ig}"))
+                .await
+                .expect("connect to inference");
+            match client.act(tokio_stream::iter([batch])).await {
+                Err(status) => status,
+                Ok(resp) => {
+                    let mut stream = resp.into_inner();
+                    match stream.message().await {
+                        Err(status) => status,
+                        Ok(m) => panic!("a bad ObsBatch was answered: {m:?}"),
+                    }
+                }
+            }
+        })
+    };
+    let obs = |dim: usize, fill: f32| pb::ObsBatch {
+        actor_id: 0,
+        seq: 1,
+        dim: dim as u32,
+        batch: 2,
+        obs: vec![fill; 2 * dim],
+    };
+    for (what, batch) in [("dimension", obs(obs_dim + 3, 0.1)), ("non_finite", obs(obs_dim, f32::INFINITY))] {
+        let status = act(batch);
+        assert_eq!(status.code(), tonic::Code::InvalidArgument, "{what}: {status:?}");
+    }
+    let m = scrape(&inference_metrics).unwrap();
+    for reason in ["dimension", "non_finite"] {
+        let n = m.get("roam_rejected_messages_total", &[("reason", reason)]).unwrap_or(0.0);
+        assert!(n >= 1.0, "inference counts the {reason} rejection: {n}");
+    }
+
+    for child in [inference, learner] {
+        signal(child.id(), libc::SIGTERM);
+        assert!(wait_until(LIMIT, || !alive(child.id())), "role exits on SIGTERM");
+    }
+    drop(reaper);
+    let _ = std::fs::remove_dir_all(&dir);
+}
