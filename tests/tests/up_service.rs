@@ -292,14 +292,21 @@ fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
     let mut wrong_dims = good_batch(obs_dim - 1, 4);
     wrong_dims.obs_dim = (obs_dim - 1) as u32;
     let oversized = good_batch(obs_dim, 4097);
+    let mut statuses = Vec::new();
     for (what, batch) in [("non_finite", nan), ("dimension", wrong_dims), ("too_large", oversized)] {
         let status = push(batch);
         assert_eq!(status.code(), tonic::Code::InvalidArgument, "{what}: {status:?}");
+        statuses.push(status.message().to_owned());
     }
-    let m = scrape(&learner_metrics).unwrap();
+    // The count may land a moment after the answer: wait for it (bounded).
+    let counted = |url: &str, reason: &str| {
+        wait_until(Duration::from_secs(30), || {
+            scrape(url).unwrap().get("roam_rejected_messages_total", &[("reason", reason)]).unwrap_or(0.0)
+                >= 1.0
+        })
+    };
     for reason in ["non_finite", "dimension", "too_large"] {
-        let n = m.get("roam_rejected_messages_total", &[("reason", reason)]).unwrap_or(0.0);
-        assert!(n >= 1.0, "learner counts the {reason} rejection: {n}");
+        assert!(counted(&learner_metrics, reason), "learner counts the {reason} rejection; {statuses:?}");
     }
     assert_eq!(replay(), replay_before, "no rejected transition reached the replay");
 
@@ -332,10 +339,8 @@ fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
         let status = act(batch);
         assert_eq!(status.code(), tonic::Code::InvalidArgument, "{what}: {status:?}");
     }
-    let m = scrape(&inference_metrics).unwrap();
     for reason in ["dimension", "non_finite"] {
-        let n = m.get("roam_rejected_messages_total", &[("reason", reason)]).unwrap_or(0.0);
-        assert!(n >= 1.0, "inference counts the {reason} rejection: {n}");
+        assert!(counted(&inference_metrics, reason), "inference counts the {reason} rejection");
     }
 
     for child in [inference, learner] {
