@@ -33,6 +33,9 @@ pub struct RunConfig {
     pub name: String,
     pub seed: u64,
     pub steps: u64,
+    /// Stop after this many training episodes (0: only `steps` bounds the run).
+    #[serde(default)]
+    pub episodes: u64,
     pub random_steps: u64,
     pub eval_every: u64,
     pub eval_episodes: usize,

@@ -15,6 +15,7 @@ fn main() -> anyhow::Result<()> {
             BenchCommand::Learner(args) => cmd::bench_learner::run(args),
         },
         Command::Train(args) => cmd::train::run(args),
+        Command::Experiment(args) => roam_orchestrator::experiments::run(args),
         Command::DummyChild(args) => cmd::dummy::child(args),
         Command::DummyUp(args) => cmd::dummy::up(args),
     }

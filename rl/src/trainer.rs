@@ -23,8 +23,11 @@ use std::time::Instant;
 /// What the loop does (the `[run]` and `[replay]` sections of the config).
 #[derive(Debug, Clone)]
 pub struct TrainerConfig {
-    /// Environment steps to run.
+    /// Environment steps to run (the most; see `episodes`).
     pub steps: u64,
+    /// Stop after this many finished training episodes (0: no episode limit), the
+    /// paper's episode budgets (Tables 1–2: 300 / 500 episodes).
+    pub episodes: u64,
     /// Uniformly random actions for this many first steps (exploration warm-up).
     pub random_steps: u64,
     /// Evaluate every this many environment steps (0: only at the end).
@@ -47,6 +50,7 @@ impl Default for TrainerConfig {
     fn default() -> Self {
         Self {
             steps: 20_000,
+            episodes: 0,
             random_steps: 1_000,
             eval_every: 2_000,
             eval_episodes: 10,
@@ -237,7 +241,9 @@ pub fn train<E: Env>(
             evals.push(r);
         };
 
+    let mut last_step = 0;
     for step in 1..=cfg.steps {
+        last_step = step;
         if step <= cfg.random_steps {
             a.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0));
         } else {
@@ -306,6 +312,9 @@ pub fn train<E: Env>(
             ep_len = 0;
             env.reset(None, &mut raw);
             reduce(reducer, &raw, &mut obs);
+            if cfg.episodes > 0 && episodes >= cfg.episodes {
+                break;
+            }
         }
         if step % 1000 == 0 {
             observer.on_progress(step, agent.updates());
@@ -314,14 +323,14 @@ pub fn train<E: Env>(
             run_eval(agent, step, observer, &mut evals);
         }
     }
-    run_eval(agent, cfg.steps, observer, &mut evals);
+    run_eval(agent, last_step, observer, &mut evals);
     let success_rate_50 = if window.is_empty() {
         0.0
     } else {
         window.iter().filter(|w| **w).count() as f64 / window.len() as f64
     };
     Ok(TrainSummary {
-        env_steps: cfg.steps,
+        env_steps: last_step,
         updates: agent.updates(),
         episodes,
         final_eval: evals.last().cloned().unwrap(),

@@ -32,6 +32,7 @@ pub fn make_agent(cfg: &Config, obs_dim: usize, act_dim: usize) -> Box<dyn Agent
 pub fn trainer_config(cfg: &Config) -> TrainerConfig {
     TrainerConfig {
         steps: cfg.run.steps,
+        episodes: cfg.run.episodes,
         random_steps: cfg.run.random_steps,
         eval_every: cfg.run.eval_every,
         eval_episodes: cfg.run.eval_episodes,
@@ -162,7 +163,7 @@ impl Observer for RunObserver {
 }
 
 /// `--run-dir DIR` as given, else `runs/<run.name>` (or `runs/<UTC time>`).
-fn run_dir(cfg: &Config, explicit: Option<&Path>) -> Result<RunDir> {
+pub fn run_dir(cfg: &Config, explicit: Option<&Path>) -> Result<RunDir> {
     Ok(match explicit {
         Some(p) => RunDir::create_or_open(p)?,
         None => {
@@ -173,7 +174,7 @@ fn run_dir(cfg: &Config, explicit: Option<&Path>) -> Result<RunDir> {
 }
 
 /// Trains on a concrete environment type (the generic half of `run`).
-fn train_on<E: Env>(
+pub fn train_on<E: Env>(
     cfg: &Config,
     mut env: E,
     mut eval_env: E,
@@ -202,6 +203,31 @@ fn train_on<E: Env>(
         &mut obs,
     )?;
     obs.finish()?;
+    Ok((summary, agent))
+}
+
+/// Trains `cfg` into `dir` on its environment and saves the final checkpoint when
+/// `run.checkpoint` (what `train` and the experiments share).
+pub fn train_config_run(cfg: &Config, dir: &RunDir) -> Result<(TrainSummary, Box<dyn Agent>)> {
+    let (summary, agent) = match cfg.env.kind {
+        EnvKind::Pendulum => train_on(cfg, Pendulum::default(), Pendulum::default(), dir, false)?,
+        EnvKind::Nav => {
+            let mk =
+                || roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"));
+            train_on(cfg, mk()?, mk()?, dir, true)?
+        }
+        EnvKind::Tracking => {
+            let mk = || {
+                roam_sim::tracking::TrackingEnv::new(cfg.env.tracking.clone())
+                    .map_err(|e| anyhow::anyhow!("[env.tracking] {e}"))
+            };
+            train_on(cfg, mk()?, mk()?, dir, false)?
+        }
+    };
+    if cfg.run.checkpoint {
+        agent.save(&dir.checkpoint_path(summary.updates))?;
+        dir.set_latest(summary.updates)?;
+    }
     Ok((summary, agent))
 }
 
@@ -234,31 +260,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
         dir.path().display()
     );
 
-    let (summary, agent, navigation) = match cfg.env.kind {
-        EnvKind::Pendulum => {
-            let (s, a) = train_on(&cfg, Pendulum::default(), Pendulum::default(), &dir, false)?;
-            (s, a, false)
-        }
-        EnvKind::Nav => {
-            let mk =
-                || roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|e| anyhow::anyhow!("[env.nav] {e}"));
-            let (s, a) = train_on(&cfg, mk()?, mk()?, &dir, true)?;
-            (s, a, true)
-        }
-        EnvKind::Tracking => {
-            let mk = || {
-                roam_sim::tracking::TrackingEnv::new(cfg.env.tracking.clone())
-                    .map_err(|e| anyhow::anyhow!("[env.tracking] {e}"))
-            };
-            let (s, a) = train_on(&cfg, mk()?, mk()?, &dir, false)?;
-            (s, a, false)
-        }
-    };
-
-    if cfg.run.checkpoint {
-        agent.save(&dir.checkpoint_path(summary.updates))?;
-        dir.set_latest(summary.updates)?;
-    }
+    let (summary, _agent) = train_config_run(&cfg, &dir)?;
+    let navigation = cfg.env.kind == EnvKind::Nav;
     let fe = &summary.final_eval;
     tracing::info!(
         "done: final eval return {:.1} ± {:.1} over {} episodes, {} env steps, {} updates, {:.1} s",

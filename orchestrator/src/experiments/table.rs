@@ -1,0 +1,225 @@
+//! `orchestrator experiment table1 | table2 | baseline`: the paper's navigation
+//! learning-curve experiments (§5: Table 1 network structures, Table 2 laser
+//! dimension, the Scene 2 baseline). One spec file per experiment
+//! (`orchestrator/config/experiments/<name>.toml`) names a train config and a list
+//! of variants (each a few `--set` overrides and an episode budget); every variant
+//! is trained with the `train` machinery into its own run directory, and the
+//! experiment writes `curves.csv` (sliding-50 success per episode), `success.svg`
+//! and `summary.json` (first episode reaching each threshold, final success rate).
+
+use crate::config::Config;
+use crate::plot::{PlotOptions, Series, line_plot};
+use crate::run_dir::RunDir;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One experiment spec file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableSpec {
+    /// Plot title.
+    pub title: String,
+    /// The train config every variant starts from, relative to the spec file.
+    pub base: String,
+    /// `--set` overrides applied to every variant (after `base`).
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// Episode budget of a variant that names none.
+    pub episodes: u64,
+    /// Success rates (0..1) whose first episode the summary reports.
+    #[serde(default)]
+    pub thresholds: Vec<f64>,
+    pub variant: Vec<Variant>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    pub label: String,
+    #[serde(default)]
+    pub set: Vec<String>,
+    pub episodes: Option<u64>,
+}
+
+impl TableSpec {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let spec: Self = toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        if spec.variant.is_empty() {
+            bail!("{}: `variant` is empty, needs at least one [[variant]]", path.display());
+        }
+        if spec.episodes == 0 {
+            bail!("{}: `episodes` = 0, must be >= 1", path.display());
+        }
+        if let Some(t) = spec.thresholds.iter().find(|t| !(0.0..=1.0).contains(*t)) {
+            bail!("{}: `thresholds` contains {t}, each must be in [0, 1]", path.display());
+        }
+        Ok(spec)
+    }
+}
+
+/// Command-line overrides of a table run.
+#[derive(Debug, Clone, Default)]
+pub struct TableOverrides {
+    pub episodes: Option<u64>,
+    pub seed: Option<u64>,
+    /// Applied to every variant, last.
+    pub set: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantResult {
+    pub label: String,
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub wall_seconds: f64,
+    pub final_success_rate_50: f64,
+    pub max_success_rate_50: f64,
+    /// Per threshold: `(threshold, first episode reaching it, its env step)`.
+    pub first_reached: Vec<(f64, Option<u64>, Option<u64>)>,
+    pub run_dir: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TableReport {
+    pub title: String,
+    pub seed: u64,
+    pub variants: Vec<VariantResult>,
+    pub out: String,
+}
+
+/// `(episode, env_step, success_rate_50)` rows of a run's `episodes.csv`.
+pub fn read_success_curve(path: &Path) -> Result<Vec<(u64, u64, f64)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |n: &str| {
+        header.iter().position(|h| *h == n).with_context(|| format!("{}: no column `{n}`", path.display()))
+    };
+    let (ce, cs, cr) = (col("episode")?, col("env_step")?, col("success_rate_50")?);
+    let mut out = Vec::new();
+    for (i, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        let get = |c: usize| {
+            f.get(c).with_context(|| format!("{}: line {} has {} fields", path.display(), i + 2, f.len()))
+        };
+        let bad = |c: &str| format!("{}: line {}: bad {c}", path.display(), i + 2);
+        out.push((
+            get(ce)?.parse().with_context(|| bad("episode"))?,
+            get(cs)?.parse().with_context(|| bad("env_step"))?,
+            get(cr)?.parse().with_context(|| bad("success_rate_50"))?,
+        ));
+    }
+    Ok(out)
+}
+
+/// The sliding window counts as reaching a rate only once it holds 50 episodes
+/// (a 1-episode window at 100 % is not a 90 % success rate).
+pub fn first_reaching(curve: &[(u64, u64, f64)], threshold: f64) -> Option<(u64, u64)> {
+    curve.iter().find(|(ep, _, r)| *ep >= 50 && *r >= threshold - 1e-9).map(|(e, s, _)| (*e, *s))
+}
+
+/// Trains every variant of `spec` and writes the curves, plot and summary into `out`.
+pub fn run(spec_path: &Path, spec: &TableSpec, ov: &TableOverrides, out: &Path) -> Result<TableReport> {
+    let base = spec_path.parent().unwrap_or(Path::new(".")).join(&spec.base);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut curves = String::from("variant,episode,env_step,success_rate_50\n");
+    let mut series = Vec::new();
+    let mut results = Vec::new();
+    let mut seed = 0;
+    for (i, v) in spec.variant.iter().enumerate() {
+        let episodes = ov.episodes.or(v.episodes).unwrap_or(spec.episodes);
+        let mut sets = spec.set.clone();
+        sets.extend(v.set.iter().cloned());
+        sets.push(format!("run.episodes={episodes}"));
+        if let Some(s) = ov.seed {
+            sets.push(format!("run.seed={s}"));
+        }
+        sets.extend(ov.set.iter().cloned());
+        let cfg = Config::load(Some(&base), &sets).with_context(|| format!("variant `{}`", v.label))?;
+        seed = cfg.run.seed;
+        let dir = RunDir::create_or_open(&out.join(format!("variant{i}")))?;
+        dir.write_config(&cfg.to_toml()?)?;
+        tracing::info!("variant {i} `{}`: {} for {episodes} episodes", v.label, cfg.algo.kind.as_str());
+        let (summary, _agent) = crate::cmd::train::train_config_run(&cfg, &dir)?;
+        let curve = read_success_curve(&dir.episodes_csv_path())?;
+        for (ep, st, r) in &curve {
+            curves += &format!("{},{ep},{st},{r}\n", v.label.replace(',', ";"));
+        }
+        series.push(Series::new(v.label.clone(), curve.iter().map(|(e, _, r)| (*e as f64, *r)).collect()));
+        let first_reached = spec
+            .thresholds
+            .iter()
+            .map(|t| {
+                let f = first_reaching(&curve, *t);
+                (*t, f.map(|x| x.0), f.map(|x| x.1))
+            })
+            .collect();
+        results.push(VariantResult {
+            label: v.label.clone(),
+            episodes: summary.episodes,
+            env_steps: summary.env_steps,
+            wall_seconds: summary.wall_seconds,
+            final_success_rate_50: curve.last().map_or(0.0, |c| c.2),
+            max_success_rate_50: curve.iter().filter(|c| c.0 >= 50).map(|c| c.2).fold(0.0, f64::max),
+            first_reached,
+            run_dir: dir.path().display().to_string(),
+        });
+    }
+    let write = |name: &str, text: &str| {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    write("curves.csv", &curves)?;
+    let mut o = PlotOptions::new(&spec.title, "episode", "success rate (sliding 50 episodes)");
+    o.y_range = Some((0.0, 1.0));
+    write("success.svg", &line_plot(&series, &o))?;
+    let report =
+        TableReport { title: spec.title.clone(), seed, variants: results, out: out.display().to_string() };
+    write("summary.json", &serde_json::to_string_pretty(&report)?)?;
+    Ok(report)
+}
+
+pub fn format_table(r: &TableReport) -> String {
+    let mut s = format!("{} (seed {})\n", r.title, r.seed);
+    for v in &r.variants {
+        s += &format!(
+            "{:<28} episodes {:>5}  steps {:>8}  final {:>5.1}%  max {:>5.1}%  {:>7.1} s",
+            v.label,
+            v.episodes,
+            v.env_steps,
+            100.0 * v.final_success_rate_50,
+            100.0 * v.max_success_rate_50,
+            v.wall_seconds
+        );
+        for (t, ep, st) in &v.first_reached {
+            match (ep, st) {
+                (Some(e), Some(st)) => s += &format!("  {:.0}% at episode {e} (step {st})", 100.0 * t),
+                _ => s += &format!("  {:.0}% not reached", 100.0 * t),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Resolves `orchestrator/config/experiments/<name>.toml` (or `--config`).
+pub fn spec_path(name: &str, explicit: Option<&Path>) -> PathBuf {
+    explicit.map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("config/experiments").join(format!("{name}.toml")),
+        Path::to_path_buf,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threshold_needs_a_full_window() {
+        let c = vec![(1, 10, 1.0), (50, 500, 0.88), (51, 510, 0.9), (52, 520, 0.92)];
+        assert_eq!(first_reaching(&c, 0.9), Some((51, 510)));
+        assert_eq!(first_reaching(&c, 0.95), None);
+    }
+}

@@ -1,0 +1,241 @@
+//! `orchestrator experiment tracking`: the paper's §6 experiment. Trains a TD3
+//! tracking controller on the circle under the configured disturbance (the `train
+//! --env tracking` machinery), then runs it, the PD controller and the Kanayama law
+//! through `roam_sim::tracking::evaluate` on exactly the same configuration and
+//! episode seed, prints RMS / max position error after convergence side by side,
+//! and writes one CSV per controller plus SVG figures like the paper's Figs. 12–17.
+
+use crate::config::{Config, EnvKind};
+use crate::plot::{PlotOptions, Series, line_plot};
+use anyhow::{Context, Result};
+use roam_rl::agent::Agent;
+use roam_sim::tracking::tracking_env::{OBS_DIM, write_observation};
+use roam_sim::tracking::{
+    EvalOptions, Evaluation, KanayamaController, KanayamaGains, PdController, PdGains, Reference,
+    RobotState, TrackingConfig, TrackingController, evaluate, to_csv,
+};
+use std::path::{Path, PathBuf};
+
+/// A trained actor as a [`TrackingController`]: it builds the environment's eq. 36
+/// observation with [`write_observation`] (remembering its own previous action,
+/// as the environment does) and outputs the deterministic policy action.
+pub struct PolicyController<'a> {
+    agent: &'a mut dyn Agent,
+    cfg: TrackingConfig,
+    prev_action: [f64; 2],
+    obs: [f32; OBS_DIM],
+    action: [f32; 2],
+}
+
+impl<'a> PolicyController<'a> {
+    pub fn new(agent: &'a mut dyn Agent, cfg: &TrackingConfig) -> Self {
+        Self { agent, cfg: cfg.clone(), prev_action: [0.0; 2], obs: [0.0; OBS_DIM], action: [0.0; 2] }
+    }
+
+    /// The observation the policy saw at the last `control` call.
+    pub fn last_observation(&self) -> &[f32; OBS_DIM] {
+        &self.obs
+    }
+}
+
+impl TrackingController for PolicyController<'_> {
+    fn reset(&mut self) {
+        self.prev_action = [0.0; 2];
+    }
+
+    fn control(&mut self, state: &RobotState, reference: &Reference, _dt: f64) -> [f32; 2] {
+        write_observation(&self.cfg, state, reference, self.prev_action, &mut self.obs);
+        self.agent.act(&self.obs, false, &mut self.action);
+        // The environment clamps to [-1, 1] and remembers the clamped action (NaN → 0).
+        self.prev_action = std::array::from_fn(|i| {
+            let x = self.action[i];
+            if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 }
+        });
+        self.action
+    }
+}
+
+/// Options of one tracking experiment.
+#[derive(Debug, Clone)]
+pub struct TrackingExperiment {
+    /// The train config (env.kind must be `tracking`).
+    pub config: Config,
+    /// Output directory (CSV, SVG, summary.json).
+    pub out: PathBuf,
+    /// Evaluation episode: duration, convergence time, seed.
+    pub eval: EvalOptions,
+}
+
+/// Errors of the three controllers.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ControllerResult {
+    pub controller: String,
+    pub rms_position: f64,
+    pub max_position: f64,
+    pub rms_x: f64,
+    pub rms_y: f64,
+    pub max_x: f64,
+    pub max_y: f64,
+    pub radius_error_rms: f64,
+    pub wheel_left_rms: f64,
+    pub wheel_right_rms: f64,
+    pub total_reward: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrackingReport {
+    pub seed: u64,
+    pub train_steps: u64,
+    pub train_wall_seconds: f64,
+    pub eval_seed: u64,
+    pub duration: f64,
+    pub convergence_time: f64,
+    pub results: Vec<ControllerResult>,
+    pub out: String,
+}
+
+fn result(name: &str, e: &Evaluation) -> ControllerResult {
+    let r = &e.errors;
+    ControllerResult {
+        controller: name.to_string(),
+        rms_position: r.rms_position,
+        max_position: r.max_position,
+        rms_x: r.rms_x,
+        rms_y: r.rms_y,
+        max_x: r.max_x,
+        max_y: r.max_y,
+        radius_error_rms: r.radius_error_rms,
+        wheel_left_rms: r.wheel_left_rms,
+        wheel_right_rms: r.wheel_right_rms,
+        total_reward: e.total_reward,
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Writes the figures (Figs. 12–17 of the paper) for the evaluated controllers.
+pub fn write_figures(out: &Path, runs: &[(&str, &Evaluation)]) -> Result<()> {
+    let pick = |e: &Evaluation, f: fn(&roam_sim::tracking::TrackingSample) -> (f64, f64)| {
+        e.samples.iter().map(f).collect::<Vec<_>>()
+    };
+    let Some((_, first)) = runs.first() else { return Ok(()) };
+    // Figs. 12–13: trajectories vs the reference.
+    let mut traj = vec![Series::new("reference", pick(first, |s| (s.x_ref, s.y_ref))).dashed()];
+    traj.extend(runs.iter().map(|(n, e)| Series::new(*n, pick(e, |s| (s.x, s.y)))));
+    let mut o = PlotOptions::new("Trajectory vs reference (circle, disturbance)", "x [m]", "y [m]");
+    o.equal_axes = true;
+    write(&out.join("trajectory.svg"), &line_plot(&traj, &o))?;
+    // Figs. 14–17: errors over time.
+    type Pick = fn(&roam_sim::tracking::TrackingSample) -> (f64, f64);
+    let figs: [(&str, &str, &str, Pick); 4] = [
+        ("error_x.svg", "X position error x_ref − x", "error [m]", |s| (s.t, s.error_x)),
+        ("error_y.svg", "Y position error y_ref − y", "error [m]", |s| (s.t, s.error_y)),
+        ("wheel_left_error.svg", "Left wheel speed error", "error [rad/s]", |s| {
+            (s.t, s.wheel_left_ref - s.wheel_left)
+        }),
+        ("wheel_right_error.svg", "Right wheel speed error", "error [rad/s]", |s| {
+            (s.t, s.wheel_right_ref - s.wheel_right)
+        }),
+    ];
+    for (file, title, y, f) in figs {
+        let series: Vec<Series> = runs.iter().map(|(n, e)| Series::new(*n, pick(e, f))).collect();
+        write(&out.join(file), &line_plot(&series, &PlotOptions::new(title, "t [s]", y)))?;
+    }
+    Ok(())
+}
+
+/// Trains TD3, evaluates the three controllers, writes CSV/SVG/summary.json.
+pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
+    let cfg = &exp.config;
+    anyhow::ensure!(
+        cfg.env.kind == EnvKind::Tracking,
+        "experiment tracking: env.kind = \"{}\", must be \"tracking\"",
+        cfg.env.kind.as_str()
+    );
+    anyhow::ensure!(cfg.env.laser_bins == 0, "experiment tracking: env.laser_bins must be 0 (no lidar)");
+    std::fs::create_dir_all(&exp.out).with_context(|| format!("creating {}", exp.out.display()))?;
+    let dir = crate::run_dir::RunDir::create_or_open(&exp.out.join("train"))?;
+    dir.write_config(&cfg.to_toml()?)?;
+    let tcfg = &cfg.env.tracking;
+    let (summary, mut agent) = crate::cmd::train::train_config_run(cfg, &dir)?;
+
+    let ev = |c: &mut dyn TrackingController| {
+        evaluate(tcfg, c, &exp.eval).map_err(|e| anyhow::anyhow!("tracking evaluation: {e}"))
+    };
+    let td3 = ev(&mut PolicyController::new(agent.as_mut(), tcfg))?;
+    let pd = ev(&mut PdController::new(PdGains::default(), &tcfg.robot))?;
+    let kan = ev(&mut KanayamaController::new(KanayamaGains::default(), &tcfg.robot))?;
+    let name = cfg.algo.kind.as_str().to_uppercase();
+    let runs = [(name.as_str(), &td3), ("PD", &pd), ("Kanayama", &kan)];
+    for (n, e) in &runs {
+        write(&exp.out.join(format!("tracking_{}.csv", n.to_lowercase())), &to_csv(&e.samples))?;
+    }
+    write_figures(&exp.out, &runs)?;
+    let report = TrackingReport {
+        seed: cfg.run.seed,
+        train_steps: summary.env_steps,
+        train_wall_seconds: summary.wall_seconds,
+        eval_seed: exp.eval.seed,
+        duration: exp.eval.duration,
+        convergence_time: exp.eval.convergence_time,
+        results: runs.iter().map(|(n, e)| result(n, e)).collect(),
+        out: exp.out.display().to_string(),
+    };
+    write(&exp.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
+    Ok(report)
+}
+
+/// The side-by-side table printed by the command.
+pub fn format_table(r: &TrackingReport) -> String {
+    let mut s = format!(
+        "tracking after convergence (t ≥ {} s of {} s, eval seed {}; TD3 trained {} steps, seed {}, {:.1} s)\n\
+         {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}\n",
+        r.convergence_time,
+        r.duration,
+        r.eval_seed,
+        r.train_steps,
+        r.seed,
+        r.train_wall_seconds,
+        "controller",
+        "rms pos m",
+        "max pos m",
+        "max x m",
+        "max y m",
+        "radius rms m"
+    );
+    for c in &r.results {
+        s += &format!(
+            "{:<10} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>12.4}\n",
+            c.controller, c.rms_position, c.max_position, c.max_x, c.max_y, c.radius_error_rms
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roam_rl::td3::{Td3, Td3Config};
+    use roam_sim::Env;
+    use roam_sim::tracking::TrackingEnv;
+
+    /// The adapter sees exactly the environment's observation at every step when it
+    /// drives the environment itself.
+    #[test]
+    fn policy_controller_observation_matches_the_env() {
+        let cfg = TrackingConfig::default();
+        let mut env = TrackingEnv::new(cfg.clone()).unwrap();
+        let mut agent = Td3::new(OBS_DIM, 2, Td3Config::default(), 3);
+        let mut c = PolicyController::new(&mut agent, &cfg);
+        c.reset();
+        let mut obs = [0f32; OBS_DIM];
+        env.reset(Some(5), &mut obs);
+        for _ in 0..50 {
+            let a = c.control(env.state(), env.reference(), cfg.control_period);
+            assert_eq!(c.last_observation(), &obs);
+            env.step(&a, &mut obs);
+        }
+    }
+}

@@ -1,0 +1,239 @@
+//! SVG line plots for the experiments (`orchestrator experiment ...`): one pure
+//! function from named series to an SVG document with axes, ticks, axis labels and
+//! a legend. Every experiment figure (tracking Figs. 12–17, success-rate curves of
+//! the tables) goes through [`line_plot`], so they share one look.
+
+use std::fmt::Write;
+
+/// One polyline of a plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    /// Dashed stroke (used for references).
+    pub dashed: bool,
+}
+
+impl Series {
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self { label: label.into(), points, dashed: false }
+    }
+
+    pub fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
+    }
+}
+
+/// Titles and axis options of a plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Same scale on both axes (trajectory plots), else each axis fills the frame.
+    pub equal_axes: bool,
+    /// Fixed y range, else from the data.
+    pub y_range: Option<(f64, f64)>,
+}
+
+impl PlotOptions {
+    pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
+        Self {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            equal_axes: false,
+            y_range: None,
+        }
+    }
+}
+
+const WIDTH: f64 = 720.0;
+const HEIGHT: f64 = 480.0;
+const LEFT: f64 = 70.0;
+const RIGHT: f64 = 20.0;
+const TOP: f64 = 40.0;
+const BOTTOM: f64 = 55.0;
+/// Colour-blind-safe palette (Okabe–Ito).
+const COLOURS: [&str; 8] = ["#000000", "#E69F00", "#56B4E9", "#009E73", "#D55E00", "#0072B2", "#CC79A7", "#F0E442"];
+
+/// A "nice" tick step (1, 2 or 5 × 10^k) giving about `n` ticks over `span`.
+fn tick_step(span: f64, n: f64) -> f64 {
+    let raw = (span / n).max(f64::MIN_POSITIVE);
+    let mag = 10f64.powf(raw.log10().floor());
+    let f = raw / mag;
+    mag * if f < 1.5 {
+        1.0
+    } else if f < 3.5 {
+        2.0
+    } else if f < 7.5 {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn fmt_tick(v: f64, step: f64) -> String {
+    let decimals = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
+    format!("{v:.decimals$}")
+}
+
+/// Data range of all finite points, widened when degenerate.
+fn range(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in series.iter().flat_map(|s| s.points.iter()) {
+        let v = pick(p);
+        if v.is_finite() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    (lo, hi)
+}
+
+/// Renders `series` as an SVG document (a `String`); non-finite points break a line.
+pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
+    let (pw, ph) = (WIDTH - LEFT - RIGHT, HEIGHT - TOP - BOTTOM);
+    let (mut x0, mut x1) = range(series, |p| p.0);
+    let (mut y0, mut y1) = opts.y_range.unwrap_or_else(|| range(series, |p| p.1));
+    if opts.equal_axes {
+        // Grow the shorter span so one metre is the same length on both axes.
+        let scale = ((x1 - x0) / pw).max((y1 - y0) / ph);
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        (x0, x1) = (cx - scale * pw / 2.0, cx + scale * pw / 2.0);
+        (y0, y1) = (cy - scale * ph / 2.0, cy + scale * ph / 2.0);
+    } else {
+        let pad = 0.03 * (y1 - y0);
+        (y0, y1) = (y0 - pad, y1 + pad);
+    }
+    let sx = |x: f64| LEFT + (x - x0) / (x1 - x0) * pw;
+    let sy = |y: f64| TOP + ph - (y - y0) / (y1 - y0) * ph;
+
+    let mut s = String::with_capacity(4096 + series.iter().map(|s| s.points.len() * 16).sum::<usize>());
+    let _ = write!(
+        s,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"{HEIGHT}\" \
+         viewBox=\"0 0 {WIDTH} {HEIGHT}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+         <text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{}</text>\n",
+        WIDTH / 2.0,
+        escape(&opts.title)
+    );
+    // Ticks and grid.
+    let xs = tick_step(x1 - x0, 8.0);
+    let mut t = (x0 / xs).ceil() * xs;
+    while t <= x1 + 1e-9 * xs {
+        let px = sx(t);
+        let _ = writeln!(
+            s,
+            "<line x1=\"{px:.1}\" y1=\"{TOP}\" x2=\"{px:.1}\" y2=\"{:.1}\" stroke=\"#e0e0e0\"/>\
+             <text x=\"{px:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>",
+            TOP + ph,
+            TOP + ph + 16.0,
+            fmt_tick(t, xs)
+        );
+        t += xs;
+    }
+    let ys = tick_step(y1 - y0, 6.0);
+    let mut t = (y0 / ys).ceil() * ys;
+    while t <= y1 + 1e-9 * ys {
+        let py = sy(t);
+        let _ = writeln!(
+            s,
+            "<line x1=\"{LEFT}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"#e0e0e0\"/>\
+             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
+            LEFT + pw,
+            LEFT - 6.0,
+            py + 4.0,
+            fmt_tick(t, ys)
+        );
+        t += ys;
+    }
+    let _ = write!(
+        s,
+        "<rect x=\"{LEFT}\" y=\"{TOP}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"black\"/>\n\
+         <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>\n\
+         <text x=\"16\" y=\"{:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {:.1})\">{}</text>\n",
+        LEFT + pw / 2.0,
+        HEIGHT - 14.0,
+        escape(&opts.x_label),
+        TOP + ph / 2.0,
+        TOP + ph / 2.0,
+        escape(&opts.y_label)
+    );
+    // Lines, clipped to the frame.
+    let _ = writeln!(
+        s,
+        "<clipPath id=\"frame\"><rect x=\"{LEFT}\" y=\"{TOP}\" width=\"{pw}\" height=\"{ph}\"/></clipPath>"
+    );
+    for (i, ser) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let dash = if ser.dashed { " stroke-dasharray=\"6 4\"" } else { "" };
+        let mut d = String::new();
+        let mut pen_down = false;
+        for &(x, y) in &ser.points {
+            if !(x.is_finite() && y.is_finite()) {
+                pen_down = false;
+                continue;
+            }
+            let _ = write!(d, "{}{:.1},{:.1} ", if pen_down { "L" } else { "M" }, sx(x), sy(y));
+            pen_down = true;
+        }
+        let _ = writeln!(
+            s,
+            "<path d=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\"{dash} clip-path=\"url(#frame)\"/>",
+            d.trim_end()
+        );
+        // Legend entry, top right inside the frame.
+        let ly = TOP + 16.0 + 16.0 * i as f64;
+        let lx = LEFT + pw - 170.0;
+        let _ = writeln!(
+            s,
+            "<line x1=\"{lx:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{colour}\" stroke-width=\"2\"{dash}/>\
+             <text x=\"{:.1}\" y=\"{ly:.1}\">{}</text>",
+            ly - 4.0,
+            lx + 24.0,
+            ly - 4.0,
+            lx + 30.0,
+            escape(&ser.label)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plot_has_one_path_and_legend_entry_per_series() {
+        let a = Series::new("a<b", vec![(0.0, 0.0), (1.0, 2.0), (f64::NAN, 1.0), (2.0, 1.0)]);
+        let b = Series::new("ref", vec![(0.0, 1.0), (2.0, 1.0)]).dashed();
+        let svg = line_plot(&[a, b], &PlotOptions::new("t", "x", "y"));
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches("<path").count(), 2);
+        assert!(svg.contains("a&lt;b") && svg.contains(">ref<"));
+        // The NaN breaks the first line into two pieces.
+        let first = svg.lines().find(|l| l.starts_with("<path")).unwrap();
+        assert_eq!(first.matches('M').count(), 2, "{first}");
+    }
+
+    #[test]
+    fn ticks_are_nice_numbers() {
+        assert_eq!(tick_step(10.0, 5.0), 2.0);
+        assert_eq!(tick_step(1.0, 8.0), 0.1);
+        assert_eq!(tick_step(300.0, 8.0), 50.0);
+    }
+}

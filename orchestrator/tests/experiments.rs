@@ -1,0 +1,123 @@
+//! The experiment commands end to end on tiny budgets (seconds): they run through
+//! the real command line, and their CSV, SVG and JSON outputs exist and parse.
+
+use clap::Parser;
+use roam_orchestrator::cli::{Cli, Command};
+use roam_orchestrator::experiments;
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("roam-exp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run(args: &[&str]) {
+    let cli = Cli::try_parse_from(args).unwrap();
+    let Command::Experiment(a) = cli.command else { panic!("not an experiment command") };
+    experiments::run(a).unwrap();
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn assert_svg(path: &Path) {
+    let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>") && s.contains("<path"), "{}", path.display());
+}
+
+/// Small networks and no-wait learning so a few hundred steps do a few updates.
+const TINY: [&str; 10] = [
+    "--set",
+    "network.hidden=[8,8]",
+    "--set",
+    "replay.min_size=64",
+    "--set",
+    "run.random_steps=64",
+    "--set",
+    "algo.td3.batch_size=32",
+    "--set",
+    "run.eval_episodes=1",
+];
+
+#[test]
+fn tracking_experiment_runs_end_to_end() {
+    let out = tmp("tracking");
+    let o = out.to_str().unwrap();
+    let mut args = vec!["orchestrator", "experiment", "tracking", "--steps", "300", "--duration", "4"];
+    args.extend(["--convergence-time", "2", "--out", o, "--seed", "1"]);
+    args.extend(TINY);
+    run(&args);
+    let s = json(&out.join("summary.json"));
+    let names: Vec<&str> = s["results"].as_array().unwrap().iter().map(|r| r["controller"].as_str().unwrap()).collect();
+    assert_eq!(names, ["TD3", "PD", "Kanayama"]);
+    for r in s["results"].as_array().unwrap() {
+        assert!(r["rms_position"].as_f64().unwrap().is_finite());
+        assert!(r["max_position"].as_f64().unwrap() >= r["rms_position"].as_f64().unwrap());
+    }
+    for c in ["td3", "pd", "kanayama"] {
+        let csv = std::fs::read_to_string(out.join(format!("tracking_{c}.csv"))).unwrap();
+        // Header + the start sample + 40 control periods of 0.1 s.
+        assert_eq!(csv.lines().count(), 1 + 1 + 40, "{c}");
+        assert!(csv.lines().nth(5).unwrap().split(',').all(|f| f.parse::<f64>().is_ok()));
+    }
+    for f in ["trajectory", "error_x", "error_y", "wheel_left_error", "wheel_right_error"] {
+        assert_svg(&out.join(format!("{f}.svg")));
+    }
+    assert!(out.join("train/episodes.csv").exists() || out.join("train/eval.csv").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn table_runs(name: &str, variants: usize) {
+    let out = tmp(name);
+    let o = out.to_str().unwrap();
+    let mut args = vec!["orchestrator", "experiment", name, "--episodes", "2", "--out", o];
+    args.extend(TINY);
+    args.extend(["--set", "algo.ddpg.batch_size=32", "--set", "algo.ddqn.batch_size=32"]);
+    run(&args);
+    let s = json(&out.join("summary.json"));
+    let v = s["variants"].as_array().unwrap();
+    assert_eq!(v.len(), variants);
+    for r in v {
+        assert_eq!(r["episodes"].as_u64(), Some(2), "{r}");
+    }
+    let curves = std::fs::read_to_string(out.join("curves.csv")).unwrap();
+    assert_eq!(curves.lines().count(), 1 + 2 * variants);
+    for l in curves.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        assert!(f[1].parse::<u64>().is_ok() && f[3].parse::<f64>().is_ok(), "{l}");
+    }
+    assert_svg(&out.join("success.svg"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn table1_runs_end_to_end() {
+    table_runs("table1", 5);
+}
+
+#[test]
+fn table2_runs_end_to_end() {
+    table_runs("table2", 6);
+}
+
+#[test]
+fn baseline_runs_end_to_end() {
+    table_runs("baseline", 1);
+}
+
+#[test]
+fn a_bad_spec_names_the_file_and_key() {
+    let dir = tmp("badspec");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("t.toml");
+    std::fs::write(&p, "title = \"x\"\nbase = \"b.toml\"\nepisodes = 3\nthresholds = [1.5]\n[[variant]]\nlabel = \"a\"\n")
+        .unwrap();
+    let e = experiments::table::TableSpec::load(&p).unwrap_err().to_string();
+    assert!(e.contains("t.toml") && e.contains("thresholds") && e.contains("1.5"), "{e}");
+    std::fs::write(&p, "title = \"x\"\nbase = \"b.toml\"\nepisode = 3\n").unwrap();
+    let e = format!("{:#}", experiments::table::TableSpec::load(&p).unwrap_err());
+    assert!(e.contains("t.toml") && e.contains("episode"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
