@@ -56,7 +56,8 @@ const RIGHT: f64 = 20.0;
 const TOP: f64 = 40.0;
 const BOTTOM: f64 = 55.0;
 /// Colour-blind-safe palette (Okabe–Ito).
-const COLOURS: [&str; 8] = ["#000000", "#E69F00", "#56B4E9", "#009E73", "#D55E00", "#0072B2", "#CC79A7", "#F0E442"];
+const COLOURS: [&str; 8] =
+    ["#000000", "#E69F00", "#56B4E9", "#009E73", "#D55E00", "#0072B2", "#CC79A7", "#F0E442"];
 
 /// A "nice" tick step (1, 2 or 5 × 10^k) giving about `n` ticks over `span`.
 fn tick_step(span: f64, n: f64) -> f64 {

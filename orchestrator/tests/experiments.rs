@@ -24,7 +24,11 @@ fn json(path: &Path) -> serde_json::Value {
 
 fn assert_svg(path: &Path) {
     let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>") && s.contains("<path"), "{}", path.display());
+    assert!(
+        s.starts_with("<svg") && s.trim_end().ends_with("</svg>") && s.contains("<path"),
+        "{}",
+        path.display()
+    );
 }
 
 /// Small networks and no-wait learning so a few hundred steps do a few updates.
@@ -50,7 +54,8 @@ fn tracking_experiment_runs_end_to_end() {
     args.extend(TINY);
     run(&args);
     let s = json(&out.join("summary.json"));
-    let names: Vec<&str> = s["results"].as_array().unwrap().iter().map(|r| r["controller"].as_str().unwrap()).collect();
+    let names: Vec<&str> =
+        s["results"].as_array().unwrap().iter().map(|r| r["controller"].as_str().unwrap()).collect();
     assert_eq!(names, ["TD3", "PD", "Kanayama"]);
     for r in s["results"].as_array().unwrap() {
         assert!(r["rms_position"].as_f64().unwrap().is_finite());
@@ -112,8 +117,11 @@ fn a_bad_spec_names_the_file_and_key() {
     let dir = tmp("badspec");
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("t.toml");
-    std::fs::write(&p, "title = \"x\"\nbase = \"b.toml\"\nepisodes = 3\nthresholds = [1.5]\n[[variant]]\nlabel = \"a\"\n")
-        .unwrap();
+    std::fs::write(
+        &p,
+        "title = \"x\"\nbase = \"b.toml\"\nepisodes = 3\nthresholds = [1.5]\n[[variant]]\nlabel = \"a\"\n",
+    )
+    .unwrap();
     let e = experiments::table::TableSpec::load(&p).unwrap_err().to_string();
     assert!(e.contains("t.toml") && e.contains("thresholds") && e.contains("1.5"), "{e}");
     std::fs::write(&p, "title = \"x\"\nbase = \"b.toml\"\nepisode = 3\n").unwrap();

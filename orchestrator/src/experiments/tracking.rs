@@ -11,8 +11,8 @@ use anyhow::{Context, Result};
 use roam_rl::agent::Agent;
 use roam_sim::tracking::tracking_env::{OBS_DIM, write_observation};
 use roam_sim::tracking::{
-    EvalOptions, Evaluation, KanayamaController, KanayamaGains, PdController, PdGains, Reference,
-    RobotState, TrackingConfig, TrackingController, evaluate, to_csv,
+    EvalOptions, Evaluation, KanayamaController, KanayamaGains, PdController, PdGains, Reference, RobotState,
+    TrackingConfig, TrackingController, evaluate, to_csv,
 };
 use std::path::{Path, PathBuf};
 
