@@ -129,3 +129,37 @@ fn a_bad_spec_names_the_file_and_key() {
     assert!(e.contains("t.toml") && e.contains("episode"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn nmf_experiment_runs_end_to_end() {
+    let out = tmp("nmf");
+    let o = out.to_str().unwrap();
+    run(&["orchestrator", "experiment", "nmf", "--features", "5,10", "--train-scans", "40", "--test-scans", "10",
+        "--iters", "20", "--out", o]);
+    let csv = std::fs::read_to_string(out.join("nmf.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    for l in csv.lines().skip(1) {
+        let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(f[1] > 0.0 && f[1] < 1.0 && f[2] > 0.0 && f[2] < 1.0, "{l}");
+    }
+    assert_svg(&out.join("nmf.svg"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn prm_experiment_runs_end_to_end() {
+    let out = tmp("prm");
+    let o = out.to_str().unwrap();
+    let mut args = vec!["orchestrator", "experiment", "prm", "--steps", "300", "--out", o];
+    args.extend(TINY);
+    run(&args);
+    let s = json(&out.join("summary.json"));
+    let r = s["results"].as_array().unwrap();
+    assert_eq!(r[0]["strategy"].as_str(), Some("value-linkage"));
+    assert_eq!(r[1]["strategy"].as_str(), Some("straight-line"));
+    for x in r {
+        assert!(x["hop_successes"].as_u64() <= x["hops"].as_u64(), "{x}");
+        assert!(x["queries"].as_u64() == Some(20), "{x}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -4,11 +4,13 @@
 //! variants from a spec file under `orchestrator/config/experiments/` and plot their
 //! sliding-50 success rates. Figures go through [`crate::plot`].
 
+pub mod nmf;
+pub mod prm;
 pub mod table;
 pub mod tracking;
 
 use crate::config::Config;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -28,6 +30,66 @@ pub enum ExperimentCommand {
     Table2(TableArgs),
     /// Baseline: TD3 on Scene 2 for 1000 episodes; first episode at 80 % and 90 % success.
     Baseline(TableArgs),
+    /// Scan reduction: NMF features vs min-pooling, reconstruction error on held-out NavEnv scans.
+    Nmf(NmfArgs),
+    /// PRM with value-function linkage (trained TD3 actor + critic) vs straight-line checking.
+    Prm(PrmArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PrmArgs {
+    /// PrmExperimentConfig TOML (default orchestrator/config/experiments/prm.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Train config of the TD3 policy (default orchestrator/config/nav_scene1.toml).
+    #[arg(long)]
+    pub train_config: Option<PathBuf>,
+    /// Scene of training and planning.
+    #[arg(long, default_value_t = 2)]
+    pub scene: u32,
+    /// Training steps (overrides run.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Use this TD3 checkpoint (trained with the same config) instead of training.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Override any train key: --set section.key=value (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory (default runs/prm-scene<N>-seed<S>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct NmfArgs {
+    /// Navigation scene the scans are recorded in (1, 2 or 3).
+    #[arg(long, default_value_t = 2)]
+    pub scene: u32,
+    /// Lidar beams of a scan.
+    #[arg(long, default_value_t = 60)]
+    pub beams: usize,
+    /// Feature counts (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "5,10,20,30")]
+    pub features: Vec<usize>,
+    #[arg(long, default_value_t = 300)]
+    pub train_scans: usize,
+    #[arg(long, default_value_t = 100)]
+    pub test_scans: usize,
+    /// Lee–Seung iterations of the fit.
+    #[arg(long, default_value_t = 150)]
+    pub iters: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory (default runs/nmf-scene<N>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -84,6 +146,8 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
         ExperimentCommand::Table1(a) => run_table("table1", a),
         ExperimentCommand::Table2(a) => run_table("table2", a),
         ExperimentCommand::Baseline(a) => run_table("baseline", a),
+        ExperimentCommand::Nmf(a) => run_nmf(a),
+        ExperimentCommand::Prm(a) => run_prm(a),
     }
 }
 
@@ -124,6 +188,60 @@ fn run_table(name: &str, a: TableArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", table::format_table(&report));
+    }
+    Ok(())
+}
+
+fn run_nmf(a: NmfArgs) -> Result<()> {
+    let e = nmf::NmfExperiment {
+        scene: a.scene,
+        beams: a.beams,
+        features: a.features,
+        train_scans: a.train_scans,
+        test_scans: a.test_scans,
+        iters: a.iters,
+        seed: a.seed,
+        out: a.out.unwrap_or_else(|| PathBuf::from(format!("runs/nmf-scene{}", a.scene))),
+    };
+    let rows = nmf::run(&e)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&rows)?);
+    } else {
+        println!("features  NMF error  min-pool error  (scene {}, {} beams)", e.scene, e.beams);
+        for r in &rows {
+            println!("{:>8}  {:>9.4}  {:>14.4}", r.features, r.nmf_error, r.min_pool_error);
+        }
+    }
+    Ok(())
+}
+
+fn run_prm(a: PrmArgs) -> Result<()> {
+    let spec = table::spec_path("prm", a.config.as_deref());
+    let text = std::fs::read_to_string(&spec).with_context(|| format!("reading {}", spec.display()))?;
+    let prm = roam_plan::experiment::PrmExperimentConfig::from_toml_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", spec.display()))?;
+    let train = a.train_config.unwrap_or_else(|| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/nav_scene1.toml")
+    });
+    let mut sets = vec![format!("env.scene={}", a.scene), format!("run.seed={}", a.seed)];
+    if let Some(s) = a.steps {
+        sets.push(format!("run.steps={s}"));
+    }
+    sets.extend(a.set);
+    let config = Config::load(Some(&train), &sets)?;
+    let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/prm-scene{}-seed{}", a.scene, a.seed)));
+    let r = prm::run(&prm::PrmExperiment { config, checkpoint: a.checkpoint, prm, out })?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("PRM on scene {} with {}", r.scene, r.checkpoint);
+        for s in &r.results {
+            println!(
+                "{:<14} edges {:>5}  paths {}/{}  hops {}/{} ({:.0}%)  goals {}",
+                s.strategy, s.edges, s.paths_found, s.queries, s.hop_successes, s.hops,
+                100.0 * s.hop_success_rate, s.goals_reached
+            );
+        }
     }
     Ok(())
 }

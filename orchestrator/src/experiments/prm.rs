@@ -1,0 +1,146 @@
+//! `orchestrator experiment prm`: global planning (PAPER.md §4) — a PRM whose
+//! edges are judged by value-function linkage (eq. 27) with a trained TD3 actor and
+//! critic, against plain straight-line collision checking, both driven hop by hop
+//! by the same actor (`roam_plan::experiment::compare_prm`). Trains a navigation
+//! TD3 (or loads `--checkpoint`), writes `summary.json`.
+
+use crate::config::{AlgoKind, Config, EnvKind};
+use crate::run_dir::RunDir;
+use anyhow::{Context, Result, bail};
+use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
+use roam_plan::{ActionValue, LocalPolicy};
+use roam_rl::agent::Agent;
+use roam_rl::nn::Mlp;
+use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::td3::Td3;
+use std::path::PathBuf;
+
+/// The trained actor on raw NavEnv observations (min-pooled as in training).
+pub struct ActorPolicy {
+    reducer: Option<MinPool>,
+    actor: Mlp,
+    buf: Vec<f32>,
+}
+
+impl LocalPolicy for ActorPolicy {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        match &self.reducer {
+            Some(r) => r.reduce(obs, &mut self.buf),
+            None => self.buf.copy_from_slice(obs),
+        }
+        action.copy_from_slice(self.actor.forward(&self.buf, 1));
+    }
+}
+
+/// The first trained critic `Q₁(s, a)` on raw NavEnv observations.
+pub struct CriticValue {
+    reducer: Option<MinPool>,
+    critic: Mlp,
+    obs_dim: usize,
+    buf: Vec<f32>,
+}
+
+impl ActionValue for CriticValue {
+    fn q(&mut self, obs: &[f32], action: &[f32]) -> f32 {
+        let d = self.obs_dim;
+        match &self.reducer {
+            Some(r) => r.reduce(obs, &mut self.buf[..d]),
+            None => self.buf[..d].copy_from_slice(obs),
+        }
+        self.buf[d..].copy_from_slice(action);
+        self.critic.forward(&self.buf, 1)[0]
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct PrmExperiment {
+    /// Train config (env.kind must be nav, algo td3).
+    pub config: Config,
+    /// Use this checkpoint instead of training.
+    pub checkpoint: Option<PathBuf>,
+    pub prm: PrmExperimentConfig,
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PrmReport {
+    pub checkpoint: String,
+    pub scene: u32,
+    pub results: Vec<StrategyRow>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StrategyRow {
+    pub strategy: String,
+    pub edges: usize,
+    pub pairs_checked: usize,
+    pub queries: usize,
+    pub paths_found: usize,
+    pub mean_path_length: f64,
+    pub hops: usize,
+    pub hop_successes: usize,
+    pub hop_success_rate: f64,
+    pub goals_reached: usize,
+}
+
+fn row(s: &StrategyResult) -> StrategyRow {
+    StrategyRow {
+        strategy: s.strategy.to_string(),
+        edges: s.edges,
+        pairs_checked: s.pairs_checked,
+        queries: s.queries,
+        paths_found: s.paths_found,
+        mean_path_length: s.mean_path_length,
+        hops: s.hops,
+        hop_successes: s.hop_successes,
+        hop_success_rate: s.hop_success_rate(),
+        goals_reached: s.goals_reached,
+    }
+}
+
+pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
+    let cfg = &e.config;
+    if cfg.env.kind != EnvKind::Nav || cfg.algo.kind != AlgoKind::Td3 {
+        bail!(
+            "experiment prm: needs env.kind = \"nav\" and algo.kind = \"td3\" (got {} / {})",
+            cfg.env.kind.as_str(),
+            cfg.algo.kind.as_str()
+        );
+    }
+    std::fs::create_dir_all(&e.out).with_context(|| format!("creating {}", e.out.display()))?;
+    let env = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|x| anyhow::anyhow!("[env.nav] {x}"))?;
+    let raw_dim = env.config().obs_dim();
+    let reducer = || -> Result<Option<MinPool>> {
+        Ok(if cfg.env.laser_bins > 0 {
+            Some(MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins).map_err(|x| anyhow::anyhow!("{x}"))?)
+        } else {
+            None
+        })
+    };
+    let obs_dim = reducer()?.as_ref().map_or(raw_dim, |r| r.out_dim());
+    let checkpoint = match &e.checkpoint {
+        Some(p) => p.clone(),
+        None => {
+            let dir = RunDir::create_or_open(&e.out.join("train"))?;
+            dir.write_config(&cfg.to_toml()?)?;
+            let mut c = cfg.clone();
+            c.run.checkpoint = true;
+            let (summary, _) = crate::cmd::train::train_config_run(&c, &dir)?;
+            dir.checkpoint_path(summary.updates)
+        }
+    };
+    let mut td3 = Td3::new(obs_dim, 2, cfg.algo.td3.clone(), cfg.run.seed);
+    td3.load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let mut policy = ActorPolicy { reducer: reducer()?, actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
+    let mut critic =
+        CriticValue { reducer: reducer()?, critic: td3.critics().0.clone(), obs_dim, buf: vec![0.0; obs_dim + 2] };
+    let c = compare_prm(&env, &mut policy, &mut critic, &e.prm).map_err(|x| anyhow::anyhow!("compare_prm: {x}"))?;
+    let report = PrmReport {
+        checkpoint: checkpoint.display().to_string(),
+        scene: cfg.env.scene,
+        results: vec![row(&c.value_linkage), row(&c.straight_line)],
+    };
+    let p = e.out.join("summary.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+    Ok(report)
+}
