@@ -134,8 +134,21 @@ fn a_bad_spec_names_the_file_and_key() {
 fn nmf_experiment_runs_end_to_end() {
     let out = tmp("nmf");
     let o = out.to_str().unwrap();
-    run(&["orchestrator", "experiment", "nmf", "--features", "5,10", "--train-scans", "40", "--test-scans", "10",
-        "--iters", "20", "--out", o]);
+    run(&[
+        "orchestrator",
+        "experiment",
+        "nmf",
+        "--features",
+        "5,10",
+        "--train-scans",
+        "40",
+        "--test-scans",
+        "10",
+        "--iters",
+        "20",
+        "--out",
+        o,
+    ]);
     let csv = std::fs::read_to_string(out.join("nmf.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3);
     for l in csv.lines().skip(1) {

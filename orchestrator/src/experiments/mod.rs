@@ -220,9 +220,9 @@ fn run_prm(a: PrmArgs) -> Result<()> {
     let text = std::fs::read_to_string(&spec).with_context(|| format!("reading {}", spec.display()))?;
     let prm = roam_plan::experiment::PrmExperimentConfig::from_toml_str(&text)
         .map_err(|e| anyhow::anyhow!("{}: {e}", spec.display()))?;
-    let train = a.train_config.unwrap_or_else(|| {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/nav_scene1.toml")
-    });
+    let train = a
+        .train_config
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/nav_scene1.toml"));
     let mut sets = vec![format!("env.scene={}", a.scene), format!("run.seed={}", a.seed)];
     if let Some(s) = a.steps {
         sets.push(format!("run.steps={s}"));
@@ -238,8 +238,14 @@ fn run_prm(a: PrmArgs) -> Result<()> {
         for s in &r.results {
             println!(
                 "{:<14} edges {:>5}  paths {}/{}  hops {}/{} ({:.0}%)  goals {}",
-                s.strategy, s.edges, s.paths_found, s.queries, s.hop_successes, s.hops,
-                100.0 * s.hop_success_rate, s.goals_reached
+                s.strategy,
+                s.edges,
+                s.paths_found,
+                s.queries,
+                s.hop_successes,
+                s.hops,
+                100.0 * s.hop_success_rate,
+                s.goals_reached
             );
         }
     }

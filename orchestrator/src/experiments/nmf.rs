@@ -52,12 +52,13 @@ pub fn run(e: &NmfExperiment) -> Result<Vec<NmfRow>> {
     };
     w("nmf.csv", &csv)?;
     let pts = |f: fn(&NmfRow) -> f64| rows.iter().map(|r| (r.features as f64, f(r))).collect();
-    let series = [
-        Series::new("NMF", pts(|r| r.nmf_error)),
-        Series::new("min-pooling", pts(|r| r.min_pool_error)),
-    ];
+    let series =
+        [Series::new("NMF", pts(|r| r.nmf_error)), Series::new("min-pooling", pts(|r| r.min_pool_error))];
     let title = format!("Scan reduction, scene {}, {} beams (held-out scans)", e.scene, e.beams);
-    w("nmf.svg", &line_plot(&series, &PlotOptions::new(&title, "features (bins)", "relative reconstruction error")))?;
+    w(
+        "nmf.svg",
+        &line_plot(&series, &PlotOptions::new(&title, "features (bins)", "relative reconstruction error")),
+    )?;
     w("summary.json", &serde_json::to_string_pretty(&rows)?)?;
     Ok(rows)
 }

@@ -112,7 +112,10 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     let raw_dim = env.config().obs_dim();
     let reducer = || -> Result<Option<MinPool>> {
         Ok(if cfg.env.laser_bins > 0 {
-            Some(MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins).map_err(|x| anyhow::anyhow!("{x}"))?)
+            Some(
+                MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins)
+                    .map_err(|x| anyhow::anyhow!("{x}"))?,
+            )
         } else {
             None
         })
@@ -131,16 +134,23 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     };
     let mut td3 = Td3::new(obs_dim, 2, cfg.algo.td3.clone(), cfg.run.seed);
     td3.load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
-    let mut policy = ActorPolicy { reducer: reducer()?, actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
-    let mut critic =
-        CriticValue { reducer: reducer()?, critic: td3.critics().0.clone(), obs_dim, buf: vec![0.0; obs_dim + 2] };
-    let c = compare_prm(&env, &mut policy, &mut critic, &e.prm).map_err(|x| anyhow::anyhow!("compare_prm: {x}"))?;
+    let mut policy =
+        ActorPolicy { reducer: reducer()?, actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
+    let mut critic = CriticValue {
+        reducer: reducer()?,
+        critic: td3.critics().0.clone(),
+        obs_dim,
+        buf: vec![0.0; obs_dim + 2],
+    };
+    let c = compare_prm(&env, &mut policy, &mut critic, &e.prm)
+        .map_err(|x| anyhow::anyhow!("compare_prm: {x}"))?;
     let report = PrmReport {
         checkpoint: checkpoint.display().to_string(),
         scene: cfg.env.scene,
         results: vec![row(&c.value_linkage), row(&c.straight_line)],
     };
     let p = e.out.join("summary.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+    std::fs::write(&p, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", p.display()))?;
     Ok(report)
 }
