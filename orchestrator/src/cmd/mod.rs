@@ -6,3 +6,4 @@ pub mod bench_transport;
 pub mod dummy;
 pub mod roles;
 pub mod train;
+pub mod up;
