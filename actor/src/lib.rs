@@ -72,6 +72,20 @@ fn outcome_pb(o: Outcome) -> (pb::EpisodeOutcome, &'static str) {
     }
 }
 
+/// The peer went away (the learner finished the run, or the inference server
+/// stopped): a stream closed, or gRPC reporting the connection lost.
+fn peer_gone(e: &TransportError) -> bool {
+    use roam_proto::tonic::Code;
+    match e {
+        TransportError::Disconnected(_) => true,
+        TransportError::Status(s) => {
+            matches!(s.code(), Code::Unavailable | Code::Cancelled | Code::Aborted)
+                || (s.code() == Code::Unknown && s.message().contains("transport error"))
+        }
+        _ => false,
+    }
+}
+
 /// The observation as it leaves the actor: reduced when a reducer is given.
 fn reduce_rows(reducer: Option<&MinPool>, raw: &[f32], raw_dim: usize, out: &mut [f32]) {
     match reducer {
@@ -155,7 +169,7 @@ pub fn run<E: Env>(
         } else {
             let reply = match client.act(&obs, k, &mut act) {
                 Ok(r) => r,
-                Err(e) if shutdown.is_cancelled() || matches!(e, TransportError::Disconnected(_)) => {
+                Err(e) if shutdown.is_cancelled() || peer_gone(&e) => {
                     // Shutdown, or the inference server went away (the run ended).
                     tracing::info!("actor {} stops: {e}", params.id);
                     break;
@@ -215,7 +229,7 @@ pub fn run<E: Env>(
             }
             match pushed {
                 Ok(()) => {}
-                Err(e) if shutdown.is_cancelled() || matches!(e, TransportError::Disconnected(_)) => {
+                Err(e) if shutdown.is_cancelled() || peer_gone(&e) => {
                     // Shutdown, or the learner finished the run and closed the stream.
                     tracing::info!("actor {} stops: {e}", params.id);
                     break;

@@ -215,8 +215,7 @@ pub fn run(
         ));
     }
     let (od, ad) = (agent.obs_dim(), agent.act_dim());
-    let mut limiter =
-        RateLimiter::new(params.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
+    let mut limiter = RateLimiter::new(params.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
     let mut replay = Replay::new(params.replay_capacity, od, ad, params.seed)?;
     let mut st = State { env_steps: 0, episodes: 0, version: 0 };
     if let Some(path) = &params.resume_from {

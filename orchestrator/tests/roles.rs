@@ -53,12 +53,16 @@ fn run_all(dir: &str, sets: &[String], resume: bool) -> String {
     port_open(sets, "transport.learner_addr=");
     let mut inference = spawn(&["inference"], sets);
     port_open(sets, "transport.inference_addr=");
-    let mut actors: Vec<Child> = (0..2).map(|i| spawn(&["actor", "--id", &i.to_string()], sets)).collect();
+    let actors: Vec<Child> = (0..2).map(|i| spawn(&["actor", "--id", &i.to_string()], sets)).collect();
     let st = wait(&mut learner, Duration::from_secs(60));
     assert!(st.success(), "learner: {st:?}");
-    for a in &mut actors {
-        let s = wait(a, Duration::from_secs(10));
-        assert!(s.success(), "actor: {s:?}");
+    for mut a in actors {
+        let s = wait(&mut a, Duration::from_secs(10));
+        if !s.success() {
+            let mut err = String::new();
+            std::io::Read::read_to_string(a.stderr.as_mut().unwrap(), &mut err).unwrap();
+            panic!("actor: {s:?}\n{err}");
+        }
     }
     unsafe { libc::kill(inference.id() as i32, libc::SIGTERM) };
     let s = wait(&mut inference, Duration::from_secs(5));
