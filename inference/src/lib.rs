@@ -24,7 +24,6 @@ use roam_proto::transport::{
 use roam_proto::validate::{Limits, RejectCounters};
 
 pub use config::InferenceConfig;
-pub use mlp_policy::MlpPolicy;
 pub use policy::{LinearPolicy, Policy, PolicyError};
 pub use stats::InferenceStats;
 

@@ -1,6 +1,6 @@
 //! The network the inference server runs, behind a small trait so the batching and
 //! hot-swap machinery does not depend on one engine. `roam_rl::nn::Mlp` implements it
-//! (once it lands); [`LinearPolicy`] is a one-layer stand-in used by tests and by
+//! (`mlp_policy.rs`); [`LinearPolicy`] is a one-layer stand-in used by tests and by
 //! `bench transport` to isolate the transport from the network's cost.
 
 /// A deterministic policy: rows of observations in, rows of actions out.
@@ -19,8 +19,8 @@ pub trait Policy: Send {
 pub enum PolicyError {
     #[error("weights of version {version} have {got} floats, the network takes {want}")]
     Length { version: u64, got: usize, want: usize },
-    #[error("weights of version {version}: {msg}")]
-    Invalid { version: u64, msg: String },
+    #[error("weights of version {version} refused by the network engine: {detail}")]
+    Engine { version: u64, detail: String },
 }
 
 /// `a = W o + b` with `W` (act_dim × obs_dim, row-major) then `b` as its flat parameters.

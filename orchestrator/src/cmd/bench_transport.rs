@@ -5,7 +5,8 @@
 //!
 //! The server is the real inference role (`roam_inference::run`: batcher, stats,
 //! validation); with `--policy linear` its network is a one-layer stand-in, so the
-//! figures isolate the transport. One actor thread makes blocking round trips, as an
+//! figures isolate the transport; with `--policy mlp` it is the default actor network
+//! (`roam_rl::nn::Mlp`, 24 → 256 → 256 → 2, ReLU/tanh). One actor thread makes blocking round trips, as an
 //! actor does; latency is measured per round trip with `Instant`.
 
 use std::sync::Arc;
@@ -66,9 +67,19 @@ fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
             p.load_params(0, &flat)?;
             Ok(Box::new(p))
         }
-        other => {
-            bail!("--policy {other:?}: allowed values are linear (the MLP arrives with roam-rl's nn::Mlp)")
+        "mlp" => {
+            use rand::SeedableRng;
+            let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+            let mut m = roam_rl::nn::Mlp::new(
+                &[OBS_DIM, 256, 256, ACT_DIM],
+                roam_rl::nn::Activation::Relu,
+                roam_rl::nn::Activation::Tanh,
+                &mut rng,
+            );
+            m.reserve(512);
+            Ok(Box::new(m))
         }
+        other => bail!("--policy {other:?}: allowed values are linear, mlp"),
     }
 }
 
