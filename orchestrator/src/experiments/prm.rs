@@ -111,7 +111,7 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     let env = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|x| anyhow::anyhow!("[env.nav] {x}"))?;
     let raw_dim = env.config().obs_dim();
     let reducer = || -> Result<Option<MinPool>> {
-        Ok(if cfg.env.laser_bins > 0 {
+        Ok(if cfg.laser_bins() > 0 {
             Some(
                 MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins)
                     .map_err(|x| anyhow::anyhow!("{x}"))?,

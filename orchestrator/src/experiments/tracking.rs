@@ -154,7 +154,7 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
         "experiment tracking: env.kind = \"{}\", must be \"tracking\"",
         cfg.env.kind.as_str()
     );
-    anyhow::ensure!(cfg.env.laser_bins == 0, "experiment tracking: env.laser_bins must be 0 (no lidar)");
+    anyhow::ensure!(cfg.laser_bins() == 0, "experiment tracking: env.laser_bins must be 0 (no lidar)");
     std::fs::create_dir_all(&exp.out).with_context(|| format!("creating {}", exp.out.display()))?;
     let dir = crate::run_dir::RunDir::create_or_open(&exp.out.join("train"))?;
     dir.write_config(&cfg.to_toml()?)?;
