@@ -102,6 +102,9 @@ async fn connect_channel(addr: &str, timeout: Duration) -> Result<tonic::transpo
     ep.connect().await.map_err(|e| TransportError::Connect { addr: addr.into(), detail: format!("{e:?}") })
 }
 
+/// HTTP/2 stream receive window of the learner's server, in bytes (see `serve_learner`).
+const LEARNER_STREAM_WINDOW: u32 = 128 * 1024;
+
 // ---------------------------------------------------------------- inference server
 
 struct ObsReq {
@@ -470,8 +473,14 @@ pub fn serve_learner(
         let (reporter, health) = tonic_health::server::health_reporter();
         reporter.set_serving::<LearnerServer<LearnerSvc>>().await;
         reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
+        // Small HTTP/2 receive windows: every transition buffered between an actor and
+        // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
+        // transitions per actor, which let the lag grow without bound; 128 KiB keeps
+        // a few push batches in flight, and flow control stops the actor beyond that.
         let res = tonic::transport::Server::builder()
             .tcp_nodelay(true)
+            .initial_stream_window_size(LEARNER_STREAM_WINDOW)
+            .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
             .add_service(health)
             .add_service(svc)
             .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
