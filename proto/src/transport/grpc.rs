@@ -27,8 +27,8 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::{
-    ActReply, ActionClient, CancellationToken, ObsEndpoint, Ticket, TransitionSink, TransitionSource,
-    TransportError, WeightsPublisher, WeightsSource, WeightsUpdate, weights_message,
+    ActReply, ActionClient, CancellationToken, ObsEndpoint, PendingSlots, Ticket, TransitionSink,
+    TransitionSource, TransportError, WeightsPublisher, WeightsSource, WeightsUpdate, weights_message,
 };
 use crate::pb::{self, inference_client::InferenceClient, learner_client::LearnerClient};
 use crate::pb::{inference_server::InferenceServer, learner_server::LearnerServer};
@@ -190,18 +190,14 @@ pub fn serve_inference(
         }
     });
     tracing::info!(%local, "inference gRPC server listening");
-    Ok((
-        GrpcObsEndpoint { rx, peeked: None, pending: Vec::new(), free: Vec::new(), stop, rt: Some(rt) },
-        local,
-    ))
+    Ok((GrpcObsEndpoint { rx, peeked: None, pending: PendingSlots::default(), stop, rt: Some(rt) }, local))
 }
 
 /// The inference server's side of the gRPC inference flow.
 pub struct GrpcObsEndpoint {
     rx: std_mpsc::Receiver<ObsReq>,
     peeked: Option<ObsReq>,
-    pending: Vec<Option<mpsc::Sender<Result<pb::ActionBatch, Status>>>>,
-    free: Vec<usize>,
+    pending: PendingSlots<mpsc::Sender<Result<pb::ActionBatch, Status>>>,
     stop: CancellationToken,
     rt: Option<Runtime>,
 }
@@ -220,16 +216,7 @@ impl ObsEndpoint for GrpcObsEndpoint {
     fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError> {
         let Some(req) = self.peeked.take().or_else(|| self.rx.try_recv().ok()) else { return Ok(None) };
         obs.extend_from_slice(&req.msg.obs);
-        let slot = match self.free.pop() {
-            Some(s) => {
-                self.pending[s] = Some(req.reply);
-                s
-            }
-            None => {
-                self.pending.push(Some(req.reply));
-                self.pending.len() - 1
-            }
-        };
+        let slot = self.pending.insert(req.reply);
         Ok(Some(Ticket { slot, actor_id: req.msg.actor_id, seq: req.msg.seq, batch: req.msg.batch as usize }))
     }
 
@@ -254,10 +241,7 @@ impl ObsEndpoint for GrpcObsEndpoint {
         actions: &[f32],
         policy_version: u64,
     ) -> Result<(), TransportError> {
-        let reply = self.pending.get_mut(ticket.slot).and_then(Option::take).ok_or_else(|| {
-            TransportError::Other(format!("ticket slot {} has no pending request", ticket.slot))
-        })?;
-        self.free.push(ticket.slot);
+        let reply = self.pending.take(ticket.slot)?;
         let msg = pb::ActionBatch {
             seq: ticket.seq,
             policy_version,

@@ -10,8 +10,8 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
 use super::{
-    ActReply, ActionClient, ObsEndpoint, Ticket, TransitionSink, TransitionSource, TransportError,
-    WeightsPublisher, WeightsSource, WeightsUpdate,
+    ActReply, ActionClient, ObsEndpoint, PendingSlots, Ticket, TransitionSink, TransitionSource,
+    TransportError, WeightsPublisher, WeightsSource, WeightsUpdate,
 };
 use crate::pb;
 use crate::validate::{self, Limits, RejectCounters, Rejection, SeqTracker};
@@ -39,8 +39,7 @@ pub fn inference_link(
         InprocObsEndpoint {
             rx,
             peeked: None,
-            pending: Vec::new(),
-            free: Vec::new(),
+            pending: PendingSlots::default(),
             limits,
             counters,
             seqs: SeqTracker::default(),
@@ -117,8 +116,7 @@ impl ActionClient for InprocActionClient {
 pub struct InprocObsEndpoint {
     rx: Receiver<Req>,
     peeked: Option<Req>,
-    pending: Vec<Option<Req>>,
-    free: Vec<usize>,
+    pending: PendingSlots<Req>,
     limits: Limits,
     counters: Arc<RejectCounters>,
     seqs: SeqTracker,
@@ -142,16 +140,7 @@ impl ObsEndpoint for InprocObsEndpoint {
             }
             obs.extend_from_slice(&req.buf);
             let ticket = Ticket { slot: 0, actor_id: req.actor_id, seq: req.seq, batch: req.batch };
-            let slot = match self.free.pop() {
-                Some(s) => {
-                    self.pending[s] = Some(req);
-                    s
-                }
-                None => {
-                    self.pending.push(Some(req));
-                    self.pending.len() - 1
-                }
-            };
+            let slot = self.pending.insert(req);
             return Ok(Some(Ticket { slot, ..ticket }));
         }
         Ok(None)
@@ -176,10 +165,7 @@ impl ObsEndpoint for InprocObsEndpoint {
         actions: &[f32],
         policy_version: u64,
     ) -> Result<(), TransportError> {
-        let mut req = self.pending.get_mut(ticket.slot).and_then(Option::take).ok_or_else(|| {
-            TransportError::Other(format!("ticket slot {} has no pending request", ticket.slot))
-        })?;
-        self.free.push(ticket.slot);
+        let mut req = self.pending.take(ticket.slot)?;
         req.buf.clear();
         req.buf.extend_from_slice(actions);
         // A client that went away is not an error of the server.

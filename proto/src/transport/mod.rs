@@ -130,6 +130,48 @@ pub trait ObsEndpoint: Send {
     -> Result<(), TransportError>;
 }
 
+/// The requests an [`ObsEndpoint`] has handed out and not yet answered, by
+/// [`Ticket::slot`]: a slab whose freed slots are reused, so the steady state allocates
+/// nothing. Every transport's endpoint keeps one.
+#[derive(Debug)]
+pub struct PendingSlots<T> {
+    slots: Vec<Option<T>>,
+    free: Vec<usize>,
+}
+
+impl<T> Default for PendingSlots<T> {
+    fn default() -> Self {
+        PendingSlots { slots: Vec::new(), free: Vec::new() }
+    }
+}
+
+impl<T> PendingSlots<T> {
+    /// Stores `item` and returns its slot.
+    pub fn insert(&mut self, item: T) -> usize {
+        match self.free.pop() {
+            Some(s) => {
+                self.slots[s] = Some(item);
+                s
+            }
+            None => {
+                self.slots.push(Some(item));
+                self.slots.len() - 1
+            }
+        }
+    }
+
+    /// Takes the item of `slot` out, freeing the slot; an error if it holds none.
+    pub fn take(&mut self, slot: usize) -> Result<T, TransportError> {
+        let item = self
+            .slots
+            .get_mut(slot)
+            .and_then(Option::take)
+            .ok_or_else(|| TransportError::Other(format!("ticket slot {slot} has no pending request")))?;
+        self.free.push(slot);
+        Ok(item)
+    }
+}
+
 /// Actor side of the transitions flow; `push` blocks while the learner is behind (back-pressure).
 pub trait TransitionSink: Send {
     fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError>;

@@ -30,8 +30,8 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PsFactory
 use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
 
 use super::{
-    ActReply, ActionClient, ObsEndpoint, Spin, Ticket, TransitionSink, TransitionSource, TransportError,
-    WeightsPublisher, WeightsSource, WeightsUpdate,
+    ActReply, ActionClient, ObsEndpoint, PendingSlots, Spin, Ticket, TransitionSink, TransitionSource,
+    TransportError, WeightsPublisher, WeightsSource, WeightsUpdate,
 };
 use crate::pb;
 use crate::shm::{
@@ -137,8 +137,7 @@ impl ShmLinks {
             server,
             _service: service,
             _node: node,
-            pending: Vec::new(),
-            free: Vec::new(),
+            pending: PendingSlots::default(),
             limits: self.limits,
             counters,
             seqs: SeqTracker::default(),
@@ -337,8 +336,7 @@ pub struct ShmObsEndpoint {
     server: ActServer,
     _service: ActFactory,
     _node: Node<Ipc>,
-    pending: Vec<Option<ActRequest>>,
-    free: Vec<usize>,
+    pending: PendingSlots<ActRequest>,
     limits: Limits,
     counters: Arc<RejectCounters>,
     seqs: SeqTracker,
@@ -375,16 +373,7 @@ impl ObsEndpoint for ShmObsEndpoint {
                 continue;
             }
             obs.extend_from_slice(req.payload());
-            let slot = match self.free.pop() {
-                Some(s) => {
-                    self.pending[s] = Some(req);
-                    s
-                }
-                None => {
-                    self.pending.push(Some(req));
-                    self.pending.len() - 1
-                }
-            };
+            let slot = self.pending.insert(req);
             return Ok(Some(Ticket { slot, actor_id: h.actor_id, seq: h.seq, batch: h.batch as usize }));
         }
         Ok(None)
@@ -402,10 +391,7 @@ impl ObsEndpoint for ShmObsEndpoint {
         actions: &[f32],
         policy_version: u64,
     ) -> Result<(), TransportError> {
-        let req = self.pending.get_mut(ticket.slot).and_then(Option::take).ok_or_else(|| {
-            TransportError::Other(format!("ticket slot {} has no pending request", ticket.slot))
-        })?;
-        self.free.push(ticket.slot);
+        let req = self.pending.take(ticket.slot)?;
         let mut resp = req.loan_slice_uninit(actions.len()).map_err(ice("loaning a response"))?;
         *resp.user_header_mut() = ActHeader {
             seq: ticket.seq,
