@@ -107,6 +107,9 @@ fn outcome_str(o: i32) -> &'static str {
     }
 }
 
+/// Least time between two INFO progress lines of the update loop.
+const INFO_EVERY: Duration = Duration::from_secs(10);
+
 fn open_csv(
     path: &Path,
     header: &str,
@@ -234,7 +237,9 @@ pub fn run(
     let ep_path = params.run_dir.join("episodes.csv");
     let mut episodes_csv = open_csv(
         &ep_path,
-        "actor_id,env_index,return,length,outcome,policy_version,learner_version",
+        // The columns of `orchestrator train`'s episodes.csv, so the same plots and
+        // experiment readers take both; success_rate_50 is the run-wide window.
+        "env_step,actor,episode,return,length,outcome,success_rate_50,policy_version,wall_time_s",
         append,
     )?;
     let lc_path = params.run_dir.join("learner.csv");
@@ -267,6 +272,10 @@ pub fn run(
     let (mut sum_critic, mut sum_actor, mut n_actor, mut sum_q, mut n_log) = (0f64, 0f64, 0u64, 0f64, 0u64);
     let mut log_t = Instant::now();
     let mut log_u = agent.updates();
+    let started = Instant::now();
+    // learner.csv gets every `log_every`-th update; the log line at most one per
+    // INFO_EVERY (a fast learner would otherwise flood the console of `up`).
+    let mut last_info: Option<Instant> = None;
     let mut pending: Option<pb::TransitionBatch> = None;
     let mut finished = false;
     let result: Result<(), LearnerError> = (|| {
@@ -309,8 +318,16 @@ pub fn run(
                     window.record(o == "success", e.episode_return);
                     writeln!(
                         episodes_csv,
-                        "{},{},{},{},{},{},{}",
-                        e.actor_id, e.env_index, e.episode_return, e.length, o, e.policy_version, st.version
+                        "{},{},{},{},{},{},{:.4},{},{:.3}",
+                        st.env_steps,
+                        e.actor_id,
+                        st.episodes,
+                        e.episode_return,
+                        e.length,
+                        o,
+                        window.success_rate(),
+                        e.policy_version,
+                        started.elapsed().as_secs_f64()
                     )
                     .map_err(io(&ep_path))?;
                 }
@@ -354,14 +371,17 @@ pub fn run(
                     .map_err(io(&lc_path))?;
                     learner_csv.flush().map_err(io(&lc_path))?;
                     episodes_csv.flush().map_err(io(&ep_path))?;
-                    tracing::info!(
-                        updates = u,
-                        env_steps = st.env_steps,
-                        updates_per_s = ups,
-                        success_rate = window.success_rate(),
-                        version = st.version,
-                        "learner"
-                    );
+                    if last_info.is_none_or(|t| t.elapsed() >= INFO_EVERY) {
+                        last_info = Some(Instant::now());
+                        tracing::info!(
+                            updates = u,
+                            env_steps = st.env_steps,
+                            updates_per_s = ups,
+                            success_rate = window.success_rate(),
+                            version = st.version,
+                            "learner"
+                        );
+                    }
                     (sum_critic, sum_actor, n_actor, sum_q, n_log) = (0.0, 0.0, 0, 0.0, 0);
                     (log_t, log_u) = (Instant::now(), u);
                 }

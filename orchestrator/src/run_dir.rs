@@ -73,7 +73,8 @@ pub struct EpisodeRow {
     pub length: u32,
     /// `success`, `collision`, `timeout`.
     pub outcome: String,
-    /// The actor's success rate over its last 50 episodes, this one included.
+    /// The success rate over the last 50 episodes, this one included (`train`: its
+    /// one actor; `up`: every actor's episodes in the order the learner got them).
     pub success_rate_50: f64,
     /// Version of the policy that acted at the episode's end.
     pub policy_version: u64,

@@ -6,6 +6,9 @@
 //!   SIGTERM ends the run with no process and no iceoryx2 file of the run left;
 //! - gRPC: kill -9 of an actor is repaired (restarted, counted in
 //!   `roam_process_restarts_total{role="actor"}`) and training continues;
+//! - learning: on Scene 1 with a short step budget the sliding success rate rises
+//!   from the first 50 episodes to the last 50, and `up` stops by itself at the
+//!   budget (the learner's final checkpoint written, nothing left running);
 //! - bad messages sent by hand to a learner and an inference server started on
 //!   their own are answered INVALID_ARGUMENT, counted by reason, and the replay
 //!   size does not move.
@@ -25,6 +28,11 @@ use roam_tests::{
 
 static HEAVY: Mutex<()> = Mutex::new(());
 const LIMIT: Duration = Duration::from_secs(120);
+/// The learning test's budget and margins (see `up_learns_scene1_…`).
+const LEARN_STEPS: u64 = 40_000;
+const LEARN_LIMIT: Duration = Duration::from_secs(400);
+const MIN_RISE: f64 = 0.25;
+const LAST_50_MIN: f64 = 0.5;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("roam-svc-{name}-{}", std::process::id()));
@@ -214,6 +222,51 @@ fn up_over_shm_trains_and_leaves_no_shared_memory() {
     assert!(!iceoryx_files(&run.prefix).is_empty(), "the run does use shared memory under its prefix");
     trains_over(&run);
     run.stop();
+}
+
+/// Success rate (0..=1) of some `episodes.csv` rows (the `outcome` column).
+fn success_rate(rows: &[Vec<String>], outcome_col: usize) -> f64 {
+    rows.iter().filter(|r| r[outcome_col] == "success").count() as f64 / rows.len().max(1) as f64
+}
+
+#[test]
+fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
+    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.06-0.44,
+    // last 50 0.60-0.92, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
+    let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
+    run.wait_healthy();
+    let ok = wait_until(LEARN_LIMIT, || !alive(run.up.id()));
+    assert!(ok, "up stops by itself after run.steps = {LEARN_STEPS}\n{}", run.log());
+    assert!(run.up.wait().unwrap().success(), "up exits 0 at its budget\n{}", run.log());
+    assert!(children_of(run.up.id()).is_empty());
+    for &pid in &run.reaper.0 {
+        assert!(!alive(pid), "process {pid} outlived up");
+    }
+    assert!(iceoryx_files(&run.prefix).is_empty(), "no iceoryx2 resources left");
+    assert!(
+        std::fs::read_dir(run.run_dir.join("checkpoints")).unwrap().count() > 0,
+        "the learner checkpointed at the end of its budget"
+    );
+
+    let csv = std::fs::read_to_string(run.run_dir.join("episodes.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let outcome = header.iter().position(|c| *c == "outcome").expect("an outcome column");
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    assert!(rows.len() >= 150, "at least 150 episodes in {LEARN_STEPS} steps, got {}", rows.len());
+    let first = success_rate(&rows[..50], outcome);
+    let last = success_rate(&rows[rows.len() - 50..], outcome);
+    assert!(
+        last >= LAST_50_MIN && last - first >= MIN_RISE,
+        "success rate rises: first 50 episodes {first:.2}, last 50 {last:.2} (want >= {LAST_50_MIN} and a rise \
+         >= {MIN_RISE}), {} episodes",
+        rows.len()
+    );
+    let _ = std::fs::remove_dir_all(&run.run_dir);
+    let _ = std::fs::remove_file(&run.log);
+    drop(run.reaper);
 }
 
 // ---- bad messages, against roles started by hand ----------------------------
