@@ -183,12 +183,23 @@ fn wait_growth(run: &Run, than: (f64, f64, f64)) -> (f64, f64, f64) {
 /// The service trains over `transport`: figures grow twice, lag stays bounded.
 fn trains_over(run: &Run) {
     let a = wait_growth(run, (0.0, 0.0, 0.0));
+    let t_a = std::time::Instant::now();
     let b = wait_growth(run, a);
+    std::thread::sleep(Duration::from_secs(3));
     let m = run.metrics();
-    // The learner publishes every `learner.publish_every` updates and the actors act
-    // on the newest weights they have: their data lags by a few versions at most.
+    let (_, _, version) = figures(&m);
+    // The learner publishes every `learner.publish_every` updates; what it ingests
+    // lags by the transitions buffered on the way (actor batch, transport queues,
+    // HTTP/2 windows), a bounded amount of data. In time: at most a few seconds of
+    // publishing, whatever the machine's speed (the unbounded-window bug this guards
+    // against buffered over a minute).
+    let versions_per_s = (version - a.2) / t_a.elapsed().as_secs_f64();
     let lag = m.max("roam_policy_lag", &[]).expect("roam_policy_lag is exported");
-    assert!((0.0..=20.0).contains(&lag), "policy lag {lag} bounded (versions now {b:?})");
+    let bound = 10.0 + 8.0 * versions_per_s;
+    assert!(
+        (0.0..=bound).contains(&lag),
+        "policy lag {lag} versions <= {bound:.0} (8 s at {versions_per_s:.1} versions/s; versions now {b:?})"
+    );
 }
 
 #[test]
