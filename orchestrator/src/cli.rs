@@ -229,6 +229,9 @@ pub struct BenchTransportArgs {
     /// (the default 24-256-256-2 actor network, when roam-rl provides it).
     #[arg(long, default_value = "linear")]
     pub policy: String,
+    /// Actor threads making round trips at once (the server batches across them).
+    #[arg(long, default_value_t = 1)]
+    pub clients: usize,
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,

@@ -6,8 +6,10 @@
 //! The server is the real inference role (`roam_inference::run`: batcher, stats,
 //! validation); with `--policy linear` its network is a one-layer stand-in, so the
 //! figures isolate the transport; with `--policy mlp` it is the default actor network
-//! (`roam_rl::nn::Mlp`, 24 → 256 → 256 → 2, ReLU/tanh). One actor thread makes blocking round trips, as an
-//! actor does; latency is measured per round trip with `Instant`.
+//! (`roam_rl::nn::Mlp`, 24 → 256 → 256 → 2, ReLU/tanh). Each of `--clients` actor
+//! threads (default one) makes blocking round trips, as an actor does; latency is
+//! measured per round trip with `Instant`, throughput over all clients together (with
+//! several clients the server batches their requests into one forward pass).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -34,6 +36,7 @@ const DEFAULT_ACTOR_PARAMS: usize = 24 * 256 + 256 + 256 * 256 + 256 + 256 * 2 +
 struct RoundTrip {
     transport: String,
     batch: usize,
+    clients: usize,
     n: usize,
     p50_us: f64,
     p99_us: f64,
@@ -103,29 +106,43 @@ fn shm_config(tag: &str) -> ShmConfig {
     ShmConfig { run: format!("bench{tag}{pid}"), prefix: Some(format!("roamb{pid}{tag}_")), root_path: None }
 }
 
-fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> anyhow::Result<RoundTrip> {
+fn round_trip(
+    kind: TransportKind,
+    batch: usize,
+    clients: usize,
+    policy: &str,
+    seconds: f64,
+) -> anyhow::Result<RoundTrip> {
     let counters = Arc::new(RejectCounters::default());
     let stats = Arc::new(InferenceStats::new(counters.clone()));
     let stop = CancellationToken::new();
     let mut tcfg = TransportConfig { kind, ..Default::default() };
-    tcfg.shm = shm_config(&format!("rt{batch}"));
-    let (obs_ep, mut client): (Box<dyn roam_proto::transport::ObsEndpoint>, Box<dyn ActionClient>) =
-        match kind {
-            TransportKind::Inproc => {
-                let (ep, conn) = inproc::inference_link(limits(), counters.clone());
-                (Box::new(ep), Box::new(conn.client(0)))
+    tcfg.shm = shm_config(&format!("rt{batch}c{clients}"));
+    let mut actors: Vec<Box<dyn ActionClient>> = Vec::with_capacity(clients);
+    let obs_ep: Box<dyn roam_proto::transport::ObsEndpoint> = match kind {
+        TransportKind::Inproc => {
+            let (ep, conn) = inproc::inference_link(limits(), counters.clone());
+            for i in 0..clients {
+                actors.push(Box::new(conn.client(i as u32)));
             }
-            TransportKind::Shm => {
-                let links = tcfg.shm_links(limits());
-                (Box::new(links.obs_endpoint(counters.clone())?), Box::new(links.action_client(0)?))
+            Box::new(ep)
+        }
+        TransportKind::Shm => {
+            let links = tcfg.shm_links(limits());
+            let ep = links.obs_endpoint(counters.clone())?;
+            for i in 0..clients {
+                actors.push(Box::new(links.action_client(i as u32)?));
             }
-            TransportKind::Grpc => {
-                let (ep, addr) =
-                    grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
-                let c = GrpcActionClient::connect(&addr.to_string(), 0, Duration::from_secs(10))?;
-                (Box::new(ep), Box::new(c))
+            Box::new(ep)
+        }
+        TransportKind::Grpc => {
+            let (ep, addr) = grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
+            for i in 0..clients {
+                actors.push(Box::new(GrpcActionClient::connect(&addr.to_string(), i as u32, Duration::from_secs(10))?));
             }
-        };
+            Box::new(ep)
+        }
+    };
     let policies = Policies { active: make_policy(policy)?, spare: make_policy(policy)?, version: 1 };
     let server = {
         let (stats, stop) = (stats.clone(), stop.clone());
@@ -139,31 +156,58 @@ fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> 
             )
         })?
     };
-    let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
-    let mut actions = vec![0.0f32; batch * ACT_DIM];
-    for _ in 0..200 {
-        client.act(&obs, batch, &mut actions)?;
-    }
-    let mut lat = Vec::with_capacity(1 << 20);
-    let start = Instant::now();
+    // Every client warms up, then all measure over the same window.
+    let barrier = Arc::new(std::sync::Barrier::new(clients));
     let budget = Duration::from_secs_f64(seconds);
-    while start.elapsed() < budget {
-        let t = Instant::now();
-        client.act(&obs, batch, &mut actions)?;
-        lat.push(t.elapsed().as_nanos() as u64);
+    let threads: Vec<_> = actors
+        .into_iter()
+        .enumerate()
+        .map(|(i, mut client)| {
+            let barrier = barrier.clone();
+            std::thread::Builder::new().name(format!("bench-actor-{i}")).spawn(move || -> anyhow::Result<Vec<u64>> {
+                let obs: Vec<f32> = (0..batch * OBS_DIM).map(|j| ((i + j) % 13) as f32 * 0.1).collect();
+                let mut actions = vec![0.0f32; batch * ACT_DIM];
+                for _ in 0..200 {
+                    client.act(&obs, batch, &mut actions)?;
+                }
+                barrier.wait();
+                let mut lat = Vec::with_capacity(1 << 20);
+                let start = Instant::now();
+                while start.elapsed() < budget {
+                    let t = Instant::now();
+                    client.act(&obs, batch, &mut actions)?;
+                    lat.push(t.elapsed().as_nanos() as u64);
+                }
+                Ok(lat)
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let start = Instant::now();
+    let mut lat = Vec::new();
+    let mut failure = None;
+    for t in threads {
+        match t.join() {
+            Ok(Ok(l)) => lat.extend(l),
+            Ok(Err(e)) => failure = Some(e),
+            Err(_) => failure = Some(anyhow::anyhow!("bench actor thread panicked")),
+        }
     }
-    let elapsed = start.elapsed().as_secs_f64();
-    drop(client);
+    // The clients started measuring at the barrier, ~when these threads were spawned.
+    let elapsed = start.elapsed().as_secs_f64().max(seconds);
     stop.cancel();
     server.join().map_err(|_| anyhow::anyhow!("inference thread panicked"))??;
     if kind == TransportKind::Shm {
         roam_proto::shm::release_domain(&tcfg.shm)?;
+    }
+    if let Some(e) = failure {
+        return Err(e);
     }
     lat.sort_unstable();
     let n = lat.len();
     Ok(RoundTrip {
         transport: kind.to_string(),
         batch,
+        clients,
         n,
         p50_us: pct_us(&lat, 0.5),
         p99_us: pct_us(&lat, 0.99),
@@ -257,6 +301,9 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     {
         bail!("--batch {b} is not in 1..=256");
     }
+    if !(1..=64).contains(&args.clients) {
+        bail!("--clients {} is not in 1..=64", args.clients);
+    }
     make_policy(&args.policy)?;
     let kinds = match args.transport {
         Some(k) => vec![k],
@@ -269,14 +316,17 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
         raw_forward_rows_per_s_batch64: raw_forward(&args.policy, 64, args.seconds)?,
         weights: Vec::new(),
     };
-    println!("inference round trip, one actor, policy {} ({OBS_DIM} -> {ACT_DIM})", args.policy);
+    println!(
+        "inference round trip, {} actor thread(s), policy {} ({OBS_DIM} -> {ACT_DIM})",
+        args.clients, args.policy
+    );
     println!(
         "{:<8} {:>6} {:>10} {:>10} {:>10} {:>12} {:>12}",
         "transport", "batch", "p50 us", "p99 us", "mean us", "req/s", "rows/s"
     );
     for &k in &kinds {
         for &b in &batches {
-            let r = round_trip(k, b, &args.policy, args.seconds)
+            let r = round_trip(k, b, args.clients, &args.policy, args.seconds)
                 .with_context(|| format!("round trip over {k} at batch {b}"))?;
             println!(
                 "{:<8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>12.0} {:>12.0}",
