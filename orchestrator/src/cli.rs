@@ -226,9 +226,13 @@ pub struct BenchTransportArgs {
     #[arg(long, default_value_t = 1.0)]
     pub seconds: f64,
     /// Policy the server runs: `linear` (trivial, isolates the transport) or `mlp`
-    /// (the default 24-256-256-2 actor network, when roam-rl provides it).
+    /// (the actor network 24 → --hidden → 2).
     #[arg(long, default_value = "linear")]
     pub policy: String,
+    /// Hidden widths of the `--policy mlp` actor network and of the broadcast weight
+    /// set, comma separated (default: the embedded default config's 64,64).
+    #[arg(long, default_value = "64,64", value_delimiter = ',')]
+    pub hidden: Vec<usize>,
     /// Actor threads making round trips at once (the server batches across them).
     #[arg(long, default_value_t = 1)]
     pub clients: usize,

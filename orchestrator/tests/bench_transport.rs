@@ -35,9 +35,27 @@ fn json_last_line_has_round_trip_and_broadcast_figures() {
         assert!(rt["p50_us"].as_f64().unwrap() > 0.0);
         assert!(rt["p99_us"].as_f64().unwrap() >= rt["p50_us"].as_f64().unwrap());
         let w = &v["weights"][0];
-        assert_eq!(w["floats"], 72706);
+        // The default config's actor, 24 → 64 → 64 → 2: 24·64+64 + 64·64+64 + 64·2+2.
+        assert_eq!(w["floats"], 5890);
         assert_eq!(w["n"], 30);
         assert!(v["raw_forward_rows_per_s_batch64"].as_f64().unwrap() > 0.0);
+    }
+}
+
+#[test]
+fn several_clients_and_a_wider_network() {
+    for transport in ["shm", "grpc"] {
+        let out = orchestrator(&[
+            "bench", "transport", "--transport", transport, "--batch", "8", "--seconds", "0.1", "--clients", "2",
+            "--policy", "mlp", "--hidden", "256,256", "--json",
+        ]);
+        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let rt = &v["round_trip"][0];
+        assert_eq!(rt["clients"], 2);
+        assert!(rt["n"].as_u64().unwrap() >= 2, "both clients made round trips: {rt}");
+        assert_eq!(v["weights"][0]["floats"], 72706, "24 → 256 → 256 → 2");
     }
 }
 
@@ -55,4 +73,10 @@ fn bad_arguments_are_named() {
     let out = orchestrator(&["bench", "transport", "--policy", "cnn"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear, mlp"));
+    let out = orchestrator(&["bench", "transport", "--clients", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--clients 0 is not in 1..=64"));
+    let out = orchestrator(&["bench", "transport", "--hidden", "64,0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("every width must be >= 1"));
 }

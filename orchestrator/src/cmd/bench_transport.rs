@@ -1,12 +1,12 @@
 //! `orchestrator bench transport`: the inference round trip (actor → inference server
 //! → actor) over each transport at several batch sizes, the raw network forward
 //! throughput it is compared with, and the weight-broadcast latency (learner →
-//! inference) for the default actor network's size.
+//! inference) for the actor network of `--hidden` (the default config's 64×64).
 //!
 //! The server is the real inference role (`roam_inference::run`: batcher, stats,
 //! validation); with `--policy linear` its network is a one-layer stand-in, so the
-//! figures isolate the transport; with `--policy mlp` it is the default actor network
-//! (`roam_rl::nn::Mlp`, 24 → 256 → 256 → 2, ReLU/tanh). Each of `--clients` actor
+//! figures isolate the transport; with `--policy mlp` it is the actor network
+//! (`roam_rl::nn::Mlp`, 24 → `--hidden` → 2, ReLU/tanh; the default config's 64×64). Each of `--clients` actor
 //! threads (default one) makes blocking round trips, as an actor does; latency is
 //! measured per round trip with `Instant`, throughput over all clients together (with
 //! several clients the server batches their requests into one forward pass).
@@ -26,11 +26,19 @@ use serde::Serialize;
 
 use crate::cli::BenchTransportArgs;
 
-/// Observation and action sizes of the default navigation actor (24 → 256 → 256 → 2).
+/// Observation and action sizes of the default navigation actor (24 → hidden → 2).
 const OBS_DIM: usize = 24;
 const ACT_DIM: usize = 2;
-/// Parameters of the default actor network: 24·256+256 + 256·256+256 + 256·2+2.
-const DEFAULT_ACTOR_PARAMS: usize = 24 * 256 + 256 + 256 * 256 + 256 + 256 * 2 + 2;
+
+/// Layer widths of the actor network for `--hidden`: OBS_DIM → hidden… → ACT_DIM.
+fn actor_dims(hidden: &[usize]) -> Vec<usize> {
+    std::iter::once(OBS_DIM).chain(hidden.iter().copied()).chain(std::iter::once(ACT_DIM)).collect()
+}
+
+/// Parameters (weights and biases) of the actor network with these widths.
+fn actor_params(hidden: &[usize]) -> usize {
+    actor_dims(hidden).windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+}
 
 #[derive(Debug, Serialize)]
 struct RoundTrip {
@@ -62,7 +70,7 @@ struct Report {
     weights: Vec<Broadcast>,
 }
 
-fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
+fn make_policy(name: &str, hidden: &[usize]) -> anyhow::Result<Box<dyn Policy>> {
     match name {
         "linear" => {
             let mut p = LinearPolicy::new(OBS_DIM, ACT_DIM);
@@ -74,7 +82,7 @@ fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
             use rand::SeedableRng;
             let mut rng = rand::rngs::StdRng::seed_from_u64(7);
             let mut m = roam_rl::nn::Mlp::new(
-                &[OBS_DIM, 256, 256, ACT_DIM],
+                &actor_dims(hidden),
                 roam_rl::nn::Activation::Relu,
                 roam_rl::nn::Activation::Tanh,
                 &mut rng,
@@ -111,6 +119,7 @@ fn round_trip(
     batch: usize,
     clients: usize,
     policy: &str,
+    hidden: &[usize],
     seconds: f64,
 ) -> anyhow::Result<RoundTrip> {
     let counters = Arc::new(RejectCounters::default());
@@ -143,7 +152,8 @@ fn round_trip(
             Box::new(ep)
         }
     };
-    let policies = Policies { active: make_policy(policy)?, spare: make_policy(policy)?, version: 1 };
+    let policies =
+        Policies { active: make_policy(policy, hidden)?, spare: make_policy(policy, hidden)?, version: 1 };
     let server = {
         let (stats, stop) = (stats.clone(), stop.clone());
         std::thread::Builder::new().name("bench-inference".into()).spawn(move || {
@@ -218,8 +228,8 @@ fn round_trip(
 }
 
 /// Rows per second of the bare network at `batch` rows, no transport.
-fn raw_forward(policy: &str, batch: usize, seconds: f64) -> anyhow::Result<f64> {
-    let mut p = make_policy(policy)?;
+fn raw_forward(policy: &str, hidden: &[usize], batch: usize, seconds: f64) -> anyhow::Result<f64> {
+    let mut p = make_policy(policy, hidden)?;
     let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
     let mut out = vec![0.0; batch * ACT_DIM];
     for _ in 0..100 {
@@ -304,7 +314,12 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     if !(1..=64).contains(&args.clients) {
         bail!("--clients {} is not in 1..=64", args.clients);
     }
-    make_policy(&args.policy)?;
+    if args.hidden.is_empty() || args.hidden.contains(&0) {
+        bail!("--hidden {:?}: every width must be >= 1", args.hidden);
+    }
+    let hidden = args.hidden.clone();
+    make_policy(&args.policy, &hidden)?;
+    let floats = actor_params(&hidden);
     let kinds = match args.transport {
         Some(k) => vec![k],
         None => vec![TransportKind::Inproc, TransportKind::Shm, TransportKind::Grpc],
@@ -313,7 +328,7 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     let mut report = Report {
         policy: args.policy.clone(),
         round_trip: Vec::new(),
-        raw_forward_rows_per_s_batch64: raw_forward(&args.policy, 64, args.seconds)?,
+        raw_forward_rows_per_s_batch64: raw_forward(&args.policy, &hidden, 64, args.seconds)?,
         weights: Vec::new(),
     };
     println!(
@@ -326,7 +341,7 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     );
     for &k in &kinds {
         for &b in &batches {
-            let r = round_trip(k, b, args.clients, &args.policy, args.seconds)
+            let r = round_trip(k, b, args.clients, &args.policy, &hidden, args.seconds)
                 .with_context(|| format!("round trip over {k} at batch {b}"))?;
             println!(
                 "{:<8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>12.0} {:>12.0}",
@@ -336,10 +351,10 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
         }
     }
     println!("raw forward at batch 64: {:.0} rows/s", report.raw_forward_rows_per_s_batch64);
-    println!("weight broadcast, {DEFAULT_ACTOR_PARAMS} floats (default actor network)");
+    println!("weight broadcast, {floats} floats (actor network {:?})", actor_dims(&hidden));
     for &k in &kinds {
         let w =
-            broadcast(k, DEFAULT_ACTOR_PARAMS, 30).with_context(|| format!("weight broadcast over {k}"))?;
+            broadcast(k, floats, 30).with_context(|| format!("weight broadcast over {k}"))?;
         println!("{:<8} p50 {:>9.1} us  p99 {:>9.1} us  (n = {})", w.transport, w.p50_us, w.p99_us, w.n);
         report.weights.push(w);
     }
