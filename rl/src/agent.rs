@@ -7,6 +7,7 @@
 //! same scale whatever the robot's limits.
 
 use crate::checkpoint::{self, Checkpoint, CheckpointError, TensorRef};
+use crate::ddqn::ActionGrid;
 use crate::nn::Mlp;
 use crate::replay::Batch;
 use std::collections::BTreeMap;
@@ -42,6 +43,12 @@ pub trait Agent: Send {
     /// The network the inference role serves: the actor for TD3/DDPG (its output
     /// is the action), the Q-network for Double DQN (argmax over its action grid).
     fn policy(&self) -> &Mlp;
+    /// The discrete action set of a discrete-action algorithm (Double DQN): the
+    /// served network's outputs are Q-values over it, and every action the algorithm
+    /// takes is on it. `None` for the continuous ones (TD3, DDPG).
+    fn action_grid(&self) -> Option<ActionGrid> {
+        None
+    }
     /// Every tensor of the agent's state (networks, targets, optimiser moments) and
     /// its counters as metadata.
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>);
