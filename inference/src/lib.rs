@@ -1,6 +1,7 @@
 //! The inference role (the paper's reasoner, SEED RL's central inference): batches
 //! observations from all actors dynamically ([`batcher`]), runs the current actor
-//! network ([`policy::Policy`]), and swaps weights by version without dropping or
+//! network ([`policy::Policy`]; for Double DQN the Q-network answered greedily over
+//! its action grid, [`greedy_q::GreedyQPolicy`]), and swaps weights by version without dropping or
 //! stalling requests ([`hot_swap`]). Role-level figures live in [`stats::InferenceStats`]
 //! for the telemetry crate to export.
 //!
@@ -10,6 +11,7 @@
 
 pub mod batcher;
 pub mod config;
+pub mod greedy_q;
 pub mod hot_swap;
 pub mod mlp_policy;
 pub mod policy;
@@ -24,6 +26,7 @@ use roam_proto::transport::{
 use roam_proto::validate::{Limits, RejectCounters};
 
 pub use config::InferenceConfig;
+pub use greedy_q::GreedyQPolicy;
 pub use policy::{LinearPolicy, Policy, PolicyError};
 pub use stats::InferenceStats;
 

@@ -95,7 +95,7 @@ pub struct InferenceStats {
     /// The Prometheus metrics these figures also go to, if the role serves any.
     pub metrics: Option<InferenceMetrics>,
     /// Rejections already copied into `metrics` (the counters are synced as deltas).
-    exported_rejections: [AtomicU64; 5],
+    exported_rejections: [AtomicU64; RejectReason::COUNT],
 }
 
 impl InferenceStats {

@@ -1,9 +1,10 @@
 //! The learner role (the paper's learner, DESIGN.md "learner"): ingests validated
-//! transition batches from every actor into the replay, runs TD3 or DDPG
-//! continuously under the samples-per-insert rate limiter, publishes the actor
-//! network with a strictly increasing version every `publish_every` updates,
-//! writes checkpoints atomically every `checkpoint_every` updates and on shutdown,
-//! and stops by itself once `steps` transitions were ingested.
+//! transition batches from every actor into the replay, runs TD3, DDPG or Double DQN
+//! continuously under the samples-per-insert rate limiter, publishes the served
+//! network (`Agent::policy()`: the actor for TD3/DDPG, the Q-network for Double DQN)
+//! with a strictly increasing version every `publish_every` updates, writes
+//! checkpoints atomically every `checkpoint_every` updates and on shutdown, and stops
+//! by itself once `steps` transitions were ingested.
 //!
 //! Threads: one (or `ingest_threads`) ingest thread(s) pull from the
 //! [`TransitionSource`] (which validated every message: a rejected batch never
@@ -11,6 +12,15 @@
 //! agent and alternates "insert while the limiter allows" with "update while the
 //! limiter allows". When updates lag, inserts stop, the channel fills, the
 //! transport queue fills and the actors' `push` blocks: back-pressure end to end.
+//!
+//! Discrete actions (Double DQN): transitions carry the normalised continuous action
+//! the env got, as for the other algorithms, and the replay stores it as the
+//! single-process trainer does (the update maps it to its index with
+//! `ActionGrid::index_of`). Only the learner knows the algorithm, so the ingest
+//! thread checks every action against the agent's grid (`ActionGrid::exact_index`):
+//! a batch with an action that is not one of the discretised values is rejected as a
+//! whole, counted as `roam_rejected_messages_total{reason="off_grid"}`, and never
+//! reaches the replay.
 //!
 //! Observations arrive already reduced (the actor min-pools the laser before
 //! sending, so every flow carries the reduced state); the learner never reduces.
@@ -30,9 +40,10 @@ use std::time::{Duration, Instant};
 
 use roam_proto::pb;
 use roam_proto::transport::{CancellationToken, TransitionSource, WeightsPublisher};
-use roam_proto::validate::RejectCounters;
+use roam_proto::validate::{RejectCounters, RejectReason, Rejection};
 use roam_rl::agent::Agent;
 use roam_rl::checkpoint::{self, Checkpoint};
+use roam_rl::ddqn::ActionGrid;
 use roam_rl::rate_limiter::{RateLimiter, RateLimiterConfig};
 use roam_rl::replay::{Batch, Replay, Transition};
 use roam_telemetry::{LearnerMetrics, SuccessWindow};
@@ -130,27 +141,64 @@ fn open_csv(
     Ok(w)
 }
 
-/// The ingest thread: pulls validated batches and hands them to the update loop.
+/// Checks every action of a (transport-validated) batch against the discrete action
+/// set: the first off-grid action rejects the batch.
+pub fn check_on_grid(b: &pb::TransitionBatch, grid: &ActionGrid) -> Result<(), Rejection> {
+    let ad = grid.act_dim();
+    for (i, a) in b.actions.chunks_exact(ad).enumerate() {
+        if grid.exact_index(a).is_none() {
+            return Err(Rejection::new(
+                RejectReason::OffGrid,
+                format!(
+                    "actor {} batch {}: actions[{i}] = {a:?} is not on the Double DQN action grid \
+                     ({} values per dimension in [-1, 1])",
+                    b.actor_id,
+                    b.seq,
+                    grid.bins()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The ingest thread: pulls validated batches and hands them to the update loop;
+/// with a discrete action set (`grid`), batches with an off-grid action are
+/// counted in `rejected` and dropped here.
 fn ingest(
     mut source: Box<dyn TransitionSource>,
     tx: SyncSender<pb::TransitionBatch>,
     stop: CancellationToken,
+    grid: Option<ActionGrid>,
+    rejected: Arc<RejectCounters>,
 ) {
     while !stop.is_cancelled() {
         match source.recv_timeout(Duration::from_millis(50)) {
-            Ok(Some(mut b)) => loop {
-                match tx.try_send(b) {
-                    Ok(()) => break,
-                    Err(TrySendError::Full(back)) => {
-                        if stop.is_cancelled() {
-                            return;
-                        }
-                        b = back;
-                        std::thread::sleep(Duration::from_millis(1));
+            Ok(Some(mut b)) => {
+                if let Some(g) = &grid
+                    && let Err(r) = check_on_grid(&b, g)
+                {
+                    let r = rejected.reject(r);
+                    // The first one loudly (likely a misconfigured actor), the rest in the metric.
+                    if rejected.get(RejectReason::OffGrid) == 1 {
+                        tracing::warn!("{r}");
                     }
-                    Err(TrySendError::Disconnected(_)) => return,
+                    continue;
                 }
-            },
+                loop {
+                    match tx.try_send(b) {
+                        Ok(()) => break,
+                        Err(TrySendError::Full(back)) => {
+                            if stop.is_cancelled() {
+                                return;
+                            }
+                            b = back;
+                            std::thread::sleep(Duration::from_millis(1));
+                        }
+                        Err(TrySendError::Disconnected(_)) => return,
+                    }
+                }
+            }
             Ok(None) => {}
             Err(e) => {
                 tracing::warn!("transition source: {e}");
@@ -201,7 +249,8 @@ fn save_checkpoint(
 
 /// Runs the learner until `params.steps` transitions were ingested (then writes the
 /// final checkpoint and returns `finished = true`) or `shutdown` is cancelled (then
-/// writes a checkpoint too). `agent` is TD3 or DDPG (actions in `[-1, 1]`).
+/// writes a checkpoint too). `agent` is TD3, DDPG (actions in `[-1, 1]`) or Double
+/// DQN (actions on its `action_grid()`).
 pub fn run(
     params: &LearnerParams,
     mut agent: Box<dyn Agent>,
@@ -210,13 +259,7 @@ pub fn run(
     shutdown: CancellationToken,
 ) -> Result<LearnerReport, LearnerError> {
     params.learner.validate().map_err(LearnerError::Config)?;
-    if agent.name() == "ddqn" {
-        return Err(LearnerError::Config(
-            "algo.kind = ddqn: Double DQN (discrete actions) is single-process only \
-             (`orchestrator train`); the service runs td3 | ddpg"
-                .into(),
-        ));
-    }
+    let grid = agent.action_grid();
     let (od, ad) = (agent.obs_dim(), agent.act_dim());
     let mut limiter = RateLimiter::new(params.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
     let mut replay = Replay::new(params.replay_capacity, od, ad, params.seed)?;
@@ -255,9 +298,10 @@ pub fn run(
         sync_channel(params.learner.ingest_queue);
     let ingest_thread = {
         let stop = stop.clone();
+        let rejected = rejected.clone();
         std::thread::Builder::new()
             .name("learner-ingest".into())
-            .spawn(move || ingest(source, tx, stop))
+            .spawn(move || ingest(source, tx, stop, grid, rejected))
             .map_err(io(Path::new("learner-ingest thread")))?
     };
 

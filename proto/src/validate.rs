@@ -25,16 +25,23 @@ pub enum RejectReason {
     UnknownActor,
     /// A sequence number did not increase, or a weights version went backwards.
     Version,
+    /// An action outside the run's action set: with Double DQN, an action that is
+    /// not one of the discretised values (`roam_rl::ddqn::ActionGrid`); the learner
+    /// checks it, since only it knows the algorithm.
+    OffGrid,
 }
 
 impl RejectReason {
-    pub const ALL: [RejectReason; 5] = [
+    pub const ALL: [RejectReason; Self::COUNT] = [
         RejectReason::Dimension,
         RejectReason::NonFinite,
         RejectReason::TooLarge,
         RejectReason::UnknownActor,
         RejectReason::Version,
+        RejectReason::OffGrid,
     ];
+    /// Number of reasons.
+    pub const COUNT: usize = 6;
 
     /// The stable label of `roam_rejected_messages_total{reason}`.
     pub fn as_str(self) -> &'static str {
@@ -44,6 +51,7 @@ impl RejectReason {
             RejectReason::TooLarge => "too_large",
             RejectReason::UnknownActor => "unknown_actor",
             RejectReason::Version => "version",
+            RejectReason::OffGrid => "off_grid",
         }
     }
 
@@ -329,7 +337,7 @@ impl SeqTracker {
 /// Rejected-message counters by reason, readable by any metrics exporter.
 #[derive(Debug, Default)]
 pub struct RejectCounters {
-    counts: [AtomicU64; 5],
+    counts: [AtomicU64; RejectReason::COUNT],
 }
 
 impl RejectCounters {
@@ -346,7 +354,7 @@ impl RejectCounters {
     }
 
     /// `(label, count)` for every reason, for `roam_rejected_messages_total{reason}`.
-    pub fn snapshot(&self) -> [(&'static str, u64); 5] {
+    pub fn snapshot(&self) -> [(&'static str, u64); RejectReason::COUNT] {
         RejectReason::ALL.map(|r| (r.as_str(), self.get(r)))
     }
 
