@@ -1,7 +1,8 @@
 //! The actor role (the paper's executor, DESIGN.md "actor"): steps a `VecEnv` of K
 //! simulators, sends the batched observations to the inference server through an
-//! [`ActionClient`], adds its own Gaussian exploration noise σ_i (Ape-X: each actor
-//! explores at its own scale, [`ActorConfig::sigma_for`]), ships transitions to the
+//! [`ActionClient`], adds its own exploration — Gaussian noise σ_i for TD3/DDPG
+//! (Ape-X: each actor explores at its own scale, [`ActorConfig::sigma_for`]), ε-greedy
+//! over the discrete action grid for Double DQN ([`exploration`]) — ships transitions to the
 //! learner in batches of `push_batch` through a [`TransitionSink`] (whose `push`
 //! blocks while the learner is behind: back-pressure) and reports finished episodes
 //! (return, length, outcome, policy version) inside those batches. It holds no network.
@@ -16,7 +17,9 @@
 //! the robot's limits only for `Env::step`; the replay stores normalised actions.
 
 pub mod config;
+pub mod exploration;
 pub use config::ActorConfig;
+pub use exploration::{EpsilonGreedy, Exploration};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,6 +55,8 @@ pub struct ActorParams {
     pub seed: u64,
     /// Stop after this many env steps of this actor (0 = until shutdown / learner gone).
     pub max_steps: u64,
+    /// Gaussian noise (TD3/DDPG) or ε-greedy (Double DQN), from `algo.kind`.
+    pub exploration: Exploration,
 }
 
 /// What the actor did.
@@ -61,6 +66,8 @@ pub struct ActorReport {
     pub episodes: u64,
     pub batches: u64,
     pub last_policy_version: u64,
+    /// ε at the end (Double DQN), `None` with Gaussian noise.
+    pub epsilon: Option<f32>,
 }
 
 fn outcome_pb(o: Outcome) -> (pb::EpisodeOutcome, &'static str) {
@@ -132,11 +139,33 @@ pub fn run<E: Env>(
     let od = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
     let sigma = params.actor.sigma_for(params.id as usize, params.actors);
     let noise = Normal::new(0.0f32, sigma.max(f32::MIN_POSITIVE)).expect("finite sigma");
+    let mut eps_greedy = match params.exploration {
+        Exploration::Gaussian => None,
+        Exploration::EpsilonGreedy { grid, schedule } => {
+            if grid.act_dim() != ad {
+                return Err(ActorError::Config(format!(
+                    "the Double DQN action grid has {} dimensions, the env's actions {ad}",
+                    grid.act_dim()
+                )));
+            }
+            Some(EpsilonGreedy::new(grid, schedule))
+        }
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(
         params.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(params.id as u64 + 1)),
     );
     let random_steps = params.random_steps / params.actors.max(1) as u64;
-    tracing::info!(id = params.id, envs = k, obs_dim = od, sigma, random_steps, "actor starts");
+    match &eps_greedy {
+        None => tracing::info!(id = params.id, envs = k, obs_dim = od, sigma, random_steps, "actor starts"),
+        Some(e) => tracing::info!(
+            id = params.id,
+            envs = k,
+            obs_dim = od,
+            epsilon = e.epsilon(),
+            random_steps,
+            "actor starts (ε-greedy)"
+        ),
+    }
 
     vec.reset(Some(params.seed.wrapping_add(1000 * params.id as u64)));
     let (mut obs, mut next) = (vec![0.0f32; k * od], vec![0.0f32; k * od]);
@@ -160,12 +189,16 @@ pub fn run<E: Env>(
     };
     let mut seq = 0u64;
     let mut out = new_batch(seq);
-    let mut rep = ActorReport { env_steps: 0, episodes: 0, batches: 0, last_policy_version: 0 };
+    let mut rep =
+        ActorReport { env_steps: 0, episodes: 0, batches: 0, last_policy_version: 0, epsilon: None };
     let max_episodes = roam_proto::shm::MAX_EPISODES_PER_BATCH;
     while !shutdown.is_cancelled() && (params.max_steps == 0 || rep.env_steps < params.max_steps) {
-        // 1. Actions: random warm-up, then the served policy plus this actor's noise.
+        // 1. Actions: random warm-up, then the served policy plus this actor's exploration.
         if rep.env_steps < random_steps {
-            act.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
+            match &eps_greedy {
+                None => act.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0)),
+                Some(e) => e.random(&mut rng, &mut act),
+            }
         } else {
             let reply = match client.act(&obs, k, &mut act) {
                 Ok(r) => r,
@@ -178,8 +211,13 @@ pub fn run<E: Env>(
             };
             rep.last_policy_version = reply.policy_version;
             metrics.policy_version.set(reply.policy_version as i64);
-            for a in act.iter_mut() {
-                *a = (*a + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+            match &eps_greedy {
+                None => {
+                    for a in act.iter_mut() {
+                        *a = (*a + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+                    }
+                }
+                Some(e) => e.explore(&mut rng, &mut act).map_err(ActorError::Config)?,
             }
         }
         for i in 0..k {
@@ -204,6 +242,9 @@ pub fn run<E: Env>(
                 let (o, label) = outcome_pb(vec.outcomes()[i]);
                 metrics.record_episode(label, ret);
                 rep.episodes += 1;
+                if let Some(e) = &mut eps_greedy {
+                    e.end_episode();
+                }
                 out.episodes.push(pb::EpisodeReport {
                     actor_id: params.id,
                     env_index: i as u32,
@@ -251,5 +292,6 @@ pub fn run<E: Env>(
         let s = sink.finish()?;
         tracing::info!(batches = s.batches, transitions = s.transitions, "actor {} finished", params.id);
     }
+    rep.epsilon = eps_greedy.as_ref().map(EpsilonGreedy::epsilon);
     Ok(rep)
 }

@@ -96,6 +96,7 @@ fn service_run(
                 random_steps: 300,
                 seed: 11,
                 max_steps: 0,
+                exploration: Default::default(),
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());

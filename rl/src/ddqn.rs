@@ -165,6 +165,38 @@ impl ActionGrid {
     }
 }
 
+/// The paper's ε schedule (§5, Fig. 2): ε starts at `epsilon_start` and after every
+/// episode becomes `max(ε · epsilon_decay, epsilon_min)`. The agent keeps one; the
+/// service's actors keep one each (`roam_actor`), so both follow the same rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpsilonSchedule {
+    epsilon: f32,
+    decay: f32,
+    min: f32,
+}
+
+impl EpsilonSchedule {
+    /// Starts at `cfg.epsilon_start`.
+    pub fn new(cfg: &DdqnConfig) -> Self {
+        Self { epsilon: cfg.epsilon_start, decay: cfg.epsilon_decay, min: cfg.epsilon_min }
+    }
+
+    /// The current ε.
+    pub fn epsilon(&self) -> f32 {
+        self.epsilon
+    }
+
+    /// Sets the current ε (a checkpoint's).
+    pub fn set_epsilon(&mut self, epsilon: f32) {
+        self.epsilon = epsilon;
+    }
+
+    /// One episode ended: ε ← max(ε · decay, min).
+    pub fn end_episode(&mut self) {
+        self.epsilon = (self.epsilon * self.decay).max(self.min);
+    }
+}
+
 pub struct Ddqn {
     cfg: DdqnConfig,
     obs_dim: usize,
@@ -175,7 +207,7 @@ pub struct Ddqn {
     q_target: Mlp,
     opt: Adam,
     rng: ChaCha8Rng,
-    epsilon: f32,
+    schedule: EpsilonSchedule,
     updates: u64,
     best: Vec<usize>,
     y: Vec<f32>,
@@ -201,7 +233,7 @@ impl Ddqn {
             q_target: q.clone(),
             q,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0xd09_0001),
-            epsilon: cfg.epsilon_start,
+            schedule: EpsilonSchedule::new(&cfg),
             updates: 0,
             best: vec![0; b],
             y: vec![0.0; b],
@@ -217,7 +249,7 @@ impl Ddqn {
     }
 
     pub fn epsilon(&self) -> f32 {
-        self.epsilon
+        self.schedule.epsilon()
     }
 
     pub fn n_actions(&self) -> usize {
@@ -269,7 +301,7 @@ impl Agent for Ddqn {
     }
 
     fn act(&mut self, obs: &[f32], explore: bool, action: &mut [f32]) {
-        let k = if explore && self.rng.random::<f32>() < self.epsilon {
+        let k = if explore && self.rng.random::<f32>() < self.schedule.epsilon() {
             self.rng.random_range(0..self.n_actions)
         } else {
             argmax(self.q.forward(obs, 1))
@@ -279,7 +311,7 @@ impl Agent for Ddqn {
 
     /// The paper's schedule: ε ← max(ε·0.96, ε_min) after every episode.
     fn end_episode(&mut self) {
-        self.epsilon = (self.epsilon * self.cfg.epsilon_decay).max(self.cfg.epsilon_min);
+        self.schedule.end_episode();
     }
 
     fn update(&mut self, batch: &Batch) -> UpdateStats {
@@ -333,7 +365,7 @@ impl Agent for Ddqn {
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
         let mut m = BTreeMap::new();
         m.insert("updates".into(), self.updates.to_string());
-        m.insert("epsilon".into(), self.epsilon.to_string());
+        m.insert("epsilon".into(), self.schedule.epsilon().to_string());
         let mut t = mlp_tensors("q", &self.q);
         t.extend(mlp_tensors("q_target", &self.q_target));
         t.extend(adam_tensors("q_optim", &self.opt, &mut m));
@@ -345,11 +377,12 @@ impl Agent for Ddqn {
         ck.load_mlp("q_target", &mut self.q_target)?;
         ck.load_adam("q_optim", &mut self.opt)?;
         self.updates = ck.meta_u64("updates")?;
-        self.epsilon = ck.meta_str("epsilon")?.parse().map_err(|_| CheckpointError::Meta {
+        let eps = ck.meta_str("epsilon")?.parse().map_err(|_| CheckpointError::Meta {
             path: ck.path.clone(),
             key: "epsilon".into(),
             what: "a number",
         })?;
+        self.schedule.set_epsilon(eps);
         Ok(())
     }
 }

@@ -15,6 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result, bail};
 use roam_proto::transport::{self, CancellationToken};
 use roam_proto::validate::{Limits, RejectCounters};
+use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_sim::Env;
 use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
@@ -64,14 +65,36 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
     l
 }
 
+/// The agent of `algo.kind` (TD3, DDPG or Double DQN) for the learner, and for the
+/// inference server the shape of the network it serves.
 fn actor_network(cfg: &Config, d: &Dims) -> Result<Box<dyn roam_rl::agent::Agent>> {
-    if cfg.algo.kind == AlgoKind::Ddqn {
-        bail!(
-            "algo.kind = ddqn: Double DQN (discrete actions) is single-process only (`orchestrator train`); \
-             the service roles run algo.kind = td3 | ddpg"
-        );
-    }
     Ok(crate::cmd::train::make_agent(cfg, d.obs, d.act))
+}
+
+/// The discrete action set of `algo.kind = ddqn` (`algo.ddqn.bins` per action dimension).
+fn ddqn_grid(cfg: &Config, d: &Dims) -> ActionGrid {
+    ActionGrid::new(cfg.algo.ddqn.bins, d.act)
+}
+
+/// The served policy, chosen by `algo.kind`: the actor network itself (TD3/DDPG: its
+/// output is the action) or the Q-network answered greedily over its grid (Double DQN).
+fn serving_policy(cfg: &Config, d: &Dims, net: roam_rl::nn::Mlp) -> Result<Box<dyn roam_inference::Policy>> {
+    let net = reserved(net, cfg.inference.max_batch_rows);
+    Ok(match cfg.algo.kind {
+        AlgoKind::Td3 | AlgoKind::Ddpg => Box::new(net),
+        AlgoKind::Ddqn => Box::new(roam_inference::GreedyQPolicy::new(net, ddqn_grid(cfg, d))?),
+    })
+}
+
+/// The actors' exploration, chosen by `algo.kind`.
+fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
+    match cfg.algo.kind {
+        AlgoKind::Td3 | AlgoKind::Ddpg => roam_actor::Exploration::Gaussian,
+        AlgoKind::Ddqn => roam_actor::Exploration::EpsilonGreedy {
+            grid: ddqn_grid(cfg, d),
+            schedule: EpsilonSchedule::new(&cfg.algo.ddqn),
+        },
+    }
 }
 
 fn load(args: &RoleArgs) -> Result<Config> {
@@ -206,10 +229,9 @@ pub fn inference(args: RoleArgs) -> Result<()> {
         tracing::info!("inference gRPC on {a}");
     }
     side.ready.store(true, Ordering::SeqCst);
-    let rows = cfg.inference.max_batch_rows;
     let policies = roam_inference::Policies {
-        active: Box::new(reserved(net.clone(), rows)),
-        spare: Box::new(reserved(net, rows)),
+        active: serving_policy(&cfg, &d, net.clone())?,
+        spare: serving_policy(&cfg, &d, net)?,
         version: 0,
     };
     let stats = Arc::new(roam_inference::InferenceStats::with_metrics(counters, metrics));
@@ -243,6 +265,7 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         random_steps: cfg.run.random_steps,
         seed: cfg.run.seed.wrapping_add(7919 * args.id as u64),
         max_steps: 0,
+        exploration: exploration(&cfg, &d),
     };
     let k = cfg.actor.envs;
     let (cfg2, stop2) = (cfg.clone(), shutdown.clone());

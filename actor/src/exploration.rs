@@ -1,0 +1,146 @@
+//! How an actor explores around the served action: Gaussian noise σ_i for the
+//! continuous algorithms (TD3, DDPG), ε-greedy over the discrete action grid for
+//! Double DQN.
+//!
+//! Double DQN (the paper's §5 schedule, `roam_rl::ddqn::EpsilonSchedule`): each row
+//! (env) takes, with probability ε, a uniformly random discrete action, else the
+//! server's greedy action; the warm-up (`run.random_steps`) draws uniformly random
+//! discrete actions, so every action that leaves the actor is on the grid the learner
+//! checks. ε is **per actor**: one ε for the actor's K envs, multiplied by
+//! `epsilon_decay` (floor `epsilon_min`) after *every* episode any of them finishes
+//! — the paper's "after every episode" with the actor as the agent. A one-env actor
+//! therefore follows exactly the schedule of `orchestrator train`; an actor of K envs
+//! reaches the floor after as many of its episodes, i.e. K times sooner in steps.
+//! All actors run the same schedule (no Ape-X spread of ε: `actor.noise_sigma` and
+//! `actor.noise_spread` apply to TD3/DDPG only); they differ by their seeded RNGs.
+//! ε is not checkpointed on the actor: a restarted actor starts again at
+//! `epsilon_start` (about 75 episodes of extra exploration with the defaults).
+
+use rand::Rng;
+use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
+
+/// The actor's exploration, chosen from `algo.kind` by whoever builds the params.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Exploration {
+    /// TD3 / DDPG: Gaussian noise σ_i (`actor.noise_sigma`, `actor.noise_spread`).
+    #[default]
+    Gaussian,
+    /// Double DQN: ε-greedy over `grid`, ε following `schedule`.
+    EpsilonGreedy { grid: ActionGrid, schedule: EpsilonSchedule },
+}
+
+/// ε-greedy state of one actor.
+#[derive(Debug, Clone)]
+pub struct EpsilonGreedy {
+    grid: ActionGrid,
+    schedule: EpsilonSchedule,
+}
+
+impl EpsilonGreedy {
+    pub fn new(grid: ActionGrid, schedule: EpsilonSchedule) -> Self {
+        EpsilonGreedy { grid, schedule }
+    }
+
+    pub fn epsilon(&self) -> f32 {
+        self.schedule.epsilon()
+    }
+
+    pub fn grid(&self) -> ActionGrid {
+        self.grid
+    }
+
+    /// One of the actor's episodes ended.
+    pub fn end_episode(&mut self) {
+        self.schedule.end_episode();
+    }
+
+    /// Uniformly random discrete actions for every row of `act` (the warm-up).
+    pub fn random(&self, rng: &mut impl Rng, act: &mut [f32]) {
+        let n = self.grid.n_actions();
+        for row in act.chunks_exact_mut(self.grid.act_dim()) {
+            self.grid.action_of(rng.random_range(0..n), row);
+        }
+    }
+
+    /// Replaces each row of the served greedy actions by a uniformly random discrete
+    /// one with probability ε. Fails (naming the row and value) if a served action is
+    /// not on the grid: the inference server is not serving this Double DQN.
+    pub fn explore(&self, rng: &mut impl Rng, act: &mut [f32]) -> Result<(), String> {
+        let (n, eps) = (self.grid.n_actions(), self.schedule.epsilon());
+        for (i, row) in act.chunks_exact_mut(self.grid.act_dim()).enumerate() {
+            if self.grid.exact_index(row).is_none() {
+                return Err(format!(
+                    "the inference server answered row {i} with {row:?}, which is not on the Double DQN \
+                     action grid ({} values per dimension): is it serving algo.kind = ddqn with \
+                     algo.ddqn.bins = {}?",
+                    self.grid.bins(),
+                    self.grid.bins()
+                ));
+            }
+            if rng.random::<f32>() < eps {
+                self.grid.action_of(rng.random_range(0..n), row);
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use roam_rl::ddqn::DdqnConfig;
+
+    fn eg(start: f32) -> EpsilonGreedy {
+        let cfg =
+            DdqnConfig { epsilon_start: start, epsilon_decay: 0.5, epsilon_min: 0.1, ..Default::default() };
+        EpsilonGreedy::new(ActionGrid::new(3, 2), EpsilonSchedule::new(&cfg))
+    }
+
+    #[test]
+    fn epsilon_decays_per_episode_to_its_floor() {
+        let mut e = eg(0.8);
+        assert_eq!(e.epsilon(), 0.8);
+        e.end_episode();
+        assert!((e.epsilon() - 0.4).abs() < 1e-7);
+        e.end_episode();
+        e.end_episode();
+        assert!((e.epsilon() - 0.1).abs() < 1e-7, "0.8·0.5³ = 0.1 is the floor");
+        e.end_episode();
+        assert!((e.epsilon() - 0.1).abs() < 1e-7);
+    }
+
+    #[test]
+    fn greedy_rows_are_kept_with_probability_one_minus_epsilon() {
+        let g = ActionGrid::new(3, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut served = [0.0f32; 2];
+        g.action_of(4, &mut served); // (0, 0)
+        for (eps, lo, hi) in [(0.0, 1.0, 1.0), (1.0, 0.0, 0.2), (0.3, 0.68, 0.82)] {
+            let e = eg(eps);
+            let rows = 2000;
+            let mut act: Vec<f32> = served.iter().copied().cycle().take(rows * 2).collect();
+            e.explore(&mut rng, &mut act).unwrap();
+            assert!(act.chunks_exact(2).all(|a| g.exact_index(a).is_some()));
+            // A random action equals the greedy one 1/9 of the time.
+            let kept = act.chunks_exact(2).filter(|a| *a == served).count() as f64 / rows as f64;
+            let want = (1.0 - eps as f64) + eps as f64 / 9.0;
+            assert!((lo..=hi).contains(&kept), "ε {eps}: kept {kept}, expected ≈ {want}");
+        }
+        let mut warm = vec![0.0; 900 * 2];
+        eg(1.0).random(&mut rng, &mut warm);
+        let mut seen = [0usize; 9];
+        for a in warm.chunks_exact(2) {
+            seen[g.exact_index(a).unwrap()] += 1;
+        }
+        assert!(seen.iter().all(|&c| (60..=140).contains(&c)), "{seen:?}");
+    }
+
+    #[test]
+    fn an_off_grid_served_action_is_an_error() {
+        let mut act = [0.0, 0.3];
+        let e = eg(0.0).explore(&mut ChaCha8Rng::seed_from_u64(0), &mut act).unwrap_err();
+        assert!(e.contains("algo.kind = ddqn") && e.contains("row 0"), "{e}");
+    }
+}
