@@ -78,15 +78,28 @@ fn field(line: &str, after: &str) -> u64 {
 
 #[test]
 fn roles_over_grpc_finish_and_resume() {
+    finish_and_resume("td3", &["algo.td3.batch_size=32"], 0);
+}
+
+/// Double DQN through the same processes: the inference server answers greedy grid
+/// actions (an actor exits with an error on an off-grid answer, failing `run_all`),
+/// the actors explore ε-greedily, the learner trains and publishes the Q-network.
+#[test]
+fn ddqn_roles_over_grpc_finish_and_resume() {
+    finish_and_resume("ddqn", &["algo.kind=\"ddqn\"", "algo.ddqn.batch_size=32", "algo.ddqn.bins=3"], 20);
+}
+
+/// Runs all roles to `run.steps` = 1000, then resumes to 2000; `port_offset` keeps
+/// the tests of this file (run in parallel) on distinct ports.
+fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16) {
     let pid = std::process::id();
-    let base = 20000 + (pid % 20000) as u16;
-    let dir = std::env::temp_dir().join(format!("roam-roles-{pid}"));
+    let base = 20000 + (pid % 20000) as u16 + port_offset;
+    let dir = std::env::temp_dir().join(format!("roam-roles-{name}-{pid}"));
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap();
     let mut sets: Vec<String> = vec![
         "env.scene=1".into(),
         "network.hidden=[32,32]".into(),
-        "algo.td3.batch_size=32".into(),
         "replay.min_size=200".into(),
         "run.random_steps=200".into(),
         "learner.publish_every=10".into(),
@@ -96,6 +109,7 @@ fn roles_over_grpc_finish_and_resume() {
         format!("metrics.inference_addr=127.0.0.1:{}", base + 3),
         format!("metrics.actor_base_port={}", base + 4),
     ];
+    sets.extend(algo.iter().map(|s| s.to_string()));
     sets.push("run.steps=1000".into());
     let done = run_all(d, &sets, false);
     let (steps, updates, version) = (field(&done, "done:"), field(&done, "steps,"), field(&done, "version"));
