@@ -1,4 +1,5 @@
-//! The `[actor]` section: envs per actor process, exploration noise and how many
+//! The `[actor]` section: envs per actor process, exploration noise (TD3/DDPG; Double
+//! DQN actors explore ε-greedily by `[algo.ddqn]`, see `exploration.rs`) and how many
 //! transitions go into one push to the learner.
 
 /// Actor-role parameters with their defaults.

@@ -12,7 +12,7 @@
 //! the actor, so the inference server, the learner and the replay all see the
 //! reduced state and nobody else reduces.
 //!
-//! One thread: the loop is act → noise → step → collect → push. Actions cross the
+//! One thread: the loop is act → explore → step → collect → push. Actions cross the
 //! wire normalised to `[-1, 1]` (the actor network's tanh range) and are scaled to
 //! the robot's limits only for `Env::step`; the replay stores normalised actions.
 
