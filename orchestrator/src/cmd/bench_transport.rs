@@ -1,13 +1,15 @@
 //! `orchestrator bench transport`: the inference round trip (actor → inference server
 //! → actor) over each transport at several batch sizes, the raw network forward
 //! throughput it is compared with, and the weight-broadcast latency (learner →
-//! inference) for the default actor network's size.
+//! inference) for the actor network of `--hidden` (the default config's 64×64).
 //!
 //! The server is the real inference role (`roam_inference::run`: batcher, stats,
 //! validation); with `--policy linear` its network is a one-layer stand-in, so the
-//! figures isolate the transport; with `--policy mlp` it is the default actor network
-//! (`roam_rl::nn::Mlp`, 24 → 256 → 256 → 2, ReLU/tanh). One actor thread makes blocking round trips, as an
-//! actor does; latency is measured per round trip with `Instant`.
+//! figures isolate the transport; with `--policy mlp` it is the actor network
+//! (`roam_rl::nn::Mlp`, 24 → `--hidden` → 2, ReLU/tanh; the default config's 64×64). Each of `--clients` actor
+//! threads (default one) makes blocking round trips, as an actor does; latency is
+//! measured per round trip with `Instant`, throughput over all clients together (with
+//! several clients the server batches their requests into one forward pass).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -24,16 +26,25 @@ use serde::Serialize;
 
 use crate::cli::BenchTransportArgs;
 
-/// Observation and action sizes of the default navigation actor (24 → 256 → 256 → 2).
+/// Observation and action sizes of the default navigation actor (24 → hidden → 2).
 const OBS_DIM: usize = 24;
 const ACT_DIM: usize = 2;
-/// Parameters of the default actor network: 24·256+256 + 256·256+256 + 256·2+2.
-const DEFAULT_ACTOR_PARAMS: usize = 24 * 256 + 256 + 256 * 256 + 256 + 256 * 2 + 2;
+
+/// Layer widths of the actor network for `--hidden`: OBS_DIM → hidden… → ACT_DIM.
+fn actor_dims(hidden: &[usize]) -> Vec<usize> {
+    std::iter::once(OBS_DIM).chain(hidden.iter().copied()).chain(std::iter::once(ACT_DIM)).collect()
+}
+
+/// Parameters (weights and biases) of the actor network with these widths.
+fn actor_params(hidden: &[usize]) -> usize {
+    actor_dims(hidden).windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+}
 
 #[derive(Debug, Serialize)]
 struct RoundTrip {
     transport: String,
     batch: usize,
+    clients: usize,
     n: usize,
     p50_us: f64,
     p99_us: f64,
@@ -59,7 +70,7 @@ struct Report {
     weights: Vec<Broadcast>,
 }
 
-fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
+fn make_policy(name: &str, hidden: &[usize]) -> anyhow::Result<Box<dyn Policy>> {
     match name {
         "linear" => {
             let mut p = LinearPolicy::new(OBS_DIM, ACT_DIM);
@@ -71,7 +82,7 @@ fn make_policy(name: &str) -> anyhow::Result<Box<dyn Policy>> {
             use rand::SeedableRng;
             let mut rng = rand::rngs::StdRng::seed_from_u64(7);
             let mut m = roam_rl::nn::Mlp::new(
-                &[OBS_DIM, 256, 256, ACT_DIM],
+                &actor_dims(hidden),
                 roam_rl::nn::Activation::Relu,
                 roam_rl::nn::Activation::Tanh,
                 &mut rng,
@@ -103,30 +114,46 @@ fn shm_config(tag: &str) -> ShmConfig {
     ShmConfig { run: format!("bench{tag}{pid}"), prefix: Some(format!("roamb{pid}{tag}_")), root_path: None }
 }
 
-fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> anyhow::Result<RoundTrip> {
+fn round_trip(
+    kind: TransportKind,
+    batch: usize,
+    clients: usize,
+    policy: &str,
+    hidden: &[usize],
+    seconds: f64,
+) -> anyhow::Result<RoundTrip> {
     let counters = Arc::new(RejectCounters::default());
     let stats = Arc::new(InferenceStats::new(counters.clone()));
     let stop = CancellationToken::new();
     let mut tcfg = TransportConfig { kind, ..Default::default() };
-    tcfg.shm = shm_config(&format!("rt{batch}"));
-    let (obs_ep, mut client): (Box<dyn roam_proto::transport::ObsEndpoint>, Box<dyn ActionClient>) =
-        match kind {
-            TransportKind::Inproc => {
-                let (ep, conn) = inproc::inference_link(limits(), counters.clone());
-                (Box::new(ep), Box::new(conn.client(0)))
+    tcfg.shm = shm_config(&format!("rt{batch}c{clients}"));
+    let mut actors: Vec<Box<dyn ActionClient>> = Vec::with_capacity(clients);
+    let obs_ep: Box<dyn roam_proto::transport::ObsEndpoint> = match kind {
+        TransportKind::Inproc => {
+            let (ep, conn) = inproc::inference_link(limits(), counters.clone());
+            for i in 0..clients {
+                actors.push(Box::new(conn.client(i as u32)));
             }
-            TransportKind::Shm => {
-                let links = tcfg.shm_links(limits());
-                (Box::new(links.obs_endpoint(counters.clone())?), Box::new(links.action_client(0)?))
+            Box::new(ep)
+        }
+        TransportKind::Shm => {
+            let links = tcfg.shm_links(limits());
+            let ep = links.obs_endpoint(counters.clone())?;
+            for i in 0..clients {
+                actors.push(Box::new(links.action_client(i as u32)?));
             }
-            TransportKind::Grpc => {
-                let (ep, addr) =
-                    grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
-                let c = GrpcActionClient::connect(&addr.to_string(), 0, Duration::from_secs(10))?;
-                (Box::new(ep), Box::new(c))
+            Box::new(ep)
+        }
+        TransportKind::Grpc => {
+            let (ep, addr) = grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
+            for i in 0..clients {
+                actors.push(Box::new(GrpcActionClient::connect(&addr.to_string(), i as u32, Duration::from_secs(10))?));
             }
-        };
-    let policies = Policies { active: make_policy(policy)?, spare: make_policy(policy)?, version: 1 };
+            Box::new(ep)
+        }
+    };
+    let policies =
+        Policies { active: make_policy(policy, hidden)?, spare: make_policy(policy, hidden)?, version: 1 };
     let server = {
         let (stats, stop) = (stats.clone(), stop.clone());
         std::thread::Builder::new().name("bench-inference".into()).spawn(move || {
@@ -139,31 +166,58 @@ fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> 
             )
         })?
     };
-    let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
-    let mut actions = vec![0.0f32; batch * ACT_DIM];
-    for _ in 0..200 {
-        client.act(&obs, batch, &mut actions)?;
-    }
-    let mut lat = Vec::with_capacity(1 << 20);
-    let start = Instant::now();
+    // Every client warms up, then all measure over the same window.
+    let barrier = Arc::new(std::sync::Barrier::new(clients));
     let budget = Duration::from_secs_f64(seconds);
-    while start.elapsed() < budget {
-        let t = Instant::now();
-        client.act(&obs, batch, &mut actions)?;
-        lat.push(t.elapsed().as_nanos() as u64);
+    let threads: Vec<_> = actors
+        .into_iter()
+        .enumerate()
+        .map(|(i, mut client)| {
+            let barrier = barrier.clone();
+            std::thread::Builder::new().name(format!("bench-actor-{i}")).spawn(move || -> anyhow::Result<Vec<u64>> {
+                let obs: Vec<f32> = (0..batch * OBS_DIM).map(|j| ((i + j) % 13) as f32 * 0.1).collect();
+                let mut actions = vec![0.0f32; batch * ACT_DIM];
+                for _ in 0..200 {
+                    client.act(&obs, batch, &mut actions)?;
+                }
+                barrier.wait();
+                let mut lat = Vec::with_capacity(1 << 20);
+                let start = Instant::now();
+                while start.elapsed() < budget {
+                    let t = Instant::now();
+                    client.act(&obs, batch, &mut actions)?;
+                    lat.push(t.elapsed().as_nanos() as u64);
+                }
+                Ok(lat)
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let start = Instant::now();
+    let mut lat = Vec::new();
+    let mut failure = None;
+    for t in threads {
+        match t.join() {
+            Ok(Ok(l)) => lat.extend(l),
+            Ok(Err(e)) => failure = Some(e),
+            Err(_) => failure = Some(anyhow::anyhow!("bench actor thread panicked")),
+        }
     }
-    let elapsed = start.elapsed().as_secs_f64();
-    drop(client);
+    // The clients started measuring at the barrier, ~when these threads were spawned.
+    let elapsed = start.elapsed().as_secs_f64().max(seconds);
     stop.cancel();
     server.join().map_err(|_| anyhow::anyhow!("inference thread panicked"))??;
     if kind == TransportKind::Shm {
         roam_proto::shm::release_domain(&tcfg.shm)?;
+    }
+    if let Some(e) = failure {
+        return Err(e);
     }
     lat.sort_unstable();
     let n = lat.len();
     Ok(RoundTrip {
         transport: kind.to_string(),
         batch,
+        clients,
         n,
         p50_us: pct_us(&lat, 0.5),
         p99_us: pct_us(&lat, 0.99),
@@ -174,8 +228,8 @@ fn round_trip(kind: TransportKind, batch: usize, policy: &str, seconds: f64) -> 
 }
 
 /// Rows per second of the bare network at `batch` rows, no transport.
-fn raw_forward(policy: &str, batch: usize, seconds: f64) -> anyhow::Result<f64> {
-    let mut p = make_policy(policy)?;
+fn raw_forward(policy: &str, hidden: &[usize], batch: usize, seconds: f64) -> anyhow::Result<f64> {
+    let mut p = make_policy(policy, hidden)?;
     let obs: Vec<f32> = (0..batch * OBS_DIM).map(|i| (i % 13) as f32 * 0.1).collect();
     let mut out = vec![0.0; batch * ACT_DIM];
     for _ in 0..100 {
@@ -257,7 +311,15 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     {
         bail!("--batch {b} is not in 1..=256");
     }
-    make_policy(&args.policy)?;
+    if !(1..=64).contains(&args.clients) {
+        bail!("--clients {} is not in 1..=64", args.clients);
+    }
+    if args.hidden.is_empty() || args.hidden.contains(&0) {
+        bail!("--hidden {:?}: every width must be >= 1", args.hidden);
+    }
+    let hidden = args.hidden.clone();
+    make_policy(&args.policy, &hidden)?;
+    let floats = actor_params(&hidden);
     let kinds = match args.transport {
         Some(k) => vec![k],
         None => vec![TransportKind::Inproc, TransportKind::Shm, TransportKind::Grpc],
@@ -266,17 +328,20 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     let mut report = Report {
         policy: args.policy.clone(),
         round_trip: Vec::new(),
-        raw_forward_rows_per_s_batch64: raw_forward(&args.policy, 64, args.seconds)?,
+        raw_forward_rows_per_s_batch64: raw_forward(&args.policy, &hidden, 64, args.seconds)?,
         weights: Vec::new(),
     };
-    println!("inference round trip, one actor, policy {} ({OBS_DIM} -> {ACT_DIM})", args.policy);
+    println!(
+        "inference round trip, {} actor thread(s), policy {} ({OBS_DIM} -> {ACT_DIM})",
+        args.clients, args.policy
+    );
     println!(
         "{:<8} {:>6} {:>10} {:>10} {:>10} {:>12} {:>12}",
         "transport", "batch", "p50 us", "p99 us", "mean us", "req/s", "rows/s"
     );
     for &k in &kinds {
         for &b in &batches {
-            let r = round_trip(k, b, &args.policy, args.seconds)
+            let r = round_trip(k, b, args.clients, &args.policy, &hidden, args.seconds)
                 .with_context(|| format!("round trip over {k} at batch {b}"))?;
             println!(
                 "{:<8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>12.0} {:>12.0}",
@@ -286,10 +351,10 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
         }
     }
     println!("raw forward at batch 64: {:.0} rows/s", report.raw_forward_rows_per_s_batch64);
-    println!("weight broadcast, {DEFAULT_ACTOR_PARAMS} floats (default actor network)");
+    println!("weight broadcast, {floats} floats (actor network {:?})", actor_dims(&hidden));
     for &k in &kinds {
         let w =
-            broadcast(k, DEFAULT_ACTOR_PARAMS, 30).with_context(|| format!("weight broadcast over {k}"))?;
+            broadcast(k, floats, 30).with_context(|| format!("weight broadcast over {k}"))?;
         println!("{:<8} p50 {:>9.1} us  p99 {:>9.1} us  (n = {})", w.transport, w.p50_us, w.p99_us, w.n);
         report.weights.push(w);
     }
