@@ -454,9 +454,11 @@ mod tests {
     #[test]
     fn default_loads_and_validates() {
         let c = Config::load(None, &[]).unwrap();
-        assert_eq!(c.algo.td3, Td3Config::default());
-        assert_eq!(c.algo.ddqn, DdqnConfig::default());
-        assert_eq!(c.algo.ddpg, DdpgConfig::default());
+        // The algorithms' own defaults, with the embedded config's 64×64 networks.
+        let hidden = vec![64, 64];
+        assert_eq!(c.algo.td3, Td3Config { hidden: hidden.clone(), ..Td3Config::default() });
+        assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), ..DdqnConfig::default() });
+        assert_eq!(c.algo.ddpg, DdpgConfig { hidden, ..DdpgConfig::default() });
         // The resolved config reads back to the same thing, through the checked loader.
         let dir = std::env::temp_dir().join(format!("roam-cfg-back-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

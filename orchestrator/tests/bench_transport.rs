@@ -46,8 +46,21 @@ fn json_last_line_has_round_trip_and_broadcast_figures() {
 fn several_clients_and_a_wider_network() {
     for transport in ["shm", "grpc"] {
         let out = orchestrator(&[
-            "bench", "transport", "--transport", transport, "--batch", "8", "--seconds", "0.1", "--clients", "2",
-            "--policy", "mlp", "--hidden", "256,256", "--json",
+            "bench",
+            "transport",
+            "--transport",
+            transport,
+            "--batch",
+            "8",
+            "--seconds",
+            "0.1",
+            "--clients",
+            "2",
+            "--policy",
+            "mlp",
+            "--hidden",
+            "256,256",
+            "--json",
         ]);
         assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
         let stdout = String::from_utf8(out.stdout).unwrap();

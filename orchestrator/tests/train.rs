@@ -7,9 +7,11 @@ fn orchestrator(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_orchestrator")).args(args).env_remove("RUST_BACKTRACE").output().unwrap()
 }
 
-const TINY: [&str; 12] = [
+const TINY: [&str; 14] = [
     "--set",
     "network.hidden=[16,16]",
+    "--set",
+    "replay.samples_per_insert=1.0",
     "--set",
     "replay.min_size=100",
     "--set",

@@ -147,7 +147,11 @@ fn round_trip(
         TransportKind::Grpc => {
             let (ep, addr) = grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
             for i in 0..clients {
-                actors.push(Box::new(GrpcActionClient::connect(&addr.to_string(), i as u32, Duration::from_secs(10))?));
+                actors.push(Box::new(GrpcActionClient::connect(
+                    &addr.to_string(),
+                    i as u32,
+                    Duration::from_secs(10),
+                )?));
             }
             Box::new(ep)
         }
@@ -174,22 +178,24 @@ fn round_trip(
         .enumerate()
         .map(|(i, mut client)| {
             let barrier = barrier.clone();
-            std::thread::Builder::new().name(format!("bench-actor-{i}")).spawn(move || -> anyhow::Result<Vec<u64>> {
-                let obs: Vec<f32> = (0..batch * OBS_DIM).map(|j| ((i + j) % 13) as f32 * 0.1).collect();
-                let mut actions = vec![0.0f32; batch * ACT_DIM];
-                for _ in 0..200 {
-                    client.act(&obs, batch, &mut actions)?;
-                }
-                barrier.wait();
-                let mut lat = Vec::with_capacity(1 << 20);
-                let start = Instant::now();
-                while start.elapsed() < budget {
-                    let t = Instant::now();
-                    client.act(&obs, batch, &mut actions)?;
-                    lat.push(t.elapsed().as_nanos() as u64);
-                }
-                Ok(lat)
-            })
+            std::thread::Builder::new().name(format!("bench-actor-{i}")).spawn(
+                move || -> anyhow::Result<Vec<u64>> {
+                    let obs: Vec<f32> = (0..batch * OBS_DIM).map(|j| ((i + j) % 13) as f32 * 0.1).collect();
+                    let mut actions = vec![0.0f32; batch * ACT_DIM];
+                    for _ in 0..200 {
+                        client.act(&obs, batch, &mut actions)?;
+                    }
+                    barrier.wait();
+                    let mut lat = Vec::with_capacity(1 << 20);
+                    let start = Instant::now();
+                    while start.elapsed() < budget {
+                        let t = Instant::now();
+                        client.act(&obs, batch, &mut actions)?;
+                        lat.push(t.elapsed().as_nanos() as u64);
+                    }
+                    Ok(lat)
+                },
+            )
         })
         .collect::<Result<_, _>>()?;
     let start = Instant::now();
@@ -353,8 +359,7 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     println!("raw forward at batch 64: {:.0} rows/s", report.raw_forward_rows_per_s_batch64);
     println!("weight broadcast, {floats} floats (actor network {:?})", actor_dims(&hidden));
     for &k in &kinds {
-        let w =
-            broadcast(k, floats, 30).with_context(|| format!("weight broadcast over {k}"))?;
+        let w = broadcast(k, floats, 30).with_context(|| format!("weight broadcast over {k}"))?;
         println!("{:<8} p50 {:>9.1} us  p99 {:>9.1} us  (n = {})", w.transport, w.p50_us, w.p99_us, w.n);
         report.weights.push(w);
     }
