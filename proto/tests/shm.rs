@@ -288,3 +288,51 @@ fn actor_waits_for_a_server_that_comes_up_late() {
     }
     assert_clean(&links, &prefix, &root);
 }
+
+/// Two actors that always have a batch ready and a learner that is the bottleneck:
+/// both get through in about equal shares (iceoryx2's receive alone would always
+/// pick the first connection and starve the second).
+#[test]
+fn a_slow_learner_reads_every_actor_fairly() {
+    let (mut links, prefix, root) = links("fair");
+    links.transitions_queue = 2;
+    let counters = Arc::new(RejectCounters::default());
+    {
+        let mut src = links.transition_source(counters.clone()).unwrap();
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let pushers: Vec<_> = [0u32, 1]
+            .into_iter()
+            .map(|id| {
+                let mut sink = links.transition_sink(id).unwrap();
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut seq = 1;
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        match sink.push(&transition_batch(id, seq, 4)) {
+                            Ok(()) => seq += 1,
+                            Err(TransportError::Timeout(_)) => {}
+                            Err(e) => panic!("actor {id}: {e}"),
+                        }
+                    }
+                })
+            })
+            .collect();
+        let mut per_actor = [0usize; 2];
+        for _ in 0..60 {
+            let b = src.recv_timeout(Duration::from_secs(10)).unwrap().expect("a batch within 10 s");
+            per_actor[b.actor_id as usize] += 1;
+            // The learner is slower than the actors: their queues are always full.
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        // Let the blocked pushers see `stop`: keep reading until both have exited.
+        while pushers.iter().any(|p| !p.is_finished()) {
+            let _ = src.recv_timeout(Duration::from_millis(10)).unwrap();
+        }
+        for p in pushers {
+            p.join().unwrap();
+        }
+        assert!(per_actor.iter().all(|&n| n >= 20), "both actors' batches reach the learner: {per_actor:?}");
+    }
+    assert_clean(&links, &prefix, &root);
+}

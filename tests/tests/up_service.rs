@@ -267,6 +267,11 @@ fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     let outcome = header.iter().position(|c| *c == "outcome").expect("an outcome column");
     let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
     assert!(rows.len() >= 150, "at least 150 episodes in {LEARN_STEPS} steps, got {}", rows.len());
+    // Both actors' data reaches the learner (over shm a first-come receive once
+    // starved actor 1 completely).
+    let actor = header.iter().position(|c| *c == "actor").expect("an actor column");
+    let from_0 = rows.iter().filter(|r| r[actor] == "0").count() as f64 / rows.len() as f64;
+    assert!((0.25..=0.75).contains(&from_0), "actor 0 reported {:.0} % of the episodes", 100.0 * from_0);
     let first = success_rate(&rows[..50], outcome);
     let last = success_rate(&rows[rows.len() - 50..], outcome);
     assert!(

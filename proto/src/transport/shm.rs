@@ -208,6 +208,8 @@ impl ShmLinks {
             counters,
             spin: self.spin,
             seqs: SeqTracker::default(),
+            drained: std::collections::VecDeque::new(),
+            drain_max: self.transitions_queue.max(1) * (self.limits.max_actors as usize).max(1),
         })
     }
 
@@ -490,6 +492,16 @@ impl TransitionSink for ShmTransitionSink {
     }
 }
 
+/// The learner's end of the transitions service.
+///
+/// Fairness: iceoryx2's `Subscriber::receive` scans its publisher connections in a
+/// fixed order and returns the first sample it finds, so when the learner is the
+/// bottleneck a fast first actor always has a sample ready and the others are never
+/// read (measured: over `up --transport shm` every episode came from actor 0 while
+/// actor 1 sat in back-pressure). The source therefore takes *every* sample that is
+/// waiting, from every connection, in one sweep (bounded by `drain_max` = queue ×
+/// actors) and hands them out in that order before it looks again: each actor gets
+/// its queued batches through once per sweep.
 pub struct ShmTransitionSource {
     subscriber: Subscriber<Ipc, [f32], TransitionHeader>,
     _service: PsFactory<Ipc, [f32], TransitionHeader>,
@@ -498,31 +510,51 @@ pub struct ShmTransitionSource {
     counters: Arc<RejectCounters>,
     spin: Spin,
     seqs: SeqTracker,
+    /// Validated batches of the last sweep, not yet handed out.
+    drained: std::collections::VecDeque<pb::TransitionBatch>,
+    drain_max: usize,
+}
+
+impl ShmTransitionSource {
+    /// Receives every waiting sample (at most `drain_max`), validating each; the
+    /// good ones go to `drained`, the bad ones are counted and dropped.
+    fn sweep(&mut self) -> Result<(), TransportError> {
+        for _ in 0..self.drain_max {
+            let Some(s) = self.subscriber.receive().map_err(ice("receiving transitions"))? else {
+                break;
+            };
+            let m = crate::shm::read_transition(s.user_header(), s.payload());
+            let expect = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+            let check = if s.payload().len() != expect {
+                Err(Rejection::new(
+                    RejectReason::Dimension,
+                    format!("payload has {} floats, header implies {expect}", s.payload().len()),
+                ))
+            } else {
+                validate::check_transition_batch(&m, &self.limits)
+                    .and_then(|_| self.seqs.check(s.origin().value(), m.actor_id, m.seq))
+            };
+            match check {
+                Ok(()) => self.drained.push_back(m),
+                Err(r) => {
+                    self.counters.reject(r);
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 impl TransitionSource for ShmTransitionSource {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<pb::TransitionBatch>, TransportError> {
         let start = Instant::now();
         loop {
-            if let Some(s) = self.subscriber.receive().map_err(ice("receiving transitions"))? {
-                let m = crate::shm::read_transition(s.user_header(), s.payload());
-                let expect = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
-                let check = if s.payload().len() != expect {
-                    Err(Rejection::new(
-                        RejectReason::Dimension,
-                        format!("payload has {} floats, header implies {expect}", s.payload().len()),
-                    ))
-                } else {
-                    validate::check_transition_batch(&m, &self.limits)
-                        .and_then(|_| self.seqs.check(s.origin().value(), m.actor_id, m.seq))
-                };
-                match check {
-                    Ok(()) => return Ok(Some(m)),
-                    Err(r) => {
-                        self.counters.reject(r);
-                        continue;
-                    }
-                }
+            if let Some(m) = self.drained.pop_front() {
+                return Ok(Some(m));
+            }
+            self.sweep()?;
+            if let Some(m) = self.drained.pop_front() {
+                return Ok(Some(m));
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
