@@ -244,8 +244,8 @@ fn success_rate(rows: &[Vec<String>], outcome_col: usize) -> f64 {
 fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
     // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
-    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.06-0.44,
-    // last 50 0.60-0.92, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
+    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.22-0.52,
+    // last 50 0.78-0.98, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
     let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
     run.wait_healthy();
     let ok = wait_until(LEARN_LIMIT, || !alive(run.up.id()));
