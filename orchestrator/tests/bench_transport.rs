@@ -11,6 +11,13 @@ fn orchestrator(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// The JSON object on the last stdout line of a successful run.
+fn last_json(what: &str, out: std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    serde_json::from_str(stdout.lines().last().unwrap()).unwrap()
+}
+
 #[test]
 fn json_last_line_has_round_trip_and_broadcast_figures() {
     for transport in ["inproc", "shm", "grpc"] {
@@ -25,9 +32,7 @@ fn json_last_line_has_round_trip_and_broadcast_figures() {
             "0.1",
             "--json",
         ]);
-        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
-        let stdout = String::from_utf8(out.stdout).unwrap();
-        let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let v = last_json(transport, out);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["transport"], transport);
         assert_eq!(rt["batch"], 4);
@@ -62,9 +67,7 @@ fn several_clients_and_a_wider_network() {
             "256,256",
             "--json",
         ]);
-        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
-        let stdout = String::from_utf8(out.stdout).unwrap();
-        let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let v = last_json(transport, out);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["clients"], 2);
         assert!(rt["n"].as_u64().unwrap() >= 2, "both clients made round trips: {rt}");
