@@ -9,6 +9,8 @@
 //! - learning: on Scene 1 with a short step budget the sliding success rate rises
 //!   from the first 50 episodes to the last 50, and `up` stops by itself at the
 //!   budget (the learner's final checkpoint written, nothing left running);
+//! - Double DQN (`algo.kind = ddqn`) runs through the whole service to its budget
+//!   with no message rejected;
 //! - bad messages sent by hand to a learner and an inference server started on
 //!   their own are answered INVALID_ARGUMENT, counted by reason, and the replay
 //!   size does not move.
@@ -240,16 +242,29 @@ fn success_rate(rows: &[Vec<String>], outcome_col: usize) -> f64 {
     rows.iter().filter(|r| r[outcome_col] == "success").count() as f64 / rows.len().max(1) as f64
 }
 
-#[test]
-fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
-    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
-    // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
-    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.22-0.52,
-    // last 50 0.78-0.98, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
-    let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
-    run.wait_healthy();
-    let ok = wait_until(LEARN_LIMIT, || !alive(run.up.id()));
-    assert!(ok, "up stops by itself after run.steps = {LEARN_STEPS}\n{}", run.log());
+/// `episodes.csv` of a finished run: header and rows.
+struct Episodes {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Episodes {
+    fn col(&self, name: &str) -> usize {
+        self.header.iter().position(|c| c == name).unwrap_or_else(|| panic!("a {name} column"))
+    }
+    /// Share (0..=1) of the episodes reported by actor 0.
+    fn share_of_actor_0(&self) -> f64 {
+        let actor = self.col("actor");
+        self.rows.iter().filter(|r| r[actor] == "0").count() as f64 / self.rows.len().max(1) as f64
+    }
+}
+
+/// Waits (up to `limit`) for `up` to stop by itself at its budget and checks the
+/// clean end: exit 0, no process or iceoryx2 file left, a final checkpoint. Returns
+/// the run's episodes and removes its files.
+fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
+    let ok = wait_until(limit, || !alive(run.up.id()));
+    assert!(ok, "up stops by itself after run.steps = {steps}\n{}", run.log());
     assert!(run.up.wait().unwrap().success(), "up exits 0 at its budget\n{}", run.log());
     assert!(children_of(run.up.id()).is_empty());
     for &pid in &run.reaper.0 {
@@ -260,18 +275,31 @@ fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
         std::fs::read_dir(run.run_dir.join("checkpoints")).unwrap().count() > 0,
         "the learner checkpointed at the end of its budget"
     );
-
     let csv = std::fs::read_to_string(run.run_dir.join("episodes.csv")).unwrap();
     let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let outcome = header.iter().position(|c| *c == "outcome").expect("an outcome column");
-    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    let header = lines.next().unwrap().split(',').map(str::to_owned).collect();
+    let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    let _ = std::fs::remove_dir_all(&run.run_dir);
+    let _ = std::fs::remove_file(&run.log);
+    Episodes { header, rows }
+}
+
+#[test]
+fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
+    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.22-0.52,
+    // last 50 0.78-0.98, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
+    let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
+    run.wait_healthy();
+    let ep = finish_at_budget(run, LEARN_STEPS, LEARN_LIMIT);
+    let rows = &ep.rows;
     assert!(rows.len() >= 150, "at least 150 episodes in {LEARN_STEPS} steps, got {}", rows.len());
     // Both actors' data reaches the learner (over shm a first-come receive once
     // starved actor 1 completely).
-    let actor = header.iter().position(|c| *c == "actor").expect("an actor column");
-    let from_0 = rows.iter().filter(|r| r[actor] == "0").count() as f64 / rows.len() as f64;
+    let from_0 = ep.share_of_actor_0();
     assert!((0.25..=0.75).contains(&from_0), "actor 0 reported {:.0} % of the episodes", 100.0 * from_0);
+    let outcome = ep.col("outcome");
     let first = success_rate(&rows[..50], outcome);
     let last = success_rate(&rows[rows.len() - 50..], outcome);
     assert!(
@@ -280,9 +308,32 @@ fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
          >= {MIN_RISE}), {} episodes",
         rows.len()
     );
-    let _ = std::fs::remove_dir_all(&run.run_dir);
-    let _ = std::fs::remove_file(&run.log);
-    drop(run.reaper);
+}
+
+/// Double DQN through the whole service over gRPC: the inference server answers
+/// grid actions, the actors explore ε-greedily, the learner accepts every batch (an
+/// off-grid action would be rejected and counted), and the run ends at its budget.
+#[test]
+fn up_runs_double_dqn_to_its_budget_over_grpc() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    const STEPS: u64 = 10_000;
+    let mut run = start("ddqn", "grpc", 4, &["algo.kind=\"ddqn\"".into(), format!("run.steps={STEPS}")]);
+    run.wait_healthy();
+    let mut rejected = 0.0f64;
+    let mut updates = 0.0f64;
+    // Scrape while it runs (the aggregate endpoint goes away with `up`).
+    wait_until(LIMIT, || {
+        let Ok(m) = scrape(&format!("http://127.0.0.1:{}/metrics", run.port)) else { return true };
+        rejected = m.sum("roam_rejected_messages_total", &[]);
+        updates = updates.max(m.sum("roam_learner_updates_total", &[]));
+        !alive(run.up.id()) || updates > 1000.0
+    });
+    assert_eq!(rejected, 0.0, "no transition or observation of the ddqn run was rejected");
+    assert!(updates > 1000.0, "the ddqn learner updates ({updates})\n{}", run.log());
+    let ep = finish_at_budget(run, STEPS, LIMIT);
+    assert!(ep.rows.len() >= 20, "episodes are reported, got {}", ep.rows.len());
+    let from_0 = ep.share_of_actor_0();
+    assert!((0.2..=0.8).contains(&from_0), "actor 0 reported {:.0} % of the episodes", 100.0 * from_0);
 }
 
 // ---- bad messages, against roles started by hand ----------------------------
