@@ -144,7 +144,9 @@ pub fn run(args: UpArgs) -> Result<()> {
         "inference",
         &cfg.metrics.inference_addr,
         vec![],
-        RestartPolicy::always().with_backoff(backoff),
+        // A crash (non-zero exit, a signal) is restarted; a clean exit means the learner
+        // finished (the weights stream ended) or someone stopped it on purpose.
+        RestartPolicy::on_failure().with_backoff(backoff),
     );
     for i in 0..actors {
         let addr = actor_metrics_addr(&cfg, &actor_ports, i);
@@ -153,7 +155,8 @@ pub fn run(args: UpArgs) -> Result<()> {
             "actor",
             &addr,
             vec!["--id".into(), i.to_string()],
-            RestartPolicy::always().with_backoff(backoff),
+            // As inference: an actor exits 0 only when the learner is gone (or on SIGTERM).
+            RestartPolicy::on_failure().with_backoff(backoff),
         );
     }
 
