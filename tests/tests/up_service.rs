@@ -122,21 +122,30 @@ impl Run {
     }
     /// SIGTERM, bounded wait; asserts a clean exit and nothing left behind.
     fn stop(mut self) {
-        let pids = self.reaper.0.clone();
         signal(self.up.id(), libc::SIGTERM);
-        assert!(wait_until(LIMIT, || !alive(self.up.id())), "up exits after SIGTERM\n{}", self.log());
+        self.ended_clean("after SIGTERM", LIMIT);
+        self.remove_files();
+    }
+
+    /// Waits (up to `limit`) for `up` to exit, then asserts the clean end: exit 0, no
+    /// process of the run and no iceoryx2 file of it left, a final checkpoint.
+    fn ended_clean(&mut self, how: &str, limit: Duration) {
+        assert!(wait_until(limit, || !alive(self.up.id())), "up exits {how}\n{}", self.log());
         let ok = self.up.wait().unwrap().success();
-        assert!(ok, "up exits 0 after SIGTERM\n{}", self.log());
+        assert!(ok, "up exits 0 {how}\n{}", self.log());
         assert!(children_of(self.up.id()).is_empty());
-        for pid in pids {
+        for &pid in &self.reaper.0 {
             assert!(!alive(pid), "process {pid} outlived up");
         }
         let left = iceoryx_files(&self.prefix);
         assert!(left.is_empty(), "iceoryx2 resources of the run left behind: {left:?}");
         assert!(
             std::fs::read_dir(self.run_dir.join("checkpoints")).unwrap().count() > 0,
-            "the learner checkpointed on shutdown"
+            "the learner checkpointed {how}"
         );
+    }
+
+    fn remove_files(&self) {
         let _ = std::fs::remove_dir_all(&self.run_dir);
         let _ = std::fs::remove_file(&self.log);
     }
@@ -259,28 +268,15 @@ impl Episodes {
     }
 }
 
-/// Waits (up to `limit`) for `up` to stop by itself at its budget and checks the
-/// clean end: exit 0, no process or iceoryx2 file left, a final checkpoint. Returns
-/// the run's episodes and removes its files.
+/// Waits (up to `limit`) for `up` to stop by itself at its budget, checks the clean
+/// end, and returns the run's episodes (removing its files).
 fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
-    let ok = wait_until(limit, || !alive(run.up.id()));
-    assert!(ok, "up stops by itself after run.steps = {steps}\n{}", run.log());
-    assert!(run.up.wait().unwrap().success(), "up exits 0 at its budget\n{}", run.log());
-    assert!(children_of(run.up.id()).is_empty());
-    for &pid in &run.reaper.0 {
-        assert!(!alive(pid), "process {pid} outlived up");
-    }
-    assert!(iceoryx_files(&run.prefix).is_empty(), "no iceoryx2 resources left");
-    assert!(
-        std::fs::read_dir(run.run_dir.join("checkpoints")).unwrap().count() > 0,
-        "the learner checkpointed at the end of its budget"
-    );
+    run.ended_clean(&format!("by itself at its budget (run.steps = {steps})"), limit);
     let csv = std::fs::read_to_string(run.run_dir.join("episodes.csv")).unwrap();
     let mut lines = csv.lines();
     let header = lines.next().unwrap().split(',').map(str::to_owned).collect();
     let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
-    let _ = std::fs::remove_dir_all(&run.run_dir);
-    let _ = std::fs::remove_file(&run.log);
+    run.remove_files();
     Episodes { header, rows }
 }
 

@@ -18,7 +18,7 @@ use std::net::SocketAddr;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::sync::mpsc as std_mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use futures::Stream;
 use tokio::runtime::Runtime;
@@ -193,9 +193,6 @@ pub fn serve_inference(
     Ok((GrpcObsEndpoint { rx, peeked: None, pending: PendingSlots::default(), stop, rt: Some(rt) }, local))
 }
 
-/// How long the inference thread polls for the next request before it parks.
-const OBS_SPIN: Duration = Duration::from_micros(200);
-
 /// The inference server's side of the gRPC inference flow.
 pub struct GrpcObsEndpoint {
     rx: std_mpsc::Receiver<ObsReq>,
@@ -224,20 +221,8 @@ impl ObsEndpoint for GrpcObsEndpoint {
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), TransportError> {
-        // Poll first (yielding), like the shm endpoint: under load the next request
-        // comes within microseconds, and parking the thread would cost a wake-up
-        // (~40 µs on an idle VM) on every round trip.
-        let start = Instant::now();
-        let spin = OBS_SPIN.min(timeout);
-        while self.peeked.is_none() && start.elapsed() < spin {
-            match self.rx.try_recv() {
-                Ok(r) => self.peeked = Some(r),
-                Err(std_mpsc::TryRecvError::Empty) => std::thread::yield_now(),
-                Err(std_mpsc::TryRecvError::Disconnected) => break,
-            }
-        }
         if self.peeked.is_none() {
-            match self.rx.recv_timeout(timeout.saturating_sub(start.elapsed())) {
+            match super::recv_polling(&self.rx, timeout) {
                 Ok(r) => self.peeked = Some(r),
                 Err(std_mpsc::RecvTimeoutError::Timeout) => {}
                 // Stopping on purpose: nothing more will come, which is not a failure.

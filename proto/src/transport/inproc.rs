@@ -128,9 +128,6 @@ impl InprocObsEndpoint {
     }
 }
 
-/// How long the inference thread polls for the next request before it parks.
-const OBS_SPIN: Duration = Duration::from_micros(200);
-
 impl ObsEndpoint for InprocObsEndpoint {
     fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError> {
         while let Some(req) = self.take() {
@@ -153,20 +150,7 @@ impl ObsEndpoint for InprocObsEndpoint {
         if self.peeked.is_some() {
             return Ok(());
         }
-        // Poll (yielding) before parking, as the shm and gRPC endpoints do: a parked
-        // thread costs a wake-up per request (~40 µs on an idle VM).
-        let start = std::time::Instant::now();
-        while start.elapsed() < OBS_SPIN.min(timeout) {
-            match self.rx.try_recv() {
-                Ok(r) => {
-                    self.peeked = Some(r);
-                    return Ok(());
-                }
-                Err(std::sync::mpsc::TryRecvError::Empty) => std::thread::yield_now(),
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
-            }
-        }
-        match self.rx.recv_timeout(timeout.saturating_sub(start.elapsed())) {
+        match super::recv_polling(&self.rx, timeout) {
             Ok(r) => self.peeked = Some(r),
             Err(RecvTimeoutError::Timeout) => {}
             // No connector left: nothing will ever come, but that is the caller's shutdown to decide.

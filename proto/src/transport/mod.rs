@@ -266,6 +266,29 @@ impl Spin {
     }
 }
 
+/// How long an inference endpoint polls for the next request before it parks.
+const OBS_SPIN: Duration = Duration::from_micros(200);
+
+/// `rx.recv_timeout(timeout)`, polling (yielding) for up to [`OBS_SPIN`] first. Under
+/// load the next request comes within microseconds, and parking the thread would cost
+/// a wake-up (~40 µs on an idle VM) per round trip; when idle the thread still parks.
+/// The gRPC and in-process inference endpoints wait through this (shm through [`Spin`]).
+pub(crate) fn recv_polling<T>(
+    rx: &std::sync::mpsc::Receiver<T>,
+    timeout: Duration,
+) -> Result<T, std::sync::mpsc::RecvTimeoutError> {
+    use std::sync::mpsc::{RecvTimeoutError, TryRecvError};
+    let start = Instant::now();
+    while start.elapsed() < OBS_SPIN.min(timeout) {
+        match rx.try_recv() {
+            Ok(r) => return Ok(r),
+            Err(TryRecvError::Empty) => std::thread::yield_now(),
+            Err(TryRecvError::Disconnected) => return Err(RecvTimeoutError::Disconnected),
+        }
+    }
+    rx.recv_timeout(timeout.saturating_sub(start.elapsed()))
+}
+
 mod micros {
     use serde::{Deserialize, Deserializer, Serializer};
     use std::time::Duration;
