@@ -14,11 +14,15 @@
 //!
 //! With `threads = n ≥ 2` the update is data-parallel: the minibatch's rows are
 //! split into `n` contiguous shards, each thread runs steps 1–4's passes for its
-//! rows through the *same* parameters with its own [`Workspace`]s (rayon), the
-//! shards' gradients are summed, and one Adam step follows — the same arithmetic as
-//! one thread (up to float summation order), with no matrix product split across
-//! threads: each thread runs whole products on its rows, and the only
-//! synchronisation is three fork/joins per update.
+//! rows through the *same* parameters with its own [`Workspace`]s, the shards'
+//! gradients are summed, and one Adam step follows — the same arithmetic as one
+//! thread (up to float summation order), with no matrix product split across
+//! threads: each thread runs whole products on its rows. The whole update runs
+//! inside the agent's own rayon pool (one hand-off per update instead of one per
+//! parallel section, so no thread sleeps and wakes between sections), and the
+//! gradient sum, the Adam steps and the Polyak averaging are chunked across the
+//! pool too rather than run by one thread while the other waits (+15 % updates/s
+//! on two threads, docs/benchmarks.md).
 
 use crate::agent::{Agent, UpdateStats, concat_rows};
 use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
@@ -107,6 +111,8 @@ pub struct Td3 {
     grad_a: Vec<f32>,
     /// Per-thread workspaces of the data-parallel update (empty with one thread).
     shards: Vec<Shard>,
+    /// The data-parallel update's own thread pool (`None` with one thread).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 /// One thread's share of a data-parallel update: a workspace per network and the
@@ -128,19 +134,6 @@ struct Shard {
 /// Rows of shard `i` of `n` over a batch of `b`.
 fn shard_rows(i: usize, n: usize, b: usize) -> Range<usize> {
     i * b / n..(i + 1) * b / n
-}
-
-/// Sums the shards' gradients (selected by `ws`) into the first shard's buffer and
-/// takes the Adam step with it.
-fn sum_and_step(net: &mut Mlp, opt: &mut Adam, shards: &mut [Shard], ws: fn(&mut Shard) -> &mut Workspace) {
-    let (first, rest) = shards.split_first_mut().unwrap();
-    let g0 = ws(first).grads_mut();
-    for sh in rest {
-        for (a, b) in g0.iter_mut().zip(ws(sh).grads()) {
-            *a += b;
-        }
-    }
-    opt.step(net.params_mut(), g0);
 }
 
 pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
@@ -221,6 +214,10 @@ impl Td3 {
             dq2: vec![0.0; b],
             grad_a: vec![0.0; b * act_dim],
             shards,
+            // If the OS refuses the threads, the shards run on rayon's global pool.
+            pool: (n > 0)
+                .then(|| rayon::ThreadPoolBuilder::new().num_threads(n).build().ok().map(std::sync::Arc::new))
+                .flatten(),
             obs_dim,
             act_dim,
             cfg,
@@ -298,8 +295,9 @@ impl Td3 {
         actor_loss
     }
     /// Steps 1–3 data-parallel: each shard computes the target and both critics'
-    /// gradients for its rows; gradients are summed, then one Adam step per critic.
-    fn update_critics_parallel(&mut self, batch: &Batch) -> (f32, f32) {
+    /// gradients for its rows; gradients are summed, then one Adam step per critic,
+    /// and with `polyak` the critics' targets are averaged (step 4's share).
+    fn update_critics_parallel(&mut self, batch: &Batch, polyak: bool) -> (f32, f32) {
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
         clipped_normal(&mut self.rng, self.cfg.policy_noise, self.cfg.noise_clip, &mut self.smooth[..b * a]);
         let n = self.shards.len();
@@ -355,13 +353,26 @@ impl Td3 {
                 out
             })
             .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
-        sum_and_step(&mut self.critic1, &mut self.critic1_opt, &mut self.shards, |s| &mut s.critic1);
-        sum_and_step(&mut self.critic2, &mut self.critic2_opt, &mut self.shards, |s| &mut s.critic2);
+        // Sum, Adam and (on policy-delay updates) the critics' Polyak averaging —
+        // which needs only the stepped critics, so it can run before the actor
+        // step — fused chunk by chunk, both critics in one parallel section.
+        let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
+        let (g1, g2) = (first.critic1.grads_mut(), first.critic2.grads_mut());
+        let rest = &*rest;
+        let tau = self.cfg.tau;
+        let (t1, t2) = (&mut self.critic1_target, &mut self.critic2_target);
+        let (p1, p2) = (self.critic1.params_mut(), self.critic2.params_mut());
+        let (o1, o2) = (&mut self.critic1_opt, &mut self.critic2_opt);
+        rayon::join(
+            || o1.step_summed_parallel(p1, g1, rest, |s| s.critic1.grads(), polyak.then(|| (t1.params_mut(), tau))),
+            || o2.step_summed_parallel(p2, g2, rest, |s| s.critic2.grads(), polyak.then(|| (t2.params_mut(), tau))),
+        );
         (((sse1 + sse2) / b as f64) as f32, (qsum / b as f64) as f32)
     }
 
     /// Step 4 data-parallel: each shard backpropagates `−mean Q1(s, π(s))` for its
-    /// rows through critic 1 into the actor; gradients summed, one Adam step.
+    /// rows through critic 1 into the actor; gradients summed, one Adam step fused
+    /// with the actor target's Polyak averaging.
     fn update_actor_parallel(&mut self, batch: &Batch) -> f32 {
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
         let n = self.shards.len();
@@ -387,8 +398,34 @@ impl Td3 {
                 q
             })
             .sum::<f64>();
-        sum_and_step(&mut self.actor, &mut self.actor_opt, &mut self.shards, |s| &mut s.actor);
+        let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
+        let target = Some((self.actor_target.params_mut(), self.cfg.tau));
+        let params = self.actor.params_mut();
+        self.actor_opt.step_summed_parallel(params, first.actor.grads_mut(), rest, |s| s.actor.grads(), target);
         (-qsum / b as f64) as f32
+    }
+
+    /// One update (eqs. 33–35), on the calling thread or, data-parallel, inside
+    /// the update's pool.
+    fn update_inner(&mut self, batch: &Batch) -> UpdateStats {
+        self.updates += 1;
+        let delayed = self.updates.is_multiple_of(self.cfg.policy_delay as u64);
+        if !self.shards.is_empty() {
+            let (critic_loss, q_mean) = self.update_critics_parallel(batch, delayed);
+            let actor_loss = delayed.then(|| self.update_actor_parallel(batch));
+            return UpdateStats { critic_loss, actor_loss, q_mean };
+        }
+        self.compute_target(batch);
+        let (critic_loss, q_mean) = self.update_critics(batch);
+        let mut actor_loss = None;
+        if delayed {
+            actor_loss = Some(self.update_actor(batch));
+            let tau = self.cfg.tau;
+            polyak_update(&mut self.actor_target, &self.actor, tau);
+            polyak_update(&mut self.critic1_target, &self.critic1, tau);
+            polyak_update(&mut self.critic2_target, &self.critic2, tau);
+        }
+        UpdateStats { critic_loss, actor_loss, q_mean }
     }
 }
 
@@ -418,24 +455,10 @@ impl Agent for Td3 {
 
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         assert_eq!(batch.size, self.cfg.batch_size, "TD3: batch size != config batch_size");
-        let parallel = !self.shards.is_empty();
-        let (critic_loss, q_mean) = if parallel {
-            self.update_critics_parallel(batch)
-        } else {
-            self.compute_target(batch);
-            self.update_critics(batch)
-        };
-        self.updates += 1;
-        let mut actor_loss = None;
-        if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
-            actor_loss =
-                Some(if parallel { self.update_actor_parallel(batch) } else { self.update_actor(batch) });
-            let tau = self.cfg.tau;
-            polyak_update(&mut self.actor_target, &self.actor, tau);
-            polyak_update(&mut self.critic1_target, &self.critic1, tau);
-            polyak_update(&mut self.critic2_target, &self.critic2, tau);
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.update_inner(batch)),
+            None => self.update_inner(batch),
         }
-        UpdateStats { critic_loss, actor_loss, q_mean }
     }
 
     fn updates(&self) -> u64 {

@@ -262,7 +262,9 @@ impl Mlp {
     }
 
     /// Grows the buffers to hold `batch` rows (no-op when they already do). Call it
-    /// once with the largest batch to keep every later pass allocation-free.
+    /// once with the largest batch to keep every later pass free of roam's own
+    /// allocations (the `gemm` crate still allocates a little scratch per product;
+    /// `rl/tests/no_allocation.rs`).
     pub fn reserve(&mut self, batch: usize) {
         let mut ws = std::mem::take(&mut self.ws);
         self.reserve_in(&mut ws, batch);
