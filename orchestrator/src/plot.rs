@@ -81,7 +81,20 @@ fn escape(s: &str) -> String {
 
 fn fmt_tick(v: f64, step: f64) -> String {
     let decimals = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
+    // A tick a rounding error below zero prints as "0", not "-0.0".
+    let v = if v.abs() < 1e-9 * step { 0.0 } else { v };
     format!("{v:.decimals$}")
+}
+
+/// `preferred`, or smaller so that `text` fits in `width` pixels.
+fn fitted_font_size(text: &str, preferred: f64, width: f64) -> f64 {
+    (width / text_width(text, 1.0)).min(preferred)
+}
+
+/// Approximate width in pixels of `text` at `font_size` in a sans-serif face
+/// (0.55 em per character: a little wider than DejaVu Sans's digits and lower case).
+fn text_width(text: &str, font_size: f64) -> f64 {
+    0.55 * font_size * text.chars().count() as f64
 }
 
 /// Data range of all finite points, widened when degenerate.
@@ -127,8 +140,9 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"{HEIGHT}\" \
          viewBox=\"0 0 {WIDTH} {HEIGHT}\" font-family=\"sans-serif\" font-size=\"12\">\n\
          <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{}</text>\n",
+         <text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"{:.1}\">{}</text>\n",
         WIDTH / 2.0,
+        fitted_font_size(&opts.title, 15.0, WIDTH - 20.0),
         escape(&opts.title)
     );
     // Ticks and grid.
@@ -196,9 +210,24 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
             "<path d=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\"{dash} clip-path=\"url(#frame)\"/>",
             d.trim_end()
         );
-        // Legend entry, top right inside the frame.
-        let ly = TOP + 16.0 + 16.0 * i as f64;
-        let lx = LEFT + pw - 170.0;
+    }
+    // Legend, top right inside the frame, on a white box sized to its longest
+    // label so it never runs past the frame and curves do not cross its text.
+    let label_w = series.iter().map(|ser| text_width(&ser.label, 12.0)).fold(0.0, f64::max);
+    let (box_w, box_h) = (label_w + 44.0, 8.0 + 16.0 * series.len() as f64);
+    let (bx, by) = (LEFT + pw - box_w - 6.0, TOP + 6.0);
+    if !series.is_empty() {
+        let _ = writeln!(
+            s,
+            "<rect x=\"{bx:.1}\" y=\"{by:.1}\" width=\"{box_w:.1}\" height=\"{box_h:.1}\" \
+             fill=\"white\" fill-opacity=\"0.85\" stroke=\"#c0c0c0\"/>"
+        );
+    }
+    for (i, ser) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let dash = if ser.dashed { " stroke-dasharray=\"6 4\"" } else { "" };
+        let ly = by + 16.0 + 16.0 * i as f64;
+        let lx = bx + 8.0;
         let _ = writeln!(
             s,
             "<line x1=\"{lx:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{colour}\" stroke-width=\"2\"{dash}/>\
@@ -236,5 +265,25 @@ mod tests {
         assert_eq!(tick_step(10.0, 5.0), 2.0);
         assert_eq!(tick_step(1.0, 8.0), 0.1);
         assert_eq!(tick_step(300.0, 8.0), 50.0);
+    }
+
+    #[test]
+    fn legend_fits_the_frame_long_titles_shrink_and_zero_is_not_negative() {
+        let long = "DDPG 4-layer (64-64-64) with a much longer label than usual";
+        let a = Series::new(long, vec![(0.0, -0.02), (1.0, 1.0)]);
+        let title = "A title long enough that at 15 px it would run past the edges of the picture, twice over";
+        let svg = line_plot(&[a], &PlotOptions::new(title, "x", "y"));
+        // Legend box: starts inside the frame and ends at its right edge less 6 px.
+        let rect = svg.lines().find(|l| l.contains("fill-opacity")).expect("legend box");
+        let num = |key: &str| -> f64 {
+            let at = rect.find(&format!("{key}=\"")).unwrap() + key.len() + 2;
+            rect[at..].split('"').next().unwrap().parse().unwrap()
+        };
+        assert!(num("x") >= LEFT && num("x") + num("width") <= WIDTH - RIGHT, "{rect}");
+        assert!(num("width") >= text_width(long, 12.0), "{rect}");
+        let size = fitted_font_size(title, 15.0, WIDTH - 20.0);
+        assert!(size < 15.0 && text_width(title, size) <= WIDTH - 20.0 + 1e-9);
+        assert!(!svg.contains(">-0.0<") && !svg.contains(">-0<"), "a negative zero tick");
+        assert_eq!(fmt_tick(-1e-17, 0.2), "0.0");
     }
 }

@@ -42,9 +42,12 @@ pub fn render_svg(world: &World, overlay: &SvgOverlay) -> String {
     );
     let _ = writeln!(s, r#"<rect x="0" y="0" width="{w:.0}" height="{h:.0}" fill="white"/>"#);
     if let Some(t) = overlay.title {
+        // 15 px, or smaller so a long title fits the picture's width (~0.55 em per
+        // character in a sans-serif face).
+        let size = ((w - 2.0 * MARGIN) / (0.55 * t.chars().count().max(1) as f64)).min(15.0);
         let _ = writeln!(
             s,
-            r#"<text x="{MARGIN}" y="18" font-family="sans-serif" font-size="15">{}</text>"#,
+            r#"<text x="{MARGIN}" y="18" font-family="sans-serif" font-size="{size:.1}">{}</text>"#,
             escape(t)
         );
     }
