@@ -2,7 +2,9 @@
 //! entries are laser ranges are reduced to `k` entries per scan; the rest of the
 //! observation (goal distance and bearing, velocities) passes through. Min-pooling
 //! keeps the nearest obstacle of each angular sector, which is what collision
-//! avoidance needs; NMF plugs in later through the same [`StateReducer`] trait.
+//! avoidance needs. Any other reducer plugs in through the same [`StateReducer`]
+//! trait; NMF scan features (`roam_plan::nmf`) are compared against min-pooling by
+//! reconstruction error (`orchestrator experiment nmf`), not used as the state.
 
 /// Maps an observation of `in_dim()` entries to one of `out_dim()` entries.
 pub trait StateReducer: Send + Sync {
