@@ -92,9 +92,10 @@ fn fitted_font_size(text: &str, preferred: f64, width: f64) -> f64 {
 }
 
 /// Approximate width in pixels of `text` at `font_size` in a sans-serif face
-/// (0.55 em per character: a little wider than DejaVu Sans's digits and lower case).
+/// (0.62 em per character: DejaVu Sans's digits are 0.64 em, its lower case
+/// 0.5–0.65, so a label of digits and letters stays inside).
 fn text_width(text: &str, font_size: f64) -> f64 {
-    0.55 * font_size * text.chars().count() as f64
+    0.62 * font_size * text.chars().count() as f64
 }
 
 /// Data range of all finite points, widened when degenerate.
@@ -211,11 +212,34 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
             d.trim_end()
         );
     }
-    // Legend, top right inside the frame, on a white box sized to its longest
-    // label so it never runs past the frame and curves do not cross its text.
+    // Legend inside the frame, on a white box sized to its longest label so it
+    // never runs past the frame, in the corner that hides the fewest data points.
     let label_w = series.iter().map(|ser| text_width(&ser.label, 12.0)).fold(0.0, f64::max);
     let (box_w, box_h) = (label_w + 44.0, 8.0 + 16.0 * series.len() as f64);
-    let (bx, by) = (LEFT + pw - box_w - 6.0, TOP + 6.0);
+    let corners = [
+        (LEFT + pw - box_w - 6.0, TOP + 6.0),
+        (LEFT + pw - box_w - 6.0, TOP + ph - box_h - 6.0),
+        (LEFT + 6.0, TOP + 6.0),
+        (LEFT + 6.0, TOP + ph - box_h - 6.0),
+    ];
+    // Points along every segment (8 per segment, so sparse lines count too).
+    let samples: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|ser| ser.points.windows(2))
+        .filter(|w| w.iter().all(|p| p.0.is_finite() && p.1.is_finite()))
+        .flat_map(|w| {
+            let ((x0, y0), (x1, y1)) = ((sx(w[0].0), sy(w[0].1)), (sx(w[1].0), sy(w[1].1)));
+            (0..8).map(move |k| {
+                let t = k as f64 / 8.0;
+                (x0 + t * (x1 - x0), y0 + t * (y1 - y0))
+            })
+        })
+        .collect();
+    let hidden = |(bx, by): (f64, f64)| {
+        samples.iter().filter(|(x, y)| (bx..=bx + box_w).contains(x) && (by..=by + box_h).contains(y)).count()
+    };
+    // The first corner with the fewest hidden points (top right on a tie).
+    let (bx, by) = corners.into_iter().min_by_key(|&c| hidden(c)).expect("four corners");
     if !series.is_empty() {
         let _ = writeln!(
             s,
@@ -285,5 +309,16 @@ mod tests {
         assert!(size < 15.0 && text_width(title, size) <= WIDTH - 20.0 + 1e-9);
         assert!(!svg.contains(">-0.0<") && !svg.contains(">-0<"), "a negative zero tick");
         assert_eq!(fmt_tick(-1e-17, 0.2), "0.0");
+    }
+
+    #[test]
+    fn legend_moves_to_the_emptiest_corner() {
+        // A curve along the top: the legend goes to a bottom corner.
+        let top = Series::new("top", (0..=100).map(|i| (i as f64, 1.0 - 0.001 * i as f64)).collect());
+        let low = Series::new("low", vec![(0.0, 0.0), (100.0, 0.0)]);
+        let svg = line_plot(&[top, low], &PlotOptions::new("t", "x", "y"));
+        let rect = svg.lines().find(|l| l.contains("fill-opacity")).expect("legend box");
+        let y: f64 = rect.split("y=\"").nth(1).unwrap().split('"').next().unwrap().parse().unwrap();
+        assert!(y > TOP + (HEIGHT - TOP - BOTTOM) / 2.0, "legend at y = {y}: {rect}");
     }
 }

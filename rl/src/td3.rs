@@ -598,17 +598,26 @@ mod tests {
 
     #[test]
     fn two_threads_compute_the_same_update() {
-        let cfg = Td3Config { hidden: vec![32, 32], batch_size: 16, ..Default::default() };
+        // 128-wide layers: every network spans several of the parallel step's chunks.
+        let cfg = Td3Config { hidden: vec![128, 128], batch_size: 16, ..Default::default() };
         let mut a = Td3::new(5, 2, cfg.clone(), 3);
         let mut b = Td3::new(5, 2, Td3Config { threads: 2, ..cfg }, 3);
         let mut rng = ChaCha8Rng::seed_from_u64(8);
-        for _ in 0..4 {
+        for _ in 0..5 {
             let bt = batch(&mut rng, 16, 5, 2);
             let (sa, sb) = (a.update(&bt), b.update(&bt));
             assert!((sa.critic_loss - sb.critic_loss).abs() < 1e-4 * sa.critic_loss.abs().max(1.0));
+            assert_eq!(sa.actor_loss.is_some(), sb.actor_loss.is_some());
         }
-        for (x, y) in a.actor.params().iter().zip(b.actor.params()) {
-            assert!((x - y).abs() < 1e-4);
+        let nets = |t: &Td3| {
+            [&t.actor, &t.critic1, &t.critic2, &t.actor_target, &t.critic1_target, &t.critic2_target]
+                .map(|n| n.params().to_vec())
+        };
+        let names = ["actor", "critic1", "critic2", "actor_target", "critic1_target", "critic2_target"];
+        for ((x, y), name) in nets(&a).iter().zip(&nets(&b)).zip(names) {
+            assert!(x.len() > 8192, "{name}: {} parameters, one chunk", x.len());
+            let worst = x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+            assert!(worst < 1e-4, "{name}: serial and two-thread parameters differ by {worst}");
         }
     }
 }
