@@ -18,6 +18,12 @@ pub struct LearnerConfig {
     pub ingest_threads: usize,
     /// One learner.csv row per this many updates (1..).
     pub log_every: u64,
+    /// Write the replay's transitions beside the final checkpoint (the run finished
+    /// or was stopped by a signal) as `checkpoints/replay.safetensors`, so that
+    /// `--resume` from that checkpoint continues with the same data and the same
+    /// update-to-data ratio. About 4·(2·obs + act + 2) bytes per stored transition:
+    /// 62 MB for the default run's 300,000 (24-dim state, 2-dim action).
+    pub save_replay: bool,
 }
 
 impl Default for LearnerConfig {
@@ -29,6 +35,7 @@ impl Default for LearnerConfig {
             ingest_queue: 4,
             ingest_threads: 1,
             log_every: 250,
+            save_replay: true,
         }
     }
 }

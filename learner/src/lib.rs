@@ -104,6 +104,9 @@ const META_STEPS: &str = "learner.env_steps";
 const META_EPISODES: &str = "learner.episodes";
 const META_INSERTS: &str = "learner.rate_inserts";
 const META_SAMPLES: &str = "learner.rate_samples";
+/// The saved replay beside the checkpoints, and the checkpoint version it belongs to.
+const REPLAY_FILE: &str = "replay.safetensors";
+const META_REPLAY_VERSION: &str = "learner.version";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> LearnerError + '_ {
     move |source| LearnerError::Io { path: path.to_path_buf(), source }
@@ -247,6 +250,43 @@ fn save_checkpoint(
     Ok(path)
 }
 
+/// Writes the replay to `checkpoints/replay.safetensors`, tagged with the version
+/// of the checkpoint it goes with (atomically, replacing the previous one).
+fn save_replay(replay: &Replay, st: &State, p: &LearnerParams) -> Result<PathBuf, LearnerError> {
+    let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
+    let (tensors, mut meta) = replay.state();
+    meta.insert(META_REPLAY_VERSION.into(), st.version.to_string());
+    checkpoint::save(&path, &tensors, &meta)?;
+    Ok(path)
+}
+
+/// On resume from `checkpoint`: refills `replay` from the `replay.safetensors`
+/// beside it when that file belongs to the same version, and returns whether it
+/// did. A missing file or one of another version (the run was killed, or resumes
+/// from an older checkpoint) leaves the replay empty with a warning; a corrupt one
+/// is an error that names it.
+fn restore_replay(replay: &mut Replay, checkpoint: &Path, version: u64) -> Result<bool, LearnerError> {
+    let path = checkpoint.with_file_name(REPLAY_FILE);
+    if !path.is_file() {
+        tracing::warn!(path = %path.display(), "no saved replay: the run refills replay.min_size first");
+        return Ok(false);
+    }
+    let ck = Checkpoint::load(&path)?;
+    let saved = ck.meta_u64(META_REPLAY_VERSION)?;
+    if saved != version {
+        tracing::warn!(
+            path = %path.display(),
+            replay_version = saved,
+            checkpoint_version = version,
+            "the saved replay belongs to another checkpoint: not restored"
+        );
+        return Ok(false);
+    }
+    let n = replay.restore(&ck)?;
+    tracing::info!(path = %path.display(), transitions = n, "replay restored");
+    Ok(true)
+}
+
 /// Runs the learner until `params.steps` transitions were ingested (then writes the
 /// final checkpoint and returns `finished = true`) or `shutdown` is cancelled (then
 /// writes a checkpoint too). `agent` is TD3, DDPG (actions in `[-1, 1]`) or Double
@@ -270,9 +310,11 @@ pub fn run(
         st.version = ck.meta_u64(META_VERSION)?;
         st.env_steps = ck.meta_u64(META_STEPS)?;
         st.episodes = ck.meta_u64(META_EPISODES)?;
-        // The replay is not checkpointed (1 M transitions): a fresh limiter refills
-        // `min_size` before updating again and keeps the ratio from there on. The
-        // saved limiter counters stay in the checkpoint for the record.
+        // With the replay restored the limiter continues where it stopped; without
+        // it a fresh limiter refills `min_size` before updating again.
+        if restore_replay(&mut replay, path, st.version)? {
+            limiter.restore(ck.meta_u64(META_INSERTS)?, ck.meta_u64(META_SAMPLES)?);
+        }
         tracing::info!(version = st.version, env_steps = st.env_steps, updates = agent.updates(), "resumed");
     }
     std::fs::create_dir_all(&params.run_dir).map_err(io(&params.run_dir))?;
@@ -454,6 +496,10 @@ pub fn run(
     // The final checkpoint, also after an error in the loop (the state is consistent
     // between updates).
     last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
+    if params.learner.save_replay {
+        let path = save_replay(&replay, &st, params)?;
+        tracing::info!(path = %path.display(), transitions = replay.len(), "replay saved");
+    }
     result?;
     Ok(LearnerReport {
         env_steps: st.env_steps,

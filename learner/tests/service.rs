@@ -138,11 +138,21 @@ fn roles_train_checkpoint_and_resume() {
     let learner_csv = std::fs::read_to_string(dir.join("learner.csv")).unwrap();
     assert!(learner_csv.lines().count() >= 1 + (r.updates / 50) as usize, "{learner_csv}");
 
-    // Resume: counters and version continue from the checkpoint.
+    // The final checkpoint's replay lies beside it.
+    assert!(dir.join("checkpoints/replay.safetensors").is_file());
+
+    // Resume: counters and version continue from the checkpoint, and so do the
+    // replay (every transition of both runs is in it: capacity 100,000) and the
+    // update-to-data ratio (no second `min_size` warm-up: 0.25 updates per
+    // transition over the whole run, less the first run's 200-transition warm-up,
+    // give or take the limiter's error buffer of 100).
     let (r2, _) = service_run(&dir, 2500, Some(ck));
     assert!(r2.finished && r2.env_steps >= 2500, "{r2:?}");
     assert!(r2.updates > r.updates && r2.version > r.version, "{r:?} then {r2:?}");
     assert!(r2.episodes > r.episodes);
+    assert_eq!(r2.replay_size as u64, r2.env_steps, "{r:?} then {r2:?}");
+    let expected = (r2.env_steps - 200) as f64 * 0.25;
+    assert!((r2.updates as f64 - expected).abs() <= 110.0, "{} updates, expected ~{expected}: {r2:?}", r2.updates);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

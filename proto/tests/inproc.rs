@@ -98,3 +98,34 @@ fn weights_source_keeps_only_the_newest_and_refuses_old_versions() {
     assert!(src.recv_timeout(Duration::from_secs(1)).is_err());
     assert_eq!(counters.get(RejectReason::Version), 1);
 }
+
+/// A request still queued (or taken but unanswered) when the inference endpoint is
+/// dropped gets `Disconnected`, not an endless wait: the shutdown race that once
+/// hung an actor in learner/tests/service.rs.
+#[test]
+fn a_request_the_endpoint_never_answers_ends_when_the_endpoint_is_dropped() {
+    let counters = Arc::new(RejectCounters::default());
+    let (mut ep, conn) = inproc::inference_link(limits(), counters);
+    let waiters: Vec<_> = (0..2u32)
+        .map(|id| {
+            let mut c = conn.client(id);
+            std::thread::spawn(move || {
+                let mut a = vec![0.0; ACT_DIM];
+                c.act(&obs_rows(1, id as f32), 1, &mut a)
+            })
+        })
+        .collect();
+    // Take one request into the endpoint's pending slots, leave the other queued.
+    let mut obs = Vec::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while roam_proto::transport::ObsEndpoint::try_next(&mut ep, &mut obs).unwrap().is_none() {
+        assert!(std::time::Instant::now() < deadline, "no request arrived");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    drop(ep);
+    for w in waiters {
+        let r = w.join().unwrap();
+        assert!(matches!(r, Err(TransportError::Disconnected(_))), "{r:?}");
+    }
+}

@@ -9,9 +9,15 @@
 //! row), and actors' transition batches go through [`Replay::push`]. One lock keeps
 //! the samples-per-insert accounting exact; if it ever shows up in profiles, shard
 //! into several buffers with one limiter each.
+//!
+//! Checkpoints: [`Replay::state`] gives the stored transitions as tensors for
+//! [`crate::checkpoint::save`], and [`Replay::restore`] pushes them back, oldest
+//! first, through the same checks as any transition.
 
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ReplayError {
@@ -173,6 +179,84 @@ impl Replay {
     }
 }
 
+/// Metadata keys of a saved replay.
+const META_LEN: &str = "replay.len";
+const META_NEXT: &str = "replay.next";
+const META_CAPACITY: &str = "replay.capacity";
+const META_INSERTED: &str = "replay.inserted";
+
+impl Replay {
+    /// The stored transitions as tensors — `replay.obs [len, obs_dim]`,
+    /// `replay.action [len, act_dim]`, `replay.reward [len]`, `replay.next_obs`,
+    /// `replay.terminated` (rows in storage order) — and the ring's counters as
+    /// metadata, for [`crate::checkpoint::save`]. Borrows the storage: no copy.
+    pub fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
+        fn t<'a>(name: &str, shape: Vec<usize>, data: &'a [f32]) -> TensorRef<'a> {
+            TensorRef { name: name.into(), shape, data }
+        }
+        let (n, o, a) = (self.len, self.obs_dim, self.act_dim);
+        let tensors = vec![
+            t("replay.obs", vec![n, o], &self.obs[..n * o]),
+            t("replay.action", vec![n, a], &self.action[..n * a]),
+            t("replay.reward", vec![n], &self.reward[..n]),
+            t("replay.next_obs", vec![n, o], &self.next_obs[..n * o]),
+            t("replay.terminated", vec![n], &self.terminated[..n]),
+        ];
+        let meta = [
+            (META_LEN, n as u64),
+            (META_NEXT, self.next as u64),
+            (META_CAPACITY, self.capacity as u64),
+            (META_INSERTED, self.inserted),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+        (tensors, meta)
+    }
+
+    /// Pushes the transitions of a replay saved with [`Replay::state`] into this
+    /// one, oldest first — so a smaller buffer keeps the newest — through the same
+    /// checks as [`Replay::push`]: a file with the wrong dimensions or a non-finite
+    /// number is rejected with an error naming it, before anything is pushed.
+    /// Returns the number of transitions restored.
+    pub fn restore(&mut self, ck: &Checkpoint) -> Result<usize, CheckpointError> {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let n = ck.meta_u64(META_LEN)? as usize;
+        let next = ck.meta_u64(META_NEXT)? as usize;
+        let saved_capacity = ck.meta_u64(META_CAPACITY)? as usize;
+        let format = |msg: String| CheckpointError::Format { path: ck.path.clone(), msg };
+        if n > saved_capacity || (n > 0 && next >= saved_capacity.max(1)) {
+            return Err(format(format!("replay counters len {n}, next {next}, capacity {saved_capacity} disagree")));
+        }
+        let obs = ck.tensor("replay.obs", &[n, o])?;
+        let action = ck.tensor("replay.action", &[n, a])?;
+        let reward = ck.tensor("replay.reward", &[n])?;
+        let next_obs = ck.tensor("replay.next_obs", &[n, o])?;
+        let terminated = ck.tensor("replay.terminated", &[n])?;
+        for (name, data) in
+            [("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs), ("terminated", terminated)]
+        {
+            if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+                return Err(format(format!("replay.{name} holds a non-finite value at flat index {k}")));
+            }
+        }
+        // A full ring's oldest row is `next`; a filling one's is row 0.
+        let start = if n == saved_capacity { next } else { 0 };
+        for k in 0..n {
+            let i = (start + k) % n.max(1);
+            self.push(Transition {
+                obs: &obs[i * o..(i + 1) * o],
+                action: &action[i * a..(i + 1) * a],
+                reward: reward[i],
+                next_obs: &next_obs[i * o..(i + 1) * o],
+                terminated: terminated[i] != 0.0,
+            })
+            .map_err(|e| format(e.to_string()))?;
+        }
+        Ok(n)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,5 +329,46 @@ mod tests {
             b.reward
         };
         assert_eq!(mk(), mk());
+    }
+
+    #[test]
+    fn saved_replay_restores_oldest_first_and_rejects_bad_files() {
+        let mut full = Replay::new(4, 2, 1, 7).unwrap();
+        for k in 0..6 {
+            let (o, a, n, term) = t(k as f32, k % 3 == 0);
+            full.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
+                .unwrap();
+        }
+        let (tensors, meta) = full.state();
+        let bytes = crate::checkpoint::to_safetensors(&tensors, &meta).unwrap();
+        let ck = Checkpoint::from_bytes(&bytes, std::path::Path::new("replay.safetensors")).unwrap();
+        // Into a buffer of 3: the newest three (rewards 3, 4, 5), oldest first.
+        let mut small = Replay::new(3, 2, 1, 1).unwrap();
+        assert_eq!(small.restore(&ck).unwrap(), 4);
+        assert_eq!((small.len(), small.inserted()), (3, 4));
+        assert_eq!(small.reward, vec![5.0, 3.0, 4.0], "ring slots after 4 pushes into 3");
+        assert_eq!(small.terminated, vec![0.0, 1.0, 0.0]);
+        assert_eq!(&small.obs[4..6], &[4.0, -4.0]);
+        // Into a large buffer: the four stored, in age order 2, 3, 4, 5.
+        let mut big = Replay::new(10, 2, 1, 1).unwrap();
+        big.restore(&ck).unwrap();
+        assert_eq!(&big.reward[..4], &[2.0, 3.0, 4.0, 5.0]);
+        // A buffer of other dimensions names the tensor and both shapes.
+        let e = Replay::new(10, 3, 1, 1).unwrap().restore(&ck).unwrap_err().to_string();
+        assert!(e.contains("replay.obs") && e.contains("[4, 3]") && e.contains("[4, 2]"), "{e}");
+        // A NaN is refused before anything is pushed.
+        let mut obs = tensors[0].data.to_vec();
+        obs[3] = f32::NAN;
+        let mut bad = tensors.clone();
+        bad[0].data = &obs;
+        let ck = Checkpoint::from_bytes(
+            &crate::checkpoint::to_safetensors(&bad, &meta).unwrap(),
+            std::path::Path::new("bad.safetensors"),
+        )
+        .unwrap();
+        let mut r = Replay::new(10, 2, 1, 1).unwrap();
+        let e = r.restore(&ck).unwrap_err().to_string();
+        assert!(e.contains("bad.safetensors") && e.contains("replay.obs") && e.contains("non-finite"), "{e}");
+        assert_eq!(r.len(), 0);
     }
 }

@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
@@ -35,6 +35,7 @@ pub fn inference_link(
     counters: Arc<RejectCounters>,
 ) -> (InprocObsEndpoint, InprocActionConnector) {
     let (tx, rx) = mpsc::channel();
+    let alive = Arc::new(AtomicBool::new(true));
     (
         InprocObsEndpoint {
             rx,
@@ -43,8 +44,9 @@ pub fn inference_link(
             limits,
             counters,
             seqs: SeqTracker::default(),
+            alive: alive.clone(),
         },
-        InprocActionConnector { tx },
+        InprocActionConnector { tx, alive },
     )
 }
 
@@ -52,7 +54,12 @@ pub fn inference_link(
 #[derive(Clone)]
 pub struct InprocActionConnector {
     tx: Sender<Req>,
+    /// False once the endpoint is dropped.
+    alive: Arc<AtomicBool>,
 }
+
+/// How often a client waiting for its answer checks that the endpoint still exists.
+const LIVENESS_CHECK: Duration = Duration::from_millis(20);
 
 impl InprocActionConnector {
     pub fn client(&self, actor_id: u32) -> InprocActionClient {
@@ -67,6 +74,7 @@ impl InprocActionConnector {
             reply_tx,
             reply_rx,
             buf: Vec::new(),
+            alive: self.alive.clone(),
         }
     }
 }
@@ -79,6 +87,25 @@ pub struct InprocActionClient {
     reply_tx: SyncSender<Reply>,
     reply_rx: Receiver<Reply>,
     buf: Vec<f32>,
+    alive: Arc<AtomicBool>,
+}
+
+impl InprocActionClient {
+    /// The answer to the request in flight. The client's own reply sender keeps the
+    /// reply channel open, and a request still queued when the endpoint is dropped
+    /// is never answered, so a plain `recv` could wait forever at shutdown: the wait
+    /// checks the endpoint's liveness every [`LIVENESS_CHECK`].
+    fn wait_reply(&self) -> Result<Reply, TransportError> {
+        let gone = || TransportError::Disconnected("inference server stopped".into());
+        loop {
+            match self.reply_rx.recv_timeout(LIVENESS_CHECK) {
+                Ok(r) => return Ok(r),
+                Err(RecvTimeoutError::Timeout) if self.alive.load(Ordering::Acquire) => {}
+                // Gone: an answer sent just before the drop still counts.
+                Err(_) => return self.reply_rx.try_recv().map_err(|_| gone()),
+            }
+        }
+    }
 }
 
 impl ActionClient for InprocActionClient {
@@ -96,10 +123,7 @@ impl ActionClient for InprocActionClient {
             reply: self.reply_tx.clone(),
         };
         self.tx.send(req).map_err(|_| TransportError::Disconnected("inference server stopped".into()))?;
-        let (reply, buf) = self
-            .reply_rx
-            .recv()
-            .map_err(|_| TransportError::Disconnected("inference server stopped".into()))??;
+        let (reply, buf) = self.wait_reply()??;
         if buf.len() != actions.len() {
             return Err(TransportError::Other(format!(
                 "{} action floats returned, caller expects {}",
@@ -120,6 +144,13 @@ pub struct InprocObsEndpoint {
     limits: Limits,
     counters: Arc<RejectCounters>,
     seqs: SeqTracker,
+    alive: Arc<AtomicBool>,
+}
+
+impl Drop for InprocObsEndpoint {
+    fn drop(&mut self) {
+        self.alive.store(false, Ordering::Release);
+    }
 }
 
 impl InprocObsEndpoint {
