@@ -64,12 +64,19 @@ impl ProgressTracker {
     pub fn observe(&mut self, t: f64, samples: &Samples) -> Progress {
         let env_steps = samples.sum(names::ENV_STEPS_TOTAL, &[]);
         let updates = samples.sum(names::LEARNER_UPDATES_TOTAL, &[]);
+        // A counter is fed to its meter only once a role reports it: a resumed
+        // learner's first reading (tens of thousands of updates) must not count as
+        // progress since a "0" read before the learner was up.
+        let reported = |name: &str| samples.max(name, &[]).is_some();
+        let steps_per_s = reported(names::ENV_STEPS_TOTAL).then(|| self.steps.update(t, env_steps)).flatten();
+        let updates_per_s =
+            reported(names::LEARNER_UPDATES_TOTAL).then(|| self.updates.update(t, updates)).flatten();
         let learner = [("role", "learner")];
         Progress {
             env_steps,
-            steps_per_s: self.steps.update(t, env_steps),
+            steps_per_s,
             updates,
-            updates_per_s: self.updates.update(t, updates),
+            updates_per_s,
             episodes: samples.sum(names::EPISODES_TOTAL, &[]),
             success_rate: samples.mean(names::SUCCESS_RATE, &[]),
             policy_version: samples
@@ -216,5 +223,16 @@ mod tests {
             format_progress(&Progress::default()),
             "steps 0 (-/s) | updates 0 (-/s) | episodes 0 | success - | policy v- lag - | replay -"
         );
+
+        // A resumed learner shows up late with 47,000 updates: no rate until its
+        // second reading, then the real one.
+        let actors_only = |steps| {
+            let a = Source::new("actor", "actor-0", parse_exposition(&actor(steps, 0.5)).unwrap());
+            Samples::new(aggregate(&[a]))
+        };
+        let mut tracker = ProgressTracker::default();
+        assert_eq!(tracker.observe(1.0, &actors_only(10)).updates_per_s, None);
+        assert_eq!(tracker.observe(2.0, &scrape(10, 10, 47_000)).updates_per_s, None);
+        assert_eq!(tracker.observe(4.0, &scrape(10, 10, 51_000)).updates_per_s, Some(2000.0));
     }
 }
