@@ -352,6 +352,7 @@ pub fn run(
     publisher.publish(st.version, agent.policy().params())?;
     metrics.policy_version.set(st.version as i64);
     metrics.updates.inc_by(agent.updates());
+    metrics.env_steps.set(st.env_steps as i64);
     let mut batch = Batch::new(agent.batch_size(), od, ad);
     let mut window = SuccessWindow::new(50);
     let mut last_checkpoint = None;
@@ -397,6 +398,7 @@ pub fn run(
                 }
                 limiter.on_insert(n as u64);
                 st.env_steps += n as u64;
+                metrics.env_steps.set(st.env_steps as i64);
                 metrics.observe_data_version(b.policy_version as i64);
                 for e in &b.episodes {
                     let o = outcome_str(e.outcome);

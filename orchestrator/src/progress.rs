@@ -73,7 +73,9 @@ impl ProgressTracker {
             reported(names::LEARNER_UPDATES_TOTAL).then(|| self.updates.update(t, updates)).flatten();
         let learner = [("role", "learner")];
         Progress {
-            env_steps,
+            // The run's total as the learner counts it (a resumed run's earlier steps
+            // included) once it reports; the rate stays the actors' own.
+            env_steps: samples.max(names::LEARNER_ENV_STEPS, &[]).map_or(env_steps, |l| l.max(env_steps)),
             steps_per_s,
             updates,
             updates_per_s,
@@ -234,5 +236,13 @@ mod tests {
         assert_eq!(tracker.observe(1.0, &actors_only(10)).updates_per_s, None);
         assert_eq!(tracker.observe(2.0, &scrape(10, 10, 47_000)).updates_per_s, None);
         assert_eq!(tracker.observe(4.0, &scrape(10, 10, 51_000)).updates_per_s, Some(2000.0));
+        // After a resume the learner's run-wide step count is the one shown.
+        let resumed = Source::new(
+            "learner",
+            "learner",
+            parse_exposition("# TYPE roam_learner_env_steps gauge\nroam_learner_env_steps 27000\n").unwrap(),
+        );
+        let a = Source::new("actor", "actor-0", parse_exposition(&actor(7000, 0.5)).unwrap());
+        assert_eq!(tracker.observe(6.0, &Samples::new(aggregate(&[a, resumed]))).env_steps, 27000.0);
     }
 }

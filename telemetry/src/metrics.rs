@@ -29,6 +29,7 @@ pub mod names {
     pub const SUCCESS_RATE: &str = "roam_success_rate";
     pub const EPISODE_RETURN: &str = "roam_episode_return";
     pub const LEARNER_UPDATES_TOTAL: &str = "roam_learner_updates_total";
+    pub const LEARNER_ENV_STEPS: &str = "roam_learner_env_steps";
     pub const REPLAY_SIZE: &str = "roam_replay_size";
     pub const POLICY_VERSION: &str = "roam_policy_version";
     pub const POLICY_LAG: &str = "roam_policy_lag";
@@ -169,6 +170,9 @@ impl ActorMetrics {
 #[derive(Clone, Debug)]
 pub struct LearnerMetrics {
     pub updates: Counter,
+    /// Transitions ingested over the whole run, a resumed run's earlier ones included
+    /// (the actors' `roam_env_steps_total` counts since each actor process started).
+    pub env_steps: Gauge,
     pub replay_size: Gauge,
     /// Version of the latest published weights.
     pub policy_version: Gauge,
@@ -181,12 +185,18 @@ impl LearnerMetrics {
     pub fn register(registry: &mut Registry) -> Self {
         let this = Self {
             updates: Counter::default(),
+            env_steps: Gauge::default(),
             replay_size: Gauge::default(),
             policy_version: Gauge::default(),
             policy_lag: Gauge::default(),
             rejected: RejectedMessages::register(registry),
         };
         registry.register("roam_learner_updates", "Gradient updates done", this.updates.clone());
+        registry.register(
+            "roam_learner_env_steps",
+            "Transitions the learner has ingested in this run, resumed ones included",
+            this.env_steps.clone(),
+        );
         registry.register("roam_replay_size", "Transitions in the replay buffer", this.replay_size.clone());
         registry.register(
             "roam_policy_version",
