@@ -152,7 +152,11 @@ fn roles_train_checkpoint_and_resume() {
     assert!(r2.episodes > r.episodes);
     assert_eq!(r2.replay_size as u64, r2.env_steps, "{r:?} then {r2:?}");
     let expected = (r2.env_steps - 200) as f64 * 0.25;
-    assert!((r2.updates as f64 - expected).abs() <= 110.0, "{} updates, expected ~{expected}: {r2:?}", r2.updates);
+    assert!(
+        (r2.updates as f64 - expected).abs() <= 110.0,
+        "{} updates, expected ~{expected}: {r2:?}",
+        r2.updates
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

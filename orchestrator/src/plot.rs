@@ -295,7 +295,8 @@ mod tests {
     fn legend_fits_the_frame_long_titles_shrink_and_zero_is_not_negative() {
         let long = "DDPG 4-layer (64-64-64) with a much longer label than usual";
         let a = Series::new(long, vec![(0.0, -0.02), (1.0, 1.0)]);
-        let title = "A title long enough that at 15 px it would run past the edges of the picture, twice over";
+        let title =
+            "A title long enough that at 15 px it would run past the edges of the picture, twice over";
         let svg = line_plot(&[a], &PlotOptions::new(title, "x", "y"));
         // Legend box: starts inside the frame and ends at its right edge less 6 px.
         let rect = svg.lines().find(|l| l.contains("fill-opacity")).expect("legend box");

@@ -226,16 +226,22 @@ impl Replay {
         let saved_capacity = ck.meta_u64(META_CAPACITY)? as usize;
         let format = |msg: String| CheckpointError::Format { path: ck.path.clone(), msg };
         if n > saved_capacity || (n > 0 && next >= saved_capacity.max(1)) {
-            return Err(format(format!("replay counters len {n}, next {next}, capacity {saved_capacity} disagree")));
+            return Err(format(format!(
+                "replay counters len {n}, next {next}, capacity {saved_capacity} disagree"
+            )));
         }
         let obs = ck.tensor("replay.obs", &[n, o])?;
         let action = ck.tensor("replay.action", &[n, a])?;
         let reward = ck.tensor("replay.reward", &[n])?;
         let next_obs = ck.tensor("replay.next_obs", &[n, o])?;
         let terminated = ck.tensor("replay.terminated", &[n])?;
-        for (name, data) in
-            [("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs), ("terminated", terminated)]
-        {
+        for (name, data) in [
+            ("obs", obs),
+            ("action", action),
+            ("reward", reward),
+            ("next_obs", next_obs),
+            ("terminated", terminated),
+        ] {
             if let Some(k) = data.iter().position(|v| !v.is_finite()) {
                 return Err(format(format!("replay.{name} holds a non-finite value at flat index {k}")));
             }

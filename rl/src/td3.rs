@@ -364,8 +364,24 @@ impl Td3 {
         let (p1, p2) = (self.critic1.params_mut(), self.critic2.params_mut());
         let (o1, o2) = (&mut self.critic1_opt, &mut self.critic2_opt);
         rayon::join(
-            || o1.step_summed_parallel(p1, g1, rest, |s| s.critic1.grads(), polyak.then(|| (t1.params_mut(), tau))),
-            || o2.step_summed_parallel(p2, g2, rest, |s| s.critic2.grads(), polyak.then(|| (t2.params_mut(), tau))),
+            || {
+                o1.step_summed_parallel(
+                    p1,
+                    g1,
+                    rest,
+                    |s| s.critic1.grads(),
+                    polyak.then(|| (t1.params_mut(), tau)),
+                )
+            },
+            || {
+                o2.step_summed_parallel(
+                    p2,
+                    g2,
+                    rest,
+                    |s| s.critic2.grads(),
+                    polyak.then(|| (t2.params_mut(), tau)),
+                )
+            },
         );
         (((sse1 + sse2) / b as f64) as f32, (qsum / b as f64) as f32)
     }
@@ -401,7 +417,13 @@ impl Td3 {
         let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
         let target = Some((self.actor_target.params_mut(), self.cfg.tau));
         let params = self.actor.params_mut();
-        self.actor_opt.step_summed_parallel(params, first.actor.grads_mut(), rest, |s| s.actor.grads(), target);
+        self.actor_opt.step_summed_parallel(
+            params,
+            first.actor.grads_mut(),
+            rest,
+            |s| s.actor.grads(),
+            target,
+        );
         (-qsum / b as f64) as f32
     }
 

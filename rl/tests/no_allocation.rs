@@ -73,8 +73,14 @@ fn replay() -> Replay {
         let obs = [x; OBS];
         // On the DDQN grid of 5 bins per dimension, so every algorithm accepts it.
         let action = [[-1.0, -0.5, 0.0, 0.5, 1.0][i % 5]; ACT];
-        rb.push(Transition { obs: &obs, action: &action, reward: x, next_obs: &obs, terminated: i % 50 == 49 })
-            .unwrap();
+        rb.push(Transition {
+            obs: &obs,
+            action: &action,
+            reward: x,
+            next_obs: &obs,
+            terminated: i % 50 == 49,
+        })
+        .unwrap();
     }
     rb
 }
@@ -119,7 +125,9 @@ fn main() {
         assert!(roam <= allowed, "{name}: {roam} heap allocations in 50 steady-state sample + update rounds");
         // At most two per matrix product (a TD3 update makes ~34 products).
         assert!(gemm <= 50 * 2 * 40, "{name}: {gemm} allocations of gemm's layouts in 50 rounds");
-        println!("{name}: {roam} allocations in 50 sample + update rounds (allowed {allowed}), {gemm} of gemm's scratch");
+        println!(
+            "{name}: {roam} allocations in 50 sample + update rounds (allowed {allowed}), {gemm} of gemm's scratch"
+        );
     }
     println!("no_allocation: sampling and updates allocate nothing in steady state");
 }

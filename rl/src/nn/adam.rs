@@ -207,7 +207,9 @@ mod tests {
             let sum: Vec<f32> = (0..n).map(|i| g0[i] + g1[i] + g2[i]).collect();
             serial.step(&mut p_serial, &sum);
             let mut a = g0.clone();
-            pool.install(|| parallel.step_summed_parallel(&mut p_parallel, &mut a, &[&g1, &g2], |g| &g[..], None));
+            pool.install(|| {
+                parallel.step_summed_parallel(&mut p_parallel, &mut a, &[&g1, &g2], |g| &g[..], None)
+            });
             assert_eq!(a, sum, "the sum lands in the first shard");
         }
         assert_eq!(p_serial, p_parallel);
