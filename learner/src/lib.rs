@@ -104,9 +104,9 @@ const META_STEPS: &str = "learner.env_steps";
 const META_EPISODES: &str = "learner.episodes";
 const META_INSERTS: &str = "learner.rate_inserts";
 const META_SAMPLES: &str = "learner.rate_samples";
-/// The saved replay beside the checkpoints, and the checkpoint version it belongs to.
+/// The saved replay beside the checkpoints; its `learner.version` names the
+/// checkpoint it belongs to.
 const REPLAY_FILE: &str = "replay.safetensors";
-const META_REPLAY_VERSION: &str = "learner.version";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> LearnerError + '_ {
     move |source| LearnerError::Io { path: path.to_path_buf(), source }
@@ -255,7 +255,7 @@ fn save_checkpoint(
 fn save_replay(replay: &Replay, st: &State, p: &LearnerParams) -> Result<PathBuf, LearnerError> {
     let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
     let (tensors, mut meta) = replay.state();
-    meta.insert(META_REPLAY_VERSION.into(), st.version.to_string());
+    meta.insert(META_VERSION.into(), st.version.to_string());
     checkpoint::save(&path, &tensors, &meta)?;
     Ok(path)
 }
@@ -272,7 +272,7 @@ fn restore_replay(replay: &mut Replay, checkpoint: &Path, version: u64) -> Resul
         return Ok(false);
     }
     let ck = Checkpoint::load(&path)?;
-    let saved = ck.meta_u64(META_REPLAY_VERSION)?;
+    let saved = ck.meta_u64(META_VERSION)?;
     if saved != version {
         tracing::warn!(
             path = %path.display(),

@@ -249,7 +249,7 @@ impl Replay {
         // A full ring's oldest row is `next`; a filling one's is row 0.
         let start = if n == saved_capacity { next } else { 0 };
         for k in 0..n {
-            let i = (start + k) % n.max(1);
+            let i = (start + k) % n;
             self.push(Transition {
                 obs: &obs[i * o..(i + 1) * o],
                 action: &action[i * a..(i + 1) * a],

@@ -136,6 +136,21 @@ fn shard_rows(i: usize, n: usize, b: usize) -> Range<usize> {
     i * b / n..(i + 1) * b / n
 }
 
+/// Adam on `net` with the shards' summed gradients (`first` plus `grads_of` of each
+/// of `rest`), fused chunk by chunk with the Polyak averaging of `target` when
+/// given; chunked across the current rayon pool.
+fn sum_and_step(
+    net: &mut Mlp,
+    opt: &mut Adam,
+    first: &mut [f32],
+    rest: &[Shard],
+    grads_of: fn(&Shard) -> &[f32],
+    target: Option<(&mut Mlp, f32)>,
+) {
+    let target = target.map(|(t, tau)| (t.params_mut(), tau));
+    opt.step_summed_parallel(net.params_mut(), first, rest, grads_of, target);
+}
+
 pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
     let mut d = vec![input];
     d.extend_from_slice(hidden);
@@ -358,30 +373,12 @@ impl Td3 {
         // step — fused chunk by chunk, both critics in one parallel section.
         let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
         let (g1, g2) = (first.critic1.grads_mut(), first.critic2.grads_mut());
-        let rest = &*rest;
         let tau = self.cfg.tau;
-        let (t1, t2) = (&mut self.critic1_target, &mut self.critic2_target);
-        let (p1, p2) = (self.critic1.params_mut(), self.critic2.params_mut());
-        let (o1, o2) = (&mut self.critic1_opt, &mut self.critic2_opt);
+        let (c1, o1, t1) = (&mut self.critic1, &mut self.critic1_opt, &mut self.critic1_target);
+        let (c2, o2, t2) = (&mut self.critic2, &mut self.critic2_opt, &mut self.critic2_target);
         rayon::join(
-            || {
-                o1.step_summed_parallel(
-                    p1,
-                    g1,
-                    rest,
-                    |s| s.critic1.grads(),
-                    polyak.then(|| (t1.params_mut(), tau)),
-                )
-            },
-            || {
-                o2.step_summed_parallel(
-                    p2,
-                    g2,
-                    rest,
-                    |s| s.critic2.grads(),
-                    polyak.then(|| (t2.params_mut(), tau)),
-                )
-            },
+            || sum_and_step(c1, o1, g1, rest, |s| s.critic1.grads(), polyak.then_some((t1, tau))),
+            || sum_and_step(c2, o2, g2, rest, |s| s.critic2.grads(), polyak.then_some((t2, tau))),
         );
         (((sse1 + sse2) / b as f64) as f32, (qsum / b as f64) as f32)
     }
@@ -415,10 +412,10 @@ impl Td3 {
             })
             .sum::<f64>();
         let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
-        let target = Some((self.actor_target.params_mut(), self.cfg.tau));
-        let params = self.actor.params_mut();
-        self.actor_opt.step_summed_parallel(
-            params,
+        let target = Some((&mut self.actor_target, self.cfg.tau));
+        sum_and_step(
+            &mut self.actor,
+            &mut self.actor_opt,
             first.actor.grads_mut(),
             rest,
             |s| s.actor.grads(),

@@ -91,9 +91,7 @@ impl Adam {
                 }
             }
             coeffs.apply(p, g, m, v);
-            for (t, p) in t.iter_mut().zip(&*p) {
-                *t = tau * p + (1.0 - tau) * *t;
-            }
+            super::polyak::soft_update(t, p, tau);
         };
         let chunks = params
             .par_chunks_mut(PAR_CHUNK)

@@ -6,7 +6,13 @@ use super::Mlp;
 /// Moves `target` a fraction `tau` of the way towards `source` (same shapes).
 pub fn polyak_update(target: &mut Mlp, source: &Mlp, tau: f32) {
     assert_eq!(target.dims(), source.dims(), "polyak_update: shapes differ");
-    for (t, s) in target.params_mut().iter_mut().zip(source.params()) {
+    soft_update(target.params_mut(), source.params(), tau);
+}
+
+/// The same average over flat slices (also run chunk by chunk by
+/// [`crate::nn::Adam::step_summed_parallel`]).
+pub(crate) fn soft_update(target: &mut [f32], source: &[f32], tau: f32) {
+    for (t, s) in target.iter_mut().zip(source) {
         *t = tau * s + (1.0 - tau) * *t;
     }
 }
