@@ -33,7 +33,7 @@ const LIMIT: Duration = Duration::from_secs(120);
 /// The learning test's budget and margins (see `up_learns_scene1_…`).
 const LEARN_STEPS: u64 = 40_000;
 const LEARN_LIMIT: Duration = Duration::from_secs(400);
-const MIN_RISE: f64 = 0.25;
+const MIN_RISE: f64 = 0.15;
 const LAST_50_MIN: f64 = 0.5;
 
 fn tmp(name: &str) -> PathBuf {
@@ -284,8 +284,9 @@ fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
 fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
     // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
-    // seeds 0-4 (docs/results.md, "up learns Scene 1"): first 50 episodes 0.22-0.52,
-    // last 50 0.78-0.98, rise 0.40-0.66 — hence last >= 0.5 and a rise >= 0.25.
+    // seeds 0-4 and ten runs of this test (docs/results.md, "up learns Scene 1"):
+    // first 50 episodes 0.22-0.60 (it can learn within them), last 50 0.78-0.98,
+    // rise 0.22-0.66 — hence last >= 0.5 and a rise >= 0.15.
     let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
     run.wait_healthy();
     let ep = finish_at_budget(run, LEARN_STEPS, LEARN_LIMIT);
