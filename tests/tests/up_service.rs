@@ -284,7 +284,7 @@ fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
 fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
     // LEARN_STEPS env steps of the default service config on Scene 1. Measured over
-    // seeds 0-4 and ten runs of this test (docs/results.md, "up learns Scene 1"):
+    // seeds 0-4 and five runs of this test (docs/results.md, "up learns Scene 1"):
     // first 50 episodes 0.22-0.60 (it can learn within them), last 50 0.78-0.98,
     // rise 0.22-0.66 — hence last >= 0.5 and a rise >= 0.15.
     let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
