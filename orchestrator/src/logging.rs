@@ -1,5 +1,9 @@
 //! `tracing` set-up shared by every subcommand: logs go to stderr so that stdout
-//! stays machine-readable (`--json`), filtered by `RUST_LOG` or `-v`.
+//! stays machine-readable (`--json`), filtered by `RUST_LOG` or `-v`. Colours only
+//! when stderr is a terminal, so logs redirected to a file (or read with `kubectl
+//! logs`) carry no escape codes.
+
+use std::io::IsTerminal;
 
 use tracing_subscriber::EnvFilter;
 
@@ -10,5 +14,9 @@ pub fn init(verbose: u8) {
         _ => "trace",
     };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .try_init();
 }

@@ -100,6 +100,40 @@ pub fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// The address a role process logs after `marker` once it has bound it (e.g.
+/// `"learner gRPC on "`, `"metrics on http://"`), read from its log file `log`. A role
+/// given port 0 binds a port the kernel guarantees free, so a test that starts roles
+/// by hand learns their addresses this way instead of choosing "free" ports up front
+/// (another socket may take such a port before the role binds it). Fails at once,
+/// showing the log, if the process exits first; after `limit`, likewise.
+pub fn logged_addr(
+    child: &mut std::process::Child,
+    log: &std::path::Path,
+    marker: &str,
+    limit: Duration,
+) -> Result<std::net::SocketAddr, String> {
+    let start = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let found = text.lines().find_map(|line| {
+            let rest = &line[line.find(marker)? + marker.len()..];
+            let end = rest.find(|c: char| c.is_whitespace() || c == '/').unwrap_or(rest.len());
+            rest[..end].parse().ok()
+        });
+        if let Some(addr) = found {
+            return Ok(addr);
+        }
+        let exited = child.try_wait().map_err(|e| format!("waiting on pid {}: {e}", child.id()))?;
+        if let Some(status) = exited {
+            return Err(format!("exited ({status}) before logging {marker:?}; {}:\n{text}", log.display()));
+        }
+        if start.elapsed() >= limit {
+            return Err(format!("no {marker:?} in {} after {limit:?}:\n{text}", log.display()));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// `GET url` from blocking test code: status and body.
 pub fn http_get(url: &str) -> Result<(u16, String), String> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;

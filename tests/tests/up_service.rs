@@ -25,7 +25,8 @@ use std::time::Duration;
 use roam_proto::pb;
 use roam_proto::tonic;
 use roam_tests::{
-    Reaper, Samples, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until,
+    Reaper, Samples, alive, children_of, free_port, http_get, logged_addr, orchestrator_bin, scrape, signal,
+    wait_until,
 };
 
 static HEAVY: Mutex<()> = Mutex::new(());
@@ -344,6 +345,10 @@ fn role(args: &[&str], sets: &[String], log: &Path) -> Child {
     cmd.stdout(Stdio::null()).stderr(std::fs::File::create(log).unwrap()).spawn().expect("role starts")
 }
 
+fn read(log: &Path) -> String {
+    std::fs::read_to_string(log).unwrap_or_default()
+}
+
 fn healthy(port: u16) -> bool {
     http_get(&format!("http://127.0.0.1:{port}/healthz")).is_ok_and(|(c, _)| c == 200)
 }
@@ -371,22 +376,28 @@ fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
     let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("bad");
     std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
-    let (lm, im, lg, ig) = (free_port(), free_port(), free_port(), free_port());
-    let mut sets = common_sets(3);
-    sets.push(format!("transport.learner_addr=127.0.0.1:{lg}"));
-    sets.push(format!("transport.inference_addr=127.0.0.1:{ig}"));
+    // Every address is bound by the role itself on port 0 and read from its log.
+    let sets = common_sets(3);
     let run_dir = dir.display().to_string();
-    let learner = role(
-        &["learner", "--run-dir", &run_dir, "--metrics-addr", &format!("127.0.0.1:{lm}")],
-        &sets,
-        &dir.join("learner.log"),
-    );
+    let learner_log = dir.join("learner.log");
+    let mut learner =
+        role(&["learner", "--run-dir", &run_dir, "--metrics-addr", "127.0.0.1:0"], &sets, &learner_log);
     let mut reaper = Reaper(vec![learner.id()]);
-    assert!(wait_until(LIMIT, || healthy(lm)), "learner healthy");
-    let inference =
-        role(&["inference", "--metrics-addr", &format!("127.0.0.1:{im}")], &sets, &dir.join("inference.log"));
+    let bound = |child: &mut Child, log: &Path, marker: &str| {
+        logged_addr(child, log, marker, LIMIT).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let lm = bound(&mut learner, &learner_log, "metrics on http://").port();
+    let lg = bound(&mut learner, &learner_log, "learner gRPC on ").port();
+    assert!(wait_until(LIMIT, || healthy(lm)), "learner healthy\n{}", read(&learner_log));
+    let inference_log = dir.join("inference.log");
+    let mut inference_sets = sets.clone();
+    inference_sets.push(format!("transport.learner_addr=127.0.0.1:{lg}"));
+    let mut inference =
+        role(&["inference", "--metrics-addr", "127.0.0.1:0"], &inference_sets, &inference_log);
     reaper.0.push(inference.id());
-    assert!(wait_until(LIMIT, || healthy(im)), "inference healthy");
+    let im = bound(&mut inference, &inference_log, "metrics on http://").port();
+    let ig = bound(&mut inference, &inference_log, "inference gRPC on ").port();
+    assert!(wait_until(LIMIT, || healthy(im)), "inference healthy\n{}", read(&inference_log));
 
     let learner_metrics = format!("http://127.0.0.1:{lm}/metrics");
     let inference_metrics = format!("http://127.0.0.1:{im}/metrics");
