@@ -160,6 +160,32 @@ fn nmf_experiment_runs_end_to_end() {
 }
 
 #[test]
+fn pomdp_experiment_runs_end_to_end() {
+    let out = tmp("pomdp");
+    let o = out.to_str().unwrap();
+    let args = ["--length", "8", "--ranks", "2,8", "--plans", "2", "--steps", "10", "--nmf-iters", "300"];
+    run(&[&["orchestrator", "experiment", "pomdp", "--out", o][..], &args[..]].concat());
+    let csv = std::fs::read_to_string(out.join("pomdp.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "lossless + two ranks:\n{csv}");
+    assert_eq!((rows[0][0], rows[0][2]), ("lossless", "8"), "one dimension per cell:\n{csv}");
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let violations = header.iter().position(|h| *h == "bound_violations").unwrap();
+    assert!(rows.iter().all(|r| r[violations] == "0"), "eq. 18 holds:\n{csv}");
+    assert_eq!(std::fs::read_to_string(out.join("episode.csv")).unwrap().lines().count(), 11);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["n_states"], 16);
+    assert_svg(&out.join("pomdp.svg"));
+    // A bad setting is an error naming it, before anything is written.
+    let cli = Cli::try_parse_from(["orchestrator", "experiment", "pomdp", "--plan-depth", "7", "--out", o])
+        .unwrap();
+    let Command::Experiment(a) = cli.command else { unreachable!() };
+    let e = experiments::run(a).unwrap_err().to_string();
+    assert!(e.contains("plan_depth") && e.contains("1..=4"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn prm_experiment_runs_end_to_end() {
     let out = tmp("prm");
     let o = out.to_str().unwrap();

@@ -1,13 +1,17 @@
 //! Cost of the global planner's hot parts (criterion): one eq. 27 evaluation
 //! (m = 8 headings: 8 lidar probes + batched policy/critic) with the hand-written
 //! stand-ins, building a Scene 2 roadmap (150 points, k = 10) with value linkage
-//! and with straight-line checks, a roadmap query, and NMF transform of a scan.
+//! and with straight-line checks, a roadmap query, NMF transform of a scan, and one
+//! POMDP belief update on the 64-cell corridor (128 states): plain, pruned (eqs.
+//! 14–17) and compressed (lossless VDC, 64 dimensions).
 //!
 //! Run: `cargo bench -p roam-plan --bench prm`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use roam_plan::nmf::{NmfConfig, fit};
 use roam_plan::policy::{ClearanceCritic, GoToGoal};
+use roam_plan::pomdp::belief::{update_exact, update_pruned};
+use roam_plan::pomdp::compression::vdc_lossless;
 use roam_plan::prm::{PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
 use roam_plan::scan_reduction::record_scans;
 use roam_sim::nav::{NavConfig, NavEnv, Scene, Vec2};
@@ -54,6 +58,20 @@ fn bench(c: &mut Criterion) {
             h[0]
         })
     });
+
+    // A belief a few steps into an episode from cell 0 (support: a few cells).
+    let p = roam_plan::pomdp::corridor::corridor(64).flatten().unwrap();
+    let mut belief = vec![0.0; p.n_states];
+    belief[p.state_index(&[0, 0])] = 0.5;
+    belief[p.state_index(&[0, 1])] = 0.5;
+    for z in [62, 61, 60] {
+        belief = update_exact(&p, &belief, 1, z).unwrap().0;
+    }
+    g.bench_function("belief_update_plain_128", |b| b.iter(|| update_exact(&p, black_box(&belief), 1, 59)));
+    g.bench_function("belief_update_pruned_128", |b| b.iter(|| update_pruned(&p, black_box(&belief), 1, 59)));
+    let vdc = vdc_lossless(&p).unwrap();
+    let compressed = vdc.compress(&belief);
+    g.bench_function("belief_update_vdc_64", |b| b.iter(|| vdc.update(black_box(&compressed), 1, 59)));
     g.finish();
 }
 

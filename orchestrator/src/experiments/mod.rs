@@ -2,9 +2,11 @@
 //! `tracking` (§6, Figs. 12–17) trains TD3 and compares it with PD and Kanayama on
 //! the same disturbance; `table1`, `table2` and `baseline` (§5) train navigation
 //! variants from a spec file under `orchestrator/config/experiments/` and plot their
-//! sliding-50 success rates. Figures go through [`crate::plot`].
+//! sliding-50 success rates; `nmf` and `pomdp` measure the state-space reductions
+//! (§3.1.1); `prm` the global planner (§3.2). Figures go through [`crate::plot`].
 
 pub mod nmf;
+pub mod pomdp;
 pub mod prm;
 pub mod table;
 pub mod tracking;
@@ -34,6 +36,37 @@ pub enum ExperimentCommand {
     Nmf(NmfArgs),
     /// PRM with value-function linkage (trained TD3 actor + critic) vs straight-line checking.
     Prm(PrmArgs),
+    /// POMDP belief-space reduction: factored model, pruning (eqs. 14–17), VDC and VDC-NMF vs eq. 18.
+    Pomdp(PomdpArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PomdpArgs {
+    /// Corridor cells (the model has 2 × length states, length observations).
+    #[arg(long, default_value_t = 16)]
+    pub length: usize,
+    /// VDC-NMF ranks (compressed dimensions), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "2,4,8,12,16")]
+    pub ranks: Vec<usize>,
+    /// Random conditional plans evaluated per compression.
+    #[arg(long, default_value_t = 10)]
+    pub plans: usize,
+    /// Depth of those plans (the t of eq. 18; 1..=4).
+    #[arg(long, default_value_t = 3)]
+    pub plan_depth: usize,
+    /// Steps of the simulated episode whose beliefs are compressed.
+    #[arg(long, default_value_t = 40)]
+    pub steps: usize,
+    /// Lee–Seung sweeps of VDC-NMF.
+    #[arg(long, default_value_t = 2000)]
+    pub nmf_iters: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory (default runs/pomdp-seed<S>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -148,6 +181,7 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
         ExperimentCommand::Baseline(a) => run_table("baseline", a),
         ExperimentCommand::Nmf(a) => run_nmf(a),
         ExperimentCommand::Prm(a) => run_prm(a),
+        ExperimentCommand::Pomdp(a) => run_pomdp(a),
     }
 }
 
@@ -211,6 +245,28 @@ fn run_nmf(a: NmfArgs) -> Result<()> {
         for r in &rows {
             println!("{:>8}  {:>9.4}  {:>14.4}", r.features, r.nmf_error, r.min_pool_error);
         }
+    }
+    Ok(())
+}
+
+fn run_pomdp(a: PomdpArgs) -> Result<()> {
+    let e = pomdp::PomdpExperiment {
+        study: roam_plan::pomdp::study::StudyConfig {
+            length: a.length,
+            ranks: a.ranks,
+            plans: a.plans,
+            plan_depth: a.plan_depth,
+            steps: a.steps,
+            nmf_iters: a.nmf_iters,
+            seed: a.seed,
+        },
+        out: a.out.unwrap_or_else(|| PathBuf::from(format!("runs/pomdp-seed{}", a.seed))),
+    };
+    let study = pomdp::run(&e)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&study)?);
+    } else {
+        print!("{}", pomdp::format_summary(&study));
     }
     Ok(())
 }

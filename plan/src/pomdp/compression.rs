@@ -116,55 +116,87 @@ impl Compression {
     }
 }
 
-/// Orthonormal basis of the Krylov subspace of `{1, r^a}` under all `G^{a,z}`
-/// (Gram–Schmidt with re-orthogonalisation; a vector whose residual is below
-/// `tol` times its norm is in the span already).
+/// Orthonormal basis of the Krylov subspace of `{1, r^a}` under all `G^{a,z}`.
+///
+/// Level by level: the images of the vectors accepted last are scaled to max 1,
+/// projected off the basis (twice: classical Gram–Schmidt with re-orthogonalisation),
+/// and accepted largest residual first (column pivoting, as a rank-revealing QR).
+/// Floating point decides what "in the span" means, so every vector carries a
+/// running estimate of its rounding error: a candidate whose residual is not
+/// [`SIGNAL_TO_NOISE`] times its estimated error (nor above `tol`) is noise, not a
+/// direction. Without it, a nearly dependent but genuine direction (residual ρ)
+/// scales its rounding noise by 1/ρ when normalised, its images carry that noise
+/// on, and the noise ends up spanning directions no value depends on (the
+/// corridor's flickering light): plain Gram–Schmidt found the corridor's lossless
+/// dimension to be |S| instead of its number of cells from 10 cells up.
 pub fn krylov_basis(p: &Pomdp, tol: f64) -> Matrix {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut queue: std::collections::VecDeque<Vec<f64>> = std::collections::VecDeque::new();
-    let add = |v: Vec<f64>, basis: &mut Vec<Vec<f64>>| -> Option<Vec<f64>> {
-        let norm0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm0 == 0.0 || basis.len() == p.n_states {
-            return None;
-        }
-        let mut u = v;
-        for _ in 0..2 {
-            for q in basis.iter() {
-                let d: f64 = u.iter().zip(q).map(|(a, b)| a * b).sum();
-                u.iter_mut().zip(q).for_each(|(x, y)| *x -= d * y);
-            }
-        }
-        let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm <= tol * norm0 {
-            return None;
-        }
-        u.iter_mut().for_each(|x| *x /= norm);
-        basis.push(u.clone());
-        Some(u)
-    };
-    for v in std::iter::once(vec![1.0; p.n_states]).chain(p.reward.iter().cloned()) {
-        if let Some(q) = add(v, &mut basis) {
-            queue.push_back(q);
-        }
-    }
-    while let Some(v) = queue.pop_front() {
-        for a in 0..p.n_actions {
-            for z in 0..p.n_obs {
-                if let Some(q) = add(p.backup(a, z, &v), &mut basis) {
-                    queue.push_back(q);
+    let n = p.n_states;
+    let unit = f64::EPSILON * (n as f64).sqrt();
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+    // (vector, estimated 2-norm of its rounding error)
+    let mut basis: Vec<(Vec<f64>, f64)> = Vec::new();
+    let mut frontier: Vec<(Vec<f64>, f64)> =
+        std::iter::once(vec![1.0; n]).chain(p.reward.iter().cloned()).map(|v| (v, 0.0)).collect();
+    while !frontier.is_empty() && basis.len() < n {
+        let mut cands: Vec<(Vec<f64>, f64)> = frontier
+            .into_iter()
+            .filter_map(|(v, noise)| {
+                let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                (m > 0.0).then(|| (v.into_iter().map(|x| x / m).collect::<Vec<f64>>(), noise / m))
+            })
+            .collect();
+        for (c, noise) in cands.iter_mut() {
+            *noise += unit * dot(c, c).sqrt();
+            for _ in 0..2 {
+                for (q, q_noise) in &basis {
+                    let d = dot(c, q);
+                    c.iter_mut().zip(q).for_each(|(x, y)| *x -= d * y);
+                    *noise += d.abs() * q_noise;
                 }
             }
         }
+        let mut accepted = Vec::new();
+        while basis.len() < n {
+            let norms: Vec<f64> = cands.iter().map(|(c, _)| dot(c, c).sqrt()).collect();
+            let Some((i, &norm)) = norms.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else { break };
+            if norm <= tol {
+                break;
+            }
+            let (mut q, noise) = cands.swap_remove(i);
+            if norm <= SIGNAL_TO_NOISE * noise {
+                continue;
+            }
+            q.iter_mut().for_each(|x| *x /= norm);
+            let q_noise = noise / norm + unit;
+            for (c, c_noise) in cands.iter_mut() {
+                let d = dot(c, &q);
+                c.iter_mut().zip(&q).for_each(|(x, y)| *x -= d * y);
+                *c_noise += d.abs() * q_noise;
+            }
+            basis.push((q.clone(), q_noise));
+            accepted.push((q, q_noise));
+        }
+        // Σ_{s'} T O ≤ 1 per row: a backup does not grow an error (in sup norm).
+        frontier = accepted
+            .iter()
+            .flat_map(|(v, noise)| {
+                (0..p.n_actions).flat_map(move |a| (0..p.n_obs).map(move |z| (p.backup(a, z, v), *noise)))
+            })
+            .collect();
     }
-    Matrix::from_columns(&basis).expect("equal lengths")
+    let columns: Vec<Vec<f64>> = basis.into_iter().map(|(q, _)| q).collect();
+    Matrix::from_columns(&columns).expect("equal lengths")
 }
 
-/// Lossless value-directed compression (orthonormal Krylov basis; residuals
-/// below 1e-7 of a vector's norm count as rounding noise — Gram–Schmidt noise
-/// grows a few-fold per vector, and a tighter tolerance admits pure-noise
-/// directions).
+/// How many times its estimated rounding error a residual must be to count as a
+/// new Krylov direction (see [`krylov_basis`]).
+pub const SIGNAL_TO_NOISE: f64 = 1e3;
+
+/// Lossless value-directed compression (orthonormal Krylov basis; a residual
+/// below 1e-12 of a max-1 vector, or within [`SIGNAL_TO_NOISE`] of its rounding
+/// error, is not a direction).
 pub fn vdc_lossless(p: &Pomdp) -> Result<Compression, PlanError> {
-    Compression::from_basis(p, krylov_basis(p, 1e-7))
+    Compression::from_basis(p, krylov_basis(p, 1e-12))
 }
 
 /// VDC-NMF parameters.
@@ -360,6 +392,28 @@ mod tests {
                 assert!((r - c.expected_reward(&nbt, act)).abs() < 1e-6);
             }
             (b, bt) = (nb, nbt);
+        }
+    }
+
+    #[test]
+    fn the_lossless_dimension_does_not_grow_with_rounding_noise() {
+        // Values depend on the cell only, so the Krylov space has (at most) one
+        // dimension per cell however long the corridor: plain Gram–Schmidt gave |S|
+        // from 10 cells up (amplified rounding noise spanned the light's directions).
+        for length in [12, 24, 40] {
+            let p = corridor(length).flatten().unwrap();
+            let c = vdc_lossless(&p).unwrap();
+            assert_eq!(c.dim(), length, "corridor of {length} cells");
+            let mut pick = lcg(length as u64);
+            let plan = Plan::full(&p, 2, &mut pick);
+            let (a, at) = (alpha(&p, &plan), alpha_compressed(&c, p.discount, &plan));
+            // Every point belief (the scripted walk of `beliefs` fits 8 cells only).
+            for s in 0..p.n_states {
+                let b: Vec<f64> = (0..p.n_states).map(|i| (i == s) as u8 as f64).collect();
+                let exact: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+                let comp: f64 = at.iter().zip(c.compress(&b)).map(|(x, y)| x * y).sum();
+                assert!((exact - comp).abs() < 1e-9, "{length} cells: {exact} vs {comp}");
+            }
         }
     }
 

@@ -14,11 +14,13 @@
 //!   non-negative VDC-NMF; policy evaluation in the compressed space and the
 //!   accumulated error bound (eq. 18).
 //! * [`corridor`] — a small navigation-flavoured test model.
+//! * [`study`] — what each reduction buys and costs on it (`orchestrator experiment pomdp`).
 
 pub mod belief;
 pub mod compression;
 pub mod corridor;
 pub mod factored;
+pub mod study;
 
 use crate::dense::Matrix;
 use crate::error::PlanError;
