@@ -3,14 +3,14 @@
 //! stand-ins, building a Scene 2 roadmap (150 points, k = 10) with value linkage
 //! and with straight-line checks, a roadmap query, NMF transform of a scan, and one
 //! POMDP belief update on the 64-cell corridor (128 states): plain, pruned (eqs.
-//! 14–17) and compressed (lossless VDC, 64 dimensions).
+//! 14–17; dense and sparse) and compressed (lossless VDC, 64 dimensions).
 //!
 //! Run: `cargo bench -p roam-plan --bench prm`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use roam_plan::nmf::{NmfConfig, fit};
 use roam_plan::policy::{ClearanceCritic, GoToGoal};
-use roam_plan::pomdp::belief::{update_exact, update_pruned};
+use roam_plan::pomdp::belief::{PrunedUpdater, SparseBelief, update_exact, update_pruned};
 use roam_plan::pomdp::compression::vdc_lossless;
 use roam_plan::prm::{PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
 use roam_plan::scan_reduction::record_scans;
@@ -69,6 +69,11 @@ fn bench(c: &mut Criterion) {
     }
     g.bench_function("belief_update_plain_128", |b| b.iter(|| update_exact(&p, black_box(&belief), 1, 59)));
     g.bench_function("belief_update_pruned_128", |b| b.iter(|| update_pruned(&p, black_box(&belief), 1, 59)));
+    let sparse = SparseBelief::from_dense(&belief);
+    let (mut updater, mut next) = (PrunedUpdater::new(&p), SparseBelief::default());
+    g.bench_function("belief_update_pruned_sparse_128", |b| {
+        b.iter(|| updater.update(&p, black_box(&sparse), 1, 59, &mut next))
+    });
     let vdc = vdc_lossless(&p).unwrap();
     let compressed = vdc.compress(&belief);
     g.bench_function("belief_update_vdc_64", |b| b.iter(|| vdc.update(black_box(&compressed), 1, 59)));

@@ -12,6 +12,13 @@
 //! States outside `ω(b)` have `b(s) = 0` and states outside `ω'(b)` get
 //! `b'(s') = 0`, so pruning changes the work, not the belief (tests check this
 //! against the plain update over all of `S`).
+//!
+//! [`update_pruned`] takes and returns dense beliefs, so it still walks |S|-long
+//! vectors; [`PrunedUpdater`] is the form that saves time: beliefs as sparse
+//! `(state, probability)` lists, `ω(b)` enumerated from the support's marginals, and
+//! one reusable scratch accumulator, so an update costs
+//! `O(|ω(b)| · successors + |ω'(b)| log |ω'(b)|)` whatever |S| is, and allocates
+//! nothing once its buffers have grown.
 
 use super::Pomdp;
 
@@ -121,6 +128,143 @@ fn normalise(mut v: Vec<f64>) -> Option<(Vec<f64>, f64)> {
     Some((v, s))
 }
 
+/// A belief as its non-zero entries `(state, b(state))`, states ascending.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparseBelief {
+    pub entries: Vec<(usize, f64)>,
+}
+
+impl SparseBelief {
+    /// The non-zero entries of a dense belief.
+    pub fn from_dense(b: &[f64]) -> Self {
+        SparseBelief { entries: b.iter().copied().enumerate().filter(|e| e.1 != 0.0).collect() }
+    }
+
+    /// The dense belief over `n` states.
+    pub fn to_dense(&self, n: usize) -> Vec<f64> {
+        let mut b = vec![0.0; n];
+        for &(s, x) in &self.entries {
+            b[s] = x;
+        }
+        b
+    }
+
+    fn get(&self, s: usize) -> f64 {
+        self.entries.binary_search_by_key(&s, |e| e.0).map_or(0.0, |i| self.entries[i].1)
+    }
+}
+
+/// Eqs. 14–17 on sparse beliefs with reusable scratch (module docs).
+#[derive(Debug, Clone)]
+pub struct PrunedUpdater {
+    /// `Σ_{s∈ω(b)} T(s'|s,a) b(s)` per successor `s'`; zero outside `touched`.
+    acc: Vec<f64>,
+    /// Whether `s'` is in `touched` (cleared after each update).
+    seen: Vec<bool>,
+    touched: Vec<usize>,
+    /// Per variable: the values with non-zero marginal (eq. 14's supports).
+    supports: Vec<Vec<usize>>,
+    value_seen: Vec<Vec<bool>>,
+    omega: Vec<usize>,
+    omega_scratch: Vec<usize>,
+}
+
+impl PrunedUpdater {
+    pub fn new(p: &Pomdp) -> Self {
+        PrunedUpdater {
+            acc: vec![0.0; p.n_states],
+            seen: vec![false; p.n_states],
+            touched: Vec::new(),
+            supports: p.dims.iter().map(|_| Vec::new()).collect(),
+            value_seen: p.dims.iter().map(|&d| vec![false; d]).collect(),
+            omega: Vec::new(),
+            omega_scratch: Vec::new(),
+        }
+    }
+
+    /// `ω(b)` of eq. 14 from the support's variable values (ascending).
+    fn omega_of(&mut self, p: &Pomdp, b: &SparseBelief) {
+        for sup in &mut self.supports {
+            sup.clear();
+        }
+        for &(s, _) in &b.entries {
+            let mut rest = s;
+            for (i, &d) in p.dims.iter().enumerate() {
+                let v = rest % d;
+                rest /= d;
+                if !self.value_seen[i][v] {
+                    self.value_seen[i][v] = true;
+                    self.supports[i].push(v);
+                }
+            }
+        }
+        self.omega.clear();
+        self.omega.push(0);
+        // Mixed radix, variable 0 fastest: build from the last variable down.
+        for (i, sup) in self.supports.iter_mut().enumerate().rev() {
+            sup.sort_unstable();
+            for &v in sup.iter() {
+                self.value_seen[i][v] = false;
+            }
+            let d = p.dims[i];
+            self.omega_scratch.clear();
+            for &base in &self.omega {
+                self.omega_scratch.extend(sup.iter().map(|&v| base * d + v));
+            }
+            std::mem::swap(&mut self.omega, &mut self.omega_scratch);
+        }
+    }
+
+    /// `b' = τ(b, a, z)` into `out`; returns `P(z|a,b)` and the work counters, or
+    /// `None` (and `out` empty) when `z` cannot be observed.
+    pub fn update(
+        &mut self,
+        p: &Pomdp,
+        b: &SparseBelief,
+        a: usize,
+        z: usize,
+        out: &mut SparseBelief,
+    ) -> Option<(f64, PruneStats)> {
+        self.omega_of(p, b);
+        // Every state of ω(b), zero-mass ones included: ω'(b) (eq. 15) is defined
+        // over ω(b), and the counters must say what eq. 17 sums over.
+        for &s in &self.omega {
+            let bs = b.get(s);
+            for &(s2, t) in &p.trans[a][s] {
+                if !self.seen[s2] {
+                    self.seen[s2] = true;
+                    self.touched.push(s2);
+                }
+                self.acc[s2] += t * bs;
+            }
+        }
+        self.touched.sort_unstable();
+        out.entries.clear();
+        let mut total = 0.0;
+        for &s2 in &self.touched {
+            let o = p.obs[a][(s2, z)];
+            if o != 0.0 {
+                let x = o * self.acc[s2];
+                total += x;
+                out.entries.push((s2, x));
+            }
+            self.acc[s2] = 0.0;
+            self.seen[s2] = false;
+        }
+        self.touched.clear();
+        let stats = PruneStats { omega: self.omega.len(), omega_next: out.entries.len() };
+        if total <= 0.0 {
+            out.entries.clear();
+            return None;
+        }
+        for e in &mut out.entries {
+            e.1 /= total;
+        }
+        out.entries.retain(|e| e.1 != 0.0);
+        Some((total, stats))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -174,5 +318,33 @@ mod tests {
         assert!((total - 1.0).abs() < 1e-12);
         // An impossible observation: range 0 right after starting at the left wall.
         assert!(update_pruned(&p, &point_belief(&p, &[0, 0]), 2, 0).is_none());
+    }
+
+    #[test]
+    fn the_sparse_updater_matches_the_plain_update() {
+        let p = corridor(8).flatten().unwrap();
+        let mut b = point_belief(&p, &[0, 0]);
+        b[p.state_index(&[0, 0])] = 0.5;
+        b[p.state_index(&[0, 1])] = 0.5;
+        let mut sparse = SparseBelief::from_dense(&b);
+        let (mut updater, mut next) = (PrunedUpdater::new(&p), SparseBelief::default());
+        let script = [(1, 6), (1, 5), (1, 5), (2, 4), (1, 3), (0, 4), (1, 2), (1, 1), (1, 0), (2, 0)];
+        for (a, z) in script {
+            let (be, pe) = update_exact(&p, &b, a, z).unwrap();
+            let (_, _, dense_stats) = update_pruned(&p, &b, a, z).unwrap();
+            let (ps, stats) = updater.update(&p, &sparse, a, z, &mut next).unwrap();
+            assert!((pe - ps).abs() < 1e-12, "P(z): {pe} vs {ps}");
+            assert_eq!(stats, dense_stats, "same ω(b), ω'(b) as the dense pruned update");
+            let bs = next.to_dense(p.n_states);
+            assert!(be.iter().zip(&bs).all(|(x, y)| (x - y).abs() < 1e-12), "{be:?} vs {bs:?}");
+            assert!(next.entries.windows(2).all(|w| w[0].0 < w[1].0), "states ascending");
+            (b, sparse) = (be, next.clone());
+        }
+        // An impossible observation leaves `out` empty; the scratch is clean after it.
+        let start = SparseBelief::from_dense(&point_belief(&p, &[0, 0]));
+        assert!(updater.update(&p, &start, 2, 0, &mut next).is_none());
+        assert!(next.entries.is_empty());
+        let (pz, _) = updater.update(&p, &start, 2, 7, &mut next).unwrap();
+        assert!((pz - update_exact(&p, &point_belief(&p, &[0, 0]), 2, 7).unwrap().1).abs() < 1e-12);
     }
 }
