@@ -353,6 +353,7 @@ pub fn run(
     metrics.policy_version.set(st.version as i64);
     metrics.updates.inc_by(agent.updates());
     metrics.env_steps.set(st.env_steps as i64);
+    metrics.episodes.set(st.episodes as i64);
     let mut batch = Batch::new(agent.batch_size(), od, ad);
     let mut window = SuccessWindow::new(50);
     let mut last_checkpoint = None;
@@ -403,6 +404,7 @@ pub fn run(
                 for e in &b.episodes {
                     let o = outcome_str(e.outcome);
                     st.episodes += 1;
+                    metrics.episodes.set(st.episodes as i64);
                     window.record(o == "success", e.episode_return);
                     writeln!(
                         episodes_csv,

@@ -114,6 +114,8 @@ fn service_run(
     }
     inf.join().unwrap().unwrap();
     assert_eq!(lm.replay_size.get() as usize, report.replay_size);
+    // The run-wide gauges `up`'s progress line shows (a resumed run's earlier part included).
+    assert_eq!((lm.env_steps.get() as u64, lm.episodes.get() as u64), (report.env_steps, report.episodes));
     (report, actor_steps)
 }
 

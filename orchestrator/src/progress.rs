@@ -63,6 +63,7 @@ impl ProgressTracker {
     /// `samples` is the aggregate view (gauges carry `role` labels); `t` in seconds.
     pub fn observe(&mut self, t: f64, samples: &Samples) -> Progress {
         let env_steps = samples.sum(names::ENV_STEPS_TOTAL, &[]);
+        let episodes = samples.sum(names::EPISODES_TOTAL, &[]);
         let updates = samples.sum(names::LEARNER_UPDATES_TOTAL, &[]);
         // A counter is fed to its meter only once a role reports it: a resumed
         // learner's first reading (tens of thousands of updates) must not count as
@@ -79,7 +80,8 @@ impl ProgressTracker {
             steps_per_s,
             updates,
             updates_per_s,
-            episodes: samples.sum(names::EPISODES_TOTAL, &[]),
+            // Likewise the run's episodes (the actors count theirs since they started).
+            episodes: samples.max(names::LEARNER_EPISODES, &[]).map_or(episodes, |l| l.max(episodes)),
             success_rate: samples.mean(names::SUCCESS_RATE, &[]),
             policy_version: samples
                 .max(names::POLICY_VERSION, &learner)
@@ -236,13 +238,18 @@ mod tests {
         assert_eq!(tracker.observe(1.0, &actors_only(10)).updates_per_s, None);
         assert_eq!(tracker.observe(2.0, &scrape(10, 10, 47_000)).updates_per_s, None);
         assert_eq!(tracker.observe(4.0, &scrape(10, 10, 51_000)).updates_per_s, Some(2000.0));
-        // After a resume the learner's run-wide step count is the one shown.
+        // After a resume the learner's run-wide step and episode counts are the ones shown.
         let resumed = Source::new(
             "learner",
             "learner",
-            parse_exposition("# TYPE roam_learner_env_steps gauge\nroam_learner_env_steps 27000\n").unwrap(),
+            parse_exposition(
+                "# TYPE roam_learner_env_steps gauge\nroam_learner_env_steps 27000\n\
+                 # TYPE roam_learner_episodes gauge\nroam_learner_episodes 140\n",
+            )
+            .unwrap(),
         );
         let a = Source::new("actor", "actor-0", parse_exposition(&actor(7000, 0.5)).unwrap());
-        assert_eq!(tracker.observe(6.0, &Samples::new(aggregate(&[a, resumed]))).env_steps, 27000.0);
+        let p = tracker.observe(6.0, &Samples::new(aggregate(&[a, resumed])));
+        assert_eq!((p.env_steps, p.episodes), (27000.0, 140.0));
     }
 }

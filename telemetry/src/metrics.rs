@@ -30,6 +30,7 @@ pub mod names {
     pub const EPISODE_RETURN: &str = "roam_episode_return";
     pub const LEARNER_UPDATES_TOTAL: &str = "roam_learner_updates_total";
     pub const LEARNER_ENV_STEPS: &str = "roam_learner_env_steps";
+    pub const LEARNER_EPISODES: &str = "roam_learner_episodes";
     pub const REPLAY_SIZE: &str = "roam_replay_size";
     pub const POLICY_VERSION: &str = "roam_policy_version";
     pub const POLICY_LAG: &str = "roam_policy_lag";
@@ -173,6 +174,8 @@ pub struct LearnerMetrics {
     /// Transitions ingested over the whole run, a resumed run's earlier ones included
     /// (the actors' `roam_env_steps_total` counts since each actor process started).
     pub env_steps: Gauge,
+    /// Episodes reported over the whole run, a resumed run's earlier ones included.
+    pub episodes: Gauge,
     pub replay_size: Gauge,
     /// Version of the latest published weights.
     pub policy_version: Gauge,
@@ -186,6 +189,7 @@ impl LearnerMetrics {
         let this = Self {
             updates: Counter::default(),
             env_steps: Gauge::default(),
+            episodes: Gauge::default(),
             replay_size: Gauge::default(),
             policy_version: Gauge::default(),
             policy_lag: Gauge::default(),
@@ -196,6 +200,11 @@ impl LearnerMetrics {
             "roam_learner_env_steps",
             "Transitions the learner has ingested in this run, resumed ones included",
             this.env_steps.clone(),
+        );
+        registry.register(
+            "roam_learner_episodes",
+            "Episodes the learner has been reported in this run, resumed ones included",
+            this.episodes.clone(),
         );
         registry.register("roam_replay_size", "Transitions in the replay buffer", this.replay_size.clone());
         registry.register(
