@@ -24,6 +24,12 @@ pub struct LearnerConfig {
     /// update-to-data ratio. About 4·(2·obs + act + 2) bytes per stored transition:
     /// 62 MB for the default run's 300,000 (24-dim state, 2-dim action).
     pub save_replay: bool,
+    /// With `save_replay`, also write the replay at the first checkpoint after every
+    /// this many milliseconds (0 = only with the final checkpoint), from a copy in a
+    /// background thread, so that a learner killed before its final checkpoint
+    /// (kill -9, a lost node, an OOM kill) resumes missing at most this much data.
+    /// Each save copies the replay once in memory and writes it whole.
+    pub replay_save_every_ms: u64,
 }
 
 impl Default for LearnerConfig {
@@ -36,6 +42,7 @@ impl Default for LearnerConfig {
             ingest_threads: 1,
             log_every: 250,
             save_replay: true,
+            replay_save_every_ms: 600_000,
         }
     }
 }

@@ -94,6 +94,9 @@ pub struct LearnerReport {
     pub episodes: u64,
     pub replay_size: usize,
     pub last_checkpoint: Option<PathBuf>,
+    /// Periodic replay saves that completed (`learner.replay_save_every_ms`; the
+    /// final one not counted).
+    pub replay_saves: u64,
     /// Ended because `steps` was reached (else: shutdown or transport loss).
     pub finished: bool,
 }
@@ -254,17 +257,89 @@ fn save_checkpoint(
 /// of the checkpoint it goes with (atomically, replacing the previous one).
 fn save_replay(replay: &Replay, st: &State, p: &LearnerParams) -> Result<PathBuf, LearnerError> {
     let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
-    let (tensors, mut meta) = replay.state();
-    meta.insert(META_VERSION.into(), st.version.to_string());
-    checkpoint::save(&path, &tensors, &meta)?;
+    let bytes = replay_bytes(replay, st.version, &path)?;
+    checkpoint::write_atomic(&path, &bytes)?;
     Ok(path)
 }
 
+/// The replay as safetensors bytes, tagged with checkpoint `version`.
+fn replay_bytes(replay: &Replay, version: u64, path: &Path) -> Result<Vec<u8>, LearnerError> {
+    let (tensors, mut meta) = replay.state();
+    meta.insert(META_VERSION.into(), version.to_string());
+    let bytes = checkpoint::to_safetensors(&tensors, &meta)
+        .map_err(|msg| roam_rl::checkpoint::CheckpointError::Format { path: path.to_path_buf(), msg })?;
+    Ok(bytes)
+}
+
+/// The periodic replay saves of `learner.replay_save_every_ms`: at a checkpoint,
+/// when a save is due and the previous one has finished, the replay is serialised
+/// here (one copy) and written by a background thread, so the update loop does not
+/// wait for the disk. A failed background write is a warning: the run goes on, and
+/// the final save tries again (and fails the run if it fails too).
+struct ReplaySaver {
+    every: Option<Duration>,
+    last: Instant,
+    writer: Option<std::thread::JoinHandle<Result<(PathBuf, usize, u64), LearnerError>>>,
+    /// Background saves that completed.
+    saves: u64,
+}
+
+impl ReplaySaver {
+    fn new(p: &LearnerParams) -> Self {
+        let every = (p.learner.save_replay && p.learner.replay_save_every_ms > 0)
+            .then(|| Duration::from_millis(p.learner.replay_save_every_ms));
+        ReplaySaver { every, last: Instant::now(), writer: None, saves: 0 }
+    }
+
+    /// Called after writing the checkpoint of `version`.
+    fn at_checkpoint(
+        &mut self,
+        replay: &Replay,
+        version: u64,
+        p: &LearnerParams,
+    ) -> Result<(), LearnerError> {
+        let Some(every) = self.every else { return Ok(()) };
+        if self.last.elapsed() < every || self.writer.as_ref().is_some_and(|w| !w.is_finished()) {
+            return Ok(());
+        }
+        self.wait();
+        let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
+        let bytes = replay_bytes(replay, version, &path)?;
+        let n = replay.len();
+        self.last = Instant::now();
+        let thread_path = path.clone();
+        let writer = std::thread::Builder::new()
+            .name("roam-replay-save".into())
+            .spawn(move || {
+                checkpoint::write_atomic(&thread_path, &bytes)?;
+                Ok((thread_path, n, version))
+            })
+            .map_err(io(&path))?;
+        self.writer = Some(writer);
+        Ok(())
+    }
+
+    /// Waits for the background save in flight, if any (the final save writes the same file).
+    fn wait(&mut self) {
+        let Some(w) = self.writer.take() else { return };
+        match w.join() {
+            Ok(Ok((path, transitions, version))) => {
+                self.saves += 1;
+                tracing::info!(path = %path.display(), transitions, version, "replay saved (periodic)");
+            }
+            Ok(Err(e)) => tracing::warn!("periodic replay save failed (the run goes on): {e}"),
+            Err(_) => tracing::warn!("the replay writer thread panicked (the run goes on)"),
+        }
+    }
+}
+
 /// On resume from `checkpoint`: refills `replay` from the `replay.safetensors`
-/// beside it when that file belongs to the same version, and returns whether it
-/// did. A missing file or one of another version (the run was killed, or resumes
-/// from an older checkpoint) leaves the replay empty with a warning; a corrupt one
-/// is an error that names it.
+/// beside it when that file belongs to the same version or an earlier one (a
+/// periodic save, `learner.replay_save_every_ms`: the run was killed before its
+/// final checkpoint, so the transitions since are missing — a warning says how
+/// old), and returns whether it did. A missing file or one newer than the
+/// checkpoint (resuming from an older checkpoint than the last) leaves the replay
+/// empty with a warning; a corrupt one is an error that names it.
 fn restore_replay(replay: &mut Replay, checkpoint: &Path, version: u64) -> Result<bool, LearnerError> {
     let path = checkpoint.with_file_name(REPLAY_FILE);
     if !path.is_file() {
@@ -273,17 +348,27 @@ fn restore_replay(replay: &mut Replay, checkpoint: &Path, version: u64) -> Resul
     }
     let ck = Checkpoint::load(&path)?;
     let saved = ck.meta_u64(META_VERSION)?;
-    if saved != version {
+    if saved > version {
         tracing::warn!(
             path = %path.display(),
             replay_version = saved,
             checkpoint_version = version,
-            "the saved replay belongs to another checkpoint: not restored"
+            "the saved replay is newer than the checkpoint: not restored"
         );
         return Ok(false);
     }
     let n = replay.restore(&ck)?;
-    tracing::info!(path = %path.display(), transitions = n, "replay restored");
+    if saved < version {
+        tracing::warn!(
+            path = %path.display(),
+            transitions = n,
+            replay_version = saved,
+            checkpoint_version = version,
+            "replay restored from a periodic save: the transitions ingested after it are missing"
+        );
+    } else {
+        tracing::info!(path = %path.display(), transitions = n, "replay restored");
+    }
     Ok(true)
 }
 
@@ -357,6 +442,7 @@ pub fn run(
     let mut batch = Batch::new(agent.batch_size(), od, ad);
     let mut window = SuccessWindow::new(50);
     let mut last_checkpoint = None;
+    let mut replay_saver = ReplaySaver::new(params);
     let (mut sum_critic, mut sum_actor, mut n_actor, mut sum_q, mut n_log) = (0f64, 0f64, 0u64, 0f64, 0u64);
     let mut log_t = Instant::now();
     let mut log_u = agent.updates();
@@ -477,6 +563,7 @@ pub fn run(
                 }
                 if params.learner.checkpoint_every > 0 && u.is_multiple_of(params.learner.checkpoint_every) {
                     last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
+                    replay_saver.at_checkpoint(&replay, st.version, params)?;
                 }
             }
             sync_rejections(&metrics, &rejected);
@@ -500,6 +587,7 @@ pub fn run(
     // The final checkpoint, also after an error in the loop (the state is consistent
     // between updates).
     last_checkpoint = Some(save_checkpoint(agent.as_ref(), &limiter, &st, params)?);
+    replay_saver.wait();
     if params.learner.save_replay {
         let path = save_replay(&replay, &st, params)?;
         tracing::info!(path = %path.display(), transitions = replay.len(), "replay saved");
@@ -512,6 +600,7 @@ pub fn run(
         episodes: st.episodes,
         replay_size: replay.len(),
         last_checkpoint,
+        replay_saves: replay_saver.saves,
         finished,
     })
 }

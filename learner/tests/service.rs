@@ -2,7 +2,8 @@
 //! NavEnv (Scene 1, laser pooled to 20 bins in the actor), the inference server
 //! serves the learner's actor network, the learner ingests, updates, publishes and
 //! checkpoints; then a second learner resumes from the checkpoint. A second test
-//! feeds bad batches and checks that none reaches the replay.
+//! feeds bad batches and checks that none reaches the replay; a third resumes a
+//! "killed" learner from its periodic replay save.
 
 use std::sync::Arc;
 
@@ -225,4 +226,106 @@ fn bad_batches_never_reach_the_replay() {
 fn reserved(mut net: roam_rl::nn::Mlp, rows: usize) -> roam_rl::nn::Mlp {
     net.reserve(rows);
     net
+}
+
+/// `n` plausible transitions (finite, varied), numbered from `seq`.
+fn batch(od: usize, ad: usize, n: usize, seq: u64) -> pb::TransitionBatch {
+    let x = |i: usize| ((seq as usize * 31 + i * 7) % 97) as f32 / 97.0;
+    pb::TransitionBatch {
+        actor_id: 0,
+        seq,
+        obs_dim: od as u32,
+        act_dim: ad as u32,
+        count: n as u32,
+        policy_version: 1,
+        obs: (0..n * od).map(x).collect(),
+        actions: (0..n * ad).map(|i| 2.0 * x(i + 3) - 1.0).collect(),
+        rewards: (0..n).map(|i| x(i + 5) - 0.5).collect(),
+        next_obs: (0..n * od).map(|i| x(i + 1)).collect(),
+        terminated: vec![false; n],
+        truncated: vec![false; n],
+        episodes: vec![],
+    }
+}
+
+/// A learner fed by hand from the test thread over the in-process transport.
+struct HandFed {
+    sink: roam_proto::transport::inproc::InprocTransitionSink,
+    learner: std::thread::JoinHandle<Result<roam_learner::LearnerReport, roam_learner::LearnerError>>,
+    seq: u64,
+}
+
+impl HandFed {
+    fn start(p: LearnerParams, od: usize, ad: usize) -> Self {
+        let limits = Limits { max_actors: 2, ..Limits::new(od, ad) };
+        let counters = Arc::new(RejectCounters::default());
+        let mut hub = InprocHub::new(limits, counters.clone(), 8);
+        let lt = LearnerTransport {
+            source: Box::new(hub.transition_source.take().unwrap()),
+            publisher: Box::new(hub.weights_publisher.take().unwrap()),
+            rejected: counters,
+        };
+        let sink = hub.transitions.sink();
+        let lm = LearnerMetrics::register(&mut Registry::default());
+        let learner = std::thread::spawn(move || {
+            let _hub = hub; // the other ends stay open while the learner runs
+            roam_learner::run(&p, Box::new(td3(od, ad)), lt, lm, CancellationToken::new())
+        });
+        HandFed { sink, learner, seq: 0 }
+    }
+    fn feed(&mut self, od: usize, ad: usize, transitions: usize) {
+        for _ in 0..transitions / 50 {
+            self.sink.push(&batch(od, ad, 50, self.seq)).unwrap();
+            self.seq += 1;
+        }
+    }
+}
+
+#[test]
+fn a_killed_learner_resumes_with_its_periodic_replay() {
+    let dir = std::env::temp_dir().join(format!("roam-learner-periodic-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (od, ad) = (4, 2);
+    let replay_file = dir.join("checkpoints/replay.safetensors");
+    let mut p = params(&dir, 3000, None);
+    p.learner.checkpoint_every = 20;
+    p.learner.replay_save_every_ms = 1;
+    p.rate.min_size = 100;
+
+    // Run 1: a periodic save appears while the run goes on; keep a copy of it.
+    let mut run = HandFed::start(p.clone(), od, ad);
+    run.feed(od, ad, 1000);
+    let t0 = std::time::Instant::now();
+    while !replay_file.is_file() {
+        assert!(t0.elapsed() < std::time::Duration::from_secs(60), "no periodic replay save appeared");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let periodic = std::fs::read(&replay_file).unwrap();
+    run.feed(od, ad, 2000);
+    let r1 = run.learner.join().unwrap().unwrap();
+    assert!(r1.finished && r1.env_steps == 3000 && r1.replay_saves >= 1, "{r1:?}");
+
+    // "kill -9" after that save: the final replay never got written.
+    std::fs::write(&replay_file, &periodic).unwrap();
+    let saved = roam_rl::checkpoint::Checkpoint::load(&replay_file).unwrap();
+    let (saved_len, saved_version) =
+        (saved.meta_u64("replay.len").unwrap(), saved.meta_u64("learner.version").unwrap());
+    assert!(
+        saved_len >= 100 && saved_len < 3000 && saved_version < r1.version,
+        "{saved_len} {saved_version} {r1:?}"
+    );
+
+    // Run 2 resumes from the last checkpoint with the older replay: its transitions
+    // plus the new ones, and no second warm-up (updates continue at once).
+    let ck = r1.last_checkpoint.clone().unwrap();
+    let mut p2 = params(&dir, 3500, Some(ck));
+    p2.learner.checkpoint_every = 20;
+    p2.rate.min_size = 100;
+    let mut run = HandFed::start(p2, od, ad);
+    run.feed(od, ad, 500);
+    let r2 = run.learner.join().unwrap().unwrap();
+    assert!(r2.finished && r2.env_steps == 3500, "{r2:?}");
+    assert_eq!(r2.replay_size as u64, saved_len + 500, "{r2:?}");
+    assert!(r2.updates > r1.updates, "{r1:?} then {r2:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
