@@ -178,21 +178,7 @@ fn bad_batches_never_reach_the_replay() {
         publisher: Box::new(hub.weights_publisher.take().unwrap()),
         rejected: counters.clone(),
     };
-    let good = |n: usize, seq: u64| pb::TransitionBatch {
-        actor_id: 0,
-        seq,
-        obs_dim: od as u32,
-        act_dim: ad as u32,
-        count: n as u32,
-        policy_version: 1,
-        obs: vec![0.5; n * od],
-        actions: vec![0.1; n * ad],
-        rewards: vec![1.0; n],
-        next_obs: vec![0.5; n * od],
-        terminated: vec![false; n],
-        truncated: vec![false; n],
-        episodes: vec![],
-    };
+    let good = |n: usize, seq: u64| batch(od, ad, n, seq);
     let mut sink = hub.transitions.sink();
     let mut wrong_dim = good(3, 0);
     wrong_dim.obs.pop();
