@@ -70,17 +70,26 @@ impl InferenceTransport {
         };
         let (obs, addr): (Box<dyn ObsEndpoint>, _) = match cfg.kind_for(Link::Act) {
             TransportKind::Grpc => {
-                let (ep, addr) =
-                    grpc::serve_inference(&cfg.inference_addr, limits, counters.clone(), shutdown.clone())?;
+                let (ep, addr) = grpc::serve_inference(
+                    &cfg.inference_addr,
+                    limits,
+                    counters.clone(),
+                    shutdown.clone(),
+                    cfg.token.clone(),
+                )?;
                 (Box::new(ep), Some(addr))
             }
             TransportKind::Shm => (Box::new(cfg.shm_links(limits).obs_endpoint(counters.clone())?), None),
             TransportKind::Inproc => return Err(inproc("act")),
         };
         let weights: Box<dyn WeightsSource> = match cfg.kind_for(Link::Weights) {
-            TransportKind::Grpc => {
-                Box::new(GrpcWeightsSource::connect(&cfg.learner_addr, limits, counters, shutdown.clone())?)
-            }
+            TransportKind::Grpc => Box::new(GrpcWeightsSource::connect(
+                &cfg.learner_addr,
+                limits,
+                counters,
+                shutdown.clone(),
+                cfg.token.as_ref(),
+            )?),
             TransportKind::Shm => Box::new(cfg.shm_links(limits).weights_source(counters)?),
             TransportKind::Inproc => return Err(inproc("weights")),
         };

@@ -302,7 +302,8 @@ fn serve_from_config(kind: TransportKind, tag: &str) {
     let (mut wpub, _keep): (Box<dyn WeightsPublisher>, Option<Box<dyn std::any::Any>>) = match kind {
         TransportKind::Grpc => {
             let (src, p, addr) =
-                grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 4, stop.clone()).unwrap();
+                grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 4, stop.clone(), None)
+                    .unwrap();
             cfg.learner_addr = addr.to_string();
             (Box::new(p), Some(Box::new(src)))
         }
@@ -315,7 +316,7 @@ fn serve_from_config(kind: TransportKind, tag: &str) {
     };
     let mut client: Box<dyn ActionClient> = match kind {
         TransportKind::Grpc => Box::new(
-            GrpcActionClient::connect(&addr.unwrap().to_string(), 0, Duration::from_secs(10)).unwrap(),
+            GrpcActionClient::connect(&addr.unwrap().to_string(), 0, Duration::from_secs(10), None).unwrap(),
         ),
         _ => Box::new(cfg.shm_links(limits()).action_client(0).unwrap()),
     };

@@ -37,6 +37,40 @@ pub struct Config {
     pub metrics: MetricsConfig,
     /// `[up]`: `orchestrator up` (actor count, restarts, stop timeout).
     pub up: UpConfig,
+    /// `[auth]`: where the run's shared bearer token comes from.
+    pub auth: AuthConfig,
+}
+
+/// `[auth]`: the shared bearer token of a run — required by every gRPC link and by
+/// `/metrics` and `/status` (never `/healthz`) of every role and of `up`, sent by
+/// every client and by `up`'s scrapes. Read from the environment variable
+/// `token_env`, else from the file named by the variable `token_file_env` (a mounted
+/// Kubernetes Secret); neither set = no authentication. Never in a config file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthConfig {
+    /// Variable holding the token itself ("" = do not look).
+    pub token_env: String,
+    /// Variable holding the path of a file with the token ("" = do not look).
+    pub token_file_env: String,
+}
+
+impl AuthConfig {
+    /// The run's token from the process environment (see [`AuthConfig`]).
+    pub fn token(&self) -> Result<Option<roam_telemetry::Token>> {
+        let var = |name: &str| if name.is_empty() { None } else { std::env::var(name).ok() };
+        if let Some(text) = var(&self.token_env) {
+            return roam_telemetry::Token::parse(&text, &format!("${} (auth.token_env)", self.token_env))
+                .map(Some)
+                .map_err(Into::into);
+        }
+        match var(&self.token_file_env) {
+            Some(path) => roam_telemetry::Token::from_file(Path::new(&path))
+                .map(Some)
+                .with_context(|| format!("${} (auth.token_file_env)", self.token_file_env)),
+            None => Ok(None),
+        }
+    }
 }
 
 /// `[metrics]`: HTTP addresses of `/metrics`, `/healthz`, `/status`.
@@ -49,8 +83,6 @@ pub struct MetricsConfig {
     pub inference_addr: String,
     /// Actor i serves on 127.0.0.1:(actor_base_port + i).
     pub actor_base_port: u16,
-    /// Environment variable holding a bearer token for the endpoints ("" = no auth).
-    pub token_env: String,
 }
 
 /// `[up]`: the process supervisor of `orchestrator up`.

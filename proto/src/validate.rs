@@ -29,6 +29,8 @@ pub enum RejectReason {
     /// not one of the discretised values (`roam_rl::ddqn::ActionGrid`); the learner
     /// checks it, since only it knows the algorithm.
     OffGrid,
+    /// A gRPC call without the run's bearer token (when one is configured).
+    Unauthenticated,
 }
 
 impl RejectReason {
@@ -39,9 +41,10 @@ impl RejectReason {
         RejectReason::UnknownActor,
         RejectReason::Version,
         RejectReason::OffGrid,
+        RejectReason::Unauthenticated,
     ];
     /// Number of reasons.
-    pub const COUNT: usize = 6;
+    pub const COUNT: usize = 7;
 
     /// The stable label of `roam_rejected_messages_total{reason}`.
     pub fn as_str(self) -> &'static str {
@@ -52,6 +55,7 @@ impl RejectReason {
             RejectReason::UnknownActor => "unknown_actor",
             RejectReason::Version => "version",
             RejectReason::OffGrid => "off_grid",
+            RejectReason::Unauthenticated => "unauthenticated",
         }
     }
 

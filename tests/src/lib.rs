@@ -136,16 +136,26 @@ pub fn logged_addr(
 
 /// `GET url` from blocking test code: status and body.
 pub fn http_get(url: &str) -> Result<(u16, String), String> {
+    http_get_with(url, None)
+}
+
+/// [`http_get`] with a bearer token.
+pub fn http_get_with(url: &str, token: Option<&roam_telemetry::Token>) -> Result<(u16, String), String> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    rt.block_on(roam_telemetry::http_get(url, None, Duration::from_secs(5)))
+    rt.block_on(roam_telemetry::http_get(url, token, Duration::from_secs(5)))
         .map(|r| (r.status, r.body))
         .map_err(|e| e.to_string())
 }
 
 /// Scrapes and parses a `/metrics` URL from blocking test code.
 pub fn scrape(url: &str) -> Result<Samples, String> {
+    scrape_with(url, None)
+}
+
+/// [`scrape`] with a bearer token.
+pub fn scrape_with(url: &str, token: Option<&roam_telemetry::Token>) -> Result<Samples, String> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    rt.block_on(roam_telemetry::scrape(url, None, Duration::from_secs(5)))
+    rt.block_on(roam_telemetry::scrape(url, token, Duration::from_secs(5)))
         .map(Samples::new)
         .map_err(|e| e.to_string())
 }

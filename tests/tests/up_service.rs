@@ -14,6 +14,9 @@
 //! - bad messages sent by hand to a learner and an inference server started on
 //!   their own are answered INVALID_ARGUMENT, counted by reason, and the replay
 //!   size does not move.
+//! - with a token (ROAM_TOKEN in `up`'s environment) every link authenticates: the
+//!   run trains with nothing refused, and `/metrics` / `/status` of `up` and of a
+//!   child answer 401 without the token (`/healthz` stays open).
 //!
 //! The runs are heavy for 2 cores, so the tests of this binary take turns (`HEAVY`).
 
@@ -25,8 +28,8 @@ use std::time::Duration;
 use roam_proto::pb;
 use roam_proto::tonic;
 use roam_tests::{
-    Reaper, Samples, alive, children_of, free_port, http_get, logged_addr, orchestrator_bin, scrape, signal,
-    wait_until,
+    Reaper, Samples, alive, children_of, free_port, http_get, http_get_with, logged_addr, orchestrator_bin,
+    scrape, scrape_with, signal, wait_until,
 };
 
 static HEAVY: Mutex<()> = Mutex::new(());
@@ -66,9 +69,15 @@ struct Run {
     log: PathBuf,
     prefix: String,
     reaper: Reaper,
+    /// The run's bearer token (ROAM_TOKEN in `up`'s environment), if any.
+    token: Option<roam_telemetry::Token>,
 }
 
 fn start(name: &str, transport: &str, seed: u64, extra: &[String]) -> Run {
+    start_with_token(name, transport, seed, extra, None)
+}
+
+fn start_with_token(name: &str, transport: &str, seed: u64, extra: &[String], token: Option<&str>) -> Run {
     let run_dir = tmp(name);
     let log = run_dir.with_extension("log");
     let port = free_port();
@@ -83,13 +92,20 @@ fn start(name: &str, transport: &str, seed: u64, extra: &[String]) -> Run {
     {
         cmd.args(["--set", &s]);
     }
+    // The run's token reaches `up` (and through it every child) as ROAM_TOKEN only;
+    // the harness's own environment must not leak one into the other tests.
+    cmd.env_remove("ROAM_TOKEN").env_remove("ROAM_TOKEN_FILE");
+    if let Some(t) = token {
+        cmd.env("ROAM_TOKEN", t);
+    }
     let up = cmd
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .expect("orchestrator up starts");
     let reaper = Reaper(vec![up.id()]);
-    Run { up, port, run_dir, log, prefix, reaper }
+    let token = token.map(|t| roam_telemetry::Token::parse(t, "test").unwrap());
+    Run { up, port, run_dir, log, prefix, reaper, token }
 }
 
 impl Run {
@@ -97,11 +113,13 @@ impl Run {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
     fn status(&self) -> Option<serde_json::Value> {
-        let (code, body) = http_get(&format!("http://127.0.0.1:{}/status", self.port)).ok()?;
+        let (code, body) =
+            http_get_with(&format!("http://127.0.0.1:{}/status", self.port), self.token.as_ref()).ok()?;
         (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
     }
     fn metrics(&self) -> Samples {
-        scrape(&format!("http://127.0.0.1:{}/metrics", self.port)).expect("aggregate /metrics parses")
+        scrape_with(&format!("http://127.0.0.1:{}/metrics", self.port), self.token.as_ref())
+            .expect("aggregate /metrics parses")
     }
     fn wait_healthy(&mut self) -> serde_json::Value {
         let mut s = serde_json::Value::Null;
@@ -245,6 +263,49 @@ fn up_over_shm_trains_and_leaves_no_shared_memory() {
     assert!(!iceoryx_files(&run.prefix).is_empty(), "the run does use shared memory under its prefix");
     trains_over(&run);
     run.stop();
+}
+
+#[test]
+fn up_with_a_token_trains_and_refuses_scrapes_without_it() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start_with_token("token", "grpc", 5, &[], Some("e2e-run-token_42"));
+    run.wait_healthy(); // /status with the token
+    // Every gRPC link checks the token: the actors' Act and Push and the inference
+    // server's Weights stream get through, so the figures grow, and nothing is refused.
+    trains_over(&run);
+    let m = run.metrics();
+    assert_eq!(m.sum("roam_rejected_messages_total", &[("reason", "unauthenticated")]), 0.0);
+    // Without the token: /metrics and /status are refused, on `up` and on a child;
+    // /healthz stays open for probes.
+    let learner_metrics = resolved_key(&run.run_dir, "metrics", "learner_addr");
+    for url in [
+        format!("http://127.0.0.1:{}/metrics", run.port),
+        format!("http://127.0.0.1:{}/status", run.port),
+        format!("http://{learner_metrics}/metrics"),
+    ] {
+        let (code, _) = http_get(&url).unwrap();
+        assert_eq!(code, 401, "{url} without the token");
+        assert_eq!(http_get_with(&url, run.token.as_ref()).unwrap().0, 200, "{url} with the token");
+    }
+    assert_eq!(http_get(&format!("http://{learner_metrics}/healthz")).unwrap().0, 200);
+    run.stop();
+}
+
+/// A string key of the run's resolved `config.toml` (what `up` gave its children).
+fn resolved_key(run_dir: &Path, section: &str, key: &str) -> String {
+    let text = std::fs::read_to_string(run_dir.join("config.toml")).expect("the run's config.toml");
+    let mut current = "";
+    for line in text.lines().map(str::trim) {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            current = name;
+        } else if current == section
+            && let Some((k, v)) = line.split_once('=')
+            && k.trim() == key
+        {
+            return v.trim().trim_matches('"').to_owned();
+        }
+    }
+    panic!("no {section}.{key} in {}/config.toml:\n{text}", run_dir.display())
 }
 
 /// Success rate (0..=1) of some `episodes.csv` rows (the `outcome` column).

@@ -145,12 +145,14 @@ fn round_trip(
             Box::new(ep)
         }
         TransportKind::Grpc => {
-            let (ep, addr) = grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone())?;
+            let (ep, addr) =
+                grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone(), None)?;
             for i in 0..clients {
                 actors.push(Box::new(GrpcActionClient::connect(
                     &addr.to_string(),
                     i as u32,
                     Duration::from_secs(10),
+                    None,
                 )?));
             }
             Box::new(ep)
@@ -271,8 +273,9 @@ fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<
             (Box::new(links.weights_publisher()?), Box::new(links.weights_source(counters.clone())?), None)
         }
         TransportKind::Grpc => {
-            let (src, p, addr) = grpc::serve_learner("127.0.0.1:0", l, counters.clone(), 4, stop.clone())?;
-            let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone())?;
+            let (src, p, addr) =
+                grpc::serve_learner("127.0.0.1:0", l, counters.clone(), 4, stop.clone(), None)?;
+            let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone(), None)?;
             (Box::new(p), Box::new(s), Some(Box::new(src)))
         }
     };

@@ -97,8 +97,12 @@ fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     }
 }
 
+/// The role's config with the run's token (`[auth]`) in `transport.token`, where the
+/// gRPC links and the metrics side both take it.
 fn load(args: &RoleArgs) -> Result<Config> {
-    Config::load(args.config.as_deref(), &args.set)
+    let mut cfg = Config::load(args.config.as_deref(), &args.set)?;
+    cfg.transport.token = cfg.auth.token()?;
+    Ok(cfg)
 }
 
 /// The role's metrics side: a runtime with the server and the signal handler.
@@ -117,15 +121,7 @@ fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationTok
         .build()?;
     let addr: SocketAddr =
         addr.parse().with_context(|| format!("metrics address {addr:?}: expected IP:port"))?;
-    let token = if cfg.metrics.token_env.is_empty() {
-        None
-    } else {
-        let var = cfg.metrics.token_env.clone();
-        roam_telemetry::Token::from_lookup(
-            move |k| if k == "ROAM_TOKEN" { std::env::var(&var).ok() } else { None },
-        )
-        .with_context(|| format!("metrics.token_env = {:?}", cfg.metrics.token_env))?
-    };
+    let token = cfg.transport.token.clone();
     let ready = Arc::new(AtomicBool::new(false));
     let mut sc = ServerConfig::new(addr);
     sc.token = token;

@@ -66,6 +66,7 @@ pub fn run(args: UpArgs) -> Result<()> {
     };
     let file = args.config.clone().or(resumed_config);
     let mut cfg = Config::load(file.as_deref(), &sets)?;
+    let token = cfg.auth.token()?;
 
     // --- run directory ------------------------------------------------------
     let run_dir = match (&args.run_dir, args.resume) {
@@ -186,7 +187,10 @@ pub fn run(args: UpArgs) -> Result<()> {
         let mut registry = Registry::default();
         let sup_metrics = SupervisorMetrics::register(&mut registry);
         let supervisor = Supervisor::new(supervisor_config, sup_metrics.clone());
-        let view = AggregateView::new(targets).with_local("orchestrator", "orchestrator", Arc::new(registry));
+        // The children inherit the environment, so they find the same token (`[auth]`).
+        let view = AggregateView::new(targets)
+            .with_local("orchestrator", "orchestrator", Arc::new(registry))
+            .with_token(token.clone());
 
         // Bind before starting anything: a port in use is an error now, not a hang later.
         let latest = Arc::new(Mutex::new(Progress::default()));
@@ -203,7 +207,9 @@ pub fn run(args: UpArgs) -> Result<()> {
             let status = status.clone();
             async move { status.json().await }
         });
-        let server = MetricsServer::bind(&ServerConfig::new(metrics_addr), endpoints)
+        let mut server_config = ServerConfig::new(metrics_addr);
+        server_config.token = token;
+        let server = MetricsServer::bind(&server_config, endpoints)
             .await
             .with_context(|| format!("`metrics.addr` = {metrics_addr}: cannot serve /metrics and /status"))?;
         let stop_aux = CancellationToken::new();

@@ -41,6 +41,11 @@ pub struct TransportConfig {
     /// Transition batches queued at the learner before actors feel back-pressure (1..=4096);
     /// both sides of an shm run must agree on it, so it lives here.
     pub transitions_queue: usize,
+    /// The run's shared bearer token for the gRPC links, if any: servers refuse calls
+    /// without it, clients send it. Never read from or written to a config file
+    /// (a secret): the roles set it from the environment (`[auth]`).
+    #[serde(skip)]
+    pub token: Option<roam_telemetry::Token>,
 }
 
 impl Default for TransportConfig {
@@ -57,6 +62,7 @@ impl Default for TransportConfig {
             spin_us: 200,
             sleep_us: 50,
             transitions_queue: 16,
+            token: None,
         }
     }
 }

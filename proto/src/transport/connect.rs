@@ -28,14 +28,19 @@ fn needs_hub(link: &str) -> TransportError {
 pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
     cfg.validate().map_err(TransportError::Other)?;
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
-        TransportKind::Grpc => {
-            Box::new(GrpcActionClient::connect(&cfg.inference_addr, actor_id, cfg.timeout())?)
-        }
+        TransportKind::Grpc => Box::new(GrpcActionClient::connect(
+            &cfg.inference_addr,
+            actor_id,
+            cfg.timeout(),
+            cfg.token.as_ref(),
+        )?),
         TransportKind::Shm => Box::new(cfg.shm_links(limits).action_client(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("act")),
     };
     let sink: Box<dyn TransitionSink> = match cfg.kind_for(Link::Transitions) {
-        TransportKind::Grpc => Box::new(GrpcTransitionSink::connect(&cfg.learner_addr, cfg.timeout())?),
+        TransportKind::Grpc => {
+            Box::new(GrpcTransitionSink::connect(&cfg.learner_addr, cfg.timeout(), cfg.token.as_ref())?)
+        }
         TransportKind::Shm => Box::new(cfg.shm_links(limits).transition_sink(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("transitions")),
     };
@@ -67,6 +72,7 @@ pub fn learner_ends(
             counters.clone(),
             cfg.transitions_queue,
             shutdown.clone(),
+            cfg.token.clone(),
         )?)
     } else {
         None

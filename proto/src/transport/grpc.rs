@@ -9,6 +9,10 @@
 //! which ends that stream; they hand good ones to the synchronous role through
 //! channels.
 //!
+//! With a token (`TransportConfig::token`) the servers refuse calls to roam's services
+//! that lack it (`UNAUTHENTICATED`, counted as `unauthenticated`; the health service
+//! stays open for probes) and the clients send it ([`super::auth`]).
+//!
 //! Clients: [`GrpcActionClient`] drives its stream on a current-thread runtime inside
 //! `act` (no cross-thread wake-up on the round trip); [`GrpcTransitionSink`] and
 //! [`GrpcWeightsSource`] keep a one-worker runtime so their streams progress in the
@@ -26,6 +30,7 @@ use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
+use super::auth::{RequireToken, SendToken};
 use super::{
     ActReply, ActionClient, CancellationToken, ObsEndpoint, PendingSlots, Ticket, TransitionSink,
     TransitionSource, TransportError, WeightsPublisher, WeightsSource, WeightsUpdate, weights_message,
@@ -33,6 +38,8 @@ use super::{
 use crate::pb::{self, inference_client::InferenceClient, learner_client::LearnerClient};
 use crate::pb::{inference_server::InferenceServer, learner_server::LearnerServer};
 use crate::validate::{self, Limits, RejectCounters, RejectReason, Rejection};
+use roam_telemetry::Token;
+use tonic::service::interceptor::InterceptedService;
 
 /// Largest gRPC message accepted (weights of large networks; validation caps further).
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
@@ -79,6 +86,10 @@ fn from_status(s: Status) -> TransportError {
         if let Some(reason) = RejectReason::ALL.iter().copied().find(|r| r.as_str() == label) {
             return Rejection::new(reason, s.message().to_string()).into();
         }
+    }
+    if s.code() == tonic::Code::Unauthenticated {
+        let why = format!("the server refused the call: {} (set the run's token: [auth])", s.message());
+        return Rejection::new(RejectReason::Unauthenticated, why).into();
     }
     if s.code() == tonic::Code::Unavailable || s.code() == tonic::Code::Cancelled {
         return TransportError::Disconnected(s.message().to_string());
@@ -166,13 +177,16 @@ pub fn serve_inference(
     limits: Limits,
     counters: Arc<RejectCounters>,
     shutdown: CancellationToken,
+    token: Option<Token>,
 ) -> Result<(GrpcObsEndpoint, SocketAddr), TransportError> {
     let rt = runtime(1, "roam-grpc-inference")?;
     let (listener, local) = bind(&rt, addr)?;
     let (tx, rx) = std_mpsc::channel();
+    let auth = RequireToken::new(token, counters.clone());
     let svc = InferenceServer::new(InferenceSvc { to_batcher: tx, limits, counters })
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let svc = InterceptedService::new(svc, auth);
     let stop = shutdown.child_token();
     let stop2 = stop.clone();
     rt.spawn(async move {
@@ -268,15 +282,22 @@ pub struct GrpcActionClient {
     actor_id: u32,
     seq: u64,
     timeout: Duration,
+    auth: SendToken,
 }
 
 impl GrpcActionClient {
     /// Connects to the inference server at `addr` (`host:port`), waiting at most `timeout`
-    /// for the connection and later for each answer.
-    pub fn connect(addr: &str, actor_id: u32, timeout: Duration) -> Result<Self, TransportError> {
+    /// for the connection and later for each answer; sends `token` with every call.
+    pub fn connect(
+        addr: &str,
+        actor_id: u32,
+        timeout: Duration,
+        token: Option<&Token>,
+    ) -> Result<Self, TransportError> {
         let rt = runtime(0, "roam-grpc-act")?;
-        let (tx, inbound) = rt.block_on(open_act_stream(addr, timeout))?;
-        Ok(GrpcActionClient { rt, tx, inbound, addr: addr.to_string(), actor_id, seq: 0, timeout })
+        let auth = SendToken::new(token);
+        let (tx, inbound) = rt.block_on(open_act_stream(addr, timeout, auth.clone()))?;
+        Ok(GrpcActionClient { rt, tx, inbound, addr: addr.to_string(), actor_id, seq: 0, timeout, auth })
     }
 
     /// One round trip on the current stream.
@@ -302,7 +323,8 @@ impl GrpcActionClient {
         let mut backoff = Duration::from_millis(20);
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
-            match self.rt.block_on(open_act_stream(&self.addr, left.max(Duration::from_millis(100)))) {
+            let open = open_act_stream(&self.addr, left.max(Duration::from_millis(100)), self.auth.clone());
+            match self.rt.block_on(open) {
                 Ok((tx, inbound)) => {
                     (self.tx, self.inbound) = (tx, inbound);
                     tracing::info!(addr = %self.addr, actor = self.actor_id, "Act stream reopened");
@@ -319,10 +341,11 @@ impl GrpcActionClient {
 async fn open_act_stream(
     addr: &str,
     timeout: Duration,
+    auth: SendToken,
 ) -> Result<(mpsc::Sender<pb::ObsBatch>, Streaming<pb::ActionBatch>), TransportError> {
     let (tx, rx) = mpsc::channel(2);
     let ch = connect_channel(addr, timeout).await?;
-    let mut client = InferenceClient::new(ch)
+    let mut client = InferenceClient::with_interceptor(ch, auth)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let resp = tokio::time::timeout(timeout, client.act(ReceiverStream::new(rx)))
@@ -442,16 +465,19 @@ pub fn serve_learner(
     counters: Arc<RejectCounters>,
     queue: usize,
     shutdown: CancellationToken,
+    token: Option<Token>,
 ) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
     let rt = Arc::new(runtime(1, "roam-grpc-learner")?);
     let (listener, local) = bind(&rt, addr)?;
     let (to_learner, from_actors) = mpsc::channel(queue.max(1));
     let (wtx, wrx) = watch::channel(None);
     let stop = shutdown.child_token();
+    let auth = RequireToken::new(token, counters.clone());
     let svc =
         LearnerServer::new(LearnerSvc { to_learner, weights: wrx, limits, counters, stop: stop.clone() })
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let svc = InterceptedService::new(svc, auth);
     let stop2 = stop.clone();
     rt.spawn(async move {
         let (reporter, health) = tonic_health::server::health_reporter();
@@ -535,12 +561,13 @@ pub struct GrpcTransitionSink {
 }
 
 impl GrpcTransitionSink {
-    pub fn connect(addr: &str, timeout: Duration) -> Result<Self, TransportError> {
+    pub fn connect(addr: &str, timeout: Duration, token: Option<&Token>) -> Result<Self, TransportError> {
         let rt = runtime(1, "roam-grpc-push")?;
         let ch = rt.block_on(connect_channel(addr, timeout))?;
         let (tx, rx) = mpsc::channel(2);
+        let auth = SendToken::new(token);
         let call = rt.spawn(async move {
-            let mut client = LearnerClient::new(ch)
+            let mut client = LearnerClient::with_interceptor(ch, auth)
                 .max_decoding_message_size(MAX_MESSAGE_BYTES)
                 .max_encoding_message_size(MAX_MESSAGE_BYTES);
             client.push(ReceiverStream::new(rx)).await.map(Response::into_inner)
@@ -612,8 +639,10 @@ impl GrpcWeightsSource {
         limits: Limits,
         counters: Arc<RejectCounters>,
         shutdown: CancellationToken,
+        token: Option<&Token>,
     ) -> Result<Self, TransportError> {
         let rt = runtime(1, "roam-grpc-weights")?;
+        let auth = SendToken::new(token);
         let (tx, rx) = std_mpsc::channel();
         let stop = shutdown.child_token();
         let (addr, stop2) = (addr.to_string(), stop.clone());
@@ -623,7 +652,8 @@ impl GrpcWeightsSource {
             while !stop2.is_cancelled() {
                 let run = async {
                     let ch = connect_channel(&addr, Duration::from_secs(2)).await?;
-                    let mut client = LearnerClient::new(ch).max_decoding_message_size(MAX_MESSAGE_BYTES);
+                    let mut client = LearnerClient::with_interceptor(ch, auth.clone())
+                        .max_decoding_message_size(MAX_MESSAGE_BYTES);
                     let mut stream = client
                         .weights(pb::WeightsRequest { have_version: have })
                         .await

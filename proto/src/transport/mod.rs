@@ -19,6 +19,7 @@
 //! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
 //! ports (for iceoryx2 that removes the shared-memory segments it created).
 
+pub mod auth;
 pub mod config;
 pub mod connect;
 pub mod grpc;
