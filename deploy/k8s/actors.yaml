@@ -1,8 +1,10 @@
-# The actors: K simulators each, no network of their own. Scale with
-#   kubectl -n roam scale deployment/roam-actor --replicas=N
-# Each pod derives its actor id and exploration scale from its pod name (POD_NAME).
+# The actors: K simulators each, no server of their own. A StatefulSet, so that each
+# pod has a stable ordinal: it is the pod's actor id (`--id`, from the pod-index label,
+# Kubernetes >= 1.28), which the learner and the inference server check against
+# `[up] actors` of config.toml. To scale, change `replicas` here and `actors` there
+# together and `kubectl apply -k deploy/k8s` (the new config rolls the other pods).
 apiVersion: apps/v1
-kind: Deployment
+kind: StatefulSet
 metadata:
   name: roam-actor
   namespace: roam
@@ -11,6 +13,8 @@ metadata:
     app.kubernetes.io/component: actor
     app.kubernetes.io/part-of: roam
 spec:
+  serviceName: roam-actor
+  podManagementPolicy: Parallel
   replicas: 4
   selector:
     matchLabels:
@@ -33,15 +37,14 @@ spec:
           args:
             - actor
             - --config=/etc/roam/config.toml
-            - --inference=roam-inference:50052
-            - --learner=roam-learner:50051
+            - --id=$(ROAM_ACTOR_ID)
             - --metrics-addr=0.0.0.0:9464
           env:
             - name: ROAM_TOKEN_FILE
               value: /var/run/roam/token
-            - name: POD_NAME
+            - name: ROAM_ACTOR_ID
               valueFrom:
-                fieldRef: { fieldPath: metadata.name }
+                fieldRef: { fieldPath: "metadata.labels['apps.kubernetes.io/pod-index']" }
           ports:
             - { name: metrics, containerPort: 9464 }
           # Actors serve no gRPC: their health is the metrics server's /healthz,
@@ -67,3 +70,20 @@ spec:
           configMap: { name: roam-config }
         - name: token
           secret: { secretName: roam-token }
+---
+# The StatefulSet's governing Service (headless): stable DNS names per actor pod, and
+# their metrics port for scraping.
+apiVersion: v1
+kind: Service
+metadata:
+  name: roam-actor
+  namespace: roam
+  labels:
+    app.kubernetes.io/name: roam-actor
+    app.kubernetes.io/part-of: roam
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: roam-actor
+  ports:
+    - { name: metrics, port: 9464, targetPort: metrics }

@@ -32,8 +32,8 @@ spec:
           args:
             - inference
             - --config=/etc/roam/config.toml
-            - --listen=0.0.0.0:50052
-            - --learner=roam-learner:50051
+            # Bind every interface; actors use the Service name of config.toml.
+            - --set=transport.inference_addr=0.0.0.0:50052
             - --metrics-addr=0.0.0.0:9464
           env:
             - name: ROAM_TOKEN_FILE

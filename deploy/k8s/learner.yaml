@@ -49,10 +49,13 @@ spec:
           args:
             - learner
             - --config=/etc/roam/config.toml
-            - --listen=0.0.0.0:50051
+            # Bind every interface; clients use the Service name of config.toml.
+            - --set=transport.learner_addr=0.0.0.0:50051
             - --metrics-addr=0.0.0.0:9464
             - --run-dir=/var/lib/roam/runs/k8s
-            - --resume
+            # Resume from the volume's checkpoint after a pod restart; start the run
+            # when there is none yet.
+            - --auto-resume
           env:
             - name: ROAM_TOKEN_FILE
               value: /var/run/roam/token

@@ -201,8 +201,12 @@ pub struct RoleLearnerArgs {
     #[arg(long)]
     pub run_dir: std::path::PathBuf,
     /// Resume from <run-dir>/checkpoints/latest (weights, optimiser state, counters, version).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "auto_resume")]
     pub resume: bool,
+    /// Resume when <run-dir>/checkpoints/latest exists, else start the run: for a
+    /// supervisor that restarts the learner with the same command (a Kubernetes pod).
+    #[arg(long)]
+    pub auto_resume: bool,
 }
 
 #[derive(Debug, Args)]

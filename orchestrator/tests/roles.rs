@@ -43,11 +43,12 @@ fn learner_log(child: Child) -> String {
     String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr).into_owned()
 }
 
-/// One run of all roles; returns the learner's "done" log line.
-fn run_all(dir: &str, sets: &[String], resume: bool) -> String {
+/// One run of all roles, the learner with `resume` (`""`, `--resume` or
+/// `--auto-resume`); returns the learner's "done" log line and its whole log.
+fn run_all(dir: &str, sets: &[String], resume: &str) -> (String, String) {
     let mut largs = vec!["learner", "--run-dir", dir];
-    if resume {
-        largs.push("--resume");
+    if !resume.is_empty() {
+        largs.push(resume);
     }
     let mut learner = spawn(&largs, sets);
     port_open(sets, "transport.learner_addr=");
@@ -68,7 +69,9 @@ fn run_all(dir: &str, sets: &[String], resume: bool) -> String {
     let s = wait(&mut inference, Duration::from_secs(5));
     assert!(s.success(), "inference after SIGTERM: {s:?}");
     let log = learner_log(learner);
-    log.lines().find(|l| l.contains("learner done")).unwrap_or_else(|| panic!("{log}")).to_string()
+    let done =
+        log.lines().find(|l| l.contains("learner done")).unwrap_or_else(|| panic!("{log}")).to_string();
+    (done, log)
 }
 
 fn field(line: &str, after: &str) -> u64 {
@@ -78,20 +81,24 @@ fn field(line: &str, after: &str) -> u64 {
 
 #[test]
 fn roles_over_grpc_finish_and_resume() {
-    finish_and_resume("td3", &["algo.td3.batch_size=32"], 0);
+    finish_and_resume("td3", &["algo.td3.batch_size=32"], 0, ["", "--resume"]);
 }
 
 /// Double DQN through the same processes: the inference server answers greedy grid
 /// actions (an actor exits with an error on an off-grid answer, failing `run_all`),
 /// the actors explore ε-greedily, the learner trains and publishes the Q-network.
+/// The learner runs with `--auto-resume` both times (as in Kubernetes): the first
+/// run starts fresh, the second resumes.
 #[test]
 fn ddqn_roles_over_grpc_finish_and_resume() {
-    finish_and_resume("ddqn", &["algo.kind=\"ddqn\"", "algo.ddqn.batch_size=32", "algo.ddqn.bins=3"], 20);
+    let algo = ["algo.kind=\"ddqn\"", "algo.ddqn.batch_size=32", "algo.ddqn.bins=3"];
+    finish_and_resume("ddqn", &algo, 20, ["--auto-resume", "--auto-resume"]);
 }
 
-/// Runs all roles to `run.steps` = 1000, then resumes to 2000; `port_offset` keeps
-/// the tests of this file (run in parallel) on distinct ports.
-fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16) {
+/// Runs all roles to `run.steps` = 1000, then resumes to 2000 (the learner flags of
+/// the two runs in `resume`); `port_offset` keeps the tests of this file (run in
+/// parallel) on distinct ports.
+fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16, resume: [&str; 2]) {
     let pid = std::process::id();
     let base = 20000 + (pid % 20000) as u16 + port_offset;
     let dir = std::env::temp_dir().join(format!("roam-roles-{name}-{pid}"));
@@ -111,7 +118,8 @@ fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16) {
     ];
     sets.extend(algo.iter().map(|s| s.to_string()));
     sets.push("run.steps=1000".into());
-    let done = run_all(d, &sets, false);
+    let (done, log) = run_all(d, &sets, resume[0]);
+    assert!(!log.contains("resuming from checkpoint"), "the first run starts fresh:\n{log}");
     let (steps, updates, version) = (field(&done, "done:"), field(&done, "steps,"), field(&done, "version"));
     assert!(steps >= 1000 && updates > 100 && version > updates / 10, "{done}");
     let latest = std::fs::read_to_string(dir.join("checkpoints/latest")).unwrap();
@@ -119,7 +127,8 @@ fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16) {
     assert!(std::fs::read_to_string(dir.join("learner.csv")).unwrap().lines().count() > 1);
 
     *sets.last_mut().unwrap() = "run.steps=2000".into();
-    let done2 = run_all(d, &sets, true);
+    let (done2, log2) = run_all(d, &sets, resume[1]);
+    assert!(log2.contains("resuming from checkpoint"), "the second run resumes:\n{log2}");
     let (steps2, updates2, version2) =
         (field(&done2, "done:"), field(&done2, "steps,"), field(&done2, "version"));
     assert!(steps2 >= 2000 && updates2 > updates && version2 > version, "{done} then {done2}");

@@ -156,11 +156,18 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let agent = actor_network(&cfg, &d)?;
     let run_dir = crate::run_dir::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
-    let resume_from = if args.resume {
+    let resume_from = if args.resume || args.auto_resume {
         match run_dir.latest_checkpoint()? {
             Some((v, p)) => {
                 tracing::info!("resuming from checkpoint version {v}: {}", p.display());
                 Some(p)
+            }
+            None if args.auto_resume => {
+                tracing::info!(
+                    "--auto-resume: {} has no checkpoint yet, starting the run",
+                    args.run_dir.display()
+                );
+                None
             }
             None => bail!("--resume: {} has no checkpoints/latest", args.run_dir.display()),
         }
