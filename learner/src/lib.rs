@@ -271,6 +271,9 @@ fn replay_bytes(replay: &Replay, version: u64, path: &Path) -> Result<Vec<u8>, L
     Ok(bytes)
 }
 
+/// A background replay write: `(path, transitions, version)` when it is done.
+type ReplayWriter = std::thread::JoinHandle<Result<(PathBuf, usize, u64), LearnerError>>;
+
 /// The periodic replay saves of `learner.replay_save_every_ms`: at a checkpoint,
 /// when a save is due and the previous one has finished, the replay is serialised
 /// here (one copy) and written by a background thread, so the update loop does not
@@ -279,7 +282,7 @@ fn replay_bytes(replay: &Replay, version: u64, path: &Path) -> Result<Vec<u8>, L
 struct ReplaySaver {
     every: Option<Duration>,
     last: Instant,
-    writer: Option<std::thread::JoinHandle<Result<(PathBuf, usize, u64), LearnerError>>>,
+    writer: Option<ReplayWriter>,
     /// Background saves that completed.
     saves: u64,
 }

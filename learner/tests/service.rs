@@ -139,7 +139,7 @@ fn roles_train_checkpoint_and_resume() {
     let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
     assert_eq!(episodes.lines().count() as u64, r.episodes + 1);
     let learner_csv = std::fs::read_to_string(dir.join("learner.csv")).unwrap();
-    assert!(learner_csv.lines().count() >= 1 + (r.updates / 50) as usize, "{learner_csv}");
+    assert!(learner_csv.lines().count() > (r.updates / 50) as usize, "{learner_csv}");
 
     // The final checkpoint's replay lies beside it.
     assert!(dir.join("checkpoints/replay.safetensors").is_file());
@@ -297,7 +297,7 @@ fn a_killed_learner_resumes_with_its_periodic_replay() {
     let (saved_len, saved_version) =
         (saved.meta_u64("replay.len").unwrap(), saved.meta_u64("learner.version").unwrap());
     assert!(
-        saved_len >= 100 && saved_len < 3000 && saved_version < r1.version,
+        (100..3000).contains(&saved_len) && saved_version < r1.version,
         "{saved_len} {saved_version} {r1:?}"
     );
 

@@ -560,7 +560,7 @@ mod tests {
         td3.actor.backward(&ga);
         let grads = td3.actor.grads().to_vec();
         let eps = 1e-3;
-        for i in 0..td3.actor.params_len() {
+        for (i, &grad) in grads.iter().enumerate() {
             let p0 = td3.actor.params()[i];
             td3.actor.params_mut()[i] = p0 + eps;
             let lp = objective(&mut td3);
@@ -568,8 +568,8 @@ mod tests {
             let lm = objective(&mut td3);
             td3.actor.params_mut()[i] = p0;
             let num = (lp - lm) / (2.0 * eps as f64);
-            let tol = 2e-2 * num.abs().max(grads[i].abs() as f64) + 1e-3;
-            assert!((num - grads[i] as f64).abs() <= tol, "param {i}: {} vs {num}", grads[i]);
+            let tol = 2e-2 * num.abs().max(grad.abs() as f64) + 1e-3;
+            assert!((num - grad as f64).abs() <= tol, "param {i}: {grad} vs {num}");
         }
     }
 

@@ -7,7 +7,7 @@
 //!
 //! The same lifecycle with the real roles, training for real, is in `up_service.rs`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
@@ -45,7 +45,7 @@ fn start_up(run_dir: &PathBuf, metrics_port: u16, extra: &[&str]) -> Child {
     cmd.spawn().expect("orchestrator up starts")
 }
 
-fn log_path(run_dir: &PathBuf) -> PathBuf {
+fn log_path(run_dir: &Path) -> PathBuf {
     run_dir.with_extension("log")
 }
 
@@ -122,7 +122,7 @@ fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
 }
 
 /// Waits (bounded) for `up` of `run_dir` to exit: (success, its log).
-fn wait_output(child: &mut Child, run_dir: &PathBuf) -> (bool, String) {
+fn wait_output(child: &mut Child, run_dir: &Path) -> (bool, String) {
     let pid = child.id();
     assert!(wait_until(LIMIT, || !alive(pid)), "process {pid} did not exit");
     let ok = child.wait().unwrap().success();

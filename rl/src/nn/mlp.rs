@@ -550,14 +550,14 @@ mod tests {
         let dx = net.backward_with_input_grad(&c).to_vec();
         let grads = net.grads().to_vec();
         let eps = 1e-3f32;
-        for i in 0..net.params_len() {
+        for (i, &grad) in grads.iter().enumerate() {
             let p0 = net.params()[i];
             net.params_mut()[i] = p0 + eps;
             let lp = loss(&mut net, &x, batch, &c);
             net.params_mut()[i] = p0 - eps;
             let lm = loss(&mut net, &x, batch, &c);
             net.params_mut()[i] = p0;
-            close(grads[i] as f64, (lp - lm) / (2.0 * eps as f64), &format!("{acts:?} param {i}"));
+            close(grad as f64, (lp - lm) / (2.0 * eps as f64), &format!("{acts:?} param {i}"));
         }
         let mut xp = x.clone();
         for i in 0..x.len() {

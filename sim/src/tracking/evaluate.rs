@@ -190,6 +190,8 @@ pub fn evaluate(
     non_negative("convergence_time", opts.convergence_time)?;
     // Every sample is kept: bound the memory (10⁶ samples ≈ 200 MB).
     let periods = opts.duration / cfg.control_period;
+    // Negated on purpose: a NaN (or infinite) period count is refused too.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(periods <= MAX_EVAL_STEPS) {
         return Err(TrackingError::invalid(
             "duration",
