@@ -276,6 +276,27 @@ pub fn parse_set(s: &str) -> Result<toml::Table> {
     Ok(table)
 }
 
+/// `metrics.token_env` (before `[auth]`; "" meant no authentication) becomes
+/// `auth.token_env`, so the `config.toml` of an older run directory still loads for
+/// `up --resume` and means what it meant.
+fn migrate_metrics_token_env(user: &mut toml::Table, path: &Path) {
+    let Some(toml::Value::Table(metrics)) = user.get_mut("metrics") else { return };
+    let Some(old) = metrics.remove("token_env") else { return };
+    let var = old.as_str().unwrap_or_default().to_owned();
+    tracing::warn!(
+        "{}: `metrics.token_env` is now `[auth] token_env`; read as token_env = {var:?}{}",
+        path.display(),
+        if var.is_empty() { ", token_file_env = \"\" (no authentication, as before)" } else { "" }
+    );
+    let auth = user.entry("auth").or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(auth) = auth {
+        auth.entry("token_env").or_insert(toml::Value::String(var.clone()));
+        if var.is_empty() {
+            auth.entry("token_file_env").or_insert(toml::Value::String(String::new()));
+        }
+    }
+}
+
 impl Config {
     /// Default ← `file` ← each `--set`, then typed and validated.
     pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self> {
@@ -284,8 +305,9 @@ impl Config {
         if let Some(path) = file {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading config {}", path.display()))?;
-            let user: toml::Table =
+            let mut user: toml::Table =
                 toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
+            migrate_metrics_token_env(&mut user, path);
             check_keys(&user, &schema, "", &path.display().to_string())?;
             merge(&mut merged, user);
         }
@@ -498,6 +520,25 @@ mod tests {
         std::fs::write(&p, c.to_toml().unwrap()).unwrap();
         let back = Config::load(Some(&p), &[]).unwrap();
         assert_eq!(back.algo.td3, c.algo.td3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_older_run_config_with_metrics_token_env_still_loads() {
+        let dir = std::env::temp_dir().join(format!("roam-cfg-old-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("config.toml");
+        // What session-3 run directories hold: "" = no authentication.
+        std::fs::write(&p, "[metrics]\naddr = \"127.0.0.1:9464\"\ntoken_env = \"\"\n").unwrap();
+        let c = Config::load(Some(&p), &[]).unwrap();
+        assert_eq!((c.auth.token_env.as_str(), c.auth.token_file_env.as_str()), ("", ""));
+        assert!(c.auth.token().unwrap().is_none(), "no authentication, as before");
+        std::fs::write(&p, "[metrics]\ntoken_env = \"MY_TOKEN\"\n").unwrap();
+        let c = Config::load(Some(&p), &[]).unwrap();
+        assert_eq!(
+            (c.auth.token_env.as_str(), c.auth.token_file_env.as_str()),
+            ("MY_TOKEN", "ROAM_TOKEN_FILE")
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
