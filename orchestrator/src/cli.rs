@@ -240,6 +240,10 @@ pub struct BenchTransportArgs {
     /// Actor threads making round trips at once (the server batches across them).
     #[arg(long, default_value_t = 1)]
     pub clients: usize,
+    /// gRPC with a bearer token on every call (servers check it, clients send it), as
+    /// a run with `[auth]` does: what authentication costs.
+    #[arg(long)]
+    pub token: bool,
     /// Print one JSON object on the last line.
     #[arg(long)]
     pub json: bool,

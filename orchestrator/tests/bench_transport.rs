@@ -75,6 +75,27 @@ fn several_clients_and_a_wider_network() {
     }
 }
 
+/// `--token`: the gRPC round trips and the broadcast go through with the servers
+/// checking a bearer token (a wrong or missing one would fail the run).
+#[test]
+fn grpc_with_a_token() {
+    let args = [
+        "bench",
+        "transport",
+        "--transport",
+        "grpc",
+        "--batch",
+        "4",
+        "--seconds",
+        "0.1",
+        "--token",
+        "--json",
+    ];
+    let v = last_json("grpc --token", orchestrator(&args));
+    assert!(v["round_trip"][0]["n"].as_u64().unwrap() > 0);
+    assert_eq!(v["weights"][0]["n"], 30);
+}
+
 #[test]
 fn bad_arguments_are_named() {
     let out = orchestrator(&["bench", "transport", "--seconds", "0"]);

@@ -22,6 +22,7 @@ use roam_proto::transport::{
     ActionClient, CancellationToken, TransportConfig, TransportKind, WeightsPublisher, WeightsSource, inproc,
 };
 use roam_proto::validate::{Limits, RejectCounters};
+use roam_telemetry::Token;
 use serde::Serialize;
 
 use crate::cli::BenchTransportArgs;
@@ -121,6 +122,7 @@ fn round_trip(
     policy: &str,
     hidden: &[usize],
     seconds: f64,
+    token: Option<&Token>,
 ) -> anyhow::Result<RoundTrip> {
     let counters = Arc::new(RejectCounters::default());
     let stats = Arc::new(InferenceStats::new(counters.clone()));
@@ -145,14 +147,19 @@ fn round_trip(
             Box::new(ep)
         }
         TransportKind::Grpc => {
-            let (ep, addr) =
-                grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone(), None)?;
+            let (ep, addr) = grpc::serve_inference(
+                "127.0.0.1:0",
+                limits(),
+                counters.clone(),
+                stop.clone(),
+                token.cloned(),
+            )?;
             for i in 0..clients {
                 actors.push(Box::new(GrpcActionClient::connect(
                     &addr.to_string(),
                     i as u32,
                     Duration::from_secs(10),
-                    None,
+                    token,
                 )?));
             }
             Box::new(ep)
@@ -257,7 +264,12 @@ fn raw_forward(policy: &str, hidden: &[usize], batch: usize, seconds: f64) -> an
 type WeightsEnds = (Box<dyn WeightsPublisher>, Box<dyn WeightsSource>, Option<Box<dyn Send>>);
 
 /// Publish → received-and-validated latency of one full weight set, `reps` times.
-fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<Broadcast> {
+fn broadcast(
+    kind: TransportKind,
+    floats: usize,
+    reps: usize,
+    token: Option<&Token>,
+) -> anyhow::Result<Broadcast> {
     let counters = Arc::new(RejectCounters::default());
     let stop = CancellationToken::new();
     let mut l = limits();
@@ -274,8 +286,8 @@ fn broadcast(kind: TransportKind, floats: usize, reps: usize) -> anyhow::Result<
         }
         TransportKind::Grpc => {
             let (src, p, addr) =
-                grpc::serve_learner("127.0.0.1:0", l, counters.clone(), 4, stop.clone(), None)?;
-            let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone(), None)?;
+                grpc::serve_learner("127.0.0.1:0", l, counters.clone(), 4, stop.clone(), token.cloned())?;
+            let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone(), token)?;
             (Box::new(p), Box::new(s), Some(Box::new(src)))
         }
     };
@@ -328,6 +340,8 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     }
     let hidden = args.hidden.clone();
     make_policy(&args.policy, &hidden)?;
+    let token =
+        args.token.then(|| Token::parse("bench-token_0123456789abcdef", "--token").expect("a valid token"));
     let floats = actor_params(&hidden);
     let kinds = match args.transport {
         Some(k) => vec![k],
@@ -341,8 +355,10 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
         weights: Vec::new(),
     };
     println!(
-        "inference round trip, {} actor thread(s), policy {} ({OBS_DIM} -> {ACT_DIM})",
-        args.clients, args.policy
+        "inference round trip, {} actor thread(s), policy {} ({OBS_DIM} -> {ACT_DIM}){}",
+        args.clients,
+        args.policy,
+        if token.is_some() { ", gRPC with a bearer token" } else { "" }
     );
     println!(
         "{:<8} {:>6} {:>10} {:>10} {:>10} {:>12} {:>12}",
@@ -350,7 +366,7 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     );
     for &k in &kinds {
         for &b in &batches {
-            let r = round_trip(k, b, args.clients, &args.policy, &hidden, args.seconds)
+            let r = round_trip(k, b, args.clients, &args.policy, &hidden, args.seconds, token.as_ref())
                 .with_context(|| format!("round trip over {k} at batch {b}"))?;
             println!(
                 "{:<8} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>12.0} {:>12.0}",
@@ -362,7 +378,8 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     println!("raw forward at batch 64: {:.0} rows/s", report.raw_forward_rows_per_s_batch64);
     println!("weight broadcast, {floats} floats (actor network {:?})", actor_dims(&hidden));
     for &k in &kinds {
-        let w = broadcast(k, floats, 30).with_context(|| format!("weight broadcast over {k}"))?;
+        let w =
+            broadcast(k, floats, 30, token.as_ref()).with_context(|| format!("weight broadcast over {k}"))?;
         println!("{:<8} p50 {:>9.1} us  p99 {:>9.1} us  (n = {})", w.transport, w.p50_us, w.p99_us, w.n);
         report.weights.push(w);
     }
