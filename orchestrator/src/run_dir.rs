@@ -244,6 +244,50 @@ impl RunDir {
         }
         Ok(deleted)
     }
+
+    /// Where the run stands, from its files: the last row of `episodes.csv` (env step,
+    /// episode count, sliding-50 success rate) and `checkpoints/latest`. `None` when
+    /// no episode has been written yet or the file is not one of the learner's.
+    pub fn summary(&self) -> Option<RunSummary> {
+        let text = std::fs::read_to_string(self.episodes_csv_path()).ok()?;
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next()?.split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name);
+        let (step, episode, rate) = (col("env_step")?, col("episode")?, col("success_rate_50")?);
+        let last: Vec<&str> = lines.rfind(|l| !l.trim().is_empty())?.split(',').collect();
+        Some(RunSummary {
+            env_steps: last.get(step)?.parse().ok()?,
+            episodes: last.get(episode)?.parse().ok()?,
+            success_rate_50: last.get(rate)?.parse().ok()?,
+            checkpoint: self.latest_checkpoint().ok().flatten().map(|(_, p)| p),
+        })
+    }
+}
+
+/// The headline of a run (see [`RunDir::summary`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    pub env_steps: u64,
+    pub episodes: u64,
+    /// Successes over the last 50 episodes, 0..=1.
+    pub success_rate_50: f64,
+    pub checkpoint: Option<PathBuf>,
+}
+
+impl std::fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} episodes (the last ended at env step {}), success {:.0} % over the last 50",
+            self.episodes,
+            self.env_steps,
+            100.0 * self.success_rate_50
+        )?;
+        match &self.checkpoint {
+            Some(p) => write!(f, ", final checkpoint {}", p.display()),
+            None => write!(f, ", no checkpoint"),
+        }
+    }
 }
 
 fn validate_name(name: &str) -> Result<(), RunDirError> {
@@ -436,6 +480,33 @@ mod tests {
         let p = std::env::temp_dir().join(format!("roam-rundir-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
         p
+    }
+
+    #[test]
+    fn summary_from_the_last_episode_row_and_latest() {
+        let base = tmp("summary");
+        let run = RunDir::create(&base, Some("s")).unwrap();
+        assert_eq!(run.summary(), None, "no episodes.csv yet");
+        std::fs::write(
+            run.episodes_csv_path(),
+            "env_step,actor,episode,return,length,outcome,success_rate_50,policy_version,wall_time_s\n\
+             187,0,1,-116.1,187,collision,0.0000,0,0.001\n\
+             300032,1,2951,95.2,88,success,0.9200,11838,310.2\n",
+        )
+        .unwrap();
+        std::fs::write(run.checkpoint_path(11838), b"").unwrap();
+        run.set_latest(11838).unwrap();
+        let s = run.summary().unwrap();
+        assert_eq!((s.env_steps, s.episodes, s.success_rate_50), (300_032, 2951, 0.92));
+        assert_eq!(s.checkpoint, Some(run.checkpoint_path(11838)));
+        let text = s.to_string();
+        assert!(
+            text.starts_with(
+                "2951 episodes (the last ended at env step 300032), success 92 % over the last 50"
+            ),
+            "{text}"
+        );
+        std::fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

@@ -180,6 +180,7 @@ pub fn run(args: UpArgs) -> Result<()> {
     let progress_every = Duration::from_millis(cfg.up.progress_every_ms);
     let run_dir_text = run_path.display().to_string();
 
+    let started = Instant::now();
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let outcome = rt.block_on(async move {
         let shutdown = CancellationToken::new();
@@ -244,6 +245,12 @@ pub fn run(args: UpArgs) -> Result<()> {
         }
         StopReason::Requested => tracing::info!("up: stopped on request; run in {}", run_path.display()),
         StopReason::AllExited => tracing::info!("up: every child exited; run in {}", run_path.display()),
+    }
+    // The headline, from the run's own files (what the learner wrote last).
+    let elapsed = started.elapsed().as_secs_f64();
+    match run_dir.summary() {
+        Some(s) => tracing::info!("up: {s}; {elapsed:.0} s"),
+        None => tracing::info!("up: no episode finished; {elapsed:.0} s"),
     }
     println!("{}", serde_json::to_string(&serde_json::json!({ "run_dir": run_path, "report": report }))?);
     Ok(())
