@@ -15,6 +15,7 @@
 use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::{ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::process::{Child, Command};
@@ -38,6 +39,32 @@ impl HealthCheck {
     }
 }
 
+/// Ports chosen for a child and kept bound until the moment it is first started, so
+/// that no other process on the host can take them in between: `up` chooses every
+/// child's ports before starting the first one, and the children start one after
+/// another over seconds. The sockets are bound but not listening (a connection to
+/// a child that has not started yet is refused at once, as without the hold) and
+/// close-on-exec; released (closed) right before the spawn, and the child binds the
+/// ports itself.
+#[derive(Debug, Clone, Default)]
+pub struct PortHold(Arc<Mutex<Vec<tokio::net::TcpSocket>>>);
+
+impl PortHold {
+    pub fn new(sockets: Vec<tokio::net::TcpSocket>) -> Self {
+        PortHold(Arc::new(Mutex::new(sockets)))
+    }
+
+    /// Closes the held sockets (idempotent).
+    pub fn release(&self) {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+
+    /// How many sockets are still held.
+    pub fn held(&self) -> usize {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+}
+
 /// A child process to run and keep running.
 #[derive(Debug, Clone)]
 pub struct ChildSpec {
@@ -54,6 +81,8 @@ pub struct ChildSpec {
     pub restart: RestartPolicy,
     /// Whether the run ends when this child exits for good (the learner).
     pub critical: bool,
+    /// Ports reserved for the child until its first start.
+    pub ports: PortHold,
 }
 
 impl ChildSpec {
@@ -68,7 +97,13 @@ impl ChildSpec {
             health: HealthCheck::None,
             restart: RestartPolicy::on_failure(),
             critical: false,
+            ports: PortHold::default(),
         }
+    }
+
+    pub fn holding(mut self, ports: PortHold) -> Self {
+        self.ports = ports;
+        self
     }
 
     pub fn args<I, S>(mut self, args: I) -> Self
@@ -125,6 +160,8 @@ pub(crate) fn spawn(spec: &ChildSpec) -> std::io::Result<Child> {
             Ok(())
         });
     }
+    // The child binds the ports held for it: close them at the last moment.
+    spec.ports.release();
     cmd.spawn()
 }
 

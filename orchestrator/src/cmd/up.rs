@@ -21,13 +21,17 @@
 //! Ports: a child address with port 0 (`metrics.learner_addr`, `metrics.inference_addr`,
 //! `metrics.actor_base_port = 0`, `transport.inference_addr`, `transport.learner_addr`)
 //! is replaced by a free port chosen here and written into the resolved config, so
-//! parallel runs (tests) need not coordinate. Fixed ports are checked up front: one
+//! parallel runs (tests) need not coordinate. Each chosen port stays bound by `up`
+//! until its child starts ([`crate::child::PortHold`]): otherwise another process
+//! (a parallel `up` choosing its own ports) could take it in the seconds before. Fixed ports are checked up front: one
 //! already in use is an error naming the key, before any child starts.
 
 use std::net::{SocketAddr, TcpListener};
+
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::net::TcpSocket;
 
 use anyhow::{Context, Result, bail};
 use roam_proto::transport::TransportKind;
@@ -37,7 +41,7 @@ use roam_telemetry::{
 };
 
 use crate::backoff::{Backoff, RestartPolicy};
-use crate::child::{ChildSpec, HealthCheck};
+use crate::child::{ChildSpec, HealthCheck, PortHold};
 use crate::cli::UpArgs;
 use crate::config::Config;
 use crate::progress::{Progress, ProgressTracker, format_progress};
@@ -92,7 +96,7 @@ pub fn run(args: UpArgs) -> Result<()> {
         // unrelated runs.
         cfg.transport.shm.prefix = Some(format!("{}_", cfg.transport.shm.run));
     }
-    let actor_ports = assign_ports(&mut cfg)?;
+    let mut ports = assign_ports(&mut cfg)?;
     let actors = cfg.up.actors;
     let metrics_addr: SocketAddr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
 
@@ -108,38 +112,51 @@ pub fn run(args: UpArgs) -> Result<()> {
     let config_arg = config_path.display().to_string();
     let mut specs = Vec::with_capacity(actors + 2);
     let mut targets = Vec::with_capacity(actors + 2);
-    let mut add =
-        |name: String, role: &str, metrics: &str, role_args: Vec<String>, restart: RestartPolicy| {
-            let args: Vec<String> = if args.dummy_roles {
-                let port = metrics.rsplit_once(':').map(|(_, p)| p.to_owned()).unwrap_or_default();
-                let mut a = vec!["dummy-child".into(), "--port".into(), port, "--name".into(), name.clone()];
-                if role == "learner" {
-                    a.extend(args.dummy_learner_arg.iter().cloned());
-                }
-                a
-            } else {
-                let mut a = vec![role.to_owned(), "--config".into(), config_arg.clone()];
-                a.extend(role_args);
-                a.extend(["--metrics-addr".into(), metrics.to_owned()]);
-                a
-            };
-            targets.push(Target::new(role, name.clone(), format!("http://{metrics}/metrics")));
-            specs.push(
-                ChildSpec::new(name, role, &exe)
-                    .args(args)
-                    .health(HealthCheck::Http {
-                        url: format!("http://{metrics}/healthz"),
-                        timeout: Duration::from_millis(cfg.up.health_timeout_ms),
-                    })
-                    .restart(restart)
-                    .critical(role == "learner"),
-            );
+    let mut add = |name: String,
+                   role: &str,
+                   metrics: &str,
+                   role_args: Vec<String>,
+                   restart: RestartPolicy,
+                   hold: Vec<TcpSocket>| {
+        let args: Vec<String> = if args.dummy_roles {
+            let port = metrics.rsplit_once(':').map(|(_, p)| p.to_owned()).unwrap_or_default();
+            let mut a = vec!["dummy-child".into(), "--port".into(), port, "--name".into(), name.clone()];
+            if role == "learner" {
+                a.extend(args.dummy_learner_arg.iter().cloned());
+            }
+            a
+        } else {
+            let mut a = vec![role.to_owned(), "--config".into(), config_arg.clone()];
+            a.extend(role_args);
+            a.extend(["--metrics-addr".into(), metrics.to_owned()]);
+            a
         };
+        targets.push(Target::new(role, name.clone(), format!("http://{metrics}/metrics")));
+        specs.push(
+            ChildSpec::new(name, role, &exe)
+                .args(args)
+                .health(HealthCheck::Http {
+                    url: format!("http://{metrics}/healthz"),
+                    timeout: Duration::from_millis(cfg.up.health_timeout_ms),
+                })
+                .restart(restart)
+                .critical(role == "learner")
+                .holding(PortHold::new(hold)),
+        );
+    };
     let mut learner_args = vec!["--run-dir".to_owned(), run_path.display().to_string()];
     if args.resume {
         learner_args.push("--resume".into());
     }
-    add("learner".into(), "learner", &cfg.metrics.learner_addr, learner_args, RestartPolicy::never());
+    let learner_hold = std::mem::take(&mut ports.learner);
+    add(
+        "learner".into(),
+        "learner",
+        &cfg.metrics.learner_addr,
+        learner_args,
+        RestartPolicy::never(),
+        learner_hold,
+    );
     add(
         "inference".into(),
         "inference",
@@ -148,9 +165,11 @@ pub fn run(args: UpArgs) -> Result<()> {
         // A crash (non-zero exit, a signal) is restarted; a clean exit means the learner
         // finished (the weights stream ended) or someone stopped it on purpose.
         RestartPolicy::on_failure().with_backoff(backoff),
+        std::mem::take(&mut ports.inference),
     );
+    let mut actor_holds = std::mem::take(&mut ports.actor_holds).into_iter();
     for i in 0..actors {
-        let addr = actor_metrics_addr(&cfg, &actor_ports, i);
+        let addr = actor_metrics_addr(&cfg, &ports.actors, i);
         add(
             format!("actor-{i}"),
             "actor",
@@ -158,6 +177,7 @@ pub fn run(args: UpArgs) -> Result<()> {
             vec!["--id".into(), i.to_string()],
             // As inference: an actor exits 0 only when the learner is gone (or on SIGTERM).
             RestartPolicy::on_failure().with_backoff(backoff),
+            actor_holds.next().into_iter().collect(),
         );
     }
 
@@ -275,8 +295,22 @@ fn parse_addr(key: &str, value: &str) -> Result<SocketAddr> {
     value.parse().with_context(|| format!("`{key}` = {value:?}: expected IP:PORT, e.g. 127.0.0.1:9464"))
 }
 
-fn free_port(ip: std::net::IpAddr) -> Result<u16> {
-    Ok(TcpListener::bind((ip, 0)).context("finding a free port")?.local_addr()?.port())
+/// A free port on `ip`, kept bound (see [`PortHold`]) until the child that uses it starts.
+fn reserve_port(ip: std::net::IpAddr) -> Result<(u16, TcpSocket)> {
+    let socket = if ip.is_ipv4() { TcpSocket::new_v4() } else { TcpSocket::new_v6() }
+        .context("finding a free port")?;
+    socket.bind(SocketAddr::new(ip, 0)).context("finding a free port")?;
+    Ok((socket.local_addr()?.port(), socket))
+}
+
+/// The ports [`assign_ports`] chose, held per child until it starts.
+#[derive(Debug, Default)]
+struct AssignedPorts {
+    /// Actor i's metrics port, when `metrics.actor_base_port` = 0.
+    actors: Vec<u16>,
+    learner: Vec<TcpSocket>,
+    inference: Vec<TcpSocket>,
+    actor_holds: Vec<TcpSocket>,
 }
 
 /// Fails with the key's name if `addr` cannot be bound now (in use, or not local).
@@ -286,28 +320,36 @@ fn check_free(key: &str, addr: SocketAddr) -> Result<()> {
     })
 }
 
-/// Port 0 → a free port; fixed ports → checked free. Covers every address a child
-/// binds. Returns the actors' metrics ports when `metrics.actor_base_port` = 0 (one
-/// free port each; each actor is told its own with `--metrics-addr`), else empty.
-fn assign_ports(cfg: &mut Config) -> Result<Vec<u16>> {
-    fn fix(key: &str, value: &mut String) -> Result<()> {
+/// Port 0 → a free port, held until its child starts; fixed ports → checked free.
+/// Covers every address a child binds. With `metrics.actor_base_port` = 0 each actor
+/// gets a free metrics port of its own (told with `--metrics-addr`).
+fn assign_ports(cfg: &mut Config) -> Result<AssignedPorts> {
+    fn fix(key: &str, value: &mut String, holds: &mut Vec<TcpSocket>) -> Result<()> {
         let mut addr = parse_addr(key, value)?;
         if addr.port() == 0 {
-            addr.set_port(free_port(addr.ip())?);
+            let (port, hold) = reserve_port(addr.ip())?;
+            addr.set_port(port);
+            holds.push(hold);
             *value = addr.to_string();
         } else {
             check_free(key, addr)?;
         }
         Ok(())
     }
-    fix("metrics.learner_addr", &mut cfg.metrics.learner_addr)?;
-    fix("metrics.inference_addr", &mut cfg.metrics.inference_addr)?;
-    fix("transport.learner_addr", &mut cfg.transport.learner_addr)?;
-    fix("transport.inference_addr", &mut cfg.transport.inference_addr)?;
+    let mut a = AssignedPorts::default();
+    fix("metrics.learner_addr", &mut cfg.metrics.learner_addr, &mut a.learner)?;
+    fix("metrics.inference_addr", &mut cfg.metrics.inference_addr, &mut a.inference)?;
+    fix("transport.learner_addr", &mut cfg.transport.learner_addr, &mut a.learner)?;
+    fix("transport.inference_addr", &mut cfg.transport.inference_addr, &mut a.inference)?;
     let metrics: SocketAddr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
     check_free("metrics.addr", metrics)?;
     if cfg.metrics.actor_base_port == 0 {
-        return (0..cfg.up.actors).map(|_| free_port(metrics.ip())).collect();
+        for _ in 0..cfg.up.actors {
+            let (port, hold) = reserve_port(metrics.ip())?;
+            a.actors.push(port);
+            a.actor_holds.push(hold);
+        }
+        return Ok(a);
     }
     for i in 0..cfg.up.actors {
         let port = u16::try_from(cfg.metrics.actor_base_port as usize + i).with_context(|| {
@@ -316,7 +358,7 @@ fn assign_ports(cfg: &mut Config) -> Result<Vec<u16>> {
         let addr = SocketAddr::new(metrics.ip(), port);
         check_free(&format!("metrics.actor_base_port (+{i}, actor {i})"), addr)?;
     }
-    Ok(Vec::new())
+    Ok(a)
 }
 
 /// The metrics address of actor `i`: `assigned[i]` when ports were assigned, else
@@ -438,12 +480,21 @@ mod tests {
             ],
         )
         .unwrap();
-        let ports = assign_ports(&mut cfg).unwrap();
+        let assigned = assign_ports(&mut cfg).unwrap();
         assert!(!cfg.metrics.learner_addr.ends_with(":0"), "{}", cfg.metrics.learner_addr);
         assert!(!cfg.transport.inference_addr.ends_with(":0"), "{}", cfg.transport.inference_addr);
+        let ports = &assigned.actors;
         assert_eq!(ports.len(), 3);
         assert!(ports.iter().all(|&p| p != 0));
-        assert!(actor_metrics_addr(&cfg, &ports, 2).ends_with(&format!(":{}", ports[2])));
+        assert!(actor_metrics_addr(&cfg, ports, 2).ends_with(&format!(":{}", ports[2])));
+        // Held until each child starts: nobody else can bind them meanwhile.
+        assert_eq!((assigned.learner.len(), assigned.inference.len(), assigned.actor_holds.len()), (2, 2, 3));
+        let learner_addr: SocketAddr = cfg.transport.learner_addr.parse().unwrap();
+        assert!(TcpListener::bind(learner_addr).is_err(), "the learner's port is held");
+        let hold = PortHold::new(assigned.learner);
+        hold.release();
+        assert_eq!(hold.held(), 0);
+        TcpListener::bind(learner_addr).expect("released for the learner");
 
         let held = TcpListener::bind("127.0.0.1:0").unwrap();
         let port = held.local_addr().unwrap().port();
