@@ -20,7 +20,7 @@ pub enum Command {
     Bench(BenchArgs),
     /// Train in one process: env + algorithm + replay, periodic evaluation, CSV run directory.
     Train(TrainArgs),
-    /// The paper's experiments, one command each (tracking, table1, table2, baseline).
+    /// The paper's experiments, one command each (tracking, table1, table2, baseline, nmf, pomdp, prm).
     Experiment(crate::experiments::ExperimentArgs),
     /// Test-only: a stand-in child process for the supervisor's tests.
     #[command(hide = true)]
