@@ -649,6 +649,7 @@ impl GrpcWeightsSource {
         rt.spawn(async move {
             let mut have = 0u64;
             let mut backoff = Duration::from_millis(50);
+            let mut last_refusal = None;
             while !stop2.is_cancelled() {
                 let run = async {
                     let ch = connect_channel(&addr, Duration::from_secs(2)).await?;
@@ -669,7 +670,18 @@ impl GrpcWeightsSource {
                 };
                 tokio::select! {
                     _ = stop2.cancelled() => break,
-                    r = run => if let Err(e) = r { tracing::debug!("weights stream: {e}") },
+                    r = run => match r {
+                        // A refused token does not heal by retrying: say so (every 30 s),
+                        // or the server would serve its initial weights in silence.
+                        Err(TransportError::Rejected(ref why)) if why.reason == RejectReason::Unauthenticated => {
+                            if last_refusal.is_none_or(|t: std::time::Instant| t.elapsed() >= Duration::from_secs(30)) {
+                                last_refusal = Some(std::time::Instant::now());
+                                tracing::warn!(addr = %addr, "weights stream refused by the learner: {why}");
+                            }
+                        }
+                        Err(e) => tracing::debug!("weights stream: {e}"),
+                        Ok(()) => {}
+                    },
                 }
                 tokio::select! {
                     _ = stop2.cancelled() => break,
