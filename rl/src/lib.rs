@@ -2,8 +2,11 @@
 //!
 //! Pure computation, no I/O except explicit checkpoint load/save: the MLP engine
 //! (`nn`), the algorithms of the paper (TD3, DDPG, Double DQN), replay with a
-//! samples-per-insert rate limiter, exploration noise, and laser-state reduction.
+//! samples-per-insert rate limiter, exploration noise, and laser-state reduction;
+//! and the on-policy estimators of the paper's background (`advantage`: GAE, PPO's
+//! clipped and dual-clip objectives, V-trace).
 
+pub mod advantage;
 pub mod agent;
 pub mod checkpoint;
 pub mod ddpg;
