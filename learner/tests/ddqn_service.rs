@@ -7,6 +7,8 @@
 //! second learner resumes from the checkpoint. A second test checks that an off-grid
 //! batch never reaches the replay while an on-grid one does.
 
+mod common;
+
 use std::sync::Arc;
 
 use roam_actor::{ActorConfig, ActorParams, Exploration};
@@ -222,17 +224,8 @@ fn off_grid_batches_never_reach_the_replay() {
     let dir = std::env::temp_dir().join(format!("roam-learner-ddqn-bad-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let (od, ad) = (4, 2);
-    let limits = Limits { max_actors: 2, ..Limits::new(od, ad) };
-    let counters = Arc::new(RejectCounters::default());
-    let mut hub = InprocHub::new(limits, counters.clone(), 8);
-    let mut reg = Registry::default();
-    let lm = LearnerMetrics::register(&mut reg);
-    let lt = LearnerTransport {
-        source: Box::new(hub.transition_source.take().unwrap()),
-        publisher: Box::new(hub.weights_publisher.take().unwrap()),
-        rejected: counters.clone(),
-    };
-    let mut sink = hub.transitions.sink();
+    let (fed, lt) = common::hand_fed(od, ad);
+    let (mut sink, counters, lm, reg) = (fed.sink, fed.counters, fed.metrics, fed.registry);
     // bins = 3: values -1, 0, 1. Between two bins, just past the tolerance, and on
     // the grid except for one row.
     let mut one_bad_row = batch(4, od, &[1.0, -1.0], 2);

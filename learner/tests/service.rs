@@ -5,6 +5,8 @@
 //! feeds bad batches and checks that none reaches the replay; a third resumes a
 //! "killed" learner from its periodic replay save.
 
+mod common;
+
 use std::sync::Arc;
 
 use roam_actor::{ActorConfig, ActorParams};
@@ -168,18 +170,10 @@ fn bad_batches_never_reach_the_replay() {
     let dir = std::env::temp_dir().join(format!("roam-learner-bad-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let (od, ad) = (4, 2);
+    let (fed, lt) = common::hand_fed(od, ad);
+    let (mut sink, counters, lm, reg) = (fed.sink, fed.counters, fed.metrics, fed.registry);
     let limits = Limits { max_actors: 2, ..Limits::new(od, ad) };
-    let counters = Arc::new(RejectCounters::default());
-    let mut hub = InprocHub::new(limits, counters.clone(), 8);
-    let mut reg = Registry::default();
-    let lm = LearnerMetrics::register(&mut reg);
-    let lt = LearnerTransport {
-        source: Box::new(hub.transition_source.take().unwrap()),
-        publisher: Box::new(hub.weights_publisher.take().unwrap()),
-        rejected: counters.clone(),
-    };
     let good = |n: usize, seq: u64| batch(od, ad, n, seq);
-    let mut sink = hub.transitions.sink();
     let mut wrong_dim = good(3, 0);
     wrong_dim.obs.pop();
     let mut nan = good(3, 1);
@@ -234,30 +228,22 @@ fn batch(od: usize, ad: usize, n: usize, seq: u64) -> pb::TransitionBatch {
     }
 }
 
-/// A learner fed by hand from the test thread over the in-process transport.
-struct HandFed {
+/// A learner fed by hand from the test thread, running on its own thread.
+struct FedRun {
     sink: roam_proto::transport::inproc::InprocTransitionSink,
     learner: std::thread::JoinHandle<Result<roam_learner::LearnerReport, roam_learner::LearnerError>>,
     seq: u64,
 }
 
-impl HandFed {
+impl FedRun {
     fn start(p: LearnerParams, od: usize, ad: usize) -> Self {
-        let limits = Limits { max_actors: 2, ..Limits::new(od, ad) };
-        let counters = Arc::new(RejectCounters::default());
-        let mut hub = InprocHub::new(limits, counters.clone(), 8);
-        let lt = LearnerTransport {
-            source: Box::new(hub.transition_source.take().unwrap()),
-            publisher: Box::new(hub.weights_publisher.take().unwrap()),
-            rejected: counters,
-        };
-        let sink = hub.transitions.sink();
-        let lm = LearnerMetrics::register(&mut Registry::default());
+        let (fed, lt) = common::hand_fed(od, ad);
+        let (sink, metrics, hub) = (fed.sink, fed.metrics, fed.hub);
         let learner = std::thread::spawn(move || {
             let _hub = hub; // the other ends stay open while the learner runs
-            roam_learner::run(&p, Box::new(td3(od, ad)), lt, lm, CancellationToken::new())
+            roam_learner::run(&p, Box::new(td3(od, ad)), lt, metrics, CancellationToken::new())
         });
-        HandFed { sink, learner, seq: 0 }
+        FedRun { sink, learner, seq: 0 }
     }
     fn feed(&mut self, od: usize, ad: usize, transitions: usize) {
         for _ in 0..transitions / 50 {
@@ -279,7 +265,7 @@ fn a_killed_learner_resumes_with_its_periodic_replay() {
     p.rate.min_size = 100;
 
     // Run 1: a periodic save appears while the run goes on; keep a copy of it.
-    let mut run = HandFed::start(p.clone(), od, ad);
+    let mut run = FedRun::start(p.clone(), od, ad);
     run.feed(od, ad, 1000);
     let t0 = std::time::Instant::now();
     while !replay_file.is_file() {
@@ -307,7 +293,7 @@ fn a_killed_learner_resumes_with_its_periodic_replay() {
     let mut p2 = params(&dir, 3500, Some(ck));
     p2.learner.checkpoint_every = 20;
     p2.rate.min_size = 100;
-    let mut run = HandFed::start(p2, od, ad);
+    let mut run = FedRun::start(p2, od, ad);
     run.feed(od, ad, 500);
     let r2 = run.learner.join().unwrap().unwrap();
     assert!(r2.finished && r2.env_steps == 3500, "{r2:?}");
