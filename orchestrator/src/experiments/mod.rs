@@ -173,6 +173,11 @@ pub struct TableArgs {
     pub json: bool,
 }
 
+/// Writes one output file of an experiment; the error names the file.
+pub(crate) fn write_file(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
 pub fn run(args: ExperimentArgs) -> Result<()> {
     match args.command {
         ExperimentCommand::Tracking(a) => run_tracking(a),

@@ -46,10 +46,7 @@ pub fn run(e: &NmfExperiment) -> Result<Vec<NmfRow>> {
     for r in &rows {
         csv += &format!("{},{},{}\n", r.features, r.nmf_error, r.min_pool_error);
     }
-    let w = |n: &str, t: &str| {
-        let p = e.out.join(n);
-        std::fs::write(&p, t).with_context(|| format!("writing {}", p.display()))
-    };
+    let w = |n: &str, t: &str| super::write_file(&e.out.join(n), t);
     w("nmf.csv", &csv)?;
     let pts = |f: fn(&NmfRow) -> f64| rows.iter().map(|r| (r.features as f64, f(r))).collect();
     let series =

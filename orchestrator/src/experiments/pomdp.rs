@@ -18,10 +18,7 @@ pub struct PomdpExperiment {
 pub fn run(e: &PomdpExperiment) -> Result<Study> {
     let s = run_study(&e.study).map_err(|x| anyhow::anyhow!("experiment pomdp: {x}"))?;
     std::fs::create_dir_all(&e.out).with_context(|| format!("creating {}", e.out.display()))?;
-    let w = |n: &str, t: &str| {
-        let p = e.out.join(n);
-        std::fs::write(&p, t).with_context(|| format!("writing {}", p.display()))
-    };
+    let w = |n: &str, t: &str| super::write_file(&e.out.join(n), t);
     let mut csv = String::from(
         "method,rank,dim,eps,bound,value_error,value_range,value_error_rel,bound_violations,tracked_steps,pz_error,\
          reward_error_rel,update_madds,error\n",

@@ -149,8 +149,6 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
         scene: cfg.env.scene,
         results: vec![row(&c.value_linkage), row(&c.straight_line)],
     };
-    let p = e.out.join("summary.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&report)?)
-        .with_context(|| format!("writing {}", p.display()))?;
+    super::write_file(&e.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
     Ok(report)
 }

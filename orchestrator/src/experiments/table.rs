@@ -167,10 +167,7 @@ pub fn run(spec_path: &Path, spec: &TableSpec, ov: &TableOverrides, out: &Path) 
             run_dir: dir.path().display().to_string(),
         });
     }
-    let write = |name: &str, text: &str| {
-        let p = out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
-    };
+    let write = |name: &str, text: &str| super::write_file(&out.join(name), text);
     write("curves.csv", &curves)?;
     let mut o = PlotOptions::new(&spec.title, "episode", "success rate (sliding 50 episodes)");
     o.y_range = Some((0.0, 1.0));

@@ -111,10 +111,6 @@ fn result(name: &str, e: &Evaluation) -> ControllerResult {
     }
 }
 
-fn write(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
-}
-
 /// Writes the figures (Figs. 12–17 of the paper) for the evaluated controllers.
 pub fn write_figures(out: &Path, runs: &[(&str, &Evaluation)]) -> Result<()> {
     let pick = |e: &Evaluation, f: fn(&roam_sim::tracking::TrackingSample) -> (f64, f64)| {
@@ -126,7 +122,7 @@ pub fn write_figures(out: &Path, runs: &[(&str, &Evaluation)]) -> Result<()> {
     traj.extend(runs.iter().map(|(n, e)| Series::new(*n, pick(e, |s| (s.x, s.y)))));
     let mut o = PlotOptions::new("Trajectory vs reference (circle, disturbance)", "x [m]", "y [m]");
     o.equal_axes = true;
-    write(&out.join("trajectory.svg"), &line_plot(&traj, &o))?;
+    super::write_file(&out.join("trajectory.svg"), &line_plot(&traj, &o))?;
     // Figs. 14–17: errors over time.
     type Pick = fn(&roam_sim::tracking::TrackingSample) -> (f64, f64);
     let figs: [(&str, &str, &str, Pick); 4] = [
@@ -141,7 +137,7 @@ pub fn write_figures(out: &Path, runs: &[(&str, &Evaluation)]) -> Result<()> {
     ];
     for (file, title, y, f) in figs {
         let series: Vec<Series> = runs.iter().map(|(n, e)| Series::new(*n, pick(e, f))).collect();
-        write(&out.join(file), &line_plot(&series, &PlotOptions::new(title, "t [s]", y)))?;
+        super::write_file(&out.join(file), &line_plot(&series, &PlotOptions::new(title, "t [s]", y)))?;
     }
     Ok(())
 }
@@ -170,7 +166,7 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
     let name = cfg.algo.kind.as_str().to_uppercase();
     let runs = [(name.as_str(), &td3), ("PD", &pd), ("Kanayama", &kan)];
     for (n, e) in &runs {
-        write(&exp.out.join(format!("tracking_{}.csv", n.to_lowercase())), &to_csv(&e.samples))?;
+        super::write_file(&exp.out.join(format!("tracking_{}.csv", n.to_lowercase())), &to_csv(&e.samples))?;
     }
     write_figures(&exp.out, &runs)?;
     let report = TrackingReport {
@@ -183,7 +179,7 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
         results: runs.iter().map(|(n, e)| result(n, e)).collect(),
         out: exp.out.display().to_string(),
     };
-    write(&exp.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
+    super::write_file(&exp.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
     Ok(report)
 }
 
