@@ -13,8 +13,10 @@
 //! reaches the floor after as many of its episodes, i.e. K times sooner in steps.
 //! All actors run the same schedule (no Ape-X spread of ε: `actor.noise_sigma` and
 //! `actor.noise_spread` apply to TD3/DDPG only); they differ by their seeded RNGs.
-//! ε is not checkpointed on the actor: a restarted actor starts again at
-//! `epsilon_start` (about 75 episodes of extra exploration with the defaults).
+//! ε lives in the actor's process only; a restarted actor (or one of a resumed run)
+//! is told how many episodes its id already finished (`ActorParams::start_episodes`;
+//! `up` counts them in the run's `episodes.csv`) and continues the schedule from
+//! there ([`EpsilonGreedy::continuing`]) instead of restarting at `epsilon_start`.
 
 use rand::Rng;
 use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
@@ -38,6 +40,18 @@ pub struct EpsilonGreedy {
 
 impl EpsilonGreedy {
     pub fn new(grid: ActionGrid, schedule: EpsilonSchedule) -> Self {
+        EpsilonGreedy { grid, schedule }
+    }
+
+    /// As [`EpsilonGreedy::new`] after `episodes` episodes of the schedule.
+    pub fn continuing(grid: ActionGrid, mut schedule: EpsilonSchedule, episodes: u64) -> Self {
+        for _ in 0..episodes {
+            let before = schedule.epsilon();
+            schedule.end_episode();
+            if schedule.epsilon() == before {
+                break; // at the floor
+            }
+        }
         EpsilonGreedy { grid, schedule }
     }
 
@@ -96,6 +110,23 @@ mod tests {
         let cfg =
             DdqnConfig { epsilon_start: start, epsilon_decay: 0.5, epsilon_min: 0.1, ..Default::default() };
         EpsilonGreedy::new(ActionGrid::new(3, 2), EpsilonSchedule::new(&cfg))
+    }
+
+    #[test]
+    fn a_continuing_actor_resumes_the_schedule() {
+        let cfg = DdqnConfig::default(); // ε 1, × 0.96 per episode, floor
+        let grid = ActionGrid::new(3, 2);
+        let mut fresh = EpsilonGreedy::new(grid, EpsilonSchedule::new(&cfg));
+        for _ in 0..30 {
+            fresh.end_episode();
+        }
+        let continued = EpsilonGreedy::continuing(grid, EpsilonSchedule::new(&cfg), 30);
+        assert_eq!(continued.epsilon(), fresh.epsilon());
+        assert!((continued.epsilon() - 0.96f32.powi(30)).abs() < 1e-5);
+        // Far past the floor: the floor, and no billion-step loop.
+        let floor = EpsilonGreedy::continuing(grid, EpsilonSchedule::new(&cfg), u64::MAX);
+        assert_eq!(floor.epsilon(), cfg.epsilon_min);
+        assert_eq!(EpsilonGreedy::continuing(grid, EpsilonSchedule::new(&cfg), 0).epsilon(), 1.0);
     }
 
     #[test]

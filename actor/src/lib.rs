@@ -57,6 +57,10 @@ pub struct ActorParams {
     pub max_steps: u64,
     /// Gaussian noise (TD3/DDPG) or ε-greedy (Double DQN), from `algo.kind`.
     pub exploration: Exploration,
+    /// Episodes this actor id already finished in the run (a restarted actor, a
+    /// resumed run): its ε continues from there instead of `epsilon_start`, and it
+    /// skips the warm-up of random actions, which the run is past.
+    pub start_episodes: u64,
 }
 
 /// What the actor did.
@@ -148,13 +152,14 @@ pub fn run<E: Env>(
                     grid.act_dim()
                 )));
             }
-            Some(EpsilonGreedy::new(grid, schedule))
+            Some(EpsilonGreedy::continuing(grid, schedule, params.start_episodes))
         }
     };
     let mut rng = ChaCha8Rng::seed_from_u64(
         params.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(params.id as u64 + 1)),
     );
-    let random_steps = params.random_steps / params.actors.max(1) as u64;
+    let random_steps =
+        if params.start_episodes > 0 { 0 } else { params.random_steps / params.actors.max(1) as u64 };
     match &eps_greedy {
         None => tracing::info!(id = params.id, envs = k, obs_dim = od, sigma, random_steps, "actor starts"),
         Some(e) => tracing::info!(

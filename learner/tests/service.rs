@@ -100,6 +100,7 @@ fn service_run(
                 seed: 11,
                 max_steps: 0,
                 exploration: Default::default(),
+                start_episodes: 0,
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());

@@ -65,6 +65,23 @@ impl PortHold {
     }
 }
 
+/// Arguments computed each time the child is (re)started, appended after `args`
+/// (e.g. how far the run already got when an actor is restarted).
+#[derive(Clone)]
+pub struct LateArgs(Arc<dyn Fn() -> Vec<OsString> + Send + Sync>);
+
+impl LateArgs {
+    pub fn new(f: impl Fn() -> Vec<OsString> + Send + Sync + 'static) -> Self {
+        LateArgs(Arc::new(f))
+    }
+}
+
+impl std::fmt::Debug for LateArgs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LateArgs(..)")
+    }
+}
+
 /// A child process to run and keep running.
 #[derive(Debug, Clone)]
 pub struct ChildSpec {
@@ -83,6 +100,8 @@ pub struct ChildSpec {
     pub critical: bool,
     /// Ports reserved for the child until its first start.
     pub ports: PortHold,
+    /// Arguments computed at each start.
+    pub late_args: Option<LateArgs>,
 }
 
 impl ChildSpec {
@@ -98,7 +117,13 @@ impl ChildSpec {
             restart: RestartPolicy::on_failure(),
             critical: false,
             ports: PortHold::default(),
+            late_args: None,
         }
+    }
+
+    pub fn late_args(mut self, late: LateArgs) -> Self {
+        self.late_args = Some(late);
+        self
     }
 
     pub fn holding(mut self, ports: PortHold) -> Self {
@@ -139,7 +164,9 @@ impl ChildSpec {
 /// Starts the child in its own process group with a parent-death signal.
 pub(crate) fn spawn(spec: &ChildSpec) -> std::io::Result<Child> {
     let mut cmd = Command::new(&spec.program);
+    let late = spec.late_args.as_ref().map(|f| (f.0)()).unwrap_or_default();
     cmd.args(&spec.args)
+        .args(late)
         .envs(spec.env.iter().map(|(k, v)| (k, v)))
         .stdin(Stdio::null())
         .process_group(0)

@@ -216,6 +216,11 @@ pub struct RoleActorArgs {
     /// Actor id, 0..up.actors.
     #[arg(long)]
     pub id: u32,
+    /// Episodes this actor id already finished in the run (`up` passes the count of
+    /// its rows in episodes.csv when it restarts an actor or resumes a run): ε
+    /// continues from there and the random warm-up is skipped.
+    #[arg(long, default_value_t = 0)]
+    pub start_episodes: u64,
 }
 
 #[derive(Debug, Args)]

@@ -245,6 +245,16 @@ impl RunDir {
         Ok(deleted)
     }
 
+    /// Rows of `episodes.csv` reported by actor `id` (0 without the file): the
+    /// episodes that id finished in the run, as far as the learner got them.
+    pub fn episodes_of_actor(&self, id: u32) -> u64 {
+        let Ok(text) = std::fs::read_to_string(self.episodes_csv_path()) else { return 0 };
+        let mut lines = text.lines();
+        let Some(col) = lines.next().and_then(|h| h.split(',').position(|c| c == "actor")) else { return 0 };
+        let id = id.to_string();
+        lines.filter(|l| l.split(',').nth(col) == Some(id.as_str())).count() as u64
+    }
+
     /// Where the run stands, from its files: the last row of `episodes.csv` (env step,
     /// episode count, sliding-50 success rate) and `checkpoints/latest`. `None` when
     /// no episode has been written yet or the file is not one of the learner's.
@@ -498,6 +508,7 @@ mod tests {
         run.set_latest(11838).unwrap();
         let s = run.summary().unwrap();
         assert_eq!((s.env_steps, s.episodes, s.success_rate_50), (300_032, 2951, 0.92));
+        assert_eq!((run.episodes_of_actor(0), run.episodes_of_actor(1), run.episodes_of_actor(2)), (1, 1, 0));
         assert_eq!(s.checkpoint, Some(run.checkpoint_path(11838)));
         let text = s.to_string();
         assert!(

@@ -10,7 +10,8 @@
 //!   from the first 50 episodes to the last 50, and `up` stops by itself at the
 //!   budget (the learner's final checkpoint written, nothing left running);
 //! - Double DQN (`algo.kind = ddqn`) runs through the whole service to its budget
-//!   with no message rejected;
+//!   with no message rejected, and an actor restarted after kill -9 continues its ε
+//!   schedule;
 //! - bad messages sent by hand to a learner and an inference server started on
 //!   their own are answered INVALID_ARGUMENT, counted by reason, and the replay
 //!   size does not move.
@@ -377,7 +378,27 @@ fn up_runs_double_dqn_to_its_budget_over_grpc() {
     let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
     const STEPS: u64 = 10_000;
     let mut run = start("ddqn", "grpc", 4, &["algo.kind=\"ddqn\"".into(), format!("run.steps={STEPS}")]);
-    run.wait_healthy();
+    let s = run.wait_healthy();
+    // kill -9 of actor 0 once it has episodes in the run: the restarted actor
+    // continues its ε schedule (ε < 1) instead of starting over at ε = 1.
+    let episodes_of_0 = |run: &Run| {
+        let csv = std::fs::read_to_string(run.run_dir.join("episodes.csv")).unwrap_or_default();
+        csv.lines().skip(1).filter(|l| l.split(',').nth(1) == Some("0")).count()
+    };
+    assert!(wait_until(LIMIT, || episodes_of_0(&run) >= 3), "actor 0 finishes episodes\n{}", run.log());
+    let victim = run.pid_of(&s, "actor-0");
+    signal(victim, libc::SIGKILL);
+    let restarted_epsilon = |log: &str| {
+        let starts: Vec<&str> =
+            log.lines().filter(|l| l.contains("actor starts (ε-greedy)") && l.contains("id=0")).collect();
+        (starts.len() >= 2).then(|| {
+            let e = starts.last().unwrap().split("epsilon=").nth(1).unwrap();
+            e.split_whitespace().next().unwrap().parse::<f32>().unwrap()
+        })
+    };
+    assert!(wait_until(LIMIT, || restarted_epsilon(&run.log()).is_some()), "actor 0 restarts\n{}", run.log());
+    let eps = restarted_epsilon(&run.log()).unwrap();
+    assert!(eps < 0.9, "the restarted actor's ε continues the schedule: {eps}\n{}", run.log());
     let mut rejected = 0.0f64;
     let mut updates = 0.0f64;
     // Scrape while it runs (the aggregate endpoint goes away with `up`).

@@ -269,6 +269,7 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         seed: cfg.run.seed.wrapping_add(7919 * args.id as u64),
         max_steps: 0,
         exploration: exploration(&cfg, &d),
+        start_episodes: args.start_episodes,
     };
     let k = cfg.actor.envs;
     let (cfg2, stop2) = (cfg.clone(), shutdown.clone());

@@ -41,7 +41,7 @@ use roam_telemetry::{
 };
 
 use crate::backoff::{Backoff, RestartPolicy};
-use crate::child::{ChildSpec, HealthCheck, PortHold};
+use crate::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
 use crate::cli::UpArgs;
 use crate::config::Config;
 use crate::progress::{Progress, ProgressTracker, format_progress};
@@ -179,6 +179,18 @@ pub fn run(args: UpArgs) -> Result<()> {
             RestartPolicy::on_failure().with_backoff(backoff),
             actor_holds.next().into_iter().collect(),
         );
+    }
+    // An actor (re)started into a run that is under way continues its id's ε
+    // schedule and skips the random warm-up: counted at each start from what the
+    // learner wrote to episodes.csv (a resumed run's earlier episodes included).
+    if !args.dummy_roles {
+        for spec in specs.iter_mut().filter(|s| s.role == "actor") {
+            let id: u32 = spec.name.trim_start_matches("actor-").parse().expect("actor-<i>");
+            let run = run_dir.clone();
+            spec.late_args = Some(LateArgs::new(move || {
+                vec!["--start-episodes".into(), run.episodes_of_actor(id).to_string().into()]
+            }));
+        }
     }
 
     tracing::info!(
