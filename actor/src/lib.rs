@@ -39,6 +39,11 @@ pub enum ActorError {
     Sim(#[from] roam_sim::SimError),
     #[error("transport: {0}")]
     Transport(#[from] TransportError),
+    /// The learner vanished without ending the run (`ActorParams::learner_may_restart`).
+    #[error(
+        "the learner went away without ending the run ({0}); exiting so that the supervisor restarts this actor once it is back"
+    )]
+    LearnerLost(TransportError),
 }
 
 /// Everything the actor needs besides its envs and transport.
@@ -61,6 +66,10 @@ pub struct ActorParams {
     /// resumed run): its ε continues from there instead of `epsilon_start`, and it
     /// skips the warm-up of random actions, which the run is past.
     pub start_episodes: u64,
+    /// A supervisor restarts a learner that crashed (`up` over gRPC): when the learner
+    /// vanishes without ending the run, fail (so the actor is restarted too, and
+    /// reconnects to the new learner) instead of stopping as if the run were over.
+    pub learner_may_restart: bool,
 }
 
 /// What the actor did.
@@ -88,7 +97,7 @@ fn outcome_pb(o: Outcome) -> (pb::EpisodeOutcome, &'static str) {
 fn peer_gone(e: &TransportError) -> bool {
     use roam_proto::tonic::Code;
     match e {
-        TransportError::Disconnected(_) => true,
+        TransportError::Disconnected(_) | TransportError::Finished(_) => true,
         TransportError::Status(s) => {
             matches!(s.code(), Code::Unavailable | Code::Cancelled | Code::Aborted)
                 || (s.code() == Code::Unknown && s.message().contains("transport error"))
@@ -275,8 +284,15 @@ pub fn run<E: Env>(
             }
             match pushed {
                 Ok(()) => {}
+                Err(e @ TransportError::Finished(_)) => {
+                    tracing::info!("actor {} stops: {e}", params.id);
+                    break;
+                }
+                Err(e) if peer_gone(&e) && params.learner_may_restart && !shutdown.is_cancelled() => {
+                    return Err(ActorError::LearnerLost(e));
+                }
                 Err(e) if shutdown.is_cancelled() || peer_gone(&e) => {
-                    // Shutdown, or the learner finished the run and closed the stream.
+                    // Shutdown, or the learner went away and takes the run with it.
                     tracing::info!("actor {} stops: {e}", params.id);
                     break;
                 }

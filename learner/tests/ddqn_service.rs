@@ -143,6 +143,7 @@ fn service_run(dir: &std::path::Path, steps: u64, resume: Option<std::path::Path
                 max_steps: 0,
                 exploration: Exploration::EpsilonGreedy { grid, schedule: EpsilonSchedule::new(&ddqn_cfg()) },
                 start_episodes: 0,
+                learner_may_restart: false,
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());

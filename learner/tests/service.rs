@@ -101,6 +101,7 @@ fn service_run(
                 max_steps: 0,
                 exploration: Default::default(),
                 start_episodes: 0,
+                learner_may_restart: false,
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());

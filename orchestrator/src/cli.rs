@@ -221,6 +221,11 @@ pub struct RoleActorArgs {
     /// continues from there and the random warm-up is skipped.
     #[arg(long, default_value_t = 0)]
     pub start_episodes: u64,
+    /// The supervisor restarts a crashed learner: if the learner vanishes without
+    /// ending the run, exit with an error (to be restarted and reconnect) instead of
+    /// stopping (`up` sets it over gRPC).
+    #[arg(long)]
+    pub learner_may_restart: bool,
 }
 
 #[derive(Debug, Args)]

@@ -5,7 +5,8 @@
 //!   learner updates and the policy version grow; the policy lag stays bounded;
 //!   SIGTERM ends the run with no process and no iceoryx2 file of the run left;
 //! - gRPC: kill -9 of an actor is repaired (restarted, counted in
-//!   `roam_process_restarts_total{role="actor"}`) and training continues;
+//!   `roam_process_restarts_total{role="actor"}`) and training continues; kill -9
+//!   of the learner too: it is restarted from its checkpoint and resumes;
 //! - learning: on Scene 1 with a short step budget the sliding success rate rises
 //!   from the first 50 episodes to the last 50, and `up` stops by itself at the
 //!   budget (the learner's final checkpoint written, nothing left running);
@@ -252,6 +253,39 @@ fn up_over_grpc_trains_survives_kill_9_of_an_actor_and_stops_clean() {
     // Training goes on after the restart.
     let now = figures(&run.metrics());
     wait_growth(&run, now);
+    run.stop();
+}
+
+/// A learner killed with SIGKILL is restarted from its last checkpoint (over gRPC):
+/// it resumes (its policy version continues past the checkpoint's), its actors are
+/// restarted to reconnect, and training goes on.
+#[test]
+fn up_over_grpc_restarts_a_killed_learner_from_its_checkpoint() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start("lrestart", "grpc", 6, &["learner.checkpoint_every=200".into()]);
+    let s = run.wait_healthy();
+    let latest = run.run_dir.join("checkpoints/latest");
+    assert!(wait_until(LIMIT, || latest.is_file()), "a first checkpoint\n{}", run.log());
+    let learned =
+        |m: &Samples| (m.max("roam_learner_env_steps", &[]).unwrap_or(0.0), figures(m).1, figures(m).2);
+    let before = learned(&run.metrics());
+    let victim = run.pid_of(&s, "learner");
+    signal(victim, libc::SIGKILL);
+    let ok = wait_until(LIMIT, || {
+        run.metrics().get("roam_process_restarts_total", &[("role", "learner")]).is_some_and(|v| v >= 1.0)
+    });
+    assert!(ok, "the learner's restart is counted\n{}", run.log());
+    let s = run.wait_healthy();
+    assert_ne!(run.pid_of(&s, "learner"), victim, "the learner runs again as a new process");
+    // Resumed, not restarted from scratch: the run's step count, updates and version
+    // all continue past what they were before the kill.
+    let mut now = before;
+    let grew = wait_until(LIMIT, || {
+        now = learned(&run.metrics());
+        now.0 > before.0 && now.1 > before.1 && now.2 > before.2
+    });
+    assert!(grew, "training continues after the restart: {before:?} -> {now:?}\n{}", run.log());
+    assert!(run.log().contains("resuming from checkpoint"), "the new learner resumed\n{}", run.log());
     run.stop();
 }
 

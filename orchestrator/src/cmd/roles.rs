@@ -270,6 +270,7 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         max_steps: 0,
         exploration: exploration(&cfg, &d),
         start_episodes: args.start_episodes,
+        learner_may_restart: args.learner_may_restart,
     };
     let k = cfg.actor.envs;
     let (cfg2, stop2) = (cfg.clone(), shutdown.clone());

@@ -34,7 +34,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tokio::net::TcpSocket;
 
 use anyhow::{Context, Result, bail};
-use roam_proto::transport::TransportKind;
+use roam_proto::transport::{Link, TransportKind};
 use roam_telemetry::{
     AggregateView, CancellationToken, MetricsServer, Registry, Samples, ServerConfig, SupervisorMetrics,
     Target, names,
@@ -144,19 +144,23 @@ pub fn run(args: UpArgs) -> Result<()> {
                 .holding(PortHold::new(hold)),
         );
     };
+    // Over gRPC a crashed learner is restarted from its last checkpoint (and replay
+    // save); its actors, told so, fail when it vanishes and are restarted to reconnect.
+    // Over shared memory a learner crash still ends the run (iceoryx2 gives the
+    // actors no sign of a vanished subscriber to act on).
+    let learner_restarts =
+        !args.dummy_roles && cfg.transport.kind_for(Link::Transitions) == TransportKind::Grpc;
     let mut learner_args = vec!["--run-dir".to_owned(), run_path.display().to_string()];
-    if args.resume {
+    if args.resume && !learner_restarts {
         learner_args.push("--resume".into());
     }
     let learner_hold = std::mem::take(&mut ports.learner);
-    add(
-        "learner".into(),
-        "learner",
-        &cfg.metrics.learner_addr,
-        learner_args,
-        RestartPolicy::never(),
-        learner_hold,
-    );
+    let learner_policy = if learner_restarts {
+        RestartPolicy::on_failure().with_backoff(backoff)
+    } else {
+        RestartPolicy::never()
+    };
+    add("learner".into(), "learner", &cfg.metrics.learner_addr, learner_args, learner_policy, learner_hold);
     add(
         "inference".into(),
         "inference",
@@ -174,7 +178,11 @@ pub fn run(args: UpArgs) -> Result<()> {
             format!("actor-{i}"),
             "actor",
             &addr,
-            vec!["--id".into(), i.to_string()],
+            [
+                vec!["--id".into(), i.to_string()],
+                learner_restarts.then(|| "--learner-may-restart".into()).into_iter().collect(),
+            ]
+            .concat(),
             // As inference: an actor exits 0 only when the learner is gone (or on SIGTERM).
             RestartPolicy::on_failure().with_backoff(backoff),
             actor_holds.next().into_iter().collect(),
@@ -183,6 +191,20 @@ pub fn run(args: UpArgs) -> Result<()> {
     // An actor (re)started into a run that is under way continues its id's ε
     // schedule and skips the random warm-up: counted at each start from what the
     // learner wrote to episodes.csv (a resumed run's earlier episodes included).
+    if learner_restarts {
+        // First start as asked (`--resume` or a new run); a restart continues from the
+        // checkpoint the crashed learner left.
+        let (resume, started) = (args.resume, Arc::new(std::sync::atomic::AtomicBool::new(false)));
+        let spec = specs.iter_mut().find(|s| s.role == "learner").expect("a learner");
+        spec.late_args = Some(LateArgs::new(move || {
+            let restart = started.swap(true, std::sync::atomic::Ordering::SeqCst);
+            match (restart, resume) {
+                (true, _) => vec!["--auto-resume".into()],
+                (false, true) => vec!["--resume".into()],
+                (false, false) => vec![],
+            }
+        }));
+    }
     if !args.dummy_roles {
         for spec in specs.iter_mut().filter(|s| s.role == "actor") {
             let id: u32 = spec.name.trim_start_matches("actor-").parse().expect("actor-<i>");

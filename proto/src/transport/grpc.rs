@@ -408,7 +408,15 @@ impl pb::learner_server::Learner for LearnerSvc {
         let mut inbound = req.into_inner();
         let mut summary = pb::PushSummary::default();
         let mut last_seq: Option<u64> = None;
-        while let Some(m) = inbound.message().await? {
+        // A learner that stops on purpose (its budget reached, SIGTERM) ends every Push
+        // stream with its summary, so actors can tell that from a learner that vanished
+        // (a broken connection): see `TransportError::Finished`.
+        loop {
+            let next = tokio::select! {
+                _ = self.stop.cancelled() => return Ok(Response::new(summary)),
+                m = inbound.message() => m?,
+            };
+            let Some(m) = next else { break };
             let check = validate::check_transition_batch(&m, &self.limits).and_then(|_| match last_seq {
                 Some(l) if m.seq <= l => Err(Rejection::new(
                     RejectReason::Version,
@@ -424,7 +432,9 @@ impl pb::learner_server::Learner for LearnerSvc {
             summary.transitions += m.count as u64;
             summary.episodes += m.episodes.len() as u64;
             // Awaiting the bounded queue is the back-pressure: HTTP/2 flow control stops the actor.
-            self.to_learner.send(m).await.map_err(|_| Status::unavailable("learner is stopping"))?;
+            if self.to_learner.send(m).await.is_err() {
+                return Ok(Response::new(summary)); // the learner stopped ingesting
+            }
         }
         Ok(Response::new(summary))
     }
@@ -579,7 +589,7 @@ impl GrpcTransitionSink {
         match self.call.take() {
             Some(call) => match self.rt.block_on(call) {
                 Ok(Err(s)) => from_status(s),
-                Ok(Ok(_)) => TransportError::Disconnected("learner ended the Push stream".into()),
+                Ok(Ok(_)) => TransportError::Finished("the learner ended the Push stream".into()),
                 Err(e) => TransportError::Other(format!("Push task: {e}")),
             },
             None => TransportError::Disconnected("Push stream already finished".into()),

@@ -81,6 +81,11 @@ pub enum TransportError {
     /// The peer went away (stream ended, channel closed, server gone).
     #[error("peer disconnected: {0}")]
     Disconnected(String),
+    /// The peer ended the exchange on purpose: the learner stopped (its budget reached,
+    /// or told to) and closed the Push stream with its summary — as opposed to
+    /// `Disconnected`, a peer that vanished.
+    #[error("peer finished: {0}")]
+    Finished(String),
     /// No answer within the deadline.
     #[error("no answer within {0:?}")]
     Timeout(Duration),
