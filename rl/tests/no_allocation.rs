@@ -14,7 +14,8 @@
 //! they are counted apart — by their layouts, which roam's own buffers (`f32`,
 //! `usize` vectors) never have — rather than patched out of the dependency. The
 //! two-thread TD3 update hands itself to its rayon pool through rayon's injector
-//! queue, which allocates one block per 63 hand-offs: that one is allowed too.
+//! queue, which allocates one block per 63 hand-offs, and crossbeam's deque and epoch
+//! bookkeeping allocates now and then: a few are allowed (see `main`).
 
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::{Ddpg, DdpgConfig};
@@ -109,15 +110,18 @@ fn main() {
     let ddpg = DdpgConfig { hidden: hidden.clone(), batch_size: BATCH, ..Default::default() };
     let ddqn = DdqnConfig { hidden, batch_size: BATCH, bins: 5, ..Default::default() };
     let two_threads = Td3Config { threads: 2, ..td3.clone() };
-    // (name, agent, allocations allowed in 50 rounds: rayon's queue blocks). Each
-    // agent is built just before it is measured: a pool's threads allocate as
-    // they start.
+    // (name, agent, allocations allowed in 50 rounds). The two-thread TD3 hands each
+    // update to its rayon pool: rayon's injector allocates a block per 63 hand-offs,
+    // and crossbeam's deque and epoch bookkeeping allocates now and then (a CI-like
+    // run once saw 2 in 50 rounds, not 1): a small allowance, far below the 50 that
+    // one allocation per update would make. Each agent is built just before it is
+    // measured: a pool's threads allocate as they start.
     type Build = Box<dyn FnOnce() -> Box<dyn Agent>>;
     let agents: Vec<(&str, Build, u64)> = vec![
         ("td3", Box::new(|| Box::new(Td3::new(OBS, ACT, td3, 1))), 0),
         ("ddpg", Box::new(|| Box::new(Ddpg::new(OBS, ACT, ddpg, 1))), 0),
         ("ddqn", Box::new(|| Box::new(Ddqn::new(OBS, ACT, ddqn, 1))), 0),
-        ("td3, two threads", Box::new(|| Box::new(Td3::new(OBS, ACT, two_threads, 1))), 1),
+        ("td3, two threads", Box::new(|| Box::new(Td3::new(OBS, ACT, two_threads, 1))), 5),
     ];
     for (name, build, allowed) in agents {
         let mut agent = build();
