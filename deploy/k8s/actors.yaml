@@ -38,6 +38,9 @@ spec:
             - actor
             - --config=/etc/roam/config.toml
             - --id=$(ROAM_ACTOR_ID)
+            # The learner pod restarts with --auto-resume: when it vanishes, fail (and
+            # be restarted to reconnect) rather than stop as if the run were over.
+            - --learner-may-restart
             - --metrics-addr=0.0.0.0:9464
           env:
             - name: ROAM_TOKEN_FILE

@@ -122,6 +122,7 @@ fn the_manifests_run_the_binary_as_it_is() {
     for id in 0..n {
         let Command::Actor(a) = parse(&actor_args, id).command else { panic!("not actor") };
         assert_eq!(a.id as usize, id);
+        assert!(a.learner_may_restart, "actor pods outlive a learner pod restart");
         let cfg = loaded(&a.role.config, &a.role.set);
         assert!((a.id as usize) < cfg.up.actors);
         assert_eq!(cfg.transport.learner_addr, client.transport.learner_addr);
