@@ -183,14 +183,12 @@ pub fn run(args: UpArgs) -> Result<()> {
                 learner_restarts.then(|| "--learner-may-restart".into()).into_iter().collect(),
             ]
             .concat(),
-            // As inference: an actor exits 0 only when the learner is gone (or on SIGTERM).
+            // As inference: an actor exits 0 only when the learner ended the run (or on
+            // SIGTERM); a learner that vanished makes it fail when the learner restarts.
             RestartPolicy::on_failure().with_backoff(backoff),
             actor_holds.next().into_iter().collect(),
         );
     }
-    // An actor (re)started into a run that is under way continues its id's ε
-    // schedule and skips the random warm-up: counted at each start from what the
-    // learner wrote to episodes.csv (a resumed run's earlier episodes included).
     if learner_restarts {
         // First start as asked (`--resume` or a new run); a restart continues from the
         // checkpoint the crashed learner left.
@@ -205,6 +203,9 @@ pub fn run(args: UpArgs) -> Result<()> {
             }
         }));
     }
+    // An actor (re)started into a run that is under way continues its id's ε
+    // schedule and skips the random warm-up: counted at each start from what the
+    // learner wrote to episodes.csv (a resumed run's earlier episodes included).
     if !args.dummy_roles {
         for spec in specs.iter_mut().filter(|s| s.role == "actor") {
             let id: u32 = spec.name.trim_start_matches("actor-").parse().expect("actor-<i>");
