@@ -46,23 +46,32 @@ impl Default for Backoff {
 pub struct RestartPolicy {
     pub mode: RestartMode,
     pub backoff: Backoff,
+    /// Give up after this many restarts in a row that did not stay healthy for
+    /// `backoff.reset_after` (a crash loop); `None`: never give up.
+    pub max_failures_in_a_row: Option<u32>,
 }
 
 impl RestartPolicy {
     pub fn always() -> Self {
-        Self { mode: RestartMode::Always, backoff: Backoff::default() }
+        Self { mode: RestartMode::Always, backoff: Backoff::default(), max_failures_in_a_row: None }
     }
 
     pub fn on_failure() -> Self {
-        Self { mode: RestartMode::OnFailure, backoff: Backoff::default() }
+        Self { mode: RestartMode::OnFailure, backoff: Backoff::default(), max_failures_in_a_row: None }
     }
 
     pub fn never() -> Self {
-        Self { mode: RestartMode::Never, backoff: Backoff::default() }
+        Self { mode: RestartMode::Never, backoff: Backoff::default(), max_failures_in_a_row: None }
     }
 
     pub fn with_backoff(mut self, backoff: Backoff) -> Self {
         self.backoff = backoff;
+        self
+    }
+
+    /// Give up after `n` failed restarts in a row (see `max_failures_in_a_row`).
+    pub fn giving_up_after(mut self, n: u32) -> Self {
+        self.max_failures_in_a_row = Some(n);
         self
     }
 

@@ -367,6 +367,7 @@ impl ChildTask {
         };
         let mut ready = Some(ready);
         let mut backoff = BackoffState::new(spec.restart.backoff);
+        let mut failures_in_a_row = 0u32;
         loop {
             self.status.update(self.index, |c| c.state = "starting");
             let mut child = match child::spawn(spec) {
@@ -417,6 +418,9 @@ impl ChildTask {
                         return report;
                     }
                     tracing::warn!(child = %spec.name, exit = %describe_exit(status), "exited before becoming healthy");
+                    if self.exhausted(&mut failures_in_a_row, None, status) {
+                        return report;
+                    }
                     if !self.backoff_then_count(&mut backoff, None, &mut report).await {
                         return report;
                     }
@@ -431,6 +435,11 @@ impl ChildTask {
                         return report;
                     }
                     tracing::warn!("{e}; restarting it");
+                    let status =
+                        status.unwrap_or_else(|| std::os::unix::process::ExitStatusExt::from_raw(1 << 8));
+                    if self.exhausted(&mut failures_in_a_row, None, status) {
+                        return report;
+                    }
                     if !self.backoff_then_count(&mut backoff, None, &mut report).await {
                         return report;
                     }
@@ -463,10 +472,36 @@ impl ChildTask {
                 let _ = self.gave_up.send(GaveUp { index: self.index, status });
                 return report;
             }
+            if self.exhausted(&mut failures_in_a_row, Some(healthy_since.elapsed()), status) {
+                return report;
+            }
             tracing::warn!(child = %spec.name, %exit, "exited; restarting it");
             if !self.backoff_then_count(&mut backoff, Some(healthy_since.elapsed()), &mut report).await {
                 return report;
             }
+        }
+    }
+
+    /// Counts a failed run of the child toward its policy's `max_failures_in_a_row`
+    /// (a run healthy for `backoff.reset_after` clears the count); `true` when that
+    /// is exhausted: the supervisor is then told, as for a child not restarted.
+    fn exhausted(&self, failures: &mut u32, healthy_for: Option<Duration>, status: ExitStatus) -> bool {
+        if healthy_for.is_some_and(|d| d >= self.spec.restart.backoff.reset_after) {
+            *failures = 0;
+        }
+        *failures += 1;
+        match self.spec.restart.max_failures_in_a_row {
+            Some(max) if *failures >= max => {
+                tracing::error!(
+                    child = %self.spec.name,
+                    exit = %describe_exit(status),
+                    "failed {failures} times in a row; not restarted again"
+                );
+                self.status.update(self.index, |c| c.state = "exited");
+                let _ = self.gave_up.send(GaveUp { index: self.index, status });
+                true
+            }
+            _ => false,
         }
     }
 

@@ -207,6 +207,24 @@ async fn a_failed_critical_child_ends_the_run_and_stops_the_rest() {
     assert!(!alive(actor_pid));
 }
 
+/// A restarted critical child in a crash loop (healthy, then a crash, again and
+/// again) is given up after `giving_up_after(n)` failures in a row, and that fails
+/// the run like a learner that is never restarted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_crash_looping_critical_child_is_given_up_and_fails_the_run() {
+    let supervisor = Supervisor::new(config(), SupervisorMetrics::default());
+    let learner = dummy("learner", "learner", free_port(), &["--crash-after", "0.2"])
+        .restart(fast_restart().giving_up_after(3))
+        .critical(true);
+    let run = supervisor.run(vec![learner], CancellationToken::new());
+    let err = tokio::time::timeout(Duration::from_secs(60), run)
+        .await
+        .expect("given up, not restarted forever")
+        .unwrap_err();
+    assert!(matches!(err, SupervisorError::CriticalFailed { .. }), "{err:?}");
+    assert!(err.to_string().contains("exit code 3"), "{err}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_child_deaf_to_sigterm_is_killed_after_the_grace_period() {
     let port = free_port();

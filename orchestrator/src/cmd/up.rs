@@ -155,8 +155,10 @@ pub fn run(args: UpArgs) -> Result<()> {
         learner_args.push("--resume".into());
     }
     let learner_hold = std::mem::take(&mut ports.learner);
+    // A learner that keeps failing (a bad checkpoint, a broken disk) ends the run with
+    // its error after five tries rather than restarting forever.
     let learner_policy = if learner_restarts {
-        RestartPolicy::on_failure().with_backoff(backoff)
+        RestartPolicy::on_failure().with_backoff(backoff).giving_up_after(5)
     } else {
         RestartPolicy::never()
     };
