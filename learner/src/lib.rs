@@ -256,10 +256,14 @@ fn save_checkpoint(
 /// Writes the replay to `checkpoints/replay.safetensors`, tagged with the version
 /// of the checkpoint it goes with (atomically, replacing the previous one).
 fn save_replay(replay: &Replay, st: &State, p: &LearnerParams) -> Result<PathBuf, LearnerError> {
-    let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
+    let path = replay_path(p);
     let bytes = replay_bytes(replay, st.version, &path)?;
     checkpoint::write_atomic(&path, &bytes)?;
     Ok(path)
+}
+
+fn replay_path(p: &LearnerParams) -> PathBuf {
+    p.run_dir.join("checkpoints").join(REPLAY_FILE)
 }
 
 /// The replay as safetensors bytes, tagged with checkpoint `version`.
@@ -306,7 +310,7 @@ impl ReplaySaver {
             return Ok(());
         }
         self.wait();
-        let path = p.run_dir.join("checkpoints").join(REPLAY_FILE);
+        let path = replay_path(p);
         let bytes = replay_bytes(replay, version, &path)?;
         let n = replay.len();
         self.last = Instant::now();

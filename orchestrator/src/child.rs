@@ -65,13 +65,14 @@ impl PortHold {
     }
 }
 
-/// Arguments computed each time the child is (re)started, appended after `args`
-/// (e.g. how far the run already got when an actor is restarted).
+/// Arguments computed each time the child is (re)started, appended after `args`,
+/// from the number of restarts so far (e.g. how far the run already got when an
+/// actor is restarted, or to resume a restarted learner).
 #[derive(Clone)]
-pub struct LateArgs(Arc<dyn Fn() -> Vec<OsString> + Send + Sync>);
+pub struct LateArgs(Arc<dyn Fn(u32) -> Vec<OsString> + Send + Sync>);
 
 impl LateArgs {
-    pub fn new(f: impl Fn() -> Vec<OsString> + Send + Sync + 'static) -> Self {
+    pub fn new(f: impl Fn(u32) -> Vec<OsString> + Send + Sync + 'static) -> Self {
         LateArgs(Arc::new(f))
     }
 }
@@ -161,10 +162,11 @@ impl ChildSpec {
     }
 }
 
-/// Starts the child in its own process group with a parent-death signal.
-pub(crate) fn spawn(spec: &ChildSpec) -> std::io::Result<Child> {
+/// Starts the child (restarted `restarts` times before) in its own process group
+/// with a parent-death signal.
+pub(crate) fn spawn(spec: &ChildSpec, restarts: u32) -> std::io::Result<Child> {
     let mut cmd = Command::new(&spec.program);
-    let late = spec.late_args.as_ref().map(|f| (f.0)()).unwrap_or_default();
+    let late = spec.late_args.as_ref().map(|f| (f.0)(restarts)).unwrap_or_default();
     cmd.args(&spec.args)
         .args(late)
         .envs(spec.env.iter().map(|(k, v)| (k, v)))

@@ -58,18 +58,10 @@ pub struct AuthConfig {
 impl AuthConfig {
     /// The run's token from the process environment (see [`AuthConfig`]).
     pub fn token(&self) -> Result<Option<roam_telemetry::Token>> {
-        let var = |name: &str| if name.is_empty() { None } else { std::env::var(name).ok() };
-        if let Some(text) = var(&self.token_env) {
-            return roam_telemetry::Token::parse(&text, &format!("${} (auth.token_env)", self.token_env))
-                .map(Some)
-                .map_err(Into::into);
-        }
-        match var(&self.token_file_env) {
-            Some(path) => roam_telemetry::Token::from_file(Path::new(&path))
-                .map(Some)
-                .with_context(|| format!("${} (auth.token_file_env)", self.token_file_env)),
-            None => Ok(None),
-        }
+        roam_telemetry::Token::from_vars(&self.token_env, &self.token_file_env, |k| std::env::var(k).ok())
+            .with_context(|| {
+                format!("[auth] token_env = {:?}, token_file_env = {:?}", self.token_env, self.token_file_env)
+            })
     }
 }
 

@@ -370,7 +370,7 @@ impl ChildTask {
         let mut failures_in_a_row = 0u32;
         loop {
             self.status.update(self.index, |c| c.state = "starting");
-            let mut child = match child::spawn(spec) {
+            let mut child = match child::spawn(spec, report.restarts) {
                 Ok(c) => c,
                 Err(source) => {
                     let e = SupervisorError::Spawn {

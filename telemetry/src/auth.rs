@@ -74,10 +74,21 @@ impl Token {
     /// [`Token::from_env`] over an arbitrary variable lookup (testable without
     /// touching the process environment).
     pub fn from_lookup(lookup: impl Fn(&str) -> Option<String>) -> Result<Option<Self>, AuthError> {
-        if let Some(text) = lookup(TOKEN_ENV) {
-            return Self::parse(&text, TOKEN_ENV).map(Some);
+        Self::from_vars(TOKEN_ENV, TOKEN_FILE_ENV, lookup)
+    }
+
+    /// The variable `token_var`, else the file named by the variable `file_var`, else
+    /// `None`; an empty name is not looked up.
+    pub fn from_vars(
+        token_var: &str,
+        file_var: &str,
+        lookup: impl Fn(&str) -> Option<String>,
+    ) -> Result<Option<Self>, AuthError> {
+        let var = |name: &str| if name.is_empty() { None } else { lookup(name) };
+        if let Some(text) = var(token_var) {
+            return Self::parse(&text, &format!("${token_var}")).map(Some);
         }
-        match lookup(TOKEN_FILE_ENV) {
+        match var(file_var) {
             Some(path) => Self::from_file(Path::new(&path)).map(Some),
             None => Ok(None),
         }

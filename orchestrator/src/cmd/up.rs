@@ -23,15 +23,14 @@
 //! is replaced by a free port chosen here and written into the resolved config, so
 //! parallel runs (tests) need not coordinate. Each chosen port stays bound by `up`
 //! until its child starts ([`crate::child::PortHold`]): otherwise another process
-//! (a parallel `up` choosing its own ports) could take it in the seconds before. Fixed ports are checked up front: one
-//! already in use is an error naming the key, before any child starts.
+//! (a parallel `up` choosing its own ports) could take it in the seconds before.
+//! Fixed ports are checked up front: one already in use is an error naming the key,
+//! before any child starts.
 
 use std::net::{SocketAddr, TcpListener};
-
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-use tokio::net::TcpSocket;
 
 use anyhow::{Context, Result, bail};
 use roam_proto::transport::{Link, TransportKind};
@@ -39,6 +38,7 @@ use roam_telemetry::{
     AggregateView, CancellationToken, MetricsServer, Registry, Samples, ServerConfig, SupervisorMetrics,
     Target, names,
 };
+use tokio::net::TcpSocket;
 
 use crate::backoff::{Backoff, RestartPolicy};
 use crate::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
@@ -150,10 +150,7 @@ pub fn run(args: UpArgs) -> Result<()> {
     // actors no sign of a vanished subscriber to act on).
     let learner_restarts =
         !args.dummy_roles && cfg.transport.kind_for(Link::Transitions) == TransportKind::Grpc;
-    let mut learner_args = vec!["--run-dir".to_owned(), run_path.display().to_string()];
-    if args.resume && !learner_restarts {
-        learner_args.push("--resume".into());
-    }
+    let learner_args = vec!["--run-dir".to_owned(), run_path.display().to_string()];
     let learner_hold = std::mem::take(&mut ports.learner);
     // A learner that keeps failing (a bad checkpoint, a broken disk) ends the run with
     // its error after five tries rather than restarting forever.
@@ -191,18 +188,15 @@ pub fn run(args: UpArgs) -> Result<()> {
             actor_holds.next().into_iter().collect(),
         );
     }
-    if learner_restarts {
+    if !args.dummy_roles {
         // First start as asked (`--resume` or a new run); a restart continues from the
         // checkpoint the crashed learner left.
-        let (resume, started) = (args.resume, Arc::new(std::sync::atomic::AtomicBool::new(false)));
+        let resume = args.resume;
         let spec = specs.iter_mut().find(|s| s.role == "learner").expect("a learner");
-        spec.late_args = Some(LateArgs::new(move || {
-            let restart = started.swap(true, std::sync::atomic::Ordering::SeqCst);
-            match (restart, resume) {
-                (true, _) => vec!["--auto-resume".into()],
-                (false, true) => vec!["--resume".into()],
-                (false, false) => vec![],
-            }
+        spec.late_args = Some(LateArgs::new(move |restarts| match (restarts, resume) {
+            (0, true) => vec!["--resume".into()],
+            (0, false) => vec![],
+            _ => vec!["--auto-resume".into()],
         }));
     }
     // An actor (re)started into a run that is under way continues its id's ε
@@ -212,7 +206,7 @@ pub fn run(args: UpArgs) -> Result<()> {
         for spec in specs.iter_mut().filter(|s| s.role == "actor") {
             let id: u32 = spec.name.trim_start_matches("actor-").parse().expect("actor-<i>");
             let run = run_dir.clone();
-            spec.late_args = Some(LateArgs::new(move || {
+            spec.late_args = Some(LateArgs::new(move |_| {
                 vec!["--start-episodes".into(), run.episodes_of_actor(id).to_string().into()]
             }));
         }
