@@ -17,8 +17,13 @@
 //! is told how many episodes its id already finished (`ActorParams::start_episodes`;
 //! `up` counts them in the run's `episodes.csv`) and continues the schedule from
 //! there ([`EpsilonGreedy::continuing`]) instead of restarting at `epsilon_start`.
+//!
+//! [`Explorer`] is what the actor's loop holds: the warm-up, the noise or ε-greedy,
+//! and the seeded RNG they draw from, in one fixed order per step.
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
 
 /// The actor's exploration, chosen from `algo.kind` by whoever builds the params.
@@ -96,6 +101,94 @@ impl EpsilonGreedy {
             }
         }
         Ok(())
+    }
+}
+
+/// The actions of one step: uniformly random for the first `random_steps` env steps
+/// of this actor, then the served policy's plus this actor's exploration. Owns the
+/// actor's seeded RNG, so a run's draws come in one fixed order.
+#[derive(Debug, Clone)]
+pub struct Explorer {
+    noise: Normal<f32>,
+    sigma: f32,
+    eps_greedy: Option<EpsilonGreedy>,
+    rng: ChaCha8Rng,
+    random_steps: u64,
+}
+
+impl Explorer {
+    /// `sigma` is this actor's σ_i (Gaussian); `start_episodes` continues the ε
+    /// schedule; `act_dim` must match a Double DQN grid.
+    pub fn new(
+        kind: Exploration,
+        sigma: f32,
+        seed: u64,
+        random_steps: u64,
+        start_episodes: u64,
+        act_dim: usize,
+    ) -> Result<Self, String> {
+        let eps_greedy = match kind {
+            Exploration::Gaussian => None,
+            Exploration::EpsilonGreedy { grid, schedule } => {
+                if grid.act_dim() != act_dim {
+                    return Err(format!(
+                        "the Double DQN action grid has {} dimensions, the env's actions {act_dim}",
+                        grid.act_dim()
+                    ));
+                }
+                Some(EpsilonGreedy::continuing(grid, schedule, start_episodes))
+            }
+        };
+        let noise = Normal::new(0.0f32, sigma.max(f32::MIN_POSITIVE))
+            .map_err(|e| format!("exploration noise sigma {sigma}: {e}"))?;
+        let rng = ChaCha8Rng::seed_from_u64(seed);
+        Ok(Explorer { noise, sigma, eps_greedy, rng, random_steps })
+    }
+
+    /// Whether the step after `env_steps` steps still takes random actions.
+    pub fn warming_up(&self, env_steps: u64) -> bool {
+        env_steps < self.random_steps
+    }
+
+    /// Uniformly random actions (on the grid for Double DQN) for every row of `act`.
+    pub fn random(&mut self, act: &mut [f32]) {
+        match &self.eps_greedy {
+            None => act.iter_mut().for_each(|a| *a = self.rng.random_range(-1.0..=1.0)),
+            Some(e) => e.random(&mut self.rng, act),
+        }
+    }
+
+    /// This actor's exploration around the served actions `act`.
+    pub fn explore(&mut self, act: &mut [f32]) -> Result<(), String> {
+        match &self.eps_greedy {
+            None => {
+                for a in act.iter_mut() {
+                    *a = (*a + self.noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+                }
+                Ok(())
+            }
+            Some(e) => e.explore(&mut self.rng, act),
+        }
+    }
+
+    /// One of the actor's episodes ended (ε decays).
+    pub fn end_episode(&mut self) {
+        if let Some(e) = &mut self.eps_greedy {
+            e.end_episode();
+        }
+    }
+
+    /// ε now (Double DQN), `None` with Gaussian noise.
+    pub fn epsilon(&self) -> Option<f32> {
+        self.eps_greedy.as_ref().map(EpsilonGreedy::epsilon)
+    }
+
+    pub fn sigma(&self) -> f32 {
+        self.sigma
+    }
+
+    pub fn random_steps(&self) -> u64 {
+        self.random_steps
     }
 }
 

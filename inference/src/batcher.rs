@@ -115,6 +115,17 @@ impl Batcher {
             }
             ep.wait(deadline - now)?;
         }
+        self.answer(ep, slot, stats)
+    }
+
+    /// Runs the network once over the gathered rows and answers every request with
+    /// its rows and the version that computed them; returns the requests answered.
+    fn answer(
+        &mut self,
+        ep: &mut dyn ObsEndpoint,
+        slot: &mut ActiveSlot,
+        stats: &InferenceStats,
+    ) -> Result<usize, TransportError> {
         let rows = self.obs.len() / self.obs_dim;
         if self.out.len() < rows * self.act_dim {
             self.out.resize(rows * self.act_dim, 0.0);

@@ -52,59 +52,88 @@ impl ActiveSlot {
     }
 }
 
+/// The weights thread's state: the spare buffer (when it holds it) and the newest
+/// version received and not yet loaded.
+struct Loader {
+    spare: Option<Box<dyn Policy>>,
+    pending: Option<WeightsUpdate>,
+    source: Box<dyn WeightsSource>,
+    loaded: SyncSender<Versioned>,
+    spent: Receiver<Box<dyn Policy>>,
+    stats: Arc<InferenceStats>,
+}
+
+impl Loader {
+    /// Takes back the spare buffer the batching thread returned after a swap; false
+    /// once the batching side is gone.
+    fn reclaim_spare(&mut self) -> bool {
+        if self.spare.is_none() {
+            match self.spent.recv_timeout(Duration::from_millis(5)) {
+                Ok(p) => self.spare = Some(p),
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => return false,
+            }
+        }
+        true
+    }
+
+    /// Receives weights; while a swap is outstanding it keeps receiving without
+    /// waiting, so only the newest version is loaded next.
+    fn receive(&mut self) {
+        let idle = self.spare.is_some() && self.pending.is_none();
+        let wait = if idle { Duration::from_millis(50) } else { Duration::ZERO };
+        match self.source.recv_timeout(wait) {
+            Ok(Some(w)) => self.pending = Some(w),
+            Ok(None) => {}
+            // The learner ended the run or is away: keep serving the current version
+            // (a restarted learner publishes again).
+            Err(e @ (TransportError::Finished { .. } | TransportError::Unavailable { .. })) => {
+                tracing::warn!("weights source: {e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            // A rejected set (counted by the source) or another error: keep serving the old version.
+            Err(e) => tracing::warn!("weights not accepted: {e}"),
+        }
+    }
+
+    /// Loads the pending version into the spare and offers it; false once the
+    /// batching side is gone.
+    fn load(&mut self) -> bool {
+        if self.spare.is_none() || self.pending.is_none() {
+            return true;
+        }
+        let (Some(mut p), Some(w)) = (self.spare.take(), self.pending.take()) else { return true };
+        match p.load_params(w.version, &w.flat) {
+            Ok(()) => return self.loaded.send((p, w.version)).is_ok(),
+            Err(e) => {
+                self.stats.weight_load_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::error!("cannot load weights: {e}");
+                self.spare = Some(p);
+            }
+        }
+        true
+    }
+}
+
 /// Starts the weights thread: it receives weights from `source`, loads them into the
 /// spare policy and offers it to the returned [`ActiveSlot`].
 pub fn start(
     active: Box<dyn Policy>,
     spare: Box<dyn Policy>,
     initial_version: u64,
-    mut source: Box<dyn WeightsSource>,
+    source: Box<dyn WeightsSource>,
     stats: Arc<InferenceStats>,
     shutdown: CancellationToken,
 ) -> std::io::Result<(ActiveSlot, JoinHandle<()>)> {
     let (loaded_tx, loaded_rx) = mpsc::sync_channel::<Versioned>(1);
     let (spent_tx, spent_rx) = mpsc::sync_channel::<Box<dyn Policy>>(1);
+    let mut loader =
+        Loader { spare: Some(spare), pending: None, source, loaded: loaded_tx, spent: spent_rx, stats };
     let handle = std::thread::Builder::new().name("roam-weights".into()).spawn(move || {
-        let mut spare = Some(spare);
-        let mut pending: Option<WeightsUpdate> = None;
-        while !shutdown.is_cancelled() {
-            if spare.is_none() {
-                match spent_rx.recv_timeout(Duration::from_millis(5)) {
-                    Ok(p) => spare = Some(p),
-                    Err(mpsc::RecvTimeoutError::Timeout) => {}
-                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
-                }
-            }
-            // While a swap is outstanding keep receiving, so only the newest version is loaded next.
-            let wait =
-                if spare.is_some() && pending.is_none() { Duration::from_millis(50) } else { Duration::ZERO };
-            match source.recv_timeout(wait) {
-                Ok(Some(w)) => pending = Some(w),
-                Ok(None) => {}
-                Err(TransportError::Disconnected(why)) => {
-                    tracing::warn!("weights source disconnected: {why}");
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-                // A rejected set (counted by the source) or a transient error: keep serving the old version.
-                Err(e) => tracing::warn!("weights not accepted: {e}"),
-            }
-            if let (Some(_), Some(w)) = (&spare, &pending) {
-                let mut p = spare.take().expect("checked above");
-                match p.load_params(w.version, &w.flat) {
-                    Ok(()) => {
-                        let v = w.version;
-                        pending = None;
-                        if loaded_tx.send((p, v)).is_err() {
-                            break;
-                        }
-                    }
-                    Err(e) => {
-                        stats.weight_load_errors.fetch_add(1, Ordering::Relaxed);
-                        tracing::error!("cannot load weights: {e}");
-                        pending = None;
-                        spare = Some(p);
-                    }
-                }
+        while !shutdown.is_cancelled() && loader.reclaim_spare() {
+            loader.receive();
+            if !loader.load() {
+                break;
             }
         }
     })?;

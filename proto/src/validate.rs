@@ -1,13 +1,17 @@
 //! Validation of every message on arrival, before it reaches a network or the replay.
 //!
 //! Each receiving endpoint (gRPC handler, iceoryx2 server/subscriber, in-process
-//! channel) calls one of the `check_*` functions with the [`Limits`] negotiated for
-//! the run. A bad message yields a [`Rejection`] whose [`RejectReason`] is a stable
-//! label for `roam_rejected_messages_total{reason}`; [`RejectCounters`] counts them
-//! with plain atomics so any metrics exporter can read them, and
-//! [`Rejection::to_status`] maps it to gRPC `INVALID_ARGUMENT`.
+//! channel) passes what arrives through a [`Gate`] (observations, transitions) or a
+//! [`WeightsGate`] (weights): the one home of the arrival checks, which applies the
+//! `check_*` functions with the [`Limits`] negotiated for the run, the per-stream
+//! sequence check ([`SeqTracker`]) and the counting. A bad message yields a
+//! [`Rejection`] whose [`RejectReason`] is a stable label for
+//! `roam_rejected_messages_total{reason}`; [`RejectCounters`] counts them with plain
+//! atomics so any metrics exporter can read them, and [`Rejection::to_status`] maps
+//! it to gRPC `INVALID_ARGUMENT`.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::pb;
@@ -367,5 +371,99 @@ impl RejectCounters {
         self.count(r.reason);
         tracing::debug!(reason = r.reason.as_str(), detail = %r.detail, "message rejected");
         r
+    }
+}
+
+/// The arrival checks of one receiving endpoint for observations and transitions:
+/// each message against the run's [`Limits`], its seq against the last one of its
+/// sender stream, every rejection counted. Every transport's receiving side holds one
+/// (a gRPC handler one per stream, with stream key 0).
+#[derive(Debug)]
+pub struct Gate {
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    seqs: SeqTracker,
+}
+
+impl Gate {
+    pub fn new(limits: Limits, counters: Arc<RejectCounters>) -> Self {
+        Gate { limits, counters, seqs: SeqTracker::default() }
+    }
+
+    /// An observation request of `batch` rows of `dim` floats from sender `stream`
+    /// ([`check_obs`], then its seq).
+    pub fn obs(
+        &mut self,
+        stream: u128,
+        actor_id: u32,
+        seq: u64,
+        (dim, batch): (usize, usize),
+        obs: &[f32],
+    ) -> Result<(), Rejection> {
+        check_obs(actor_id, dim, batch, obs, &self.limits)
+            .and_then(|_| self.seqs.check(stream, actor_id, seq))
+            .map_err(|r| self.counters.reject(r))
+    }
+
+    /// [`Gate::obs`] for the gRPC message.
+    pub fn obs_batch(&mut self, stream: u128, m: &pb::ObsBatch) -> Result<(), Rejection> {
+        self.obs(stream, m.actor_id, m.seq, (m.dim as usize, m.batch as usize), &m.obs)
+    }
+
+    /// A transition batch ([`check_transition_batch`]), and its seq when the
+    /// transport knows the sender `stream` (in-process channels are shared by every
+    /// sink, so they pass `None`).
+    pub fn transitions(&mut self, stream: Option<u128>, m: &pb::TransitionBatch) -> Result<(), Rejection> {
+        check_transition_batch(m, &self.limits)
+            .and_then(|_| match stream {
+                Some(s) => self.seqs.check(s, m.actor_id, m.seq),
+                None => Ok(()),
+            })
+            .map_err(|r| self.counters.reject(r))
+    }
+
+    /// Counts a rejection the transport found itself (a payload that disagrees with its header).
+    pub fn reject(&self, r: Rejection) -> Rejection {
+        self.counters.reject(r)
+    }
+}
+
+/// The arrival checks of a weights subscriber: each complete set against the
+/// [`Limits`] and against the last version it accepted, every rejection counted.
+#[derive(Debug)]
+pub struct WeightsGate {
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    have: Option<u64>,
+}
+
+impl WeightsGate {
+    pub fn new(limits: Limits, counters: Arc<RejectCounters>) -> Self {
+        WeightsGate { limits, counters, have: None }
+    }
+
+    /// Checks a flat vector of `version` ([`check_weights`]); accepted, it becomes the
+    /// version later ones must exceed.
+    pub fn admit(&mut self, version: u64, flat: &[f32]) -> Result<(), Rejection> {
+        check_weights(version, self.have, flat, &self.limits).map_err(|r| self.counters.reject(r))?;
+        self.have = Some(version);
+        Ok(())
+    }
+
+    /// A gRPC `Weights` message: sized against the cap before its tensors are
+    /// concatenated ([`weights_len`]), then [`WeightsGate::admit`]ted.
+    pub fn admit_message(&mut self, m: &pb::Weights) -> Result<Vec<f32>, Rejection> {
+        let n = weights_len(m, &self.limits).map_err(|r| self.counters.reject(r))?;
+        let mut flat = Vec::with_capacity(n);
+        for t in &m.tensors {
+            flat.extend_from_slice(&t.data);
+        }
+        self.admit(m.version, &flat)?;
+        Ok(flat)
+    }
+
+    /// Counts a rejection the transport found itself (a payload that disagrees with its header).
+    pub fn reject(&self, r: Rejection) -> Rejection {
+        self.counters.reject(r)
     }
 }

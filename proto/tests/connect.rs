@@ -59,7 +59,7 @@ fn inproc_needs_the_hub_and_the_hub_connects_everything() {
     let cfg = TransportConfig { kind: TransportKind::Inproc, ..Default::default() };
     let counters = Arc::new(RejectCounters::default());
     match actor_ends(&cfg, 0, limits()) {
-        Err(TransportError::Other(m)) => assert!(m.contains("transport.act = inproc"), "{m}"),
+        Err(TransportError::Config(m)) => assert!(m.contains("transport.act = inproc"), "{m}"),
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("inproc ends built without a hub"),
     }

@@ -103,7 +103,7 @@ fn port_in_use_is_a_clear_error() {
 fn connecting_to_nothing_fails_within_the_timeout() {
     let free = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
     match GrpcActionClient::connect(&free, 0, Duration::from_secs(2), None) {
-        Err(TransportError::Connect { addr, .. }) => assert_eq!(addr, free),
+        Err(TransportError::Unavailable { peer, .. }) => assert!(peer.contains(&free), "{peer}"),
         Err(e) => panic!("expected a connect error, got {e}"),
         Ok(_) => panic!("connected to a closed port"),
     }
@@ -241,7 +241,7 @@ fn with_a_token_calls_without_it_are_refused_and_counted() {
     let (mut src, mut publisher, laddr) =
         grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 2, stop.clone(), Some(token.clone()))
             .unwrap();
-    let unauthenticated = |e: TransportError| matches!(e, TransportError::Rejected(ref r) if r.reason == RejectReason::Unauthenticated);
+    let unauthenticated = |e: TransportError| matches!(e, TransportError::Unauthenticated { .. });
 
     // Act: no token and a wrong one are refused; the run's token is answered.
     for t in [None, Some(&wrong)] {

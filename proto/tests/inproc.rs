@@ -100,7 +100,7 @@ fn weights_source_keeps_only_the_newest_and_refuses_old_versions() {
 }
 
 /// A request still queued (or taken but unanswered) when the inference endpoint is
-/// dropped gets `Disconnected`, not an endless wait: the shutdown race that once
+/// dropped gets `Unavailable`, not an endless wait: the shutdown race that once
 /// hung an actor in learner/tests/service.rs.
 #[test]
 fn a_request_the_endpoint_never_answers_ends_when_the_endpoint_is_dropped() {
@@ -126,6 +126,6 @@ fn a_request_the_endpoint_never_answers_ends_when_the_endpoint_is_dropped() {
     drop(ep);
     for w in waiters {
         let r = w.join().unwrap();
-        assert!(matches!(r, Err(TransportError::Disconnected(_))), "{r:?}");
+        assert!(matches!(r, Err(TransportError::Unavailable { .. })), "{r:?}");
     }
 }

@@ -116,8 +116,8 @@ fn act_without_a_server_is_an_error_not_a_hang() {
     {
         let mut c = links.action_client(0).unwrap();
         match c.act(&obs_rows(1, 0.0), 1, &mut [0.0; ACT_DIM]) {
-            Err(TransportError::Disconnected(_)) => {}
-            other => panic!("expected Disconnected, got {other:?}"),
+            Err(TransportError::Unavailable { .. }) => {}
+            other => panic!("expected Unavailable, got {other:?}"),
         }
     }
     assert_clean(&links, &prefix, &root);
@@ -180,31 +180,17 @@ fn weights_late_subscriber_gets_the_latest_version() {
     assert_clean(&links, &prefix, &root);
 }
 
-/// Run as a child process by `segments_of_a_killed_role_are_removed`: opens services
-/// of the run the parent names, then dies without running any destructor (as under kill -9).
-#[test]
-fn child_role_that_dies_abruptly() {
-    let Ok(spec) = std::env::var("ROAM_SHM_DYING_CHILD") else { return };
-    let cfg: ShmConfig = serde_json::from_str(&spec).unwrap();
-    let links = ShmLinks::new(cfg, limits());
-    let counters = Arc::new(RejectCounters::default());
-    let _ep = links.obs_endpoint(counters.clone()).unwrap();
-    let _tx = links.transition_source(counters.clone()).unwrap();
-    let _w = links.weights_publisher().unwrap();
-    std::process::abort();
-}
-
 #[test]
 fn segments_of_a_killed_role_are_removed() {
     let (links, prefix, root) = links("killed");
-    let status = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "child_role_that_dies_abruptly", "--test-threads", "1"])
-        .env("ROAM_SHM_DYING_CHILD", serde_json::to_string(&links.cfg).unwrap())
+    // A helper binary of this package (tests/helpers/shm_dying_role.rs), not a test.
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_roam-test-shm-dying-role"))
+        .arg(serde_json::to_string(&links.cfg).unwrap())
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
         .status()
         .unwrap();
-    assert!(!status.success(), "the child was meant to abort");
+    // Aborted by a signal (no exit code), not a usage or open error (exit 2, 3).
+    assert_eq!(status.code(), None, "the child was meant to abort: {status}");
     assert!(shm_files(&prefix).len() > 1, "the dead child must have left segments behind");
     roam_proto::shm::cleanup_dead_nodes(&links.cfg).unwrap();
     assert_clean(&links, &prefix, &root);
@@ -310,7 +296,7 @@ fn a_slow_learner_reads_every_actor_fairly() {
                     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                         match sink.push(&transition_batch(id, seq, 4)) {
                             Ok(()) => seq += 1,
-                            Err(TransportError::Timeout(_)) => {}
+                            Err(TransportError::Timeout { .. }) => {}
                             Err(e) => panic!("actor {id}: {e}"),
                         }
                     }

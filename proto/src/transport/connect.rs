@@ -19,14 +19,14 @@ pub type ActorEnds = (Box<dyn ActionClient>, Box<dyn TransitionSink>);
 pub type LearnerEnds = (Box<dyn TransitionSource>, Box<dyn WeightsPublisher>, Option<SocketAddr>);
 
 fn needs_hub(link: &str) -> TransportError {
-    TransportError::Other(format!(
+    TransportError::Config(format!(
         "transport.{link} = inproc: in-process links are built by the single-process runner (InprocHub)"
     ))
 }
 
 /// An actor's two ends: its inference client and its transition sink.
 pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
-    cfg.validate().map_err(TransportError::Other)?;
+    cfg.validate().map_err(|e| TransportError::Config(e.to_string()))?;
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
         TransportKind::Grpc => Box::new(GrpcActionClient::connect(
             &cfg.inference_addr,
@@ -56,7 +56,7 @@ pub fn learner_ends(
     counters: Arc<RejectCounters>,
     shutdown: &CancellationToken,
 ) -> Result<LearnerEnds, TransportError> {
-    cfg.validate().map_err(TransportError::Other)?;
+    cfg.validate().map_err(|e| TransportError::Config(e.to_string()))?;
     let (tk, wk) = (cfg.kind_for(Link::Transitions), cfg.kind_for(Link::Weights));
     if tk == TransportKind::Inproc {
         return Err(needs_hub("transitions"));

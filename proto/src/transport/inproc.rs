@@ -2,6 +2,12 @@
 //! single-process runs and tests. Same validation and semantics as the other
 //! transports; observation buffers travel back and forth so a round trip does not
 //! allocate once warm.
+//!
+//! Errors: in one process a role drops its end of a link only when it stops, so a
+//! closed channel is the one failure there is. The learner decides when a run ends,
+//! so a learner end that is gone is [`TransportError::Finished`]; an inference end
+//! that is gone is [`TransportError::Unavailable`], as over the other transports
+//! ([`gone`] is the one place that says so).
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -14,7 +20,21 @@ use super::{
     TransportError, WeightsPublisher, WeightsSource, WeightsUpdate,
 };
 use crate::pb;
-use crate::validate::{self, Limits, RejectCounters, Rejection, SeqTracker};
+use crate::validate::{Gate, Limits, RejectCounters, Rejection, WeightsGate};
+
+/// The in-process peers, as errors name them.
+const INFERENCE: &str = "the inference server (in-process)";
+const LEARNER: &str = "the learner (in-process)";
+
+/// The error for a link whose other end `peer` was dropped (see the module comment).
+fn gone(peer: &'static str, what: &str) -> TransportError {
+    let detail = format!("its end of the {what} link was dropped");
+    if peer == LEARNER {
+        TransportError::finished(peer, detail)
+    } else {
+        TransportError::unavailable(peer, detail)
+    }
+}
 
 type Reply = Result<(ActReply, Vec<f32>), Rejection>;
 
@@ -41,9 +61,8 @@ pub fn inference_link(
             rx,
             peeked: None,
             pending: PendingSlots::default(),
-            limits,
-            counters,
-            seqs: SeqTracker::default(),
+            obs_dim: limits.obs_dim,
+            gate: Gate::new(limits, counters),
             alive: alive.clone(),
         },
         InprocActionConnector { tx, alive },
@@ -96,13 +115,12 @@ impl InprocActionClient {
     /// is never answered, so a plain `recv` could wait forever at shutdown: the wait
     /// checks the endpoint's liveness every [`LIVENESS_CHECK`].
     fn wait_reply(&self) -> Result<Reply, TransportError> {
-        let gone = || TransportError::Disconnected("inference server stopped".into());
         loop {
             match self.reply_rx.recv_timeout(LIVENESS_CHECK) {
                 Ok(r) => return Ok(r),
                 Err(RecvTimeoutError::Timeout) if self.alive.load(Ordering::Acquire) => {}
                 // Gone: an answer sent just before the drop still counts.
-                Err(_) => return self.reply_rx.try_recv().map_err(|_| gone()),
+                Err(_) => return self.reply_rx.try_recv().map_err(|_| gone(INFERENCE, "act")),
             }
         }
     }
@@ -122,15 +140,9 @@ impl ActionClient for InprocActionClient {
             buf,
             reply: self.reply_tx.clone(),
         };
-        self.tx.send(req).map_err(|_| TransportError::Disconnected("inference server stopped".into()))?;
+        self.tx.send(req).map_err(|_| gone(INFERENCE, "act"))?;
         let (reply, buf) = self.wait_reply()??;
-        if buf.len() != actions.len() {
-            return Err(TransportError::Other(format!(
-                "{} action floats returned, caller expects {}",
-                buf.len(),
-                actions.len()
-            )));
-        }
+        super::check_answer_len(INFERENCE, buf.len(), actions.len())?;
         actions.copy_from_slice(&buf);
         self.buf = buf;
         Ok(reply)
@@ -141,9 +153,9 @@ pub struct InprocObsEndpoint {
     rx: Receiver<Req>,
     peeked: Option<Req>,
     pending: PendingSlots<Req>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
-    seqs: SeqTracker,
+    /// The request carries no dim of its own: its rows are this long.
+    obs_dim: usize,
+    gate: Gate,
     alive: Arc<AtomicBool>,
 }
 
@@ -162,11 +174,9 @@ impl InprocObsEndpoint {
 impl ObsEndpoint for InprocObsEndpoint {
     fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError> {
         while let Some(req) = self.take() {
-            let check =
-                validate::check_obs(req.actor_id, self.limits.obs_dim, req.batch, &req.buf, &self.limits)
-                    .and_then(|_| self.seqs.check(req.client as u128, req.actor_id, req.seq));
-            if let Err(r) = check {
-                let _ = req.reply.send(Err(self.counters.reject(r)));
+            let shape = (self.obs_dim, req.batch);
+            if let Err(r) = self.gate.obs(req.client as u128, req.actor_id, req.seq, shape, &req.buf) {
+                let _ = req.reply.send(Err(r));
                 continue;
             }
             obs.extend_from_slice(&req.buf);
@@ -212,7 +222,7 @@ pub fn transitions_link(
     counters: Arc<RejectCounters>,
 ) -> (InprocTransitionConnector, InprocTransitionSource) {
     let (tx, rx) = mpsc::sync_channel(capacity.max(1));
-    (InprocTransitionConnector { tx }, InprocTransitionSource { rx, limits, counters })
+    (InprocTransitionConnector { tx }, InprocTransitionSource { rx, gate: Gate::new(limits, counters) })
 }
 
 #[derive(Clone)]
@@ -233,11 +243,9 @@ pub struct InprocTransitionSink {
 
 impl TransitionSink for InprocTransitionSink {
     fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
-        let tx = self.tx.as_ref().ok_or_else(|| TransportError::Disconnected("sink finished".into()))?;
-        tx.send(batch.clone()).map_err(|_| TransportError::Disconnected("learner stopped".into()))?;
-        self.summary.batches += 1;
-        self.summary.transitions += batch.count as u64;
-        self.summary.episodes += batch.episodes.len() as u64;
+        let tx = self.tx.as_ref().ok_or_else(|| TransportError::Local("push after finish".into()))?;
+        tx.send(batch.clone()).map_err(|_| gone(LEARNER, "transitions"))?;
+        super::tally(&mut self.summary, batch);
         Ok(())
     }
 
@@ -249,8 +257,7 @@ impl TransitionSink for InprocTransitionSink {
 
 pub struct InprocTransitionSource {
     rx: Receiver<pb::TransitionBatch>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
+    gate: Gate,
 }
 
 impl TransitionSource for InprocTransitionSource {
@@ -260,14 +267,15 @@ impl TransitionSource for InprocTransitionSource {
                 Ok(b) => b,
                 Err(RecvTimeoutError::Timeout) => return Ok(None),
                 Err(RecvTimeoutError::Disconnected) => {
-                    return Err(TransportError::Disconnected("every actor's sink is gone".into()));
+                    return Err(TransportError::finished(
+                        "every actor (in-process)",
+                        "every sink was dropped",
+                    ));
                 }
             };
-            match validate::check_transition_batch(&b, &self.limits) {
-                Ok(()) => return Ok(Some(b)),
-                Err(r) => {
-                    self.counters.reject(r);
-                }
+            // A rejected batch is counted by the gate and dropped.
+            if self.gate.transitions(None, &b).is_ok() {
+                return Ok(Some(b));
             }
         }
     }
@@ -281,7 +289,7 @@ pub fn weights_link(
     let (tx, rx) = mpsc::channel();
     (
         InprocWeightsPublisher { tx },
-        InprocWeightsSource { rx, have: None, limits, counters, backlog: VecDeque::new() },
+        InprocWeightsSource { rx, gate: WeightsGate::new(limits, counters), backlog: VecDeque::new() },
     )
 }
 
@@ -291,17 +299,13 @@ pub struct InprocWeightsPublisher {
 
 impl WeightsPublisher for InprocWeightsPublisher {
     fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError> {
-        self.tx
-            .send(WeightsUpdate { version, flat: flat.to_vec() })
-            .map_err(|_| TransportError::Disconnected("inference server stopped".into()))
+        self.tx.send(WeightsUpdate { version, flat: flat.to_vec() }).map_err(|_| gone(INFERENCE, "weights"))
     }
 }
 
 pub struct InprocWeightsSource {
     rx: Receiver<WeightsUpdate>,
-    have: Option<u64>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
+    gate: WeightsGate,
     backlog: VecDeque<WeightsUpdate>,
 }
 
@@ -311,9 +315,7 @@ impl WeightsSource for InprocWeightsSource {
             match self.rx.recv_timeout(timeout) {
                 Ok(w) => self.backlog.push_back(w),
                 Err(RecvTimeoutError::Timeout) => return Ok(None),
-                Err(RecvTimeoutError::Disconnected) => {
-                    return Err(TransportError::Disconnected("learner stopped".into()));
-                }
+                Err(RecvTimeoutError::Disconnected) => return Err(gone(LEARNER, "weights")),
             }
         }
         while let Ok(w) = self.rx.try_recv() {
@@ -323,12 +325,7 @@ impl WeightsSource for InprocWeightsSource {
         let newest = self.backlog.pop_back();
         self.backlog.clear();
         let Some(w) = newest else { return Ok(None) };
-        match validate::check_weights(w.version, self.have, &w.flat, &self.limits) {
-            Ok(()) => {
-                self.have = Some(w.version);
-                Ok(Some(w))
-            }
-            Err(r) => Err(self.counters.reject(r).into()),
-        }
+        self.gate.admit(w.version, &w.flat)?;
+        Ok(Some(w))
     }
 }

@@ -14,7 +14,11 @@
 //! on iceoryx2 ports with `yield_now` (then backs off to short sleeps, see [`Spin`]). The gRPC path
 //! runs tonic on a tokio runtime owned by the endpoint and hands messages to the
 //! synchronous side through channels. Every endpoint validates what it receives
-//! ([`crate::validate`]) and counts rejections in the [`crate::validate::RejectCounters`] it was given.
+//! through one [`crate::validate::Gate`] (or [`crate::validate::WeightsGate`]), which
+//! counts rejections in the [`crate::validate::RejectCounters`] it was given.
+//!
+//! Errors: every failure of every transport is a [`TransportError`] variant with one
+//! meaning (see its table); roles decide on the variant alone.
 //!
 //! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
 //! ports (for iceoryx2 that removes the shared-memory segments it created).
@@ -66,36 +70,92 @@ impl std::fmt::Display for TransportKind {
     }
 }
 
-/// Errors of every transport.
+/// Errors of every transport, one meaning per variant. Each transport maps its own
+/// failures (gRPC statuses and tonic errors in [`grpc`], iceoryx2 failures in
+/// [`shm`], closed channels in [`inproc`]) to these in one place, so roles decide on
+/// the variant and never look at status codes or message text:
+///
+/// | variant | meaning | what a role does |
+/// |---|---|---|
+/// | `Finished` | the peer ended the run on purpose | stop, exit 0 |
+/// | `Unavailable` | the peer failed, vanished, went silent or cannot be reached | retry with back-off, then exit non-zero |
+/// | `Unauthenticated` | the peer refused this side's credentials | fatal, with the reason |
+/// | `Rejected` | a message was refused by its receiver (either side) | fatal, with the reason |
+/// | `Timeout` | no answer within this side's deadline (a busy peer: back-pressure) | the caller's choice |
+/// | `Protocol` | the peer answered with something roam never sends | fatal |
+/// | `Bind`, `Config`, `Local` | this side cannot work: address in use, bad `[transport]`, its own machinery failed | fatal |
+///
+/// Every variant names its peer (role, address or shared-memory service, link) and
+/// keeps the underlying message.
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
-    /// The peer rejected our message (or we rejected theirs).
+    /// The peer ended the run on purpose: the learner stopped (its budget reached, or
+    /// told to) and closed the link with its summary, or, in-process, dropped its end.
+    #[error("{peer} ended the run: {detail}")]
+    Finished { peer: String, detail: String },
+    /// The peer failed or cannot be reached: connection refused or reset, a stream
+    /// broken, a peer silent past the HTTP/2 keepalive, a shared-memory server gone.
+    #[error("{peer} is unavailable: {detail}")]
+    Unavailable { peer: String, detail: String },
+    /// The peer refused this side's credentials (a missing or wrong bearer token).
+    #[error("{peer} refused the call: {detail} (set the run's token: [auth])")]
+    Unauthenticated { peer: String, detail: String },
+    /// A message was rejected by its receiver: the peer rejected ours, or we theirs.
     #[error(transparent)]
     Rejected(#[from] Rejection),
+    /// No answer within this side's deadline.
+    #[error("{peer} did not answer within {after:?}")]
+    Timeout { peer: String, after: Duration },
+    /// The peer broke the protocol (an answer of the wrong size, a call roam does not
+    /// make, a status roam never sends): a different program or version at that address.
+    #[error("{peer} broke the protocol: {detail}")]
+    Protocol { peer: String, detail: String },
     /// Binding a listening address failed (e.g. the port is in use).
     #[error("cannot listen on {addr}: {source}")]
     Bind { addr: String, source: std::io::Error },
-    /// Connecting to a peer failed.
-    #[error("cannot connect to {addr}: {detail}")]
-    Connect { addr: String, detail: String },
-    /// The peer went away (stream ended, channel closed, server gone).
-    #[error("peer disconnected: {0}")]
-    Disconnected(String),
-    /// The peer ended the exchange on purpose: the learner stopped (its budget reached,
-    /// or told to) and closed the Push stream with its summary — as opposed to
-    /// `Disconnected`, a peer that vanished.
-    #[error("peer finished: {0}")]
-    Finished(String),
-    /// No answer within the deadline.
-    #[error("no answer within {0:?}")]
-    Timeout(Duration),
-    /// A gRPC status other than a rejection.
-    #[error("gRPC: {0}")]
-    Status(#[from] tonic::Status),
-    #[error(transparent)]
-    Shm(#[from] crate::shm::ShmError),
-    #[error("{0}")]
-    Other(String),
+    /// The `[transport]` configuration cannot work (the message names the key).
+    #[error("transport configuration: {0}")]
+    Config(String),
+    /// This side's own transport machinery failed (its runtime, its shared-memory
+    /// ports), or was used wrongly: not the peer's doing.
+    #[error("local transport failure: {0}")]
+    Local(String),
+}
+
+impl TransportError {
+    pub(crate) fn finished(peer: impl Into<String>, detail: impl Into<String>) -> Self {
+        TransportError::Finished { peer: peer.into(), detail: detail.into() }
+    }
+
+    pub(crate) fn unavailable(peer: impl Into<String>, detail: impl Into<String>) -> Self {
+        TransportError::Unavailable { peer: peer.into(), detail: detail.into() }
+    }
+
+    pub(crate) fn protocol(peer: impl Into<String>, detail: impl Into<String>) -> Self {
+        TransportError::Protocol { peer: peer.into(), detail: detail.into() }
+    }
+
+    pub(crate) fn timeout(peer: impl Into<String>, after: Duration) -> Self {
+        TransportError::Timeout { peer: peer.into(), after }
+    }
+}
+
+/// The answer a peer sent must fill the caller's action buffer exactly.
+pub(crate) fn check_answer_len(peer: &str, got: usize, want: usize) -> Result<(), TransportError> {
+    if got != want {
+        return Err(TransportError::protocol(
+            peer,
+            format!("{got} action floats returned, the caller expects {want}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Adds one accepted batch to a Push summary (the learner's count and each sink's own).
+pub(crate) fn tally(summary: &mut pb::PushSummary, batch: &pb::TransitionBatch) {
+    summary.batches += 1;
+    summary.transitions += batch.count as u64;
+    summary.episodes += batch.episodes.len() as u64;
 }
 
 /// The answer to one observation batch.
@@ -172,7 +232,7 @@ impl<T> PendingSlots<T> {
             .slots
             .get_mut(slot)
             .and_then(Option::take)
-            .ok_or_else(|| TransportError::Other(format!("ticket slot {slot} has no pending request")))?;
+            .ok_or_else(|| TransportError::Local(format!("ticket slot {slot} has no pending request")))?;
         self.free.push(slot);
         Ok(item)
     }

@@ -15,6 +15,13 @@
 //! Every service is opened with the same settings by both sides ([`ShmLinks`]).
 //! Dropping a port and its node removes the segments it created; the last one out
 //! removes the service. [`ShmConfig::node`] also cleans up after dead nodes.
+//!
+//! Errors: an iceoryx2 call that fails is this side's own failure
+//! ([`TransportError::Local`], through [`ice`]); a bad `[transport.shm]` is
+//! [`TransportError::Config`] (the `From<ShmError>` below); a server that is absent or
+//! went away is [`TransportError::Unavailable`]; a publisher whose samples nobody
+//! takes in time is [`TransportError::Timeout`] (iceoryx2 cannot tell a busy
+//! learner from an absent one).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -38,15 +45,25 @@ use crate::shm::{
     ActHeader, EpisodeRecord, Ipc, MAX_EPISODES_PER_BATCH, ObsHeader, ShmConfig, ShmError, TransitionHeader,
     WeightsHeader, service_name, transition_payload_len, write_transition_payload,
 };
-use crate::validate::{self, Limits, RejectCounters, RejectReason, Rejection, SeqTracker};
+use crate::validate::{Gate, Limits, RejectCounters, RejectReason, Rejection, WeightsGate};
 
 type ActFactory = RrFactory<Ipc, [f32], ObsHeader, [f32], ActHeader>;
 type ActServer = Server<Ipc, [f32], ObsHeader, [f32], ActHeader>;
 type ActClient = Client<Ipc, [f32], ObsHeader, [f32], ActHeader>;
 type ActRequest = ActiveRequest<Ipc, [f32], ObsHeader, [f32], ActHeader>;
 
+/// Maps a failed iceoryx2 call to this side's own failure, naming what it was doing.
 fn ice<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> TransportError + '_ {
-    move |e| TransportError::Shm(ShmError::Iceoryx(format!("{what}: {e:?}")))
+    move |e| TransportError::from(ShmError::Iceoryx(format!("{what}: {e:?}")))
+}
+
+impl From<ShmError> for TransportError {
+    fn from(e: ShmError) -> Self {
+        match e {
+            ShmError::Config(m) => TransportError::Config(m),
+            ShmError::Iceoryx(m) => TransportError::Local(format!("iceoryx2: {m}")),
+        }
+    }
 }
 
 /// Opens (or creates) the services of one run with the settings both sides must share.
@@ -138,9 +155,7 @@ impl ShmLinks {
             _service: service,
             _node: node,
             pending: PendingSlots::default(),
-            limits: self.limits,
-            counters,
-            seqs: SeqTracker::default(),
+            gate: Gate::new(self.limits, counters),
             spin: self.spin,
         })
     }
@@ -163,7 +178,7 @@ impl ShmLinks {
             seq: 0,
             spin: self.spin,
             timeout: self.timeout,
-            run: self.cfg.run.clone(),
+            peer: format!("the inference server on {}", self.cfg.service_name("obs")),
         })
     }
 
@@ -185,6 +200,7 @@ impl ShmLinks {
             spin: self.spin,
             timeout: self.timeout,
             summary: pb::PushSummary::default(),
+            peer: format!("the learner on {}", self.cfg.service_name("transitions")),
         })
     }
 
@@ -204,10 +220,8 @@ impl ShmLinks {
             subscriber,
             _service: service,
             _node: node,
-            limits: self.limits,
-            counters,
+            gate: Gate::new(self.limits, counters),
             spin: self.spin,
-            seqs: SeqTracker::default(),
             drained: std::collections::VecDeque::new(),
             drain_max: self.transitions_queue.max(1) * (self.limits.max_actors as usize).max(1),
         })
@@ -239,9 +253,7 @@ impl ShmLinks {
             subscriber,
             _service: service,
             _node: node,
-            have: None,
-            limits: self.limits,
-            counters,
+            gate: WeightsGate::new(self.limits, counters),
             spin: self.spin,
         })
     }
@@ -257,7 +269,58 @@ pub struct ShmActionClient {
     seq: u64,
     spin: Spin,
     timeout: Duration,
-    run: String,
+    /// `the inference server on roam/<run>/obs`, for errors.
+    peer: String,
+}
+
+type PendingAct = iceoryx2::pending_response::PendingResponse<Ipc, [f32], ObsHeader, [f32], ActHeader>;
+type ActResponse = iceoryx2::response::Response<Ipc, [f32], ActHeader>;
+
+impl ShmActionClient {
+    /// Sends the request; with no server yet (starting, or restarting under the
+    /// supervisor) it sends again until one is connected or the timeout passes.
+    fn send_request(&self, header: ObsHeader, obs: &[f32]) -> Result<PendingAct, TransportError> {
+        let start = Instant::now();
+        loop {
+            let mut req = self.client.loan_slice_uninit(obs.len()).map_err(ice("loaning a request"))?;
+            *req.user_header_mut() = header;
+            let req = req.write_from_slice(obs);
+            let pending = req.send().map_err(ice("sending a request"))?;
+            if pending.number_of_server_connections() > 0 {
+                return Ok(pending);
+            }
+            if start.elapsed() >= self.timeout {
+                let why = format!("no server connected within {:?}", self.timeout);
+                return Err(TransportError::unavailable(&self.peer, why));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Waits (spinning, see [`Spin`]) for the answer to `pending`.
+    fn await_response(&self, pending: &PendingAct) -> Result<ActResponse, TransportError> {
+        let mut got = Err(TransportError::timeout(&self.peer, self.timeout));
+        self.spin.wait_until(self.timeout, || match pending.receive() {
+            Ok(Some(r)) => {
+                got = Ok(r);
+                true
+            }
+            // The server answers, then drops its end: look once more before calling it gone.
+            Ok(None) if !pending.is_connected() => {
+                got = match pending.receive() {
+                    Ok(Some(r)) => Ok(r),
+                    _ => Err(TransportError::unavailable(&self.peer, "the server went away")),
+                };
+                true
+            }
+            Ok(None) => false,
+            Err(e) => {
+                got = Err(ice("receiving a response")(e));
+                true
+            }
+        });
+        got
+    }
 }
 
 impl ActionClient for ShmActionClient {
@@ -270,66 +333,17 @@ impl ActionClient for ShmActionClient {
             batch: batch as u32,
             _pad: 0,
         };
-        // No server yet (starting, or restarting under the supervisor): retry until the timeout.
-        let start = Instant::now();
-        let pending = loop {
-            let mut req = self.client.loan_slice_uninit(obs.len()).map_err(ice("loaning a request"))?;
-            *req.user_header_mut() = header;
-            let req = req.write_from_slice(obs);
-            let pending = req.send().map_err(ice("sending a request"))?;
-            if pending.number_of_server_connections() > 0 {
-                break pending;
-            }
-            if start.elapsed() >= self.timeout {
-                return Err(TransportError::Disconnected(format!(
-                    "no inference server on roam/{}/obs within {:?}",
-                    self.run, self.timeout
-                )));
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        };
-        let mut got = None;
-        let mut fail = None;
-        let ready = self.spin.wait_until(self.timeout, || match pending.receive() {
-            Ok(Some(r)) => {
-                got = Some(r);
-                true
-            }
-            // The server answers, then drops its end: look once more before calling it gone.
-            Ok(None) if !pending.is_connected() => {
-                match pending.receive() {
-                    Ok(Some(r)) => got = Some(r),
-                    _ => fail = Some(TransportError::Disconnected("inference server went away".into())),
-                }
-                true
-            }
-            Ok(None) => false,
-            Err(e) => {
-                fail = Some(TransportError::Shm(ShmError::Iceoryx(format!("receiving a response: {e:?}"))));
-                true
-            }
-        });
-        if let Some(e) = fail {
-            return Err(e);
-        }
-        let resp = match (ready, got) {
-            (true, Some(r)) => r,
-            _ => return Err(TransportError::Timeout(self.timeout)),
-        };
+        let pending = self.send_request(header, obs)?;
+        let resp = self.await_response(&pending)?;
         let h = *resp.user_header();
         if h.status != 0 {
-            let reason = RejectReason::from_code(h.status).unwrap_or(RejectReason::Dimension);
-            return Err(Rejection::new(reason, "rejected by the inference server").into());
+            return Err(match RejectReason::from_code(h.status) {
+                Some(reason) => Rejection::new(reason, "rejected by the inference server").into(),
+                None => TransportError::protocol(&self.peer, format!("unknown rejection code {}", h.status)),
+            });
         }
-        let payload = resp.payload();
-        if payload.len() != actions.len() {
-            return Err(TransportError::Other(format!(
-                "{} action floats returned, caller expects {}",
-                payload.len(),
-                actions.len()
-            )));
-        }
-        actions.copy_from_slice(payload);
+        super::check_answer_len(&self.peer, resp.payload().len(), actions.len())?;
+        actions.copy_from_slice(resp.payload());
         Ok(ActReply { seq: h.seq, policy_version: h.policy_version })
     }
 }
@@ -339,16 +353,13 @@ pub struct ShmObsEndpoint {
     _service: ActFactory,
     _node: Node<Ipc>,
     pending: PendingSlots<ActRequest>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
-    seqs: SeqTracker,
+    gate: Gate,
     spin: Spin,
 }
 
 impl ShmObsEndpoint {
     fn reject(&self, req: ActRequest, r: Rejection) -> Result<(), TransportError> {
         let h = *req.user_header();
-        let r = self.counters.reject(r);
         let mut resp = req.loan_slice_uninit(0).map_err(ice("loaning a rejection"))?;
         *resp.user_header_mut() =
             ActHeader { seq: h.seq, policy_version: 0, dim: 0, batch: 0, status: r.reason.code(), _pad: 0 };
@@ -362,14 +373,8 @@ impl ObsEndpoint for ShmObsEndpoint {
     fn try_next(&mut self, obs: &mut Vec<f32>) -> Result<Option<Ticket>, TransportError> {
         while let Some(req) = self.server.receive().map_err(ice("receiving a request"))? {
             let h = *req.user_header();
-            let check = validate::check_obs(
-                h.actor_id,
-                h.dim as usize,
-                h.batch as usize,
-                req.payload(),
-                &self.limits,
-            )
-            .and_then(|_| self.seqs.check(req.origin().value(), h.actor_id, h.seq));
+            let shape = (h.dim as usize, h.batch as usize);
+            let check = self.gate.obs(req.origin().value(), h.actor_id, h.seq, shape, req.payload());
             if let Err(r) = check {
                 self.reject(req, r)?;
                 continue;
@@ -419,71 +424,78 @@ pub struct ShmTransitionSink {
     spin: Spin,
     timeout: Duration,
     summary: pb::PushSummary,
+    /// `the learner on roam/<run>/transitions`, for errors.
+    peer: String,
+}
+
+/// The fixed header of a transitions sample (episode reports included).
+fn transition_header(m: &pb::TransitionBatch) -> TransitionHeader {
+    let mut h = TransitionHeader {
+        seq: m.seq,
+        policy_version: m.policy_version,
+        actor_id: m.actor_id,
+        obs_dim: m.obs_dim,
+        act_dim: m.act_dim,
+        count: m.count,
+        n_episodes: m.episodes.len() as u32,
+        _pad: 0,
+        episodes: [EpisodeRecord::default(); MAX_EPISODES_PER_BATCH],
+    };
+    for (slot, e) in h.episodes.iter_mut().zip(&m.episodes) {
+        *slot = EpisodeRecord {
+            episode_return: e.episode_return,
+            policy_version: e.policy_version,
+            actor_id: e.actor_id,
+            env_index: e.env_index,
+            length: e.length,
+            outcome: e.outcome,
+        };
+    }
+    h
+}
+
+/// What the fixed layout can carry: every column as long as `count` says, and no more
+/// episode reports than the header holds. The learner checks the rest on arrival.
+fn fits_layout(m: &pb::TransitionBatch, len: usize) -> Result<(), Rejection> {
+    if m.episodes.len() > MAX_EPISODES_PER_BATCH {
+        return Err(Rejection::new(
+            RejectReason::TooLarge,
+            format!("{} episode reports exceed {MAX_EPISODES_PER_BATCH} per batch", m.episodes.len()),
+        ));
+    }
+    let n = m.count as usize;
+    let floats = m.obs.len() + m.actions.len() + m.rewards.len() + m.next_obs.len() + 2 * n;
+    if floats != len || m.terminated.len() != n || m.truncated.len() != n {
+        return Err(Rejection::new(RejectReason::Dimension, "transition columns disagree with count"));
+    }
+    Ok(())
+}
+
+impl ShmTransitionSink {
+    /// Publishes one sample; returns whether a subscriber took it.
+    fn publish_once(&self, m: &pb::TransitionBatch, len: usize) -> Result<bool, TransportError> {
+        let mut sample =
+            self.publisher.loan_slice_uninit(len).map_err(ice("loaning a transitions sample"))?;
+        *sample.user_header_mut() = transition_header(m);
+        let mut sample = sample.write_from_fn(|_| 0.0);
+        write_transition_payload(m, sample.payload_mut());
+        Ok(sample.send().map_err(ice("sending transitions"))? > 0)
+    }
 }
 
 impl TransitionSink for ShmTransitionSink {
     fn push(&mut self, m: &pb::TransitionBatch) -> Result<(), TransportError> {
-        if m.episodes.len() > MAX_EPISODES_PER_BATCH {
-            return Err(Rejection::new(
-                RejectReason::TooLarge,
-                format!("{} episode reports exceed {MAX_EPISODES_PER_BATCH} per batch", m.episodes.len()),
-            )
-            .into());
-        }
         let len = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+        fits_layout(m, len)?;
         let start = Instant::now();
-        loop {
-            let mut sample =
-                self.publisher.loan_slice_uninit(len).map_err(ice("loaning a transitions sample"))?;
-            let h = sample.user_header_mut();
-            *h = TransitionHeader {
-                seq: m.seq,
-                policy_version: m.policy_version,
-                actor_id: m.actor_id,
-                obs_dim: m.obs_dim,
-                act_dim: m.act_dim,
-                count: m.count,
-                n_episodes: m.episodes.len() as u32,
-                _pad: 0,
-                episodes: [EpisodeRecord::default(); MAX_EPISODES_PER_BATCH],
-            };
-            for (slot, e) in h.episodes.iter_mut().zip(&m.episodes) {
-                *slot = EpisodeRecord {
-                    episode_return: e.episode_return,
-                    policy_version: e.policy_version,
-                    actor_id: e.actor_id,
-                    env_index: e.env_index,
-                    length: e.length,
-                    outcome: e.outcome,
-                };
-            }
-            let mut sample = sample.write_from_fn(|_| 0.0);
-            if m.obs.len() + m.actions.len() + m.rewards.len() + m.next_obs.len() + 2 * m.count as usize
-                != len
-                || m.terminated.len() != m.count as usize
-                || m.truncated.len() != m.count as usize
-            {
-                return Err(Rejection::new(
-                    RejectReason::Dimension,
-                    "transition columns disagree with count",
-                )
-                .into());
-            }
-            write_transition_payload(m, sample.payload_mut());
-            let delivered = sample.send().map_err(ice("sending transitions"))?;
-            if delivered > 0 {
-                break;
-            }
+        while !self.publish_once(m, len)? {
             // The learner's queue is full (or it is not up yet): back-pressure, wait and retry.
             if start.elapsed() >= self.timeout {
-                return Err(TransportError::Timeout(self.timeout));
+                return Err(TransportError::timeout(&self.peer, self.timeout));
             }
-            let wait = self.spin.sleep.max(Duration::from_micros(100));
-            std::thread::sleep(wait);
+            std::thread::sleep(self.spin.sleep.max(Duration::from_micros(100)));
         }
-        self.summary.batches += 1;
-        self.summary.transitions += m.count as u64;
-        self.summary.episodes += m.episodes.len() as u64;
+        super::tally(&mut self.summary, m);
         Ok(())
     }
 
@@ -506,10 +518,8 @@ pub struct ShmTransitionSource {
     subscriber: Subscriber<Ipc, [f32], TransitionHeader>,
     _service: PsFactory<Ipc, [f32], TransitionHeader>,
     _node: Node<Ipc>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
+    gate: Gate,
     spin: Spin,
-    seqs: SeqTracker,
     /// Validated batches of the last sweep, not yet handed out.
     drained: std::collections::VecDeque<pb::TransitionBatch>,
     drain_max: usize,
@@ -525,20 +535,15 @@ impl ShmTransitionSource {
             };
             let m = crate::shm::read_transition(s.user_header(), s.payload());
             let expect = transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+            // A rejected batch is counted by the gate and dropped.
             let check = if s.payload().len() != expect {
-                Err(Rejection::new(
-                    RejectReason::Dimension,
-                    format!("payload has {} floats, header implies {expect}", s.payload().len()),
-                ))
+                let why = format!("payload has {} floats, header implies {expect}", s.payload().len());
+                Err(self.gate.reject(Rejection::new(RejectReason::Dimension, why)))
             } else {
-                validate::check_transition_batch(&m, &self.limits)
-                    .and_then(|_| self.seqs.check(s.origin().value(), m.actor_id, m.seq))
+                self.gate.transitions(Some(s.origin().value()), &m)
             };
-            match check {
-                Ok(()) => self.drained.push_back(m),
-                Err(r) => {
-                    self.counters.reject(r);
-                }
+            if check.is_ok() {
+                self.drained.push_back(m);
             }
         }
         Ok(())
@@ -592,9 +597,7 @@ pub struct ShmWeightsSource {
     subscriber: Subscriber<Ipc, [f32], WeightsHeader>,
     _service: PsFactory<Ipc, [f32], WeightsHeader>,
     _node: Node<Ipc>,
-    have: Option<u64>,
-    limits: Limits,
-    counters: Arc<RejectCounters>,
+    gate: WeightsGate,
     spin: Spin,
 }
 
@@ -610,20 +613,11 @@ impl WeightsSource for ShmWeightsSource {
         }
         let Some(s) = newest else { return Ok(None) };
         let h = *s.user_header();
-        let check = if h.len as usize != s.payload().len() {
-            Err(Rejection::new(
-                RejectReason::Dimension,
-                format!("weights header says {} floats, payload has {}", h.len, s.payload().len()),
-            ))
-        } else {
-            validate::check_weights(h.version, self.have, s.payload(), &self.limits)
-        };
-        match check {
-            Ok(()) => {
-                self.have = Some(h.version);
-                Ok(Some(WeightsUpdate { version: h.version, flat: s.payload().to_vec() }))
-            }
-            Err(r) => Err(self.counters.reject(r).into()),
+        if h.len as usize != s.payload().len() {
+            let why = format!("weights header says {} floats, payload has {}", h.len, s.payload().len());
+            return Err(self.gate.reject(Rejection::new(RejectReason::Dimension, why)).into());
         }
+        self.gate.admit(h.version, s.payload())?;
+        Ok(Some(WeightsUpdate { version: h.version, flat: s.payload().to_vec() }))
     }
 }

@@ -1,0 +1,374 @@
+//! The actor role as named stages: [`Actor::new`] checks the configuration and resets
+//! the envs; each turn of [`Actor::run`] chooses actions ([`Actor::act`]), steps the
+//! envs and collects the transitions ([`Actor::step`]), and ships a full batch
+//! ([`Actor::send`]); [`Actor::finish`] ends the Push stream when the actor stopped by
+//! itself. What a transport error means for the actor is decided in one place,
+//! [`Actor::on_link_error`], on the error's variant.
+
+use roam_proto::pb;
+use roam_proto::transport::{ActionClient, CancellationToken, Link, TransitionSink, TransportError};
+use roam_rl::agent::scale_action;
+use roam_rl::reduction::{MinPool, StateReducer};
+use roam_sim::{Env, Outcome, VecEnv};
+use roam_telemetry::ActorMetrics;
+
+use crate::config::ActorConfig;
+use crate::exploration::{Exploration, Explorer};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ActorError {
+    #[error("actor configuration: {0}")]
+    Config(String),
+    #[error("simulator: {0}")]
+    Sim(#[from] roam_sim::SimError),
+    #[error("transport: {0}")]
+    Transport(#[from] TransportError),
+    /// The learner vanished without ending the run (`ActorParams::learner_may_restart`).
+    #[error(
+        "the learner went away without ending the run ({0}); exiting so that the supervisor restarts this actor once it is back"
+    )]
+    LearnerLost(TransportError),
+}
+
+/// Everything the actor needs besides its envs and transport.
+#[derive(Debug, Clone)]
+pub struct ActorParams {
+    pub actor: ActorConfig,
+    /// This actor's id (0..actors).
+    pub id: u32,
+    /// Actors in the run (for σ_i and for splitting `random_steps`).
+    pub actors: usize,
+    /// `run.random_steps`: uniformly random actions for this many first env steps
+    /// over all actors, so each actor takes `random_steps / actors` of them.
+    pub random_steps: u64,
+    pub seed: u64,
+    /// Stop after this many env steps of this actor (0 = until shutdown / the run ends).
+    pub max_steps: u64,
+    /// Gaussian noise (TD3/DDPG) or ε-greedy (Double DQN), from `algo.kind`.
+    pub exploration: Exploration,
+    /// Episodes this actor id already finished in the run (a restarted actor, a
+    /// resumed run): its ε continues from there instead of `epsilon_start`, and it
+    /// skips the warm-up of random actions, which the run is past.
+    pub start_episodes: u64,
+    /// A supervisor restarts a learner that crashed (`up` over gRPC): when the learner
+    /// vanishes without ending the run ([`TransportError::Unavailable`]), fail (so the
+    /// actor is restarted too, and reconnects to the new learner) instead of stopping
+    /// as if the run were over.
+    pub learner_may_restart: bool,
+}
+
+/// What the actor did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActorReport {
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub batches: u64,
+    pub last_policy_version: u64,
+    /// ε at the end (Double DQN), `None` with Gaussian noise.
+    pub epsilon: Option<f32>,
+}
+
+/// Whether the loop goes on after a stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Flow {
+    Go,
+    Stop,
+}
+
+/// One actor: K envs of one kind, its exploration, its two transport ends.
+pub struct Actor<E: Env> {
+    params: ActorParams,
+    envs: VecEnv<E>,
+    reducer: Option<MinPool>,
+    client: Box<dyn ActionClient>,
+    sink: Box<dyn TransitionSink>,
+    metrics: ActorMetrics,
+    shutdown: CancellationToken,
+    explorer: Explorer,
+    /// The robot's action limits (actions cross the wire normalised to `[-1, 1]`).
+    limits: (Vec<f32>, Vec<f32>),
+    /// Observation floats per env as the env gives them, as they leave the actor, actions.
+    dims: (usize, usize, usize),
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    act: Vec<f32>,
+    scaled: Vec<f32>,
+    /// The transitions collected since the last push.
+    out: pb::TransitionBatch,
+    report: ActorReport,
+}
+
+/// The observation as it leaves the actor: reduced when a reducer is given.
+fn reduce_rows(reducer: Option<&MinPool>, raw: &[f32], raw_dim: usize, out: &mut [f32]) {
+    match reducer {
+        None => out.copy_from_slice(raw),
+        Some(r) => {
+            let od = r.out_dim();
+            for (i, row) in raw.chunks_exact(raw_dim).enumerate() {
+                r.reduce(row, &mut out[i * od..(i + 1) * od]);
+            }
+        }
+    }
+}
+
+fn outcome_pb(o: Outcome) -> (pb::EpisodeOutcome, &'static str) {
+    match o {
+        Outcome::Success => (pb::EpisodeOutcome::Success, "success"),
+        Outcome::Collision => (pb::EpisodeOutcome::Collision, "collision"),
+        Outcome::Timeout => (pb::EpisodeOutcome::Timeout, "timeout"),
+        Outcome::Running => (pb::EpisodeOutcome::Unspecified, "none"),
+    }
+}
+
+/// The exploration of actor `p.id`: its σ_i, its seeded RNG and its share of the warm-up
+/// (none for an actor that joins a run under way).
+fn explorer_for(p: &ActorParams, act_dim: usize) -> Result<Explorer, String> {
+    let sigma = p.actor.sigma_for(p.id as usize, p.actors);
+    let seed = p.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(p.id as u64 + 1));
+    let random_steps = if p.start_episodes > 0 { 0 } else { p.random_steps / p.actors.max(1) as u64 };
+    Explorer::new(p.exploration, sigma, seed, random_steps, p.start_episodes, act_dim)
+}
+
+impl<E: Env> Actor<E> {
+    /// Checks the configuration against the envs and the reducer, and resets the envs.
+    pub fn new(
+        params: ActorParams,
+        envs: Vec<E>,
+        reducer: Option<MinPool>,
+        client: Box<dyn ActionClient>,
+        sink: Box<dyn TransitionSink>,
+        metrics: ActorMetrics,
+        shutdown: CancellationToken,
+    ) -> Result<Self, ActorError> {
+        params.actor.validate().map_err(|e| ActorError::Config(e.to_string()))?;
+        let Some(first) = envs.first() else {
+            return Err(ActorError::Config("an actor needs at least one env (actor.envs >= 1)".into()));
+        };
+        let limits = {
+            let s = first.action_space();
+            (s.low.clone(), s.high.clone())
+        };
+        let mut envs = VecEnv::new(envs)?;
+        let (k, raw_dim, ad) = (envs.num_envs(), envs.obs_dim(), envs.act_dim());
+        if let Some(r) = &reducer
+            && r.in_dim() != raw_dim
+        {
+            return Err(ActorError::Config(format!(
+                "the laser reduction expects {}-dim observations, the env gives {raw_dim}",
+                r.in_dim()
+            )));
+        }
+        let od = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
+        let explorer = explorer_for(&params, ad).map_err(ActorError::Config)?;
+        envs.reset(Some(params.seed.wrapping_add(1000 * params.id as u64)));
+        let mut obs = vec![0.0f32; k * od];
+        reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
+        let report =
+            ActorReport { env_steps: 0, episodes: 0, batches: 0, last_policy_version: 0, epsilon: None };
+        let mut actor = Actor {
+            out: pb::TransitionBatch::default(),
+            next: vec![0.0; k * od],
+            act: vec![0.0; k * ad],
+            scaled: vec![0.0; k * ad],
+            obs,
+            dims: (raw_dim, od, ad),
+            limits,
+            explorer,
+            params,
+            envs,
+            reducer,
+            client,
+            sink,
+            metrics,
+            shutdown,
+            report,
+        };
+        actor.out = actor.empty_batch(0);
+        Ok(actor)
+    }
+
+    /// Runs until `shutdown`, `max_steps`, or the run ending (all of which return
+    /// `Ok`); a failed or vanished peer is an error (see [`Actor::on_link_error`]).
+    pub fn run(mut self) -> Result<ActorReport, ActorError> {
+        self.log_start();
+        while !self.shutdown.is_cancelled() && !self.reached_max_steps() {
+            if self.act()? == Flow::Stop {
+                break;
+            }
+            self.step()?;
+            if self.batch_full() && self.send()? == Flow::Stop {
+                break;
+            }
+            // The next step starts from the current observation (already the reset one
+            // for envs whose episode ended).
+            reduce_rows(self.reducer.as_ref(), self.envs.obs(), self.dims.0, &mut self.obs);
+        }
+        self.finish()
+    }
+
+    fn log_start(&self) {
+        let (id, envs, obs_dim) = (self.params.id, self.envs.num_envs(), self.dims.1);
+        let random_steps = self.explorer.random_steps();
+        match self.explorer.epsilon() {
+            None => {
+                let sigma = self.explorer.sigma();
+                tracing::info!(id, envs, obs_dim, sigma, random_steps, "actor starts")
+            }
+            Some(epsilon) => {
+                tracing::info!(id, envs, obs_dim, epsilon, random_steps, "actor starts (ε-greedy)")
+            }
+        }
+    }
+
+    fn reached_max_steps(&self) -> bool {
+        self.params.max_steps > 0 && self.report.env_steps >= self.params.max_steps
+    }
+
+    /// Chooses this step's actions: random during the warm-up, then the served policy's
+    /// (one round trip to the inference server) plus this actor's exploration.
+    fn act(&mut self) -> Result<Flow, ActorError> {
+        if self.explorer.warming_up(self.report.env_steps) {
+            self.explorer.random(&mut self.act);
+            return Ok(Flow::Go);
+        }
+        let reply = match self.client.act(&self.obs, self.envs.num_envs(), &mut self.act) {
+            Ok(r) => r,
+            Err(e) => return self.on_link_error(Link::Act, e),
+        };
+        self.report.last_policy_version = reply.policy_version;
+        self.metrics.policy_version.set(reply.policy_version as i64);
+        self.explorer.explore(&mut self.act).map_err(ActorError::Config)?;
+        Ok(Flow::Go)
+    }
+
+    /// Steps every env with the chosen actions (scaled to the robot's limits) and adds
+    /// the transitions `(s, a, r, s', terminated, truncated)` and finished episodes to
+    /// the outgoing batch; truncated steps bootstrap at the learner.
+    fn step(&mut self) -> Result<(), ActorError> {
+        let (raw_dim, _, ad) = self.dims;
+        let k = self.envs.num_envs();
+        for i in 0..k {
+            let rows = i * ad..(i + 1) * ad;
+            scale_action(&self.act[rows.clone()], &self.limits.0, &self.limits.1, &mut self.scaled[rows]);
+        }
+        // `next_obs` holds s' (the final observation where an episode ended).
+        self.envs.step(&self.scaled)?;
+        reduce_rows(self.reducer.as_ref(), self.envs.next_obs(), raw_dim, &mut self.next);
+        self.report.env_steps += k as u64;
+        self.metrics.env_steps.inc_by(k as u64);
+        let out = &mut self.out;
+        out.obs.extend_from_slice(&self.obs);
+        out.actions.extend_from_slice(&self.act);
+        out.rewards.extend_from_slice(self.envs.rewards());
+        out.next_obs.extend_from_slice(&self.next);
+        out.terminated.extend_from_slice(self.envs.terminated());
+        out.truncated.extend_from_slice(self.envs.truncated());
+        out.count += k as u32;
+        out.policy_version = self.report.last_policy_version;
+        self.record_episodes();
+        Ok(())
+    }
+
+    /// Reports every episode that ended in this step (metrics, ε, the outgoing batch).
+    fn record_episodes(&mut self) {
+        for i in 0..self.envs.num_envs() {
+            let Some((ret, len)) = self.envs.finished_episode(i) else { continue };
+            let (o, label) = outcome_pb(self.envs.outcomes()[i]);
+            self.metrics.record_episode(label, ret);
+            self.report.episodes += 1;
+            self.explorer.end_episode();
+            self.out.episodes.push(pb::EpisodeReport {
+                actor_id: self.params.id,
+                env_index: i as u32,
+                episode_return: ret,
+                length: len,
+                outcome: o as i32,
+                policy_version: self.report.last_policy_version,
+            });
+        }
+    }
+
+    /// Whether another step could overflow the batch (`push_batch` transitions, or the
+    /// episode reports one batch carries).
+    fn batch_full(&self) -> bool {
+        let k = self.envs.num_envs();
+        self.out.count as usize + k > self.params.actor.push_batch
+            || self.out.episodes.len() + k > roam_proto::shm::MAX_EPISODES_PER_BATCH
+    }
+
+    /// Ships the batch to the learner. `push` blocks while the learner is behind; a
+    /// timeout is that back-pressure from a busy learner, not a failure: retried.
+    fn send(&mut self) -> Result<Flow, ActorError> {
+        let mut pushed = self.sink.push(&self.out);
+        while let Err(TransportError::Timeout { after, .. }) = &pushed
+            && !self.shutdown.is_cancelled()
+        {
+            let id = self.params.id;
+            tracing::warn!("actor {id}: the learner took over {after:?} to accept a batch; retrying");
+            pushed = self.sink.push(&self.out);
+        }
+        if let Err(e) = pushed {
+            return self.on_link_error(Link::Transitions, e);
+        }
+        self.report.batches += 1;
+        self.out = self.empty_batch(self.out.seq + 1);
+        Ok(Flow::Go)
+    }
+
+    /// What a failed call on `link` means for this actor, decided on the variant:
+    /// during shutdown anything is the end; `Finished` is the run ending (stop, exit
+    /// 0); a learner that is `Unavailable` fails the actor when a supervisor restarts
+    /// learners (`learner_may_restart`, so this actor is restarted and reconnects) and
+    /// otherwise takes the run with it (stop); everything else, an inference server
+    /// still unavailable after the client's reconnect attempts included, is an error.
+    fn on_link_error(&self, link: Link, e: TransportError) -> Result<Flow, ActorError> {
+        let id = self.params.id;
+        match e {
+            _ if self.shutdown.is_cancelled() => {}
+            TransportError::Finished { .. } => {}
+            TransportError::Unavailable { .. } if link == Link::Transitions => {
+                if self.params.learner_may_restart {
+                    return Err(ActorError::LearnerLost(e));
+                }
+            }
+            e => return Err(e.into()),
+        }
+        tracing::info!("actor {id} stops: {e}");
+        Ok(Flow::Stop)
+    }
+
+    /// Ends the run: ending the stream waits for the learner's summary, which is only
+    /// worth it when the actor stopped by itself (`max_steps`). On shutdown or when the
+    /// run ended the sink is dropped instead (which aborts the stream), so SIGTERM
+    /// never waits on a busy learner.
+    fn finish(mut self) -> Result<ActorReport, ActorError> {
+        if !self.shutdown.is_cancelled() && self.reached_max_steps() {
+            let s = self.sink.finish()?;
+            let id = self.params.id;
+            tracing::info!(batches = s.batches, transitions = s.transitions, "actor {id} finished");
+        }
+        self.report.epsilon = self.explorer.epsilon();
+        Ok(self.report)
+    }
+
+    /// An empty outgoing batch numbered `seq`, with room for `push_batch` transitions.
+    fn empty_batch(&self, seq: u64) -> pb::TransitionBatch {
+        let (_, od, ad) = self.dims;
+        let cap = self.params.actor.push_batch;
+        pb::TransitionBatch {
+            actor_id: self.params.id,
+            seq,
+            obs_dim: od as u32,
+            act_dim: ad as u32,
+            count: 0,
+            policy_version: 0,
+            obs: Vec::with_capacity(cap * od),
+            actions: Vec::with_capacity(cap * ad),
+            rewards: Vec::with_capacity(cap),
+            next_obs: Vec::with_capacity(cap * od),
+            terminated: Vec::with_capacity(cap),
+            truncated: Vec::with_capacity(cap),
+            episodes: Vec::new(),
+        }
+    }
+}

@@ -1,0 +1,394 @@
+//! The learner's two gRPC links: `Push` (actors' transitions, client streaming) and
+//! `Weights` (server streaming to the inference server), the server that carries
+//! both, and their clients.
+//!
+//! A learner that stops on purpose (its budget reached, SIGTERM) ends every Push call
+//! with its summary, so an actor can tell that ([`TransportError::Finished`]) from a
+//! learner that vanished ([`TransportError::Unavailable`]).
+
+use std::net::SocketAddr;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::sync::mpsc as std_mpsc;
+use std::time::{Duration, Instant};
+
+use futures::Stream;
+use roam_telemetry::Token;
+use tokio::runtime::Runtime;
+use tokio::sync::{mpsc, watch};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::{Request, Response, Status, Streaming};
+
+use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, incoming, runtime};
+use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
+use crate::transport::auth::{RequireToken, SendToken};
+use crate::transport::{
+    CancellationToken, TransitionSink, TransitionSource, TransportError, WeightsPublisher, WeightsSource,
+    WeightsUpdate, tally, weights_message,
+};
+use crate::validate::{Gate, Limits, RejectCounters, WeightsGate};
+
+/// HTTP/2 stream receive window of the learner's server, in bytes (see `serve_learner`).
+const LEARNER_STREAM_WINDOW: u32 = 128 * 1024;
+
+// ---------------------------------------------------------------- server
+
+struct LearnerSvc {
+    to_learner: mpsc::Sender<pb::TransitionBatch>,
+    weights: watch::Receiver<Option<Arc<pb::Weights>>>,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    stop: CancellationToken,
+}
+
+type WeightsStream = Pin<Box<dyn Stream<Item = Result<pb::Weights, Status>> + Send>>;
+
+/// Sends every weights version newer than `have` down one `Weights` stream until the
+/// learner stops (which ends the stream: the inference side reads it as finished).
+async fn stream_weights(
+    mut have: u64,
+    mut rx: watch::Receiver<Option<Arc<pb::Weights>>>,
+    tx: mpsc::Sender<Result<pb::Weights, Status>>,
+    stop: CancellationToken,
+) {
+    loop {
+        let latest = rx.borrow_and_update().clone();
+        if let Some(w) = latest
+            && w.version > have
+        {
+            have = w.version;
+            if tx.send(Ok((*w).clone())).await.is_err() {
+                break;
+            }
+        }
+        tokio::select! {
+            _ = stop.cancelled() => break,
+            changed = rx.changed() => if changed.is_err() { break },
+        }
+    }
+}
+
+#[tonic::async_trait]
+impl pb::learner_server::Learner for LearnerSvc {
+    async fn push(
+        &self,
+        req: Request<Streaming<pb::TransitionBatch>>,
+    ) -> Result<Response<pb::PushSummary>, Status> {
+        let mut inbound = req.into_inner();
+        let mut summary = pb::PushSummary::default();
+        let mut gate = Gate::new(self.limits, self.counters.clone());
+        loop {
+            let next = tokio::select! {
+                _ = self.stop.cancelled() => return Ok(Response::new(summary)),
+                m = inbound.message() => m?,
+            };
+            let Some(m) = next else { break };
+            gate.transitions(Some(0), &m).map_err(|r| r.to_status())?;
+            tally(&mut summary, &m);
+            // Awaiting the bounded queue is the back-pressure: HTTP/2 flow control stops the actor.
+            if self.to_learner.send(m).await.is_err() {
+                return Ok(Response::new(summary)); // the learner stopped ingesting
+            }
+        }
+        Ok(Response::new(summary))
+    }
+
+    type WeightsStream = WeightsStream;
+
+    async fn weights(&self, req: Request<pb::WeightsRequest>) -> Result<Response<WeightsStream>, Status> {
+        let (tx, out) = mpsc::channel(2);
+        let have = req.into_inner().have_version;
+        tokio::spawn(stream_weights(have, self.weights.clone(), tx, self.stop.clone()));
+        Ok(Response::new(Box::pin(ReceiverStream::new(out))))
+    }
+}
+
+/// Starts the gRPC learner server (Push + Weights + health) on `addr`. `queue` is how
+/// many validated transition batches wait for the learner before actors feel back-pressure.
+pub fn serve_learner(
+    addr: &str,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    queue: usize,
+    shutdown: CancellationToken,
+    token: Option<Token>,
+) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
+    serve_learner_with(addr, limits, counters, queue, shutdown, token, KEEPALIVE)
+}
+
+/// [`serve_learner`] with a given keepalive (tests use a short one).
+pub(super) fn serve_learner_with(
+    addr: &str,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    queue: usize,
+    shutdown: CancellationToken,
+    token: Option<Token>,
+    keepalive: KeepAlive,
+) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
+    let rt = Arc::new(runtime(1, "roam-grpc-learner")?);
+    let (listener, local) = bind(&rt, addr)?;
+    let (to_learner, from_actors) = mpsc::channel(queue.max(1));
+    let (wtx, wrx) = watch::channel(None);
+    let stop = shutdown.child_token();
+    let auth = RequireToken::new(token, counters.clone());
+    let svc =
+        LearnerServer::new(LearnerSvc { to_learner, weights: wrx, limits, counters, stop: stop.clone() })
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let svc = InterceptedService::new(svc, auth);
+    let stop2 = stop.clone();
+    rt.spawn(async move {
+        let (reporter, health) = tonic_health::server::health_reporter();
+        reporter.set_serving::<LearnerServer<LearnerSvc>>().await;
+        reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
+        // Small HTTP/2 receive windows: every transition buffered between an actor and
+        // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
+        // transitions per actor, which let the lag grow without bound; 128 KiB keeps
+        // a few push batches in flight, and flow control stops the actor beyond that.
+        let res = super::server_builder(keepalive)
+            .initial_stream_window_size(LEARNER_STREAM_WINDOW)
+            .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
+            .add_service(health)
+            .add_service(svc)
+            .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
+            .await;
+        if let Err(e) = res {
+            tracing::error!("learner gRPC server failed: {e}");
+        }
+    });
+    tracing::info!(%local, "learner gRPC server listening");
+    let guard = Arc::new(StopOnDrop(stop));
+    Ok((
+        GrpcTransitionSource { rx: from_actors, rt: rt.clone(), _guard: guard.clone() },
+        GrpcWeightsPublisher { tx: wtx, _rt: rt, _guard: guard },
+        local,
+    ))
+}
+
+struct StopOnDrop(CancellationToken);
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.cancel();
+    }
+}
+
+/// The learner's side of the gRPC transitions flow (already validated by the handler).
+pub struct GrpcTransitionSource {
+    rx: mpsc::Receiver<pb::TransitionBatch>,
+    rt: Arc<Runtime>,
+    _guard: Arc<StopOnDrop>,
+}
+
+impl TransitionSource for GrpcTransitionSource {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<pb::TransitionBatch>, TransportError> {
+        if let Ok(m) = self.rx.try_recv() {
+            return Ok(Some(m));
+        }
+        let rx = &mut self.rx;
+        match self.rt.block_on(async { tokio::time::timeout(timeout, rx.recv()).await }) {
+            Err(_) => Ok(None),
+            Ok(Some(m)) => Ok(Some(m)),
+            Ok(None) => Err(TransportError::Local("the learner gRPC server stopped".into())),
+        }
+    }
+}
+
+/// The learner's side of the gRPC weights flow: every `Weights` stream sends the newest version.
+pub struct GrpcWeightsPublisher {
+    tx: watch::Sender<Option<Arc<pb::Weights>>>,
+    _rt: Arc<Runtime>,
+    _guard: Arc<StopOnDrop>,
+}
+
+impl WeightsPublisher for GrpcWeightsPublisher {
+    fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError> {
+        self.tx.send_replace(Some(Arc::new(weights_message(version, flat))));
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------- Push client
+
+/// An actor's gRPC transition sink: one client-streaming `Push` call.
+pub struct GrpcTransitionSink {
+    rt: Runtime,
+    tx: Option<mpsc::Sender<pb::TransitionBatch>>,
+    call: Option<tokio::task::JoinHandle<Result<pb::PushSummary, Status>>>,
+    timeout: Duration,
+    /// `the learner at <addr> (Push)`, for errors.
+    peer: String,
+}
+
+impl GrpcTransitionSink {
+    pub fn connect(addr: &str, timeout: Duration, token: Option<&Token>) -> Result<Self, TransportError> {
+        Self::connect_with(addr, timeout, token, KEEPALIVE)
+    }
+
+    /// [`GrpcTransitionSink::connect`] with a given keepalive (tests use a short one).
+    pub(super) fn connect_with(
+        addr: &str,
+        timeout: Duration,
+        token: Option<&Token>,
+        keepalive: KeepAlive,
+    ) -> Result<Self, TransportError> {
+        let rt = runtime(1, "roam-grpc-push")?;
+        let peer = super::peer("learner", addr, "Push");
+        let ch = rt.block_on(connect_channel(&peer, addr, timeout, keepalive))?;
+        let (tx, rx) = mpsc::channel(2);
+        let auth = SendToken::new(token);
+        let call = rt.spawn(async move {
+            let mut client = LearnerClient::with_interceptor(ch, auth)
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES);
+            client.push(ReceiverStream::new(rx)).await.map(Response::into_inner)
+        });
+        Ok(GrpcTransitionSink { rt, tx: Some(tx), call: Some(call), timeout, peer })
+    }
+
+    /// How the call ended, once it has: a summary while we still push means the
+    /// learner ended the run; a status says why it failed.
+    fn call_outcome(&mut self) -> Result<pb::PushSummary, TransportError> {
+        let call =
+            self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
+        match self.rt.block_on(call) {
+            Ok(r) => r.map_err(|s| from_status(&self.peer, s)),
+            Err(e) => Err(TransportError::Local(format!("the Push task: {e}"))),
+        }
+    }
+}
+
+impl TransitionSink for GrpcTransitionSink {
+    fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
+        let Some(tx) = self.tx.clone() else {
+            return Err(TransportError::Local("push after the Push call ended".into()));
+        };
+        let timeout = self.timeout;
+        let sent = self.rt.block_on(async { tokio::time::timeout(timeout, tx.send(batch.clone())).await });
+        match sent {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(_)) => {
+                // The call ended: its outcome says why (the run over, a rejection, the learner gone).
+                self.tx = None;
+                let summary = self.call_outcome()?;
+                let why = format!("it closed the Push stream after {} batches", summary.batches);
+                Err(TransportError::finished(&self.peer, why))
+            }
+            Err(_) => Err(TransportError::timeout(&self.peer, timeout)),
+        }
+    }
+
+    fn finish(&mut self) -> Result<pb::PushSummary, TransportError> {
+        self.tx = None;
+        self.call_outcome()
+    }
+}
+
+// ---------------------------------------------------------------- Weights client
+
+/// The inference server's gRPC weights source: a `Weights` stream kept open (reconnecting
+/// with back-off) by a background task, validated on arrival.
+pub struct GrpcWeightsSource {
+    rx: std_mpsc::Receiver<pb::Weights>,
+    gate: WeightsGate,
+    stop: CancellationToken,
+    _rt: Runtime,
+}
+
+impl Drop for GrpcWeightsSource {
+    fn drop(&mut self) {
+        self.stop.cancel();
+    }
+}
+
+/// Follows one `Weights` stream until it ends (`Ok`: the learner stopped, or nobody
+/// reads any more) or fails; `have` tracks the newest version received.
+async fn follow_weights(
+    peer: &str,
+    addr: &str,
+    auth: SendToken,
+    have: &mut u64,
+    tx: &std_mpsc::Sender<pb::Weights>,
+) -> Result<(), TransportError> {
+    let ch = connect_channel(peer, addr, Duration::from_secs(2), KEEPALIVE).await?;
+    let mut client = LearnerClient::with_interceptor(ch, auth).max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let request = pb::WeightsRequest { have_version: *have };
+    let mut stream = client.weights(request).await.map_err(|s| from_status(peer, s))?.into_inner();
+    while let Some(w) = stream.message().await.map_err(|s| from_status(peer, s))? {
+        *have = (*have).max(w.version);
+        if tx.send(w).is_err() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Keeps a `Weights` stream open until `stop`, reconnecting with back-off.
+async fn keep_following(
+    addr: String,
+    auth: SendToken,
+    tx: std_mpsc::Sender<pb::Weights>,
+    stop: CancellationToken,
+) {
+    let peer = super::peer("learner", &addr, "Weights");
+    let mut have = 0u64;
+    let mut backoff = Duration::from_millis(50);
+    let mut last_refusal: Option<Instant> = None;
+    while !stop.is_cancelled() {
+        tokio::select! {
+            _ = stop.cancelled() => break,
+            r = follow_weights(&peer, &addr, auth.clone(), &mut have, &tx) => match r {
+                // A refused token does not heal by retrying: say so (every 30 s),
+                // or the server would serve its initial weights in silence.
+                Err(e @ TransportError::Unauthenticated { .. }) => {
+                    if last_refusal.is_none_or(|t| t.elapsed() >= Duration::from_secs(30)) {
+                        last_refusal = Some(Instant::now());
+                        tracing::warn!("weights stream: {e}");
+                    }
+                }
+                Err(e) => tracing::debug!("weights stream: {e}"),
+                Ok(()) => tracing::debug!("weights stream: {peer} ended it"),
+            },
+        }
+        tokio::select! {
+            _ = stop.cancelled() => break,
+            _ = tokio::time::sleep(backoff) => {},
+        }
+        backoff = (backoff * 2).min(Duration::from_secs(2));
+    }
+}
+
+impl GrpcWeightsSource {
+    /// Subscribes to the learner at `addr`. Does not wait for the learner to be up.
+    pub fn connect(
+        addr: &str,
+        limits: Limits,
+        counters: Arc<RejectCounters>,
+        shutdown: CancellationToken,
+        token: Option<&Token>,
+    ) -> Result<Self, TransportError> {
+        let rt = runtime(1, "roam-grpc-weights")?;
+        let (tx, rx) = std_mpsc::channel();
+        let stop = shutdown.child_token();
+        rt.spawn(keep_following(addr.to_string(), SendToken::new(token), tx, stop.clone()));
+        Ok(GrpcWeightsSource { rx, gate: WeightsGate::new(limits, counters), stop, _rt: rt })
+    }
+}
+
+impl WeightsSource for GrpcWeightsSource {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<WeightsUpdate>, TransportError> {
+        let mut newest = match self.rx.recv_timeout(timeout) {
+            Ok(w) => w,
+            Err(std_mpsc::RecvTimeoutError::Timeout) => return Ok(None),
+            Err(std_mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(TransportError::Local("the weights stream task stopped".into()));
+            }
+        };
+        while let Ok(w) = self.rx.try_recv() {
+            newest = w;
+        }
+        let flat = self.gate.admit_message(&newest)?;
+        Ok(Some(WeightsUpdate { version: newest.version, flat }))
+    }
+}
