@@ -1,13 +1,13 @@
 //! One supervised child process: its specification, how it is started so that it
-//! can never outlive the orchestrator, how its health is awaited, and how it is
+//! can never outlive the supervisor, how its health is awaited, and how it is
 //! stopped (SIGTERM, a grace period, then SIGKILL).
 //!
 //! No orphans, by two mechanisms:
 //! - each child leads its own process group (`setpgid(0, 0)`), so a terminal's
-//!   Ctrl-C reaches only the orchestrator, which then stops the children in its own
+//!   Ctrl-C reaches only the supervising process, which then stops the children in its own
 //!   order, and a stop signal sent to the group also reaches grandchildren;
 //! - each child asks the kernel for `SIGTERM` when its parent dies
-//!   (`prctl(PR_SET_PDEATHSIG)`), so even `kill -9` of the orchestrator stops them.
+//!   (`prctl(PR_SET_PDEATHSIG)`), so even `kill -9` of the supervising process stops them.
 //!   The kernel sends it when the *thread* that forked exits; children are spawned
 //!   from tokio tasks, i.e. from runtime worker threads that live as long as the
 //!   runtime (never from `spawn_blocking` threads, which are reaped when idle).
@@ -22,6 +22,7 @@ use tokio::process::{Child, Command};
 use tokio_util::sync::CancellationToken;
 
 use crate::backoff::RestartPolicy;
+use crate::log::Tee;
 
 /// How the supervisor knows a child is up.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,7 +94,7 @@ pub struct ChildSpec {
     pub role: String,
     pub program: PathBuf,
     pub args: Vec<OsString>,
-    /// Extra environment variables (the orchestrator's own are inherited).
+    /// Extra environment variables (the supervisor's own are inherited).
     pub env: Vec<(OsString, OsString)>,
     pub health: HealthCheck,
     pub restart: RestartPolicy,
@@ -103,6 +104,10 @@ pub struct ChildSpec {
     pub ports: PortHold,
     /// Arguments computed at each start.
     pub late_args: Option<LateArgs>,
+    /// A file that also receives the child's stdout and stderr, appended over
+    /// restarts (they still reach the supervisor's own stdout and stderr); see
+    /// [`crate::log`].
+    pub log_file: Option<PathBuf>,
 }
 
 impl ChildSpec {
@@ -119,7 +124,13 @@ impl ChildSpec {
             critical: false,
             ports: PortHold::default(),
             late_args: None,
+            log_file: None,
         }
+    }
+
+    pub fn log_file(mut self, path: impl Into<PathBuf>) -> Self {
+        self.log_file = Some(path.into());
+        self
     }
 
     pub fn late_args(mut self, late: LateArgs) -> Self {
@@ -163,9 +174,13 @@ impl ChildSpec {
 }
 
 /// Starts the child (restarted `restarts` times before) in its own process group
-/// with a parent-death signal.
-pub(crate) fn spawn(spec: &ChildSpec, restarts: u32) -> std::io::Result<Child> {
+/// with a parent-death signal, its output copied to its log file if it has one.
+pub(crate) fn spawn(spec: &ChildSpec, restarts: u32) -> std::io::Result<(Child, Option<Tee>)> {
+    let log = spec.log_file.as_deref().map(crate::log::open).transpose()?;
     let mut cmd = Command::new(&spec.program);
+    if log.is_some() {
+        cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
+    }
     let late = spec.late_args.as_ref().map(|f| (f.0)(restarts)).unwrap_or_default();
     cmd.args(&spec.args)
         .args(late)
@@ -184,14 +199,19 @@ pub(crate) fn spawn(spec: &ChildSpec, restarts: u32) -> std::io::Result<Child> {
             }
             // The parent may have died between fork and prctl: then no signal comes.
             if libc::getppid() as u32 != parent {
-                return Err(std::io::Error::other("the orchestrator exited while starting the child"));
+                return Err(std::io::Error::other("the supervisor exited while starting the child"));
             }
             Ok(())
         });
     }
     // The child binds the ports held for it: close them at the last moment.
     spec.ports.release();
-    cmd.spawn()
+    let mut child = cmd.spawn()?;
+    let tee = match log {
+        Some(file) => Some(Tee::attach(&mut child, file, &spec.name)?),
+        None => None,
+    };
+    Ok((child, tee))
 }
 
 /// Sends `signal` to the child's process group (its pid: it leads the group).

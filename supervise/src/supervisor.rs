@@ -15,17 +15,16 @@
 //! over, e.g. the learner reached its budget; failure: an error), or when every
 //! child has exited for good.
 //!
-//! How `orchestrator up` puts it together with the aggregate metrics endpoint, the
-//! progress line and signal handling (ports and role flags illustrative):
+//! How a service puts it together with an aggregate metrics endpoint and signal
+//! handling (`orchestrator up` does this for the roles; ports and flags illustrative):
 //!
 //! ```no_run
 //! # async fn up() -> anyhow::Result<()> {
 //! use std::sync::Arc;
-//! use std::time::Duration;
-//! use roam_orchestrator::backoff::RestartPolicy;
-//! use roam_orchestrator::child::{ChildSpec, HealthCheck};
-//! use roam_orchestrator::supervisor::{Supervisor, SupervisorConfig};
-//! use roam_orchestrator::{progress, signals};
+//! use roam_supervise::backoff::RestartPolicy;
+//! use roam_supervise::child::{ChildSpec, HealthCheck};
+//! use roam_supervise::signals;
+//! use roam_supervise::supervisor::{Supervisor, SupervisorConfig};
 //! use roam_telemetry::{AggregateView, CancellationToken, MetricsServer, Registry, ServerConfig};
 //! use roam_telemetry::{SupervisorMetrics, Target};
 //!
@@ -34,7 +33,8 @@
 //!     let spec = ChildSpec::new(name, role, &exe)
 //!         .args([role, "--metrics-addr", &format!("127.0.0.1:{port}")])
 //!         .args(args.iter().copied())
-//!         .health(HealthCheck::http(format!("http://127.0.0.1:{port}/healthz")));
+//!         .health(HealthCheck::http(format!("http://127.0.0.1:{port}/healthz")))
+//!         .log_file(format!("runs/demo/logs/{name}.log"));
 //!     let target = Target::new(role, name, format!("http://127.0.0.1:{port}/metrics"));
 //!     (spec, target)
 //! };
@@ -54,13 +54,12 @@
 //! let supervisor = Supervisor::new(SupervisorConfig::default(), SupervisorMetrics::register(&mut registry));
 //! let view = AggregateView::new(vec![t0, t1, t2]).with_local("orchestrator", "orchestrator", Arc::new(registry));
 //! let status = supervisor.status();
-//! let endpoints = view.clone().endpoints().with_status(move || {
+//! let endpoints = view.endpoints().with_status(move || {
 //!     let children = status.snapshot();
 //!     async move { serde_json::json!({ "children": children }) }
 //! });
 //! let stop_aux = CancellationToken::new();
 //! let server = MetricsServer::bind(&ServerConfig::default(), endpoints).await?.spawn(stop_aux.clone());
-//! tokio::spawn(progress::log_progress(view, Duration::from_secs(5), stop_aux.clone()));
 //!
 //! let report = supervisor.run(specs, shutdown).await; // learner done, Ctrl-C, or an error
 //! stop_aux.cancel();
@@ -76,6 +75,7 @@ use std::time::{Duration, Instant};
 
 use roam_telemetry::SupervisorMetrics;
 use serde::Serialize;
+use tokio::process::Child;
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::sync::CancellationToken;
 
@@ -136,6 +136,12 @@ pub struct ChildReport {
     pub stopped: Option<String>,
 }
 
+impl ChildReport {
+    fn new(spec: &ChildSpec) -> Self {
+        Self { name: spec.name.clone(), role: spec.role.clone(), restarts: 0, last_exit: None, stopped: None }
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct SupervisorReport {
     pub reason: StopReason,
@@ -153,6 +159,19 @@ pub struct ChildStatus {
     pub state: &'static str,
     pub restarts: u32,
     pub last_exit: Option<String>,
+}
+
+impl ChildStatus {
+    fn new(spec: &ChildSpec) -> Self {
+        Self {
+            name: spec.name.clone(),
+            role: spec.role.clone(),
+            pid: None,
+            state: "starting",
+            restarts: 0,
+            last_exit: None,
+        }
+    }
 }
 
 /// Shared view of all children's [`ChildStatus`], updated by the supervisor.
@@ -188,6 +207,9 @@ struct GaveUp {
     status: ExitStatus,
 }
 
+/// A started child's stop token and the task that owns it.
+type Task = (CancellationToken, tokio::task::JoinHandle<ChildReport>);
+
 impl Supervisor {
     pub fn new(config: SupervisorConfig, metrics: SupervisorMetrics) -> Self {
         Self { config, metrics, status: StatusHandle::default() }
@@ -207,22 +229,32 @@ impl Supervisor {
         shutdown: CancellationToken,
     ) -> Result<SupervisorReport, SupervisorError> {
         validate(&specs)?;
-        *self.status.0.lock().unwrap_or_else(|e| e.into_inner()) = specs
-            .iter()
-            .map(|s| ChildStatus {
-                name: s.name.clone(),
-                role: s.role.clone(),
-                pid: None,
-                state: "starting",
-                restarts: 0,
-                last_exit: None,
-            })
-            .collect();
+        *self.status.0.lock().unwrap_or_else(|e| e.into_inner()) =
+            specs.iter().map(ChildStatus::new).collect();
+        let (gave_up_tx, gave_up_rx) = mpsc::unbounded_channel::<GaveUp>();
+        let tasks = match self.start_in_order(&specs, &shutdown, gave_up_tx).await {
+            Ok(tasks) => tasks,
+            Err((tasks, error)) => {
+                let children = stop_tiers(&specs, tasks).await;
+                return error.map_or(Ok(SupervisorReport { reason: StopReason::Requested, children }), Err);
+            }
+        };
+        let outcome = watch(&specs, &shutdown, gave_up_rx).await;
+        let children = stop_tiers(&specs, tasks).await;
+        outcome.map(|reason| SupervisorReport { reason, children })
+    }
 
-        let (gave_up_tx, mut gave_up_rx) = mpsc::unbounded_channel::<GaveUp>();
-        let mut tasks: Vec<(CancellationToken, tokio::task::JoinHandle<ChildReport>)> = Vec::new();
-
-        // Start in order, each healthy before the next.
+    /// Starts the children in order, each healthy before the next. Stopped early by
+    /// `shutdown` (no error) or by a child that does not come up (its error), with
+    /// the tasks started so far.
+    #[allow(clippy::type_complexity)]
+    async fn start_in_order(
+        &self,
+        specs: &[ChildSpec],
+        shutdown: &CancellationToken,
+        gave_up: mpsc::UnboundedSender<GaveUp>,
+    ) -> Result<Vec<Task>, (Vec<Task>, Option<SupervisorError>)> {
+        let mut tasks: Vec<Task> = Vec::new();
         for (index, spec) in specs.iter().enumerate() {
             let stop = CancellationToken::new();
             let (ready_tx, ready_rx) = oneshot::channel();
@@ -233,51 +265,51 @@ impl Supervisor {
                 metrics: self.metrics.clone(),
                 status: self.status.clone(),
                 stop: stop.clone(),
-                gave_up: gave_up_tx.clone(),
+                gave_up: gave_up.clone(),
             };
             tasks.push((stop, tokio::spawn(task.run(ready_tx))));
             let ready = tokio::select! {
                 r = ready_rx => r.unwrap_or(Ok(())),
-                _ = shutdown.cancelled() => {
-                    let children = stop_tiers(&specs, tasks).await;
-                    return Ok(SupervisorReport { reason: StopReason::Requested, children });
-                }
+                _ = shutdown.cancelled() => return Err((tasks, None)),
             };
             if let Err(e) = ready {
                 tracing::error!("{e}");
-                stop_tiers(&specs, tasks).await;
-                return Err(e);
+                return Err((tasks, Some(e)));
             }
             tracing::info!(child = %spec.name, role = %spec.role, "child is up");
         }
-        drop(gave_up_tx);
+        Ok(tasks)
+    }
+}
 
-        // Supervise until asked to stop or the children decide it.
-        let mut exited: HashSet<usize> = HashSet::new();
-        let outcome: Result<StopReason, SupervisorError> = loop {
-            tokio::select! {
-                _ = shutdown.cancelled() => break Ok(StopReason::Requested),
-                event = gave_up_rx.recv() => {
-                    let Some(GaveUp { index, status }) = event else { break Ok(StopReason::AllExited) };
-                    exited.insert(index);
-                    let spec = &specs[index];
-                    if spec.critical {
-                        let name = spec.name.clone();
-                        break if status.success() {
-                            tracing::info!(child = %name, "critical child finished; stopping the others");
-                            Ok(StopReason::CriticalFinished { name })
-                        } else {
-                            Err(SupervisorError::CriticalFailed { name, exit: describe_exit(status) })
-                        };
-                    }
-                    if exited.len() == specs.len() {
-                        break Ok(StopReason::AllExited);
-                    }
-                }
-            }
+/// Supervises the started children until asked to stop or the children decide it:
+/// a critical child exiting for good, or every child exiting for good.
+async fn watch(
+    specs: &[ChildSpec],
+    shutdown: &CancellationToken,
+    mut gave_up: mpsc::UnboundedReceiver<GaveUp>,
+) -> Result<StopReason, SupervisorError> {
+    let mut exited: HashSet<usize> = HashSet::new();
+    loop {
+        let event = tokio::select! {
+            _ = shutdown.cancelled() => return Ok(StopReason::Requested),
+            event = gave_up.recv() => event,
         };
-        let children = stop_tiers(&specs, tasks).await;
-        outcome.map(|reason| SupervisorReport { reason, children })
+        let Some(GaveUp { index, status }) = event else { return Ok(StopReason::AllExited) };
+        exited.insert(index);
+        let spec = &specs[index];
+        if spec.critical {
+            let name = spec.name.clone();
+            return if status.success() {
+                tracing::info!(child = %name, "critical child finished; stopping the others");
+                Ok(StopReason::CriticalFinished { name })
+            } else {
+                Err(SupervisorError::CriticalFailed { name, exit: describe_exit(status) })
+            };
+        }
+        if exited.len() == specs.len() {
+            return Ok(StopReason::AllExited);
+        }
     }
 }
 
@@ -305,12 +337,8 @@ fn validate(specs: &[ChildSpec]) -> Result<(), SupervisorError> {
 
 /// Stops the children in reverse start order, one tier (consecutive same role) at a
 /// time, and collects their reports in start order.
-async fn stop_tiers(
-    specs: &[ChildSpec],
-    tasks: Vec<(CancellationToken, tokio::task::JoinHandle<ChildReport>)>,
-) -> Vec<ChildReport> {
-    let mut slots: Vec<Option<(CancellationToken, tokio::task::JoinHandle<ChildReport>)>> =
-        tasks.into_iter().map(Some).collect();
+async fn stop_tiers(specs: &[ChildSpec], tasks: Vec<Task>) -> Vec<ChildReport> {
+    let mut slots: Vec<Option<Task>> = tasks.into_iter().map(Some).collect();
     let mut reports: Vec<Option<ChildReport>> = vec![None; slots.len()];
     let mut end = slots.len();
     while end > 0 {
@@ -329,19 +357,7 @@ async fn stop_tiers(
         }
         end = start;
     }
-    reports
-        .into_iter()
-        .zip(specs)
-        .map(|(r, s)| {
-            r.unwrap_or_else(|| ChildReport {
-                name: s.name.clone(),
-                role: s.role.clone(),
-                restarts: 0,
-                last_exit: None,
-                stopped: None,
-            })
-        })
-        .collect()
+    reports.into_iter().zip(specs).map(|(r, s)| r.unwrap_or_else(|| ChildReport::new(s))).collect()
 }
 
 /// The task that owns one child for the whole run.
@@ -355,29 +371,34 @@ struct ChildTask {
     gave_up: mpsc::UnboundedSender<GaveUp>,
 }
 
+/// How one start of a child ended.
+enum Outcome {
+    /// The supervisor is stopping: the child was stopped.
+    Stopped,
+    /// It could not be started.
+    SpawnFailed(SupervisorError),
+    /// It exited before becoming healthy, or did not become healthy in time and was
+    /// terminated (`status` is then how it ended).
+    NeverHealthy { error: SupervisorError, status: ExitStatus },
+    /// It ran healthy for `healthy_for`, then exited.
+    Exited { status: ExitStatus, healthy_for: Duration },
+}
+
+type Ready = Option<oneshot::Sender<Result<(), SupervisorError>>>;
+
 impl ChildTask {
+    /// Starts the child, and again after each failure its policy restarts, until the
+    /// supervisor stops it or it is not restarted. The first start answers `ready`.
     async fn run(self, ready: oneshot::Sender<Result<(), SupervisorError>>) -> ChildReport {
         let spec = &self.spec;
-        let mut report = ChildReport {
-            name: spec.name.clone(),
-            role: spec.role.clone(),
-            restarts: 0,
-            last_exit: None,
-            stopped: None,
-        };
+        let mut report = ChildReport::new(spec);
         let mut ready = Some(ready);
         let mut backoff = BackoffState::new(spec.restart.backoff);
         let mut failures_in_a_row = 0u32;
         loop {
-            self.status.update(self.index, |c| c.state = "starting");
-            let mut child = match child::spawn(spec, report.restarts) {
-                Ok(c) => c,
-                Err(source) => {
-                    let e = SupervisorError::Spawn {
-                        name: spec.name.clone(),
-                        program: spec.program.display().to_string(),
-                        source,
-                    };
+            let (status, healthy_for) = match self.start_once(&mut report, &mut ready).await {
+                Outcome::Stopped => return report,
+                Outcome::SpawnFailed(e) => {
                     if let Some(tx) = ready.take() {
                         let _ = tx.send(Err(e));
                         return report;
@@ -388,98 +409,110 @@ impl ChildTask {
                     }
                     continue;
                 }
-            };
-            let pid = child.id();
-            self.status.update(self.index, |c| c.pid = pid);
-            tracing::debug!(child = %spec.name, ?pid, "started");
-
-            // Health.
-            let healthy_since;
-            match child::wait_healthy(&mut child, &spec.health, self.config.health_poll, &self.stop).await {
-                Health::Healthy => {
-                    healthy_since = Instant::now();
-                    self.status.update(self.index, |c| c.state = "running");
+                Outcome::NeverHealthy { error, status } => {
                     if let Some(tx) = ready.take() {
-                        let _ = tx.send(Ok(()));
+                        let _ = tx.send(Err(error));
+                        return report;
                     }
+                    tracing::warn!("{error}; restarting it");
+                    (status, None)
                 }
-                Health::Cancelled => {
-                    self.stop_child(&mut child, &mut report).await;
-                    return report;
-                }
-                Health::Exited(status) => {
-                    report.last_exit = Some(describe_exit(status));
-                    self.status.update(self.index, |c| c.last_exit = report.last_exit.clone());
-                    if let Some(tx) = ready.take() {
-                        let _ = tx.send(Err(SupervisorError::ExitedBeforeHealthy {
-                            name: spec.name.clone(),
-                            exit: describe_exit(status),
-                        }));
+                Outcome::Exited { status, healthy_for } => {
+                    if !spec.restart.should_restart(status) {
+                        tracing::info!(child = %spec.name, exit = %describe_exit(status), "exited; not restarted");
+                        self.status.update(self.index, |c| c.state = "exited");
+                        let _ = self.gave_up.send(GaveUp { index: self.index, status });
                         return report;
                     }
-                    tracing::warn!(child = %spec.name, exit = %describe_exit(status), "exited before becoming healthy");
-                    if self.exhausted(&mut failures_in_a_row, None, status) {
-                        return report;
-                    }
-                    if !self.backoff_then_count(&mut backoff, None, &mut report).await {
-                        return report;
-                    }
-                    continue;
-                }
-                Health::TimedOut { url, timeout, last } => {
-                    let (_, status) = child::terminate(&mut child, self.config.stop_timeout).await;
-                    report.last_exit = status.map(describe_exit);
-                    let e = SupervisorError::Unhealthy { name: spec.name.clone(), url, timeout, last };
-                    if let Some(tx) = ready.take() {
-                        let _ = tx.send(Err(e));
-                        return report;
-                    }
-                    tracing::warn!("{e}; restarting it");
-                    let status =
-                        status.unwrap_or_else(|| std::os::unix::process::ExitStatusExt::from_raw(1 << 8));
-                    if self.exhausted(&mut failures_in_a_row, None, status) {
-                        return report;
-                    }
-                    if !self.backoff_then_count(&mut backoff, None, &mut report).await {
-                        return report;
-                    }
-                    continue;
-                }
-            }
-
-            // Running.
-            let status = tokio::select! {
-                status = child.wait() => status,
-                _ = self.stop.cancelled() => {
-                    self.stop_child(&mut child, &mut report).await;
-                    return report;
+                    tracing::warn!(child = %spec.name, exit = %describe_exit(status), "exited; restarting it");
+                    (status, Some(healthy_for))
                 }
             };
-            let Ok(status) = status else {
-                // wait() itself failed (not expected on Linux): treat as a lost child.
-                tracing::error!(child = %spec.name, "lost track of the child process");
-                return report;
-            };
-            let exit = describe_exit(status);
-            report.last_exit = Some(exit.clone());
-            self.status.update(self.index, |c| {
-                c.pid = None;
-                c.last_exit = Some(exit.clone());
-            });
-            if !spec.restart.should_restart(status) {
-                tracing::info!(child = %spec.name, %exit, "exited; not restarted");
-                self.status.update(self.index, |c| c.state = "exited");
-                let _ = self.gave_up.send(GaveUp { index: self.index, status });
+            if self.exhausted(&mut failures_in_a_row, healthy_for, status) {
                 return report;
             }
-            if self.exhausted(&mut failures_in_a_row, Some(healthy_since.elapsed()), status) {
-                return report;
-            }
-            tracing::warn!(child = %spec.name, %exit, "exited; restarting it");
-            if !self.backoff_then_count(&mut backoff, Some(healthy_since.elapsed()), &mut report).await {
+            if !self.backoff_then_count(&mut backoff, healthy_for, &mut report).await {
                 return report;
             }
         }
+    }
+
+    /// One start of the child, to its end; its output is copied to the end too.
+    async fn start_once(&self, report: &mut ChildReport, ready: &mut Ready) -> Outcome {
+        let spec = &self.spec;
+        self.status.update(self.index, |c| c.state = "starting");
+        let (mut child, tee) = match child::spawn(spec, report.restarts) {
+            Ok(started) => started,
+            Err(source) => {
+                let program = spec.program.display().to_string();
+                return Outcome::SpawnFailed(SupervisorError::Spawn {
+                    name: spec.name.clone(),
+                    program,
+                    source,
+                });
+            }
+        };
+        let pid = child.id();
+        self.status.update(self.index, |c| c.pid = pid);
+        tracing::debug!(child = %spec.name, ?pid, "started");
+        let outcome = self.watch(&mut child, report, ready).await;
+        if let Some(tee) = tee {
+            tee.finish().await;
+        }
+        outcome
+    }
+
+    /// Waits for the started child to become healthy, then for it to exit.
+    async fn watch(&self, child: &mut Child, report: &mut ChildReport, ready: &mut Ready) -> Outcome {
+        let spec = &self.spec;
+        match child::wait_healthy(child, &spec.health, self.config.health_poll, &self.stop).await {
+            Health::Healthy => {}
+            Health::Cancelled => {
+                self.stop_child(child, report).await;
+                return Outcome::Stopped;
+            }
+            Health::Exited(status) => {
+                report.last_exit = Some(describe_exit(status));
+                self.status.update(self.index, |c| c.last_exit = report.last_exit.clone());
+                let error = SupervisorError::ExitedBeforeHealthy {
+                    name: spec.name.clone(),
+                    exit: describe_exit(status),
+                };
+                return Outcome::NeverHealthy { error, status };
+            }
+            Health::TimedOut { url, timeout, last } => {
+                let (_, status) = child::terminate(child, self.config.stop_timeout).await;
+                report.last_exit = status.map(describe_exit);
+                let error = SupervisorError::Unhealthy { name: spec.name.clone(), url, timeout, last };
+                let status =
+                    status.unwrap_or_else(|| std::os::unix::process::ExitStatusExt::from_raw(1 << 8));
+                return Outcome::NeverHealthy { error, status };
+            }
+        }
+        let healthy_since = Instant::now();
+        self.status.update(self.index, |c| c.state = "running");
+        if let Some(tx) = ready.take() {
+            let _ = tx.send(Ok(()));
+        }
+        let status = tokio::select! {
+            status = child.wait() => status,
+            _ = self.stop.cancelled() => {
+                self.stop_child(child, report).await;
+                return Outcome::Stopped;
+            }
+        };
+        let Ok(status) = status else {
+            // wait() itself failed (not expected on Linux): treat as a lost child.
+            tracing::error!(child = %spec.name, "lost track of the child process");
+            return Outcome::Stopped;
+        };
+        let exit = describe_exit(status);
+        report.last_exit = Some(exit.clone());
+        self.status.update(self.index, |c| {
+            c.pid = None;
+            c.last_exit = Some(exit);
+        });
+        Outcome::Exited { status, healthy_for: healthy_since.elapsed() }
     }
 
     /// Counts a failed run of the child toward its policy's `max_failures_in_a_row`
@@ -528,7 +561,7 @@ impl ChildTask {
         true
     }
 
-    async fn stop_child(&self, child: &mut tokio::process::Child, report: &mut ChildReport) {
+    async fn stop_child(&self, child: &mut Child, report: &mut ChildReport) {
         self.status.update(self.index, |c| c.state = "stopping");
         let (how, status) = child::terminate(child, self.config.stop_timeout).await;
         report.stopped = Some(match how {
