@@ -117,24 +117,47 @@ fn range(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64) -> (f64, f64) {
     (lo, hi)
 }
 
+/// The data window mapped onto the plot frame (pixels).
+struct Frame {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    pw: f64,
+    ph: f64,
+}
+
+impl Frame {
+    /// The window of `series` (or `opts.y_range`), padded, or with equal scales.
+    fn fit(series: &[Series], opts: &PlotOptions) -> Frame {
+        let (pw, ph) = (WIDTH - LEFT - RIGHT, HEIGHT - TOP - BOTTOM);
+        let (mut x0, mut x1) = range(series, |p| p.0);
+        let (mut y0, mut y1) = opts.y_range.unwrap_or_else(|| range(series, |p| p.1));
+        if opts.equal_axes {
+            // Grow the shorter span so one metre is the same length on both axes.
+            let scale = ((x1 - x0) / pw).max((y1 - y0) / ph);
+            let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+            (x0, x1) = (cx - scale * pw / 2.0, cx + scale * pw / 2.0);
+            (y0, y1) = (cy - scale * ph / 2.0, cy + scale * ph / 2.0);
+        } else {
+            let pad = 0.03 * (y1 - y0);
+            (y0, y1) = (y0 - pad, y1 + pad);
+        }
+        Frame { x0, x1, y0, y1, pw, ph }
+    }
+
+    fn sx(&self, x: f64) -> f64 {
+        LEFT + (x - self.x0) / (self.x1 - self.x0) * self.pw
+    }
+
+    fn sy(&self, y: f64) -> f64 {
+        TOP + self.ph - (y - self.y0) / (self.y1 - self.y0) * self.ph
+    }
+}
+
 /// Renders `series` as an SVG document (a `String`); non-finite points break a line.
 pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
-    let (pw, ph) = (WIDTH - LEFT - RIGHT, HEIGHT - TOP - BOTTOM);
-    let (mut x0, mut x1) = range(series, |p| p.0);
-    let (mut y0, mut y1) = opts.y_range.unwrap_or_else(|| range(series, |p| p.1));
-    if opts.equal_axes {
-        // Grow the shorter span so one metre is the same length on both axes.
-        let scale = ((x1 - x0) / pw).max((y1 - y0) / ph);
-        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-        (x0, x1) = (cx - scale * pw / 2.0, cx + scale * pw / 2.0);
-        (y0, y1) = (cy - scale * ph / 2.0, cy + scale * ph / 2.0);
-    } else {
-        let pad = 0.03 * (y1 - y0);
-        (y0, y1) = (y0 - pad, y1 + pad);
-    }
-    let sx = |x: f64| LEFT + (x - x0) / (x1 - x0) * pw;
-    let sy = |y: f64| TOP + ph - (y - y0) / (y1 - y0) * ph;
-
+    let f = Frame::fit(series, opts);
     let mut s = String::with_capacity(4096 + series.iter().map(|s| s.points.len() * 16).sum::<usize>());
     let _ = write!(
         s,
@@ -146,11 +169,20 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
         fitted_font_size(&opts.title, 15.0, WIDTH - 20.0),
         escape(&opts.title)
     );
-    // Ticks and grid.
-    let xs = tick_step(x1 - x0, 8.0);
-    let mut t = (x0 / xs).ceil() * xs;
-    while t <= x1 + 1e-9 * xs {
-        let px = sx(t);
+    write_axes(&mut s, &f, opts);
+    write_lines(&mut s, &f, series);
+    write_legend(&mut s, &f, series);
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Ticks, grid, the frame and the axis labels.
+fn write_axes(s: &mut String, f: &Frame, opts: &PlotOptions) {
+    let (pw, ph) = (f.pw, f.ph);
+    let xs = tick_step(f.x1 - f.x0, 8.0);
+    let mut t = (f.x0 / xs).ceil() * xs;
+    while t <= f.x1 + 1e-9 * xs {
+        let px = f.sx(t);
         let _ = writeln!(
             s,
             "<line x1=\"{px:.1}\" y1=\"{TOP}\" x2=\"{px:.1}\" y2=\"{:.1}\" stroke=\"#e0e0e0\"/>\
@@ -161,10 +193,10 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
         );
         t += xs;
     }
-    let ys = tick_step(y1 - y0, 6.0);
-    let mut t = (y0 / ys).ceil() * ys;
-    while t <= y1 + 1e-9 * ys {
-        let py = sy(t);
+    let ys = tick_step(f.y1 - f.y0, 6.0);
+    let mut t = (f.y0 / ys).ceil() * ys;
+    while t <= f.y1 + 1e-9 * ys {
+        let py = f.sy(t);
         let _ = writeln!(
             s,
             "<line x1=\"{LEFT}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"#e0e0e0\"/>\
@@ -188,10 +220,14 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
         TOP + ph / 2.0,
         escape(&opts.y_label)
     );
-    // Lines, clipped to the frame.
+}
+
+/// One path per series, clipped to the frame.
+fn write_lines(s: &mut String, f: &Frame, series: &[Series]) {
     let _ = writeln!(
         s,
-        "<clipPath id=\"frame\"><rect x=\"{LEFT}\" y=\"{TOP}\" width=\"{pw}\" height=\"{ph}\"/></clipPath>"
+        "<clipPath id=\"frame\"><rect x=\"{LEFT}\" y=\"{TOP}\" width=\"{}\" height=\"{}\"/></clipPath>",
+        f.pw, f.ph
     );
     for (i, ser) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
@@ -203,7 +239,7 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
                 pen_down = false;
                 continue;
             }
-            let _ = write!(d, "{}{:.1},{:.1} ", if pen_down { "L" } else { "M" }, sx(x), sy(y));
+            let _ = write!(d, "{}{:.1},{:.1} ", if pen_down { "L" } else { "M" }, f.sx(x), f.sy(y));
             pen_down = true;
         }
         let _ = writeln!(
@@ -212,34 +248,14 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
             d.trim_end()
         );
     }
-    // Legend inside the frame, on a white box sized to its longest label so it
-    // never runs past the frame, in the corner that hides the fewest data points.
+}
+
+/// The legend inside the frame, on a white box sized to its longest label so it
+/// never runs past the frame, in the corner that hides the fewest data points.
+fn write_legend(s: &mut String, f: &Frame, series: &[Series]) {
     let label_w = series.iter().map(|ser| text_width(&ser.label, 12.0)).fold(0.0, f64::max);
     let (box_w, box_h) = (label_w + 44.0, 8.0 + 16.0 * series.len() as f64);
-    let corners = [
-        (LEFT + pw - box_w - 6.0, TOP + 6.0),
-        (LEFT + pw - box_w - 6.0, TOP + ph - box_h - 6.0),
-        (LEFT + 6.0, TOP + 6.0),
-        (LEFT + 6.0, TOP + ph - box_h - 6.0),
-    ];
-    // Points along every segment (8 per segment, so sparse lines count too).
-    let samples: Vec<(f64, f64)> = series
-        .iter()
-        .flat_map(|ser| ser.points.windows(2))
-        .filter(|w| w.iter().all(|p| p.0.is_finite() && p.1.is_finite()))
-        .flat_map(|w| {
-            let ((x0, y0), (x1, y1)) = ((sx(w[0].0), sy(w[0].1)), (sx(w[1].0), sy(w[1].1)));
-            (0..8).map(move |k| {
-                let t = k as f64 / 8.0;
-                (x0 + t * (x1 - x0), y0 + t * (y1 - y0))
-            })
-        })
-        .collect();
-    let hidden = |(bx, by): (f64, f64)| {
-        samples.iter().filter(|(x, y)| (bx..=bx + box_w).contains(x) && (by..=by + box_h).contains(y)).count()
-    };
-    // The first corner with the fewest hidden points (top right on a tie).
-    let (bx, by) = corners.into_iter().min_by_key(|&c| hidden(c)).expect("four corners");
+    let (bx, by) = legend_corner(f, series, box_w, box_h);
     if !series.is_empty() {
         let _ = writeln!(
             s,
@@ -263,8 +279,35 @@ pub fn line_plot(series: &[Series], opts: &PlotOptions) -> String {
             escape(&ser.label)
         );
     }
-    s.push_str("</svg>\n");
-    s
+}
+
+/// The first frame corner (top right on a tie) where a `box_w` × `box_h` legend
+/// hides the fewest points sampled along every segment (8 per segment, so sparse
+/// lines count too).
+fn legend_corner(f: &Frame, series: &[Series], box_w: f64, box_h: f64) -> (f64, f64) {
+    let (pw, ph) = (f.pw, f.ph);
+    let corners = [
+        (LEFT + pw - box_w - 6.0, TOP + 6.0),
+        (LEFT + pw - box_w - 6.0, TOP + ph - box_h - 6.0),
+        (LEFT + 6.0, TOP + 6.0),
+        (LEFT + 6.0, TOP + ph - box_h - 6.0),
+    ];
+    let samples: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|ser| ser.points.windows(2))
+        .filter(|w| w.iter().all(|p| p.0.is_finite() && p.1.is_finite()))
+        .flat_map(|w| {
+            let ((x0, y0), (x1, y1)) = ((f.sx(w[0].0), f.sy(w[0].1)), (f.sx(w[1].0), f.sy(w[1].1)));
+            (0..8).map(move |k| {
+                let t = k as f64 / 8.0;
+                (x0 + t * (x1 - x0), y0 + t * (y1 - y0))
+            })
+        })
+        .collect();
+    let hidden = |(bx, by): (f64, f64)| {
+        samples.iter().filter(|(x, y)| (bx..=bx + box_w).contains(x) && (by..=by + box_h).contains(y)).count()
+    };
+    corners.into_iter().min_by_key(|&c| hidden(c)).expect("four corners")
 }
 
 #[cfg(test)]

@@ -19,46 +19,8 @@ pub fn run(e: &PomdpExperiment) -> Result<Study> {
     let s = run_study(&e.study).map_err(|x| anyhow::anyhow!("experiment pomdp: {x}"))?;
     std::fs::create_dir_all(&e.out).with_context(|| format!("creating {}", e.out.display()))?;
     let w = |n: &str, t: &str| super::write_file(&e.out.join(n), t);
-    let mut csv = String::from(
-        "method,rank,dim,eps,bound,value_error,value_range,value_error_rel,bound_violations,tracked_steps,pz_error,\
-         reward_error_rel,update_madds,error\n",
-    );
-    for r in &s.rows {
-        csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.method,
-            r.rank.map_or(String::new(), |k| k.to_string()),
-            r.dim,
-            r.eps,
-            r.bound,
-            r.value_error,
-            r.value_range,
-            r.value_error_rel,
-            r.bound_violations,
-            r.tracked_steps,
-            r.pz_error,
-            r.reward_error_rel,
-            r.update_madds,
-            r.error.as_deref().unwrap_or("").replace(',', ";"),
-        );
-    }
-    w("pomdp.csv", &csv)?;
-    let mut ep =
-        String::from("t,action,observation,omega,omega_next,madds_plain,madds_pruned,belief_difference\n");
-    for x in &s.episode {
-        ep += &format!(
-            "{},{},{},{},{},{},{},{}\n",
-            x.t,
-            x.action,
-            x.observation,
-            x.omega,
-            x.omega_next,
-            x.madds_plain,
-            x.madds_pruned,
-            x.belief_difference
-        );
-    }
-    w("episode.csv", &ep)?;
+    w("pomdp.csv", &rows_csv(&s))?;
+    w("episode.csv", &episode_csv(&s))?;
     // Value error and its eq. 18 bound against the compressed dimension (VDC-NMF
     // rows that were built), both over the plans' value range.
     let nmf: Vec<_> = s.rows.iter().filter(|r| r.method == "vdc-nmf" && r.error.is_none()).collect();
@@ -82,6 +44,54 @@ pub fn run(e: &PomdpExperiment) -> Result<Study> {
     )?;
     w("summary.json", &serde_json::to_string_pretty(&s)?)?;
     Ok(s)
+}
+
+/// `pomdp.csv`: one row per compression.
+fn rows_csv(s: &Study) -> String {
+    let mut csv = String::from(
+        "method,rank,dim,eps,bound,value_error,value_range,value_error_rel,bound_violations,tracked_steps,pz_error,\
+         reward_error_rel,update_madds,error\n",
+    );
+    for r in &s.rows {
+        csv += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.method,
+            r.rank.map_or(String::new(), |k| k.to_string()),
+            r.dim,
+            r.eps,
+            r.bound,
+            r.value_error,
+            r.value_range,
+            r.value_error_rel,
+            r.bound_violations,
+            r.tracked_steps,
+            r.pz_error,
+            r.reward_error_rel,
+            r.update_madds,
+            r.error.as_deref().unwrap_or("").replace(',', ";"),
+        );
+    }
+    csv
+}
+
+/// `episode.csv`: the pruning at each step of the simulated episode.
+fn episode_csv(s: &Study) -> String {
+    let mut ep =
+        String::from("t,action,observation,omega,omega_next,madds_plain,madds_pruned,belief_difference\n");
+    for x in &s.episode {
+        ep += &format!(
+            "{},{},{},{},{},{},{},{}\n",
+            x.t,
+            x.action,
+            x.observation,
+            x.omega,
+            x.omega_next,
+            x.madds_plain,
+            x.madds_pruned,
+            x.belief_difference
+        );
+    }
+    ep
 }
 
 /// The human-readable summary `experiment pomdp` prints.

@@ -4,15 +4,15 @@
 //! by the same actor (`roam_plan::experiment::compare_prm`). Trains a navigation
 //! TD3 (or loads `--checkpoint`), writes `summary.json`.
 
-use crate::config::{AlgoKind, Config, EnvKind};
-use crate::run_dir::RunDir;
 use anyhow::{Context, Result, bail};
+use roam_config::{AlgoKind, Config, EnvKind};
 use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
 use roam_plan::{ActionValue, LocalPolicy};
 use roam_rl::agent::Agent;
 use roam_rl::nn::Mlp;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::Td3;
+use roam_run::RunDir;
 use std::path::PathBuf;
 
 /// The trained actor on raw NavEnv observations (min-pooled as in training).
@@ -128,7 +128,7 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
             dir.write_config(&cfg.to_toml()?)?;
             let mut c = cfg.clone();
             c.run.checkpoint = true;
-            let (summary, _) = crate::cmd::train::train_config_run(&c, &dir)?;
+            let (summary, _) = crate::train::train_config_run(&c, &dir)?;
             dir.checkpoint_path(summary.updates)
         }
     };

@@ -7,10 +7,10 @@
 //! experiment writes `curves.csv` (sliding-50 success per episode), `success.svg`
 //! and `summary.json` (first episode reaching each threshold, final success rate).
 
-use crate::config::Config;
 use crate::plot::{PlotOptions, Series, line_plot};
-use crate::run_dir::RunDir;
 use anyhow::{Context, Result, bail};
+use roam_config::Config;
+use roam_run::RunDir;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -142,7 +142,7 @@ pub fn run(spec_path: &Path, spec: &TableSpec, ov: &TableOverrides, out: &Path) 
         let dir = RunDir::create_or_open(&out.join(format!("variant{i}")))?;
         dir.write_config(&cfg.to_toml()?)?;
         tracing::info!("variant {i} `{}`: {} for {episodes} episodes", v.label, cfg.algo.kind.as_str());
-        let (summary, _agent) = crate::cmd::train::train_config_run(&cfg, &dir)?;
+        let (summary, _agent) = crate::train::train_config_run(&cfg, &dir)?;
         let curve = read_success_curve(&dir.episodes_csv_path())?;
         for (ep, st, r) in &curve {
             curves += &format!("{},{ep},{st},{r}\n", v.label.replace(',', ";"));
@@ -204,7 +204,7 @@ pub fn format_table(r: &TableReport) -> String {
 /// Resolves `orchestrator/config/experiments/<name>.toml` (or `--config`).
 pub fn spec_path(name: &str, explicit: Option<&Path>) -> PathBuf {
     explicit.map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("config/experiments").join(format!("{name}.toml")),
+        || Path::new(crate::CONFIG_DIR).join("experiments").join(format!("{name}.toml")),
         Path::to_path_buf,
     )
 }

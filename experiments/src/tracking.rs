@@ -5,9 +5,9 @@
 //! episode seed, prints RMS / max position error after convergence side by side,
 //! and writes one CSV per controller plus SVG figures like the paper's Figs. 12–17.
 
-use crate::config::{Config, EnvKind};
 use crate::plot::{PlotOptions, Series, line_plot};
 use anyhow::{Context, Result};
+use roam_config::{Config, EnvKind};
 use roam_rl::agent::Agent;
 use roam_sim::tracking::tracking_env::{OBS_DIM, write_observation};
 use roam_sim::tracking::{
@@ -152,10 +152,10 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
     );
     anyhow::ensure!(cfg.laser_bins() == 0, "experiment tracking: env.laser_bins must be 0 (no lidar)");
     std::fs::create_dir_all(&exp.out).with_context(|| format!("creating {}", exp.out.display()))?;
-    let dir = crate::run_dir::RunDir::create_or_open(&exp.out.join("train"))?;
+    let dir = roam_run::RunDir::create_or_open(&exp.out.join("train"))?;
     dir.write_config(&cfg.to_toml()?)?;
     let tcfg = &cfg.env.tracking;
-    let (summary, mut agent) = crate::cmd::train::train_config_run(cfg, &dir)?;
+    let (summary, mut agent) = crate::train::train_config_run(cfg, &dir)?;
 
     let ev = |c: &mut dyn TrackingController| {
         evaluate(tcfg, c, &exp.eval).map_err(|e| anyhow::anyhow!("tracking evaluation: {e}"))
