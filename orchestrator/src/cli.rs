@@ -1,6 +1,12 @@
 //! The command line of `orchestrator` (clap derive). Each subcommand's arguments
 //! live here; its behaviour lives in `cmd::<name>`.
 
+mod experiment;
+
+pub use experiment::{
+    ExperimentArgs, ExperimentCommand, NmfArgs, PomdpArgs, PrmArgs, TableArgs, TrackingArgs,
+};
+
 use clap::{Args, Parser, Subcommand};
 
 /// roam: distributed deep-RL training of robot-navigation policies.
@@ -21,13 +27,7 @@ pub enum Command {
     /// Train in one process: env + algorithm + replay, periodic evaluation, CSV run directory.
     Train(TrainArgs),
     /// The paper's experiments, one command each (tracking, table1, table2, baseline, nmf, pomdp, prm).
-    Experiment(crate::experiments::ExperimentArgs),
-    /// Test-only: a stand-in child process for the supervisor's tests.
-    #[command(hide = true)]
-    DummyChild(DummyChildArgs),
-    /// Test-only: supervise dummy children, as `up` supervises the roles.
-    #[command(hide = true)]
-    DummyUp(DummyUpArgs),
+    Experiment(ExperimentArgs),
     /// Run the whole service: learner, inference server and N actors as supervised
     /// child processes, with aggregate /metrics and /status.
     Up(UpArgs),
@@ -81,13 +81,13 @@ pub struct BenchSimArgs {
 pub struct TrainArgs {
     /// Environment (overrides env.kind).
     #[arg(long)]
-    pub env: Option<crate::config::EnvKind>,
+    pub env: Option<roam_config::EnvKind>,
     /// Navigation scene (overrides env.scene).
     #[arg(long)]
     pub scene: Option<u32>,
     /// Algorithm (overrides algo.kind).
     #[arg(long)]
-    pub algo: Option<crate::config::AlgoKind>,
+    pub algo: Option<roam_config::AlgoKind>,
     /// Environment steps (overrides run.steps).
     #[arg(long)]
     pub steps: Option<u64>,
@@ -111,8 +111,8 @@ pub struct TrainArgs {
 #[derive(Debug, Args)]
 pub struct BenchLearnerArgs {
     /// Algorithm whose update is measured.
-    #[arg(long, value_enum, default_value_t = crate::config::AlgoKind::Td3)]
-    pub algo: crate::config::AlgoKind,
+    #[arg(long, value_enum, default_value_t = roam_config::AlgoKind::Td3)]
+    pub algo: roam_config::AlgoKind,
     /// Hidden widths, comma separated.
     #[arg(long, default_value = "256,256", value_delimiter = ',')]
     pub hidden: Vec<usize>,
@@ -134,49 +134,6 @@ pub struct BenchLearnerArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-}
-
-/// A process that serves `/healthz` and `/metrics` like a role, for tests.
-#[derive(Debug, Args)]
-pub struct DummyChildArgs {
-    /// Port of its metrics server on 127.0.0.1.
-    #[arg(long)]
-    pub port: u16,
-    /// Name written to the stop log.
-    #[arg(long, default_value = "dummy")]
-    pub name: String,
-    /// Exit with status 3 this many seconds after starting.
-    #[arg(long)]
-    pub crash_after: Option<f64>,
-    /// Exit with status 0 this many seconds after starting (a learner at its budget).
-    #[arg(long)]
-    pub exit_after: Option<f64>,
-    /// Answer 503 on /healthz forever.
-    #[arg(long)]
-    pub never_healthy: bool,
-    /// Ignore SIGTERM (the supervisor must SIGKILL it).
-    #[arg(long)]
-    pub ignore_sigterm: bool,
-    /// Append `<name>` to this file on SIGTERM, before exiting.
-    #[arg(long)]
-    pub stop_log: Option<std::path::PathBuf>,
-}
-
-/// Supervise dummy children with the real supervisor.
-#[derive(Debug, Args)]
-pub struct DummyUpArgs {
-    /// A child as NAME:ROLE:PORT; start order is the order given. Role `learner` is critical.
-    #[arg(long = "child", required = true)]
-    pub children: Vec<String>,
-    /// Passed to every child (`dummy-child --stop-log`).
-    #[arg(long)]
-    pub stop_log: Option<std::path::PathBuf>,
-    /// Grace period between SIGTERM and SIGKILL, in milliseconds.
-    #[arg(long, default_value_t = 5000)]
-    pub stop_timeout_ms: u64,
-    /// Serve the aggregate /metrics (children + supervisor) and /status here.
-    #[arg(long)]
-    pub metrics_addr: Option<std::net::SocketAddr>,
 }
 
 /// Arguments every service role takes.
@@ -280,10 +237,4 @@ pub struct UpArgs {
     /// is used unless --config is given).
     #[arg(long)]
     pub resume: bool,
-    /// Test-only: supervise `dummy-child` processes in place of the roles.
-    #[arg(long, hide = true)]
-    pub dummy_roles: bool,
-    /// Test-only: extra arguments of the dummy learner (e.g. `--exit-after 1`).
-    #[arg(long, hide = true, allow_hyphen_values = true)]
-    pub dummy_learner_arg: Vec<String>,
 }

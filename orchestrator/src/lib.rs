@@ -1,15 +1,8 @@
-//! The orchestrator's library half: command-line definitions and one module per
-//! subcommand under [`cmd`], so the binary stays a dispatcher.
+//! The orchestrator's library half: the command line ([`cli`]), logging, the progress
+//! line of `up`, and one module per subcommand under [`cmd`] (the glue between the
+//! parsed flags and the crates that do the work), so the binary stays a dispatcher.
 
-pub mod backoff;
-pub mod child;
 pub mod cli;
 pub mod cmd;
-pub mod config;
-pub mod experiments;
 pub mod logging;
-pub mod plot;
 pub mod progress;
-pub mod run_dir;
-pub mod signals;
-pub mod supervisor;

@@ -6,8 +6,8 @@
 //! every manifest. (The manifests once passed flags the roles never had.)
 
 use clap::Parser;
+use roam_config::Config;
 use roam_orchestrator::cli::{Cli, Command};
-use roam_orchestrator::config::Config;
 use std::path::{Path, PathBuf};
 
 fn k8s() -> PathBuf {

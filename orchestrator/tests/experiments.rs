@@ -2,8 +2,8 @@
 //! the real command line, and their CSV, SVG and JSON outputs exist and parse.
 
 use clap::Parser;
+use roam_experiments as experiments;
 use roam_orchestrator::cli::{Cli, Command};
-use roam_orchestrator::experiments;
 use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
@@ -15,7 +15,7 @@ fn tmp(name: &str) -> PathBuf {
 fn run(args: &[&str]) {
     let cli = Cli::try_parse_from(args).unwrap();
     let Command::Experiment(a) = cli.command else { panic!("not an experiment command") };
-    experiments::run(a).unwrap();
+    experiments::run(a.into_experiment()).unwrap();
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -180,7 +180,7 @@ fn pomdp_experiment_runs_end_to_end() {
     let cli = Cli::try_parse_from(["orchestrator", "experiment", "pomdp", "--plan-depth", "7", "--out", o])
         .unwrap();
     let Command::Experiment(a) = cli.command else { unreachable!() };
-    let e = experiments::run(a).unwrap_err().to_string();
+    let e = experiments::run(a.into_experiment()).unwrap_err().to_string();
     assert!(e.contains("plan_depth") && e.contains("1..=4"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }

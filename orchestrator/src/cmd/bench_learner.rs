@@ -5,8 +5,8 @@
 //! `gemm` call on the same number of threads, so the fraction is from one run.
 
 use crate::cli::BenchLearnerArgs;
-use crate::config::AlgoKind;
 use anyhow::{Result, bail};
+use roam_config::AlgoKind;
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::{Ddpg, DdpgConfig};
 use roam_rl::ddqn::{Ddqn, DdqnConfig};
@@ -22,46 +22,8 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
     if !(1..=64).contains(&args.threads) {
         bail!("--threads {}: must lie in 1..=64", args.threads);
     }
-    let (o, a, b) = (args.obs, args.act, args.batch);
-    let mut flops = None;
-    let mut agent: Box<dyn Agent> = match args.algo {
-        AlgoKind::Td3 => {
-            let cfg = Td3Config {
-                hidden: args.hidden.clone(),
-                batch_size: b,
-                threads: args.threads,
-                ..Default::default()
-            };
-            let t = Td3::new(o, a, cfg, 0);
-            flops = Some(t.flops_per_update());
-            Box::new(t)
-        }
-        AlgoKind::Ddpg => {
-            let cfg = DdpgConfig {
-                hidden: args.hidden.clone(),
-                batch_size: b,
-                threads: args.threads,
-                ..Default::default()
-            };
-            Box::new(Ddpg::new(o, a, cfg, 0))
-        }
-        AlgoKind::Ddqn => {
-            let cfg = DdqnConfig {
-                hidden: args.hidden.clone(),
-                batch_size: b,
-                threads: args.threads,
-                ..Default::default()
-            };
-            Box::new(Ddqn::new(o, a, cfg, 0))
-        }
-    };
-    // A fixed, varied synthetic batch (the update's cost does not depend on values).
-    let mut batch = Batch::new(b, o, a);
-    let f = |i: usize, k: f32| ((i as f32 * k).sin() * 0.9).clamp(-1.0, 1.0);
-    batch.obs.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.37));
-    batch.next_obs.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.41));
-    batch.action.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.53));
-    batch.reward.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.11));
+    let (mut agent, flops) = agent(&args);
+    let batch = synthetic_batch(args.batch, args.obs, args.act);
     for _ in 0..10 {
         agent.update(&batch);
     }
@@ -71,7 +33,45 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
         agent.update(&batch);
         n += 1;
     }
-    let secs = start.elapsed().as_secs_f64();
+    report(&args, flops, n, start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// The measured algorithm, and its FLOPs per update where known (TD3).
+fn agent(args: &BenchLearnerArgs) -> (Box<dyn Agent>, Option<f64>) {
+    let (o, a, hidden, batch_size, threads) =
+        (args.obs, args.act, args.hidden.clone(), args.batch, args.threads);
+    match args.algo {
+        AlgoKind::Td3 => {
+            let t = Td3::new(o, a, Td3Config { hidden, batch_size, threads, ..Default::default() }, 0);
+            let flops = t.flops_per_update();
+            (Box::new(t), Some(flops))
+        }
+        AlgoKind::Ddpg => {
+            let cfg = DdpgConfig { hidden, batch_size, threads, ..Default::default() };
+            (Box::new(Ddpg::new(o, a, cfg, 0)), None)
+        }
+        AlgoKind::Ddqn => {
+            let cfg = DdqnConfig { hidden, batch_size, threads, ..Default::default() };
+            (Box::new(Ddqn::new(o, a, cfg, 0)), None)
+        }
+    }
+}
+
+/// A fixed, varied synthetic batch (the update's cost does not depend on values).
+fn synthetic_batch(b: usize, o: usize, a: usize) -> Batch {
+    let mut batch = Batch::new(b, o, a);
+    let f = |i: usize, k: f32| ((i as f32 * k).sin() * 0.9).clamp(-1.0, 1.0);
+    batch.obs.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.37));
+    batch.next_obs.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.41));
+    batch.action.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.53));
+    batch.reward.iter_mut().enumerate().for_each(|(i, v)| *v = f(i, 0.11));
+    batch
+}
+
+/// `n` updates in `secs`: the human line on stderr, with `--json` one object on stdout.
+fn report(args: &BenchLearnerArgs, flops: Option<f64>, n: u64, secs: f64) {
+    let (o, a, b) = (args.obs, args.act, args.batch);
     let ups = n as f64 / secs;
     let gflops = flops.map(|f| f * ups / 1e9);
     let peak = roam_rl::nn::matmul_gflops(1024, args.threads, 2.0);
@@ -89,23 +89,11 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
     );
     if args.json {
         let out = serde_json::json!({
-            "algo": args.algo.as_str(),
-            "hidden": args.hidden,
-            "batch": b,
-            "threads": args.threads,
-            "obs": o,
-            "act": a,
-            "actor": actor,
-            "critic": critic,
-            "updates": n,
-            "seconds": secs,
-            "updates_per_sec": ups,
-            "flops_per_update": flops,
-            "gflops": gflops,
-            "peak_gflops": peak,
+            "algo": args.algo.as_str(), "hidden": args.hidden, "batch": b, "threads": args.threads,
+            "obs": o, "act": a, "actor": actor, "critic": critic, "updates": n, "seconds": secs,
+            "updates_per_sec": ups, "flops_per_update": flops, "gflops": gflops, "peak_gflops": peak,
             "peak_fraction": fraction,
         });
         println!("{out}");
     }
-    Ok(())
 }

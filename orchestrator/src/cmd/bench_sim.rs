@@ -21,6 +21,38 @@ const TABLE_STEPS: usize = 4096;
 /// Steps between clock reads.
 const CHUNK: u64 = 1024;
 
+/// Episode ends by outcome.
+#[derive(Debug, Default)]
+struct Outcomes {
+    success: u64,
+    collision: u64,
+    timeout: u64,
+}
+
+impl Outcomes {
+    fn count(&mut self, o: Outcome) {
+        match o {
+            Outcome::Success => self.success += 1,
+            Outcome::Collision => self.collision += 1,
+            Outcome::Timeout => self.timeout += 1,
+            Outcome::Running => {}
+        }
+    }
+
+    fn episodes(&self) -> u64 {
+        self.success + self.collision + self.timeout
+    }
+}
+
+/// What one measurement gave.
+struct Measured {
+    steps: u64,
+    secs: f64,
+    /// CPU seconds the thread got, where the kernel says.
+    cpu: Option<f64>,
+    outcomes: Outcomes,
+}
+
 pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     if args.envs == 0 || args.envs > 65_536 {
         bail!("--envs {} out of range; allowed: 1 ..= 65536", args.envs);
@@ -30,74 +62,85 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     }
     let cfg =
         NavConfig { scene: args.scene, beams: args.beams, map: args.map.clone(), ..NavConfig::default() };
-    let make = || NavEnv::new(cfg.clone()).context("building the navigation env");
-    let first = make()?;
+    let first = NavEnv::new(cfg).context("building the navigation env")?;
     let scene_name = first.scene_name().to_string();
     let obs_dim = first.observation_space().dim();
     let table = action_table(TABLE_STEPS * args.envs * 2);
     tracing::info!(scene = %scene_name, beams = args.beams, envs = args.envs, "bench sim starting");
-
     let budget = Duration::from_secs_f64(args.seconds);
-    let mut counts = [0u64; 3]; // success, collision, timeout
-    let mut count = |o: Outcome| match o {
-        Outcome::Success => counts[0] += 1,
-        Outcome::Collision => counts[1] += 1,
-        Outcome::Timeout => counts[2] += 1,
-        Outcome::Running => {}
-    };
-    let cpu0;
-    let (steps, elapsed) = if args.envs == 1 {
-        let mut env = first;
-        let mut obs = vec![0.0f32; obs_dim];
-        env.reset(Some(0), &mut obs);
-        let (mut k, mut steps) = (0usize, 0u64);
-        let t0 = Instant::now();
-        cpu0 = thread_cpu_seconds();
-        loop {
-            for _ in 0..CHUNK {
-                let s = env.step(&table[2 * k..2 * k + 2], &mut obs);
-                k = (k + 1) % TABLE_STEPS;
-                if s.done() {
-                    count(s.outcome);
-                    env.reset(None, &mut obs);
-                }
-            }
-            steps += CHUNK;
-            if t0.elapsed() >= budget {
-                break (steps, t0.elapsed());
-            }
-        }
+    let measured = if args.envs == 1 {
+        step_one(first, obs_dim, &table, budget)
     } else {
         // Clones share the (possibly large) map grid; VecEnv::reset seeds each
         // env with its own seed.
-        let envs = vec![first; args.envs];
-        let mut venv = VecEnv::new(envs)?;
-        venv.reset(Some(0));
-        let row = 2 * args.envs;
-        let (mut k, mut steps) = (0usize, 0u64);
-        let t0 = Instant::now();
-        cpu0 = thread_cpu_seconds();
-        loop {
-            for _ in 0..CHUNK.div_ceil(args.envs as u64) {
-                venv.step(&table[k * row..(k + 1) * row])?;
-                k = (k + 1) % TABLE_STEPS;
-                for (i, o) in venv.outcomes().iter().enumerate() {
-                    if venv.done(i) {
-                        count(*o);
-                    }
-                }
-                steps += args.envs as u64;
-            }
-            if t0.elapsed() >= budget {
-                break (steps, t0.elapsed());
+        step_vec(VecEnv::new(vec![first; args.envs])?, &table, budget)?
+    };
+    print_report(&args, &scene_name, obs_dim, &measured);
+    Ok(())
+}
+
+/// One plain env stepped until `budget` has passed.
+fn step_one(mut env: NavEnv, obs_dim: usize, table: &[f32], budget: Duration) -> Measured {
+    let mut outcomes = Outcomes::default();
+    let mut obs = vec![0.0f32; obs_dim];
+    env.reset(Some(0), &mut obs);
+    let (mut k, mut steps) = (0usize, 0u64);
+    let t0 = Instant::now();
+    let cpu0 = thread_cpu_seconds();
+    loop {
+        for _ in 0..CHUNK {
+            let s = env.step(&table[2 * k..2 * k + 2], &mut obs);
+            k = (k + 1) % TABLE_STEPS;
+            if s.done() {
+                outcomes.count(s.outcome);
+                env.reset(None, &mut obs);
             }
         }
-    };
-    let secs = elapsed.as_secs_f64();
-    let sps = steps as f64 / secs;
+        steps += CHUNK;
+        if t0.elapsed() >= budget {
+            return measured(steps, t0, cpu0, outcomes);
+        }
+    }
+}
+
+/// A `VecEnv` stepped until `budget` has passed.
+fn step_vec(mut venv: VecEnv<NavEnv>, table: &[f32], budget: Duration) -> anyhow::Result<Measured> {
+    let n = venv.num_envs();
+    let mut outcomes = Outcomes::default();
+    venv.reset(Some(0));
+    let row = 2 * n;
+    let (mut k, mut steps) = (0usize, 0u64);
+    let t0 = Instant::now();
+    let cpu0 = thread_cpu_seconds();
+    loop {
+        for _ in 0..CHUNK.div_ceil(n as u64) {
+            venv.step(&table[k * row..(k + 1) * row])?;
+            k = (k + 1) % TABLE_STEPS;
+            for (i, o) in venv.outcomes().iter().enumerate() {
+                if venv.done(i) {
+                    outcomes.count(*o);
+                }
+            }
+            steps += n as u64;
+        }
+        if t0.elapsed() >= budget {
+            return Ok(measured(steps, t0, cpu0, outcomes));
+        }
+    }
+}
+
+fn measured(steps: u64, t0: Instant, cpu0: Option<f64>, outcomes: Outcomes) -> Measured {
+    let secs = t0.elapsed().as_secs_f64();
     let cpu = thread_cpu_seconds().zip(cpu0).map(|(b, a)| b - a).filter(|c| *c > 0.0);
+    Measured { steps, secs, cpu, outcomes }
+}
+
+/// The human line, and with `--json` the JSON object as the last line.
+fn print_report(args: &BenchSimArgs, scene_name: &str, obs_dim: usize, m: &Measured) {
+    let Measured { steps, secs, cpu, ref outcomes } = *m;
+    let sps = steps as f64 / secs;
     let cpu_sps = cpu.map(|c| steps as f64 / c);
-    let episodes: u64 = counts.iter().sum();
+    let episodes = outcomes.episodes();
     let cpu_note = match (cpu, cpu_sps) {
         (Some(c), Some(r)) => format!(", {r:.0} steps per CPU-second ({c:.2} s on CPU)"),
         _ => String::new(),
@@ -105,32 +148,30 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     println!(
         "bench sim: {scene_name}, {} beams, {} env(s): {sps:.0} steps/s{cpu_note} ({steps} steps in {secs:.2} s; \
          {episodes} episodes: {} success, {} collision, {} timeout; one thread)",
-        args.beams, args.envs, counts[0], counts[1], counts[2]
+        args.beams, args.envs, outcomes.success, outcomes.collision, outcomes.timeout
     );
-    if args.json {
-        let scene = if args.map.is_some() { serde_json::Value::Null } else { args.scene.into() };
-        println!(
-            "{}",
-            serde_json::json!({
-                "steps_per_sec": sps,
-                "steps_per_cpu_sec": cpu_sps,
-                "cpu_seconds": cpu,
-                "beams": args.beams,
-                "scene": scene,
-                "scene_name": scene_name,
-                "map": args.map.as_ref().map(|p| p.display().to_string()),
-                "envs": args.envs,
-                "obs_dim": obs_dim,
-                "steps": steps,
-                "seconds": secs,
-                "episodes": episodes,
-                "successes": counts[0],
-                "collisions": counts[1],
-                "timeouts": counts[2],
-            })
-        );
+    if !args.json {
+        return;
     }
-    Ok(())
+    let scene = if args.map.is_some() { serde_json::Value::Null } else { args.scene.into() };
+    let json = serde_json::json!({
+        "steps_per_sec": sps,
+        "steps_per_cpu_sec": cpu_sps,
+        "cpu_seconds": cpu,
+        "beams": args.beams,
+        "scene": scene,
+        "scene_name": scene_name,
+        "map": args.map.as_ref().map(|p| p.display().to_string()),
+        "envs": args.envs,
+        "obs_dim": obs_dim,
+        "steps": steps,
+        "seconds": secs,
+        "episodes": episodes,
+        "successes": outcomes.success,
+        "collisions": outcomes.collision,
+        "timeouts": outcomes.timeout,
+    });
+    println!("{json}");
 }
 
 /// Uniform actions in [−1, 1] from a fixed splitmix64 stream.

@@ -115,20 +115,18 @@ fn shm_config(tag: &str) -> ShmConfig {
     ShmConfig { run: format!("bench{tag}{pid}"), prefix: Some(format!("roamb{pid}{tag}_")), root_path: None }
 }
 
-fn round_trip(
+/// The server's observation endpoint and one action client per actor thread.
+type Links = (Box<dyn roam_proto::transport::ObsEndpoint>, Vec<Box<dyn ActionClient>>);
+
+/// Connects `clients` action clients to an observation endpoint over `kind`.
+fn links(
     kind: TransportKind,
-    batch: usize,
+    tcfg: &TransportConfig,
     clients: usize,
-    policy: &str,
-    hidden: &[usize],
-    seconds: f64,
+    counters: &Arc<RejectCounters>,
+    stop: &CancellationToken,
     token: Option<&Token>,
-) -> anyhow::Result<RoundTrip> {
-    let counters = Arc::new(RejectCounters::default());
-    let stats = Arc::new(InferenceStats::new(counters.clone()));
-    let stop = CancellationToken::new();
-    let mut tcfg = TransportConfig { kind, ..Default::default() };
-    tcfg.shm = shm_config(&format!("rt{batch}c{clients}"));
+) -> anyhow::Result<Links> {
     let mut actors: Vec<Box<dyn ActionClient>> = Vec::with_capacity(clients);
     let obs_ep: Box<dyn roam_proto::transport::ObsEndpoint> = match kind {
         TransportKind::Inproc => {
@@ -155,32 +153,28 @@ fn round_trip(
                 token.cloned(),
             )?;
             for i in 0..clients {
+                let timeout = Duration::from_secs(10);
                 actors.push(Box::new(GrpcActionClient::connect(
                     &addr.to_string(),
                     i as u32,
-                    Duration::from_secs(10),
+                    timeout,
                     token,
                 )?));
             }
             Box::new(ep)
         }
     };
-    let policies =
-        Policies { active: make_policy(policy, hidden)?, spare: make_policy(policy, hidden)?, version: 1 };
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::Builder::new().name("bench-inference".into()).spawn(move || {
-            roam_inference::run(
-                &InferenceConfig::default(),
-                policies,
-                InferenceTransport { obs: obs_ep, weights: None },
-                stats,
-                stop,
-            )
-        })?
-    };
-    // Every client warms up, then all measure over the same window.
-    let barrier = Arc::new(std::sync::Barrier::new(clients));
+    Ok((obs_ep, actors))
+}
+
+/// Each client on its own thread: warms up, waits for all, then measures its round
+/// trips for `seconds`; the nanosecond latencies of all, and the measuring window.
+fn measure_clients(
+    actors: Vec<Box<dyn ActionClient>>,
+    batch: usize,
+    seconds: f64,
+) -> anyhow::Result<(Vec<u64>, f64)> {
+    let barrier = Arc::new(std::sync::Barrier::new(actors.len()));
     let budget = Duration::from_secs_f64(seconds);
     let threads: Vec<_> = actors
         .into_iter()
@@ -219,14 +213,40 @@ fn round_trip(
     }
     // The clients started measuring at the barrier, ~when these threads were spawned.
     let elapsed = start.elapsed().as_secs_f64().max(seconds);
+    failure.map_or(Ok((lat, elapsed)), Err)
+}
+
+fn round_trip(
+    kind: TransportKind,
+    batch: usize,
+    clients: usize,
+    policy: &str,
+    hidden: &[usize],
+    seconds: f64,
+    token: Option<&Token>,
+) -> anyhow::Result<RoundTrip> {
+    let counters = Arc::new(RejectCounters::default());
+    let stats = Arc::new(InferenceStats::new(counters.clone()));
+    let stop = CancellationToken::new();
+    let mut tcfg = TransportConfig { kind, ..Default::default() };
+    tcfg.shm = shm_config(&format!("rt{batch}c{clients}"));
+    let (obs_ep, actors) = links(kind, &tcfg, clients, &counters, &stop, token)?;
+    let policies =
+        Policies { active: make_policy(policy, hidden)?, spare: make_policy(policy, hidden)?, version: 1 };
+    let server = {
+        let (stats, stop) = (stats.clone(), stop.clone());
+        std::thread::Builder::new().name("bench-inference".into()).spawn(move || {
+            let transport = InferenceTransport { obs: obs_ep, weights: None };
+            roam_inference::run(&InferenceConfig::default(), policies, transport, stats, stop)
+        })?
+    };
+    let measured = measure_clients(actors, batch, seconds);
     stop.cancel();
     server.join().map_err(|_| anyhow::anyhow!("inference thread panicked"))??;
     if kind == TransportKind::Shm {
         roam_proto::shm::release_domain(&tcfg.shm)?;
     }
-    if let Some(e) = failure {
-        return Err(e);
-    }
+    let (mut lat, elapsed) = measured?;
     lat.sort_unstable();
     let n = lat.len();
     Ok(RoundTrip {
@@ -323,7 +343,8 @@ fn broadcast(
     })
 }
 
-pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
+/// The flags' ranges, checked before anything is measured.
+fn validate(args: &BenchTransportArgs) -> anyhow::Result<()> {
     if !(args.seconds > 0.0 && args.seconds <= 600.0) {
         bail!("--seconds {} is not in (0, 600]", args.seconds);
     }
@@ -338,6 +359,11 @@ pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
     if args.hidden.is_empty() || args.hidden.contains(&0) {
         bail!("--hidden {:?}: every width must be >= 1", args.hidden);
     }
+    Ok(())
+}
+
+pub fn run(args: BenchTransportArgs) -> anyhow::Result<()> {
+    validate(&args)?;
     let hidden = args.hidden.clone();
     make_policy(&args.policy, &hidden)?;
     let token =

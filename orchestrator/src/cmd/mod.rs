@@ -3,7 +3,6 @@
 pub mod bench_learner;
 pub mod bench_sim;
 pub mod bench_transport;
-pub mod dummy;
 pub mod roles;
 pub mod train;
 pub mod up;

@@ -21,7 +21,7 @@ use roam_sim::Env;
 use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
 
 use crate::cli::{RoleActorArgs, RoleArgs, RoleLearnerArgs};
-use crate::config::{AlgoKind, Config, EnvKind};
+use roam_config::{AlgoKind, Config, EnvKind};
 
 /// Observation/action dims as they travel (after the actor's laser reduction).
 pub struct Dims {
@@ -68,7 +68,7 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
 /// The agent of `algo.kind` (TD3, DDPG or Double DQN) for the learner, and for the
 /// inference server the shape of the network it serves.
 fn actor_network(cfg: &Config, d: &Dims) -> Result<Box<dyn roam_rl::agent::Agent>> {
-    Ok(crate::cmd::train::make_agent(cfg, d.obs, d.act))
+    Ok(roam_experiments::train::make_agent(cfg, d.obs, d.act))
 }
 
 /// The discrete action set of `algo.kind = ddqn` (`algo.ddqn.bins` per action dimension).
@@ -133,7 +133,7 @@ fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationTok
     let stop = CancellationToken::new();
     let handle = {
         let _g = rt.enter();
-        crate::signals::cancel_on_signals(shutdown.clone()).context("installing signal handlers")?;
+        roam_supervise::signals::cancel_on_signals(shutdown.clone()).context("installing signal handlers")?;
         server.spawn(stop.clone())
     };
     tracing::info!("metrics on http://{addr}/metrics");
@@ -150,30 +150,34 @@ impl Side {
     }
 }
 
+/// The checkpoint `--resume` / `--auto-resume` continue from, if any.
+fn resume_from(args: &RoleLearnerArgs, run_dir: &roam_run::RunDir) -> Result<Option<std::path::PathBuf>> {
+    if !(args.resume || args.auto_resume) {
+        return Ok(None);
+    }
+    Ok(match run_dir.latest_checkpoint()? {
+        Some((v, p)) => {
+            tracing::info!("resuming from checkpoint version {v}: {}", p.display());
+            Some(p)
+        }
+        None if args.auto_resume => {
+            tracing::info!(
+                "--auto-resume: {} has no checkpoint yet, starting the run",
+                args.run_dir.display()
+            );
+            None
+        }
+        None => bail!("--resume: {} has no checkpoints/latest", args.run_dir.display()),
+    })
+}
+
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
     let agent = actor_network(&cfg, &d)?;
-    let run_dir = crate::run_dir::RunDir::create_or_open(&args.run_dir)
+    let run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
-    let resume_from = if args.resume || args.auto_resume {
-        match run_dir.latest_checkpoint()? {
-            Some((v, p)) => {
-                tracing::info!("resuming from checkpoint version {v}: {}", p.display());
-                Some(p)
-            }
-            None if args.auto_resume => {
-                tracing::info!(
-                    "--auto-resume: {} has no checkpoint yet, starting the run",
-                    args.run_dir.display()
-                );
-                None
-            }
-            None => bail!("--resume: {} has no checkpoints/latest", args.run_dir.display()),
-        }
-    } else {
-        None
-    };
+    let resume_from = resume_from(&args, &run_dir)?;
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();
     let metrics = roam_telemetry::LearnerMetrics::register(&mut registry);
@@ -273,11 +277,8 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         learner_may_restart: args.learner_may_restart,
     };
     let k = cfg.actor.envs;
-    let (cfg2, stop2) = (cfg.clone(), shutdown.clone());
-    let pool = d.pool.clone();
+    let (cfg, shutdown2, pool) = (cfg.clone(), shutdown.clone(), d.pool.clone());
     let (done_tx, done_rx) = std::sync::mpsc::channel();
-    let cfg = cfg2;
-    let shutdown2 = stop2;
     let work = move || match cfg.env.kind {
         EnvKind::Nav => {
             let envs = (0..k)
@@ -296,26 +297,7 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         let r: Result<roam_actor::ActorReport> = work();
         let _ = done_tx.send(r);
     })?;
-    // An actor holds no state worth saving: after SIGTERM it gets 1.2 s to leave its
-    // loop (it may sit in a back-pressured `push`), then the process exits anyway.
-    let mut cancelled_at: Option<std::time::Instant> = None;
-    let r = loop {
-        match done_rx.recv_timeout(std::time::Duration::from_millis(50)) {
-            Ok(r) => break Some(r),
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => bail!("the actor thread panicked"),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-        }
-        if shutdown.is_cancelled() {
-            let t = *cancelled_at.get_or_insert_with(std::time::Instant::now);
-            if t.elapsed() > std::time::Duration::from_millis(1200) {
-                tracing::warn!(
-                    "actor {}: still blocked in the transport 1.2 s after shutdown; exiting",
-                    args.id
-                );
-                break None;
-            }
-        }
-    };
+    let r = wait_for_actor(&done_rx, &shutdown, args.id)?;
     shutdown.cancel();
     side.close();
     if let Some(r) = r {
@@ -324,6 +306,31 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
     }
     let _ = d.raw_obs;
     Ok(())
+}
+
+/// Waits for the actor thread's result. An actor holds no state worth saving: after
+/// SIGTERM it gets 1.2 s to leave its loop (it may sit in a back-pressured `push`),
+/// then `None` and the process exits anyway.
+fn wait_for_actor(
+    done_rx: &std::sync::mpsc::Receiver<Result<roam_actor::ActorReport>>,
+    shutdown: &CancellationToken,
+    id: u32,
+) -> Result<Option<Result<roam_actor::ActorReport>>> {
+    let mut cancelled_at: Option<std::time::Instant> = None;
+    loop {
+        match done_rx.recv_timeout(std::time::Duration::from_millis(50)) {
+            Ok(r) => return Ok(Some(r)),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => bail!("the actor thread panicked"),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if shutdown.is_cancelled() {
+            let t = *cancelled_at.get_or_insert_with(std::time::Instant::now);
+            if t.elapsed() > std::time::Duration::from_millis(1200) {
+                tracing::warn!("actor {id}: still blocked in the transport 1.2 s after shutdown; exiting");
+                return Ok(None);
+            }
+        }
+    }
 }
 
 /// The actor network with its buffers sized for the largest batch (no allocation while serving).
