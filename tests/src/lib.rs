@@ -1,10 +1,11 @@
 //! Helpers for roam's end-to-end tests, which start real `orchestrator` processes:
 //! locating the binary, free ports, scraping `/metrics`, and checking from `/proc`
-//! that no process outlived a test.
+//! that no process outlived a test. The test-only stand-in roles are this
+//! package's binary `roam-test-role` (`src/bin/roam-test-role/`), found by its own
+//! tests through `CARGO_BIN_EXE_roam-test-role`.
 //!
 //! Locating the binary: Cargo gives `CARGO_BIN_EXE_orchestrator` only to the
-//! orchestrator package's own integration tests (that is why the supervisor tests
-//! live in `orchestrator/tests/`). Tests here find it next to their own executable
+//! orchestrator package's own integration tests. Tests here find it next to their own executable
 //! in the target folder (`target/<profile>/orchestrator`), where `cargo test
 //! --workspace` builds it because the orchestrator package has integration tests;
 //! `ROAM_ORCHESTRATOR_BIN` overrides the path. On its own, `cargo test -p

@@ -1,18 +1,24 @@
-//! The test helpers themselves, against a real `orchestrator dummy-child`: the binary
-//! is found, its metrics scrape and parse, SIGTERM stops it, /proc sees it gone.
+//! The test helpers themselves, against a real `roam-test-role child`: the binary
+//! is found, its metrics scrape and parse, SIGTERM stops it, /proc sees it gone; and
+//! the `orchestrator` binary is found.
 
 use std::process::Command;
 use std::time::Duration;
 
 use roam_tests::{Reaper, alive, free_port, http_get, orchestrator_bin, scrape, signal, wait_until};
 
+fn test_role_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_roam-test-role")
+}
+
 #[test]
 fn dummy_child_is_found_scraped_and_stopped() {
     let port = free_port();
-    let mut child = Command::new(orchestrator_bin())
-        .args(["dummy-child", "--port", &port.to_string()])
+    assert!(orchestrator_bin().is_file());
+    let mut child = Command::new(test_role_bin())
+        .args(["child", "--port", &port.to_string()])
         .spawn()
-        .expect("orchestrator starts");
+        .expect("roam-test-role starts");
     let pid = child.id();
     let _reaper = Reaper(vec![pid]);
     let health = format!("http://127.0.0.1:{port}/healthz");

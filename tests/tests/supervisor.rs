@@ -1,23 +1,21 @@
-//! The supervisor with real child processes: the orchestrator binary itself in its
-//! hidden `dummy-child` mode (serves /healthz and /metrics like a role), supervised
-//! in-process through the library API or by the binary's hidden `dummy-up` mode
-//! (to signal and kill the supervisor process itself).
+//! The supervisor (`roam_supervise`) with real child processes: the test-only
+//! `roam-test-role child` (serves /healthz and /metrics like a role), supervised
+//! in-process through the library API or by `roam-test-role up` (to signal and kill
+//! the supervising process itself).
 //!
-//! These tests live in the orchestrator package rather than `roam-tests` because
-//! Cargo hands `CARGO_BIN_EXE_orchestrator` (a freshly built binary) only to the
-//! integration tests of the package that defines the binary.
+//! These tests live in `roam-tests` because Cargo hands `CARGO_BIN_EXE_roam-test-role`
+//! (the freshly built stand-in) only to the integration tests of the package that
+//! defines the binary.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use roam_orchestrator::backoff::{Backoff, RestartPolicy};
-use roam_orchestrator::child::{ChildSpec, HealthCheck};
-use roam_orchestrator::supervisor::{
-    StatusHandle, StopReason, Supervisor, SupervisorConfig, SupervisorError,
-};
+use roam_supervise::backoff::{Backoff, RestartPolicy};
+use roam_supervise::child::{ChildSpec, HealthCheck};
+use roam_supervise::supervisor::{StatusHandle, StopReason, Supervisor, SupervisorConfig, SupervisorError};
 use roam_telemetry::{CancellationToken, Registry, Samples, SupervisorMetrics, encode_registry, http_get};
 
-const EXE: &str = env!("CARGO_BIN_EXE_orchestrator");
+const EXE: &str = env!("CARGO_BIN_EXE_roam-test-role");
 /// Generous bound for anything to happen on 2 busy cores; tests normally take far less.
 const PATIENCE: Duration = Duration::from_secs(30);
 
@@ -35,7 +33,7 @@ fn fast_restart() -> RestartPolicy {
 
 fn dummy(name: &str, role: &str, port: u16, extra: &[&str]) -> ChildSpec {
     ChildSpec::new(name, role, EXE)
-        .args(["dummy-child", "--port", &port.to_string(), "--name", name])
+        .args(["child", "--port", &port.to_string(), "--name", name])
         .args(extra.iter().copied())
         .health(HealthCheck::Http { url: format!("http://127.0.0.1:{port}/healthz"), timeout: PATIENCE })
         .restart(fast_restart())
@@ -244,7 +242,7 @@ async fn a_child_deaf_to_sigterm_is_killed_after_the_grace_period() {
     assert!(!alive(pid));
 }
 
-/// Starts `orchestrator dummy-up` with the given NAME:ROLE children and waits until
+/// Starts `roam-test-role up` with the given NAME:ROLE children and waits until
 /// they are all healthy; returns the supervisor, its children's pids, the ports.
 async fn start_dummy_up(
     children: &[(&str, &str)],
@@ -253,7 +251,7 @@ async fn start_dummy_up(
 ) -> (tokio::process::Child, Vec<u32>) {
     let ports: Vec<u16> = children.iter().map(|_| free_port()).collect();
     let mut cmd = tokio::process::Command::new(EXE);
-    cmd.arg("dummy-up").arg("--stop-log").arg(stop_log);
+    cmd.arg("up").arg("--stop-log").arg(stop_log);
     if let Some(port) = metrics_port {
         cmd.arg("--metrics-addr").arg(format!("127.0.0.1:{port}"));
     }

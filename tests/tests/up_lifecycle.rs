@@ -1,9 +1,10 @@
-//! `orchestrator up`'s process lifecycle with stand-in roles (`--dummy-roles`: each
-//! role is an `orchestrator dummy-child` that serves /healthz and /metrics like the
-//! real one): the aggregate /metrics and /status, restart of a kill -9'd actor
-//! counted in `roam_process_restarts_total{role="actor"}`, SIGTERM leaving no
-//! process behind, a clean learner exit ending the run with success, a learner
-//! crash ending it with an error, and a port in use refused up front.
+//! `orchestrator up`'s process lifecycle with stand-in roles (`ROAM_ROLE_EXE` names
+//! the test-only `roam-test-role`, which takes a role's arguments and serves
+//! /healthz and /metrics like the real one): the aggregate /metrics and /status with
+//! integer counts, restart of a kill -9'd actor counted in
+//! `roam_process_restarts_total{role="actor"}`, each child's log file, SIGTERM leaving
+//! no process behind, a clean learner exit ending the run with success, a learner
+//! crash loop ending it with an error, and a port in use refused up front.
 //!
 //! The same lifecycle with the real roles, training for real, is in `up_service.rs`.
 
@@ -23,10 +24,13 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// `up --dummy-roles` on a free metrics port, every child port chosen by `up` (port 0).
-fn start_up(run_dir: &PathBuf, metrics_port: u16, extra: &[&str]) -> Child {
+/// `up` with stand-in roles on a free metrics port, every child port chosen by `up`
+/// (port 0); `learner` = the stand-in learner's behaviour flags (`ROAM_TEST_ROLE_LEARNER`).
+fn start_up(run_dir: &PathBuf, metrics_port: u16, learner: &str, extra: &[&str]) -> Child {
     let mut cmd = Command::new(orchestrator_bin());
-    cmd.args(["up", "--dummy-roles", "--actors", "2", "--run-dir"])
+    cmd.env("ROAM_ROLE_EXE", env!("CARGO_BIN_EXE_roam-test-role"))
+        .env("ROAM_TEST_ROLE_LEARNER", learner)
+        .args(["up", "--actors", "2", "--run-dir"])
         .arg(run_dir)
         .args(["--set", &format!("metrics.addr=127.0.0.1:{metrics_port}")])
         .args(["--set", "metrics.learner_addr=127.0.0.1:0", "--set", "metrics.inference_addr=127.0.0.1:0"])
@@ -66,7 +70,7 @@ fn child_pid(s: &serde_json::Value, name: &str) -> Option<u32> {
 fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
     let run_dir = tmp("life");
     let port = free_port();
-    let mut up = start_up(&run_dir, port, &[]);
+    let mut up = start_up(&run_dir, port, "", &[]);
     let mut reaper = Reaper(vec![up.id()]);
 
     let mut s = serde_json::Value::Null;
@@ -78,6 +82,9 @@ fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
         "every role healthy in /status: {s}"
     );
     assert_eq!(s["actors"], 2);
+    for count in ["restarts_total", "env_steps", "updates", "episodes"] {
+        assert!(s[count].is_u64(), "{count} is an integer: {s}");
+    }
     assert!(s["run_dir"].as_str().unwrap().ends_with(run_dir.file_name().unwrap().to_str().unwrap()));
     assert!(run_dir.join("config.toml").is_file(), "resolved config written");
     let pids: Vec<u32> =
@@ -107,6 +114,7 @@ fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
         "actor-0 is back with a new pid: {s}"
     );
     assert_eq!(s["roles"]["actor"]["restarts"], 1);
+    assert!(wait_until(LIMIT, || status(port).is_some_and(|v| v["restarts_total"] == 1)), "restarts_total");
     let new_actor = child_pid(&s, "actor-0").unwrap();
     reaper.0.push(new_actor);
 
@@ -117,6 +125,14 @@ fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
     assert!(children_of(up.id()).is_empty());
     for pid in pids.iter().chain([&new_actor]) {
         assert!(!alive(*pid), "child {pid} outlived up");
+    }
+    // Each child's output also went to its log file (a restart appends), and still
+    // to up's stderr.
+    for name in ["learner", "inference", "actor-0", "actor-1"] {
+        let log = std::fs::read_to_string(run_dir.join(format!("logs/{name}.log"))).unwrap();
+        let starts = if name == "actor-0" { 2 } else { 1 };
+        assert_eq!(log.matches(&format!("{name}: serving")).count(), starts, "{name}.log:\n{log}");
+        assert!(out.1.contains(&format!("{name}: serving")), "{name} on up's stderr");
     }
     let _ = std::fs::remove_dir_all(&run_dir);
 }
@@ -134,8 +150,7 @@ fn wait_output(child: &mut Child, run_dir: &Path) -> (bool, String) {
 #[test]
 fn a_clean_learner_exit_ends_the_run_and_a_crash_fails_it() {
     let run_dir = tmp("done");
-    let mut up =
-        start_up(&run_dir, free_port(), &["--dummy-learner-arg=--exit-after", "--dummy-learner-arg=3"]);
+    let mut up = start_up(&run_dir, free_port(), "--exit-after 3", &[]);
     let _reaper = Reaper(vec![up.id()]);
     let (ok, stderr) = wait_output(&mut up, &run_dir);
     assert!(ok, "the learner finishing its budget ends up with success:\n{stderr}");
@@ -143,12 +158,16 @@ fn a_clean_learner_exit_ends_the_run_and_a_crash_fails_it() {
     let _ = std::fs::remove_dir_all(&run_dir);
 
     let run_dir = tmp("crash");
-    let mut up =
-        start_up(&run_dir, free_port(), &["--dummy-learner-arg=--crash-after", "--dummy-learner-arg=3"]);
+    // Over gRPC a crashed learner is restarted; one that keeps crashing is given up
+    // after five failures in a row, and that fails the run.
+    let mut up = start_up(&run_dir, free_port(), "--crash-after 0.5", &[]);
     let _reaper = Reaper(vec![up.id()]);
     let (ok, stderr) = wait_output(&mut up, &run_dir);
-    assert!(!ok, "a learner crash is an error");
+    assert!(!ok, "a learner crash loop is an error");
     assert!(stderr.contains("learner") && stderr.contains("exit code 3"), "{stderr}");
+    assert!(stderr.contains("failed 5 times in a row"), "{stderr}");
+    let log = std::fs::read_to_string(run_dir.join("logs/learner.log")).unwrap();
+    assert_eq!(log.matches("learner: crashing as asked").count(), 5, "every start in its log:\n{log}");
     assert!(children_of(up.id()).is_empty());
     let _ = std::fs::remove_dir_all(&run_dir);
 }
@@ -159,7 +178,7 @@ fn a_port_in_use_is_a_clear_error() {
     let busy = held.local_addr().unwrap().port();
     // The aggregate endpoint's port.
     let run_dir = tmp("busy1");
-    let mut up = start_up(&run_dir, busy, &[]);
+    let mut up = start_up(&run_dir, busy, "", &[]);
     let _reaper = Reaper(vec![up.id()]);
     let (ok, stderr) = wait_output(&mut up, &run_dir);
     assert!(!ok);
@@ -168,7 +187,7 @@ fn a_port_in_use_is_a_clear_error() {
     // A child's port.
     let run_dir = tmp("busy2");
     let mut up =
-        start_up(&run_dir, free_port(), &["--set", &format!("metrics.learner_addr=127.0.0.1:{busy}")]);
+        start_up(&run_dir, free_port(), "", &["--set", &format!("metrics.learner_addr=127.0.0.1:{busy}")]);
     let _reaper = Reaper(vec![up.id()]);
     let (ok, stderr) = wait_output(&mut up, &run_dir);
     assert!(!ok);

@@ -1,0 +1,112 @@
+//! A stand-in child process: serves `/healthz` and `/metrics` (with an env-step
+//! counter that moves) like a role, stops on SIGTERM, and on request crashes,
+//! finishes, never becomes healthy or ignores SIGTERM.
+
+use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Args;
+use roam_telemetry::{ActorMetrics, CancellationToken, Endpoints, MetricsServer, Registry, ServerConfig};
+use tokio::signal::unix::{SignalKind, signal};
+
+#[derive(Debug, Args)]
+pub struct ChildArgs {
+    /// Port of its metrics server on 127.0.0.1.
+    #[arg(long)]
+    pub port: u16,
+    /// Name written to the stop log.
+    #[arg(long, default_value = "dummy")]
+    pub name: String,
+    #[command(flatten)]
+    pub behaviour: Behaviour,
+}
+
+/// What the stand-in does besides serving.
+#[derive(Debug, Args)]
+pub struct Behaviour {
+    /// Exit with status 3 this many seconds after starting.
+    #[arg(long)]
+    pub crash_after: Option<f64>,
+    /// Exit with status 0 this many seconds after starting (a learner at its budget).
+    #[arg(long)]
+    pub exit_after: Option<f64>,
+    /// Answer 503 on /healthz forever.
+    #[arg(long)]
+    pub never_healthy: bool,
+    /// Ignore SIGTERM (the supervisor must SIGKILL it).
+    #[arg(long)]
+    pub ignore_sigterm: bool,
+    /// Append `<name>` to this file on SIGTERM, before exiting.
+    #[arg(long)]
+    pub stop_log: Option<std::path::PathBuf>,
+}
+
+pub fn run(args: ChildArgs) -> anyhow::Result<()> {
+    let b = &args.behaviour;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let mut registry = Registry::default();
+        let metrics = ActorMetrics::register(&mut registry);
+        let ready = Arc::new(AtomicBool::new(!b.never_healthy));
+        let config = ServerConfig::new(([127, 0, 0, 1], args.port).into());
+        let server =
+            MetricsServer::bind(&config, Endpoints::registry(Arc::new(registry)).with_ready(ready)).await?;
+        let stop_server = CancellationToken::new();
+        let server = server.spawn(stop_server.clone());
+        let _ =
+            writeln!(std::io::stderr(), "{}: serving /healthz and /metrics on port {}", args.name, args.port);
+        let mut term = signal(SignalKind::terminate())?;
+        let crash = async {
+            match b.crash_after {
+                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
+                None => std::future::pending().await,
+            }
+        };
+        let finish = async {
+            match b.exit_after {
+                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
+                None => std::future::pending().await,
+            }
+        };
+        let work = async {
+            // Some "env steps" so the metrics move.
+            loop {
+                metrics.env_steps.inc();
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        };
+        tokio::select! {
+            _ = term.recv() => {}
+            _ = crash => {
+                // Not eprintln!: with the supervisor gone, stderr may be a broken pipe.
+                let _ = writeln!(std::io::stderr(), "{}: crashing as asked", args.name);
+                std::process::exit(3);
+            }
+            _ = work => {}
+            _ = finish => {
+                stop_server.cancel();
+                server.await??;
+                return Ok(());
+            }
+        }
+        if b.ignore_sigterm {
+            // Deaf to further SIGTERMs (the handler stays installed): wait for SIGKILL.
+            std::future::pending::<()>().await;
+        }
+        if let Some(path) = &b.stop_log {
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .with_context(|| format!("opening the stop log {}", path.display()))?;
+            // One write with O_APPEND: lines of concurrent children never interleave.
+            f.write_all(format!("{}\n", args.name).as_bytes())?;
+        }
+        stop_server.cancel();
+        server.await??;
+        Ok(())
+    })
+}
