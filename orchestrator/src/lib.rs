@@ -10,6 +10,5 @@ pub mod experiments;
 pub mod logging;
 pub mod plot;
 pub mod progress;
-pub mod run_dir;
 pub mod signals;
 pub mod supervisor;

@@ -55,7 +55,8 @@ pub trait Agent: Send {
     /// Restores what [`Agent::state`] saved.
     fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError>;
 
-    /// Saves a checkpoint (atomic write).
+    /// Saves a checkpoint (a plain write; a run's checkpoints go through
+    /// `roam_run::RunDir::write_checkpoint`, atomically and with their metadata).
     fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let (t, mut m) = self.state();
         m.insert("algo".to_string(), self.name().to_string());

@@ -9,13 +9,14 @@
 //! order of the network) and counters go into the header's string metadata, so a run
 //! resumes bit-for-bit.
 //!
-//! The only file I/O of the crate: [`save`] (atomic: temp file in the same folder,
-//! fsync, rename) and [`Checkpoint::load`].
+//! The only file I/O of the crate: [`save`] (a plain write, for files outside a run
+//! directory) and [`Checkpoint::load`]. A run's checkpoints and replay snapshots are
+//! written by `roam_run`'s one atomic writer from the bytes of [`to_safetensors`];
+//! this crate knows nothing of run directories.
 
 use crate::nn::{Adam, Mlp, NnError};
 use safetensors::tensor::{Dtype, TensorView};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -83,22 +84,8 @@ pub fn to_safetensors(tensors: &[TensorRef<'_>], meta: &BTreeMap<String, String>
     safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())
 }
 
-/// Writes `bytes` to `path` atomically: a temp file in the same folder, flushed and
-/// synced, then renamed over `path` — a reader sees the old file or the new one,
-/// never half of one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
-/// Saves tensors and metadata to `path` (atomically).
+/// Saves tensors and metadata to `path` with a plain write (not atomic: a run's
+/// files go through `roam_run`, which writes them atomically).
 pub fn save(
     path: &Path,
     tensors: &[TensorRef<'_>],
@@ -106,7 +93,7 @@ pub fn save(
 ) -> Result<(), CheckpointError> {
     let bytes = to_safetensors(tensors, meta)
         .map_err(|msg| CheckpointError::Format { path: path.to_path_buf(), msg })?;
-    write_atomic(path, &bytes)
+    std::fs::write(path, &bytes).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })
 }
 
 /// A loaded checkpoint: every tensor as `f32`, and the metadata.
@@ -248,7 +235,7 @@ mod tests {
         std::fs::write(dir.join("bad"), b"not a checkpoint").unwrap();
         assert!(matches!(Checkpoint::load(&dir.join("bad")), Err(CheckpointError::Format { .. })));
         assert!(matches!(Checkpoint::load(&dir.join("missing")), Err(CheckpointError::Io { .. })));
-        // No temp files left behind by the atomic write.
+        // Only the two files written.
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
         assert_eq!(left.len(), 2);
         std::fs::remove_dir_all(&dir).unwrap();

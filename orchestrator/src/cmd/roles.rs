@@ -154,7 +154,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
     let agent = actor_network(&cfg, &d)?;
-    let run_dir = crate::run_dir::RunDir::create_or_open(&args.run_dir)
+    let run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
     let resume_from = if args.resume || args.auto_resume {
         match run_dir.latest_checkpoint()? {
@@ -193,8 +193,15 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         replay_capacity: cfg.replay.capacity,
         rate: cfg.rate_limiter(),
         seed: cfg.run.seed,
-        run_dir: args.run_dir.clone(),
+        run_dir,
         resume_from,
+        observation: roam_run::ObservationLayout {
+            obs_dim: d.obs,
+            raw_obs_dim: Some(d.raw_obs),
+            laser_beams: d.pool.as_ref().map(|_| cfg.laser_beams()),
+            laser_bins: d.pool.as_ref().map(|_| cfg.laser_bins()),
+        },
+        env: roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) },
     };
     let t = roam_learner::LearnerTransport { source, publisher, rejected: counters };
     let r = roam_learner::run(&params, agent, t, metrics, shutdown.clone());

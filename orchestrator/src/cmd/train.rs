@@ -5,7 +5,7 @@
 
 use crate::cli::TrainArgs;
 use crate::config::{AlgoKind, Config, EnvKind};
-use crate::run_dir::{CsvWriter, EpisodeRow, EpisodeWriter, RunDir, RunDirError};
+use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, EvalRow, LearnerRow, OpenMode, RunDir, RunDirError};
 use anyhow::{Context, Result};
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::Ddpg;
@@ -44,18 +44,12 @@ pub fn trainer_config(cfg: &Config) -> TrainerConfig {
     }
 }
 
-/// Columns of `learner.csv` and `eval.csv` (episodes.csv uses the run directory's
-/// shared `EPISODE_COLUMNS`).
-const LEARNER_COLUMNS: [&str; 7] =
-    ["env_step", "updates", "critic_loss", "actor_loss", "q_mean", "updates_per_sec", "replay_size"];
-const EVAL_COLUMNS: [&str; 6] =
-    ["env_step", "updates", "mean_return", "std_return", "mean_length", "success_rate"];
-
-/// Writes the three CSV files (through the shared run directory) and the progress line.
+/// Writes the three CSV files as the run directory's typed rows (`learner.csv` with
+/// the learner role's columns) and the progress line.
 struct RunObserver {
-    episodes: EpisodeWriter,
-    learner: CsvWriter,
-    eval: CsvWriter,
+    episodes: CsvWriter<EpisodeRow>,
+    learner: CsvWriter<LearnerRow>,
+    eval: CsvWriter<EvalRow>,
     error: Option<RunDirError>,
     start: Instant,
     last_print: Instant,
@@ -68,9 +62,9 @@ struct RunObserver {
 impl RunObserver {
     fn new(dir: &RunDir, total_steps: u64, navigation: bool) -> Result<Self> {
         Ok(Self {
-            episodes: dir.episodes_writer()?,
-            learner: dir.learner_writer(&LEARNER_COLUMNS)?,
-            eval: CsvWriter::open(&dir.path().join("eval.csv"), &EVAL_COLUMNS)?,
+            episodes: dir.episodes_writer(OpenMode::Append)?,
+            learner: dir.learner_writer(OpenMode::Append)?,
+            eval: dir.eval_writer(OpenMode::Append)?,
             error: None,
             start: Instant::now(),
             last_print: Instant::now(),
@@ -115,28 +109,30 @@ impl Observer for RunObserver {
     }
 
     fn on_learner(&mut self, r: &LearnerRecord) {
-        let w = self.learner.write_row(&[
-            &r.env_step,
-            &r.updates,
-            &format_args!("{:.6}", r.critic_loss),
-            &format_args!("{:.6}", r.actor_loss),
-            &format_args!("{:.6}", r.q_mean),
-            &format_args!("{:.1}", r.updates_per_sec),
-            &r.replay_size,
-        ]);
+        let w = self.learner.write(&LearnerRow {
+            env_step: r.env_step,
+            updates: r.updates,
+            critic_loss: r.critic_loss,
+            actor_loss: (!r.actor_loss.is_nan()).then_some(r.actor_loss),
+            q_mean: r.q_mean,
+            updates_per_s: r.updates_per_sec,
+            replay_size: r.replay_size,
+            // The single-process trainer's policy changes with every update.
+            policy_version: r.updates,
+        });
         self.keep(w);
     }
 
     fn on_eval(&mut self, r: &EvalRecord) {
         self.last_eval = Some(r.mean_return);
-        let w = self.eval.write_row(&[
-            &r.env_step,
-            &r.updates,
-            &format_args!("{:.6}", r.mean_return),
-            &format_args!("{:.6}", r.std_return),
-            &format_args!("{:.2}", r.mean_length),
-            &format_args!("{:.4}", r.success_rate),
-        ]);
+        let w = self.eval.write(&EvalRow {
+            env_step: r.env_step,
+            updates: r.updates,
+            mean_return: r.mean_return,
+            std_return: r.std_return,
+            mean_length: r.mean_length,
+            success_rate: r.success_rate,
+        });
         self.keep(w);
     }
 
@@ -225,8 +221,11 @@ pub fn train_config_run(cfg: &Config, dir: &RunDir) -> Result<(TrainSummary, Box
         }
     };
     if cfg.run.checkpoint {
-        agent.save(&dir.checkpoint_path(summary.updates))?;
-        dir.set_latest(summary.updates)?;
+        let mut meta = CheckpointMeta::for_agent(agent.as_ref());
+        meta.observation.laser_bins = (cfg.laser_bins() > 0).then(|| cfg.laser_bins());
+        meta.observation.laser_beams = meta.observation.laser_bins.map(|_| cfg.laser_beams());
+        meta.env = roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) };
+        dir.write_checkpoint(summary.updates, agent.as_ref(), &meta)?;
     }
     Ok((summary, agent))
 }

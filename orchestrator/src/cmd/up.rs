@@ -45,7 +45,7 @@ use crate::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
 use crate::cli::UpArgs;
 use crate::config::Config;
 use crate::progress::{Progress, ProgressTracker, format_progress};
-use crate::run_dir::RunDir;
+use roam_run::RunDir;
 use crate::supervisor::{StatusHandle, StopReason, Supervisor, SupervisorConfig};
 
 /// The value `transport.shm.run` has in the embedded default; `up` replaces it with

@@ -5,7 +5,7 @@
 //! TD3 (or loads `--checkpoint`), writes `summary.json`.
 
 use crate::config::{AlgoKind, Config, EnvKind};
-use crate::run_dir::RunDir;
+use roam_run::RunDir;
 use anyhow::{Context, Result, bail};
 use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
 use roam_plan::{ActionValue, LocalPolicy};

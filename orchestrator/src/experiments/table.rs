@@ -9,7 +9,7 @@
 
 use crate::config::Config;
 use crate::plot::{PlotOptions, Series, line_plot};
-use crate::run_dir::RunDir;
+use roam_run::RunDir;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -89,29 +89,11 @@ pub struct TableReport {
     pub out: String,
 }
 
-/// `(episode, env_step, success_rate_50)` rows of a run's `episodes.csv`.
+/// `(episode, env_step, success_rate_50)` rows of a run's `episodes.csv` (read as
+/// the run directory's typed rows).
 pub fn read_success_curve(path: &Path) -> Result<Vec<(u64, u64, f64)>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |n: &str| {
-        header.iter().position(|h| *h == n).with_context(|| format!("{}: no column `{n}`", path.display()))
-    };
-    let (ce, cs, cr) = (col("episode")?, col("env_step")?, col("success_rate_50")?);
-    let mut out = Vec::new();
-    for (i, l) in lines.enumerate() {
-        let f: Vec<&str> = l.split(',').collect();
-        let get = |c: usize| {
-            f.get(c).with_context(|| format!("{}: line {} has {} fields", path.display(), i + 2, f.len()))
-        };
-        let bad = |c: &str| format!("{}: line {}: bad {c}", path.display(), i + 2);
-        out.push((
-            get(ce)?.parse().with_context(|| bad("episode"))?,
-            get(cs)?.parse().with_context(|| bad("env_step"))?,
-            get(cr)?.parse().with_context(|| bad("success_rate_50"))?,
-        ));
-    }
-    Ok(out)
+    let rows: Vec<roam_run::EpisodeRow> = roam_run::read_rows(path)?;
+    Ok(rows.iter().map(|r| (r.episode, r.env_step, r.success_rate_50)).collect())
 }
 
 /// The sliding window counts as reaching a rate only once it holds 50 episodes

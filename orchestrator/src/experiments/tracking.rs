@@ -152,7 +152,7 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
     );
     anyhow::ensure!(cfg.laser_bins() == 0, "experiment tracking: env.laser_bins must be 0 (no lidar)");
     std::fs::create_dir_all(&exp.out).with_context(|| format!("creating {}", exp.out.display()))?;
-    let dir = crate::run_dir::RunDir::create_or_open(&exp.out.join("train"))?;
+    let dir = roam_run::RunDir::create_or_open(&exp.out.join("train"))?;
     dir.write_config(&cfg.to_toml()?)?;
     let tcfg = &cfg.env.tracking;
     let (summary, mut agent) = crate::cmd::train::train_config_run(cfg, &dir)?;

@@ -1,0 +1,120 @@
+//! `checkpoints/`: the versioned checkpoint files, the `latest` pointer, pruning
+//! and the resume point (the newest checkpoint with its metadata). Every file is
+//! written by the atomic writer; a temp file a crash left behind is never read
+//! and is removed by [`RunDir::remove_temp_files`] when the learner starts.
+
+use crate::atomic::{atomic_write, is_temp_file};
+use crate::error::{RunDirError, io_err};
+use crate::layout::RunDir;
+use crate::meta::CheckpointMeta;
+use roam_rl::agent::Agent;
+use roam_rl::checkpoint::{Checkpoint, CheckpointError};
+use std::path::PathBuf;
+
+impl RunDir {
+    /// Where the checkpoint of `version` goes.
+    pub fn checkpoint_path(&self, version: u64) -> PathBuf {
+        self.checkpoints_dir().join(format!("{version}.safetensors"))
+    }
+
+    /// Writes `agent`'s state with `meta` as `checkpoints/<version>.safetensors`
+    /// (atomically), then points `latest` at it; returns the file.
+    pub fn write_checkpoint(
+        &self,
+        version: u64,
+        agent: &dyn Agent,
+        meta: &CheckpointMeta,
+    ) -> Result<PathBuf, RunDirError> {
+        let path = self.checkpoint_path(version);
+        let (tensors, mut keys) = agent.state();
+        // `Agent::load` checks this key; the schema repeats it as `algorithm`.
+        keys.insert("algo".into(), agent.name().into());
+        meta.insert_into(&mut keys);
+        let bytes = roam_rl::checkpoint::to_safetensors(&tensors, &keys)
+            .map_err(|msg| CheckpointError::Format { path: path.clone(), msg })?;
+        atomic_write(&path, &bytes).map_err(io_err(&path))?;
+        self.set_latest(version)?;
+        Ok(path)
+    }
+
+    /// Loads the checkpoint at `path` into `agent` after checking its format and
+    /// that it was written for this algorithm and network; returns its metadata.
+    pub fn load_checkpoint(
+        &self,
+        path: &std::path::Path,
+        agent: &mut dyn Agent,
+    ) -> Result<CheckpointMeta, RunDirError> {
+        let ck = Checkpoint::load(path)?;
+        let meta = CheckpointMeta::from_checkpoint(&ck, &*agent)?;
+        meta.check_matches(&*agent, path)?;
+        agent.load_state(&ck)?;
+        Ok(meta)
+    }
+
+    /// Points `checkpoints/latest` at `version`'s file (atomically).
+    pub fn set_latest(&self, version: u64) -> Result<(), RunDirError> {
+        let path = self.checkpoints_dir().join("latest");
+        atomic_write(&path, format!("{version}.safetensors\n").as_bytes()).map_err(io_err(&path))
+    }
+
+    /// The version and file `checkpoints/latest` points at; `None` before the first
+    /// checkpoint. A pointer to a missing or oddly named file is an error.
+    pub fn latest_checkpoint(&self) -> Result<Option<(u64, PathBuf)>, RunDirError> {
+        let path = self.checkpoints_dir().join("latest");
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io_err(&path)(e)),
+        };
+        let file = text.trim();
+        let bad = |message: String| RunDirError::BadLatest { path: path.clone(), message };
+        let version = file
+            .strip_suffix(".safetensors")
+            .and_then(|v| v.parse::<u64>().ok())
+            .ok_or_else(|| bad(format!("names {file:?}, expected <version>.safetensors")))?;
+        let target = self.checkpoint_path(version);
+        if !target.is_file() {
+            return Err(bad(format!("names {file:?}, which does not exist")));
+        }
+        Ok(Some((version, target)))
+    }
+
+    /// Deletes all but the newest `keep` checkpoints (never the one `latest` names);
+    /// returns how many were deleted.
+    pub fn prune_checkpoints(&self, keep: usize) -> Result<usize, RunDirError> {
+        let dir = self.checkpoints_dir();
+        let latest = self.latest_checkpoint()?.map(|(v, _)| v);
+        let mut versions: Vec<u64> = std::fs::read_dir(&dir)
+            .map_err(io_err(&dir))?
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.file_name().to_str()?.strip_suffix(".safetensors")?.parse().ok())
+            .collect();
+        versions.sort_unstable_by(|a, b| b.cmp(a));
+        let mut deleted = 0;
+        for v in versions.into_iter().skip(keep).filter(|v| Some(*v) != latest) {
+            let p = self.checkpoint_path(v);
+            match std::fs::remove_file(&p) {
+                Ok(()) => deleted += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io_err(&p)(e)),
+            }
+        }
+        Ok(deleted)
+    }
+
+    /// Removes the temp files of interrupted atomic writes from `checkpoints/`
+    /// (call it only while no writer of this run is running); returns how many.
+    pub fn remove_temp_files(&self) -> Result<usize, RunDirError> {
+        let dir = self.checkpoints_dir();
+        let mut removed = 0;
+        for entry in std::fs::read_dir(&dir).map_err(io_err(&dir))?.filter_map(|e| e.ok()) {
+            if entry.file_name().to_str().is_some_and(is_temp_file) {
+                let p = entry.path();
+                std::fs::remove_file(&p).map_err(io_err(&p))?;
+                tracing::info!(path = %p.display(), "removed the temp file of an interrupted write");
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+}
