@@ -86,7 +86,11 @@ fn ingest(
 
 /// Puts `b` into the channel, waiting while it is full; `false` once the update
 /// loop is gone or the run stops.
-fn hand_over(tx: &SyncSender<pb::TransitionBatch>, mut b: pb::TransitionBatch, stop: &CancellationToken) -> bool {
+fn hand_over(
+    tx: &SyncSender<pb::TransitionBatch>,
+    mut b: pb::TransitionBatch,
+    stop: &CancellationToken,
+) -> bool {
     loop {
         match tx.try_send(b) {
             Ok(()) => return true,

@@ -19,7 +19,15 @@ pub(crate) struct Interval {
 
 impl Interval {
     pub(crate) fn starting_at(updates: u64) -> Self {
-        Interval { sum_critic: 0.0, sum_actor: 0.0, n_actor: 0, sum_q: 0.0, n: 0, since: Instant::now(), from_update: updates }
+        Interval {
+            sum_critic: 0.0,
+            sum_actor: 0.0,
+            n_actor: 0,
+            sum_q: 0.0,
+            n: 0,
+            since: Instant::now(),
+            from_update: updates,
+        }
     }
 
     pub(crate) fn add(&mut self, s: &UpdateStats) {

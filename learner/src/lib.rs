@@ -129,8 +129,9 @@ pub fn run(
     }
     let stop = shutdown.child_token();
     let grid = learner.agent().action_grid();
-    let (ingest_thread, rx) = ingest::spawn(source, params.learner.ingest_queue, stop.clone(), grid, rejected)
-        .map_err(|source| LearnerError::Io { path: "learner-ingest thread".into(), source })?;
+    let (ingest_thread, rx) =
+        ingest::spawn(source, params.learner.ingest_queue, stop.clone(), grid, rejected)
+            .map_err(|source| LearnerError::Io { path: "learner-ingest thread".into(), source })?;
     // Version v of the weights: the initial weights (or the resumed ones) get v+1.
     let result = learner.publish().and_then(|()| {
         learner.show_counters();

@@ -32,7 +32,12 @@ impl ReplaySaver {
     }
 
     /// Called after writing the checkpoint of `version`.
-    pub(crate) fn at_checkpoint(&mut self, replay: &Replay, version: u64, run: &RunDir) -> Result<(), LearnerError> {
+    pub(crate) fn at_checkpoint(
+        &mut self,
+        replay: &Replay,
+        version: u64,
+        run: &RunDir,
+    ) -> Result<(), LearnerError> {
         let Some(every) = self.every else { return Ok(()) };
         if self.last.elapsed() < every || self.writer.as_ref().is_some_and(|w| !w.is_finished()) {
             return Ok(());

@@ -16,7 +16,10 @@ use roam_proto::validate::RejectCounters;
 use roam_rl::agent::Agent;
 use roam_rl::rate_limiter::RateLimiter;
 use roam_rl::replay::{Batch, Replay, Transition};
-use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, ReplayMatch, RunDirError, replay_snapshot_bytes};
+use roam_run::{
+    CheckpointMeta, CsvWriter, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, ReplayMatch, RunDirError,
+    replay_snapshot_bytes,
+};
 use roam_telemetry::{LearnerMetrics, SuccessWindow};
 
 use crate::interval::Interval;
@@ -104,7 +107,8 @@ impl<'p> Learner<'p> {
         let c = meta.learner.ok_or_else(|| RunDirError::Meta {
             path: path.to_owned(),
             key: format!("{}.learner", CheckpointMeta::KEY),
-            message: "missing: not a learner checkpoint (orchestrator train's checkpoints cannot be resumed)".into(),
+            message: "missing: not a learner checkpoint (orchestrator train's checkpoints cannot be resumed)"
+                .into(),
         })?;
         (self.version, self.env_steps, self.episodes) = (c.version, c.env_steps, c.episodes);
         // With the replay restored the limiter continues where it stopped; without
@@ -113,7 +117,12 @@ impl<'p> Learner<'p> {
             self.limiter.restore(c.rate_inserts, c.rate_samples);
         }
         self.interval = Interval::starting_at(self.agent.updates());
-        tracing::info!(version = self.version, env_steps = self.env_steps, updates = self.agent.updates(), "resumed");
+        tracing::info!(
+            version = self.version,
+            env_steps = self.env_steps,
+            updates = self.agent.updates(),
+            "resumed"
+        );
         Ok(())
     }
 
@@ -162,7 +171,11 @@ impl<'p> Learner<'p> {
 
     /// Alternates ingest and update until `run.steps` transitions were ingested
     /// (`Ok(true)`), `shutdown` or the ingest thread ends (`Ok(false)`), or an error.
-    pub(crate) fn run_loop(&mut self, rx: &Receiver<pb::TransitionBatch>, shutdown: &CancellationToken) -> Result<bool, LearnerError> {
+    pub(crate) fn run_loop(
+        &mut self,
+        rx: &Receiver<pb::TransitionBatch>,
+        shutdown: &CancellationToken,
+    ) -> Result<bool, LearnerError> {
         loop {
             if shutdown.is_cancelled() {
                 return Ok(false);
@@ -298,7 +311,8 @@ impl<'p> Learner<'p> {
     /// (atomically, `latest` updated) and keeps the newest `keep_checkpoints`.
     pub(crate) fn checkpoint(&mut self) -> Result<PathBuf, LearnerError> {
         let mut meta = CheckpointMeta::for_agent(self.agent.as_ref());
-        meta.observation = roam_run::ObservationLayout { obs_dim: self.agent.obs_dim(), ..self.p.observation.clone() };
+        meta.observation =
+            roam_run::ObservationLayout { obs_dim: self.agent.obs_dim(), ..self.p.observation.clone() };
         meta.env = self.p.env.clone();
         meta.learner = Some(LearnerCounters {
             version: self.version,
@@ -316,7 +330,10 @@ impl<'p> Learner<'p> {
     /// After the loop (also after an error in it: the state is consistent between
     /// updates): flushes the CSV files, writes the final checkpoint and replay, and
     /// reports; `result` is the loop's.
-    pub(crate) fn finish(mut self, result: Result<bool, LearnerError>) -> Result<LearnerReport, LearnerError> {
+    pub(crate) fn finish(
+        mut self,
+        result: Result<bool, LearnerError>,
+    ) -> Result<LearnerReport, LearnerError> {
         sync_rejections(&self.metrics, &self.rejected);
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;

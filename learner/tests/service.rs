@@ -40,7 +40,13 @@ enum Algo {
 }
 
 fn ddqn_cfg() -> DdqnConfig {
-    DdqnConfig { batch_size: 32, hidden: vec![32, 32], bins: 3, target_update_every: 50, ..Default::default() }
+    DdqnConfig {
+        batch_size: 32,
+        hidden: vec![32, 32],
+        bins: 3,
+        target_update_every: 50,
+        ..Default::default()
+    }
 }
 
 impl Algo {
@@ -76,7 +82,12 @@ impl Algo {
 
 fn params(dir: &Path, steps: u64, resume: Option<PathBuf>) -> LearnerParams {
     LearnerParams {
-        learner: LearnerConfig { publish_every: 20, checkpoint_every: 200, log_every: 50, ..Default::default() },
+        learner: LearnerConfig {
+            publish_every: 20,
+            checkpoint_every: 200,
+            log_every: 50,
+            ..Default::default()
+        },
         steps,
         replay_capacity: 100_000,
         rate: RateLimiterConfig { min_size: 200, samples_per_insert: 0.25, error_buffer: 100.0 },
@@ -178,7 +189,8 @@ fn service_run(algo: Algo, dir: &Path, steps: u64, resume: Option<PathBuf>) -> R
         }));
     }
     drop(hub);
-    let report = roam_learner::run(&params(dir, steps, resume), agent, lt, lm.clone(), shutdown.clone()).unwrap();
+    let report =
+        roam_learner::run(&params(dir, steps, resume), agent, lt, lm.clone(), shutdown.clone()).unwrap();
     shutdown.cancel();
     let actors = actors.into_iter().map(|a| a.join().unwrap().unwrap()).collect();
     inf.join().unwrap().unwrap();
@@ -288,7 +300,9 @@ fn check_run_dir(algo: Algo, dir: &Path, r: &LearnerReport) -> PathBuf {
     let learner_csv = std::fs::read_to_string(dir.join("learner.csv")).unwrap();
     assert!(learner_csv.lines().count() > (r.updates / 50) as usize, "{learner_csv}");
     let rows: Vec<roam_run::LearnerRow> = roam_run::read_rows(&dir.join("learner.csv")).unwrap();
-    assert!(rows.windows(2).all(|w| w[0].updates < w[1].updates && w[0].policy_version <= w[1].policy_version));
+    assert!(
+        rows.windows(2).all(|w| w[0].updates < w[1].updates && w[0].policy_version <= w[1].policy_version)
+    );
     ck_path
 }
 
@@ -337,7 +351,8 @@ fn with_action(mut b: pb::TransitionBatch, action: &[f32]) -> pb::TransitionBatc
 #[test]
 fn bad_batches_never_reach_the_replay() {
     for algo in [Algo::Td3, Algo::Ddpg, Algo::Ddqn] {
-        let dir = std::env::temp_dir().join(format!("roam-learner-bad-{}-{}", algo.name(), std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("roam-learner-bad-{}-{}", algo.name(), std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let (od, ad) = (4, 2);
         let (fed, lt) = common::hand_fed(od, ad);
@@ -367,7 +382,10 @@ fn bad_batches_never_reach_the_replay() {
         let text = roam_telemetry::metrics::encode_registry(&reg);
         for reason in ["dimension", "non_finite", "unknown_actor", "too_large"] {
             assert_eq!(lm.rejected.get(reason), 1, "{reason}: {text}");
-            assert!(text.contains(&format!("roam_rejected_messages_total{{reason=\"{reason}\"}} 1")), "{text}");
+            assert!(
+                text.contains(&format!("roam_rejected_messages_total{{reason=\"{reason}\"}} 1")),
+                "{text}"
+            );
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -378,7 +396,8 @@ fn bad_batches_never_reach_the_replay() {
 #[test]
 fn off_grid_batches_never_reach_the_ddqn_replay() {
     for algo in [Algo::Td3, Algo::Ddpg, Algo::Ddqn] {
-        let dir = std::env::temp_dir().join(format!("roam-learner-grid-{}-{}", algo.name(), std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("roam-learner-grid-{}-{}", algo.name(), std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let (od, ad) = (4, 2);
         let (fed, lt) = common::hand_fed(od, ad);
@@ -387,7 +406,11 @@ fn off_grid_batches_never_reach_the_ddqn_replay() {
         // the grid except for one row.
         let mut one_bad_row = with_action(batch(od, ad, 4, 2), &[1.0, -1.0]);
         one_bad_row.actions[5] = 0.5;
-        let off = [with_action(batch(od, ad, 3, 0), &[0.5, 0.0]), with_action(batch(od, ad, 3, 1), &[1.0, 1e-3]), one_bad_row];
+        let off = [
+            with_action(batch(od, ad, 3, 0), &[0.5, 0.0]),
+            with_action(batch(od, ad, 3, 1), &[1.0, 1e-3]),
+            one_bad_row,
+        ];
         for b in &off {
             sink.push(b).unwrap();
         }
@@ -464,7 +487,10 @@ fn a_killed_learner_resumes_with_its_periodic_replay() {
     let saved = Checkpoint::load(&replay_file).unwrap();
     let saved_len = saved.meta_u64("replay.len").unwrap();
     let saved_version = ReplayMeta::from_snapshot(&saved).unwrap().checkpoint_version;
-    assert!((100..3000).contains(&saved_len) && saved_version < r1.version, "{saved_len} {saved_version} {r1:?}");
+    assert!(
+        (100..3000).contains(&saved_len) && saved_version < r1.version,
+        "{saved_len} {saved_version} {r1:?}"
+    );
 
     // Run 2 resumes from the last checkpoint with the older replay: its transitions
     // plus the new ones, and no second warm-up (updates continue at once).

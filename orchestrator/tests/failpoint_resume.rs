@@ -34,7 +34,10 @@ fn stop_after_start(mut child: Child, addr: &str) -> (std::process::ExitStatus, 
     while std::net::TcpStream::connect(addr).is_err() {
         if t.elapsed() > Duration::from_secs(20) || child.try_wait().unwrap().is_some() {
             let _ = child.kill();
-            panic!("{addr} never opened: {}", String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr));
+            panic!(
+                "{addr} never opened: {}",
+                String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr)
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -147,7 +147,10 @@ impl CheckpointMeta {
             expected,
         };
         if self.algorithm != want.algorithm {
-            return Err(mismatch(format!("algorithm {}", self.algorithm), format!("algorithm {}", want.algorithm)));
+            return Err(mismatch(
+                format!("algorithm {}", self.algorithm),
+                format!("algorithm {}", want.algorithm),
+            ));
         }
         if self.network.layers != want.network.layers {
             let f = |l: &[usize]| format!("network layers {l:?}");

@@ -53,7 +53,11 @@ fn summary_from_the_last_episode_row_and_latest() {
     std::fs::write(run.checkpoint_path(11838), b"").unwrap();
     run.set_latest(11838).unwrap();
     let s = run.summary().unwrap();
-    assert_eq!((s.env_steps, s.episodes, s.success_rate_50), (300_032, 2951, 0.92), "torn last line left out");
+    assert_eq!(
+        (s.env_steps, s.episodes, s.success_rate_50),
+        (300_032, 2951, 0.92),
+        "torn last line left out"
+    );
     assert_eq!((run.episodes_of_actor(0), run.episodes_of_actor(1), run.episodes_of_actor(2)), (1, 1, 0));
     assert_eq!(s.checkpoint, Some(run.checkpoint_path(11838)));
     let text = s.to_string();
@@ -108,7 +112,8 @@ fn csv_append_resume_quote_torn_line_and_read_back() {
     {
         let mut w = run.episodes_writer(OpenMode::Append).unwrap();
         let mut e = episode(30, 1, "a,\"b\"");
-        (e.episode_return, e.success_rate_50, e.policy_version, e.wall_time_s) = (-2.0, 0.0, 3, 1.0);
+        (e.episode_return, e.length, e.success_rate_50, e.policy_version, e.wall_time_s) =
+            (-2.0, 20, 0.0, 3, 1.0);
         w.write(&e).unwrap();
     }
     let text = std::fs::read_to_string(&path).unwrap();
@@ -148,7 +153,10 @@ fn csv_append_resume_quote_torn_line_and_read_back() {
     // A learner.csv of another layout is refused, naming both headers.
     std::fs::write(run.learner_csv_path(), "update,critic_loss\n1,2\n").unwrap();
     let e = run.learner_writer(OpenMode::Append).unwrap_err().to_string();
-    assert!(e.contains("learner.csv") && e.contains("update,critic_loss") && e.contains("policy_version"), "{e}");
+    assert!(
+        e.contains("learner.csv") && e.contains("update,critic_loss") && e.contains("policy_version"),
+        "{e}"
+    );
     assert!(read_rows::<LearnerRow>(&run.learner_csv_path()).is_err());
     std::fs::remove_dir_all(&base).unwrap();
 }
@@ -160,7 +168,10 @@ fn config_snapshot_has_a_format_and_other_formats_are_refused() {
     assert_eq!(run.check_config_snapshot().unwrap(), None);
     run.write_config("[run]\nname = \"r\"\n").unwrap();
     let text = std::fs::read_to_string(run.config_path()).unwrap();
-    assert!(text.starts_with("# roam run configuration, format 1 (roam ") && text.ends_with("[run]\nname = \"r\"\n"));
+    assert!(
+        text.starts_with("# roam run configuration, format 1 (roam ")
+            && text.ends_with("[run]\nname = \"r\"\n")
+    );
     assert_eq!(run.check_config_snapshot().unwrap(), Some(1));
     std::fs::write(run.config_path(), "[run]\nname = \"r\"\n").unwrap();
     assert_eq!(run.check_config_snapshot().unwrap(), Some(0), "no header: format 0, read as is");
@@ -183,7 +194,10 @@ fn latest_pointer_pruning_and_temp_files() {
     assert_eq!(run.prune_checkpoints(2).unwrap(), 1);
     assert!(!run.checkpoint_path(100).exists() && run.checkpoint_path(200).exists());
     let names = || -> Vec<String> {
-        std::fs::read_dir(run.checkpoints_dir()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect()
+        std::fs::read_dir(run.checkpoints_dir())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect()
     };
     assert_eq!(names().len(), 3, "no temp files left behind: {:?}", names());
     // A crash's temp file is removed at start, and never taken for a checkpoint.
@@ -208,7 +222,8 @@ fn checkpoint_metadata_roundtrip_migration_and_refusals() {
     let mut meta = CheckpointMeta::for_agent(&agent);
     meta.observation.laser_bins = Some(20);
     meta.env.scene = Some(1);
-    let counters = LearnerCounters { version: 7, env_steps: 70, episodes: 3, rate_inserts: 70, rate_samples: 9 };
+    let counters =
+        LearnerCounters { version: 7, env_steps: 70, episodes: 3, rate_inserts: 70, rate_samples: 9 };
     meta.learner = Some(counters);
     let path = run.write_checkpoint(7, &agent, &meta).unwrap();
     assert_eq!(run.latest_checkpoint().unwrap(), Some((7, path.clone())));
@@ -225,13 +240,18 @@ fn checkpoint_metadata_roundtrip_migration_and_refusals() {
     // Format 0: the counters as learner.* keys, migrated.
     let (t, mut keys) = agent.state();
     keys.insert("algo".into(), "td3".into());
-    for (k, v) in [("version", 5), ("env_steps", 50), ("episodes", 2), ("rate_inserts", 50), ("rate_samples", 4)] {
+    for (k, v) in
+        [("version", 5), ("env_steps", 50), ("episodes", 2), ("rate_inserts", 50), ("rate_samples", 4)]
+    {
         keys.insert(format!("learner.{k}"), v.to_string());
     }
     let v0 = run.checkpoint_path(5);
     std::fs::write(&v0, roam_rl::checkpoint::to_safetensors(&t, &keys).unwrap()).unwrap();
     let m0 = run.load_checkpoint(&v0, &mut td3(8)).unwrap();
-    assert_eq!(m0.learner, Some(LearnerCounters { version: 5, env_steps: 50, episodes: 2, rate_inserts: 50, rate_samples: 4 }));
+    assert_eq!(
+        m0.learner,
+        Some(LearnerCounters { version: 5, env_steps: 50, episodes: 2, rate_inserts: 50, rate_samples: 4 })
+    );
 
     // A newer format, and a file with neither schema nor counters, are refused.
     let mut future = keys.clone();
@@ -256,7 +276,13 @@ fn replay_snapshot_belongs_to_a_checkpoint() {
     for i in 0..5 {
         let x = [i as f32, 0.0];
         replay
-            .push(roam_rl::replay::Transition { obs: &x, action: &[0.5], reward: 1.0, next_obs: &x, terminated: false })
+            .push(roam_rl::replay::Transition {
+                obs: &x,
+                action: &[0.5],
+                reward: 1.0,
+                next_obs: &x,
+                terminated: false,
+            })
             .unwrap();
     }
     let bytes = roam_run::replay_snapshot_bytes(&replay, 3, &run.replay_path()).unwrap();

@@ -5,7 +5,6 @@
 
 use crate::cli::TrainArgs;
 use crate::config::{AlgoKind, Config, EnvKind};
-use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, EvalRow, LearnerRow, OpenMode, RunDir, RunDirError};
 use anyhow::{Context, Result};
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::Ddpg;
@@ -15,6 +14,7 @@ use roam_rl::td3::Td3;
 use roam_rl::trainer::{
     self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig,
 };
+use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, EvalRow, LearnerRow, OpenMode, RunDir, RunDirError};
 use roam_sim::{Env, Pendulum};
 use std::path::Path;
 use std::time::Instant;
@@ -224,7 +224,8 @@ pub fn train_config_run(cfg: &Config, dir: &RunDir) -> Result<(TrainSummary, Box
         let mut meta = CheckpointMeta::for_agent(agent.as_ref());
         meta.observation.laser_bins = (cfg.laser_bins() > 0).then(|| cfg.laser_bins());
         meta.observation.laser_beams = meta.observation.laser_bins.map(|_| cfg.laser_beams());
-        meta.env = roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) };
+        meta.env =
+            roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) };
         dir.write_checkpoint(summary.updates, agent.as_ref(), &meta)?;
     }
     Ok((summary, agent))

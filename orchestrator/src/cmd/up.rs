@@ -45,8 +45,8 @@ use crate::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
 use crate::cli::UpArgs;
 use crate::config::Config;
 use crate::progress::{Progress, ProgressTracker, format_progress};
-use roam_run::RunDir;
 use crate::supervisor::{StatusHandle, StopReason, Supervisor, SupervisorConfig};
+use roam_run::RunDir;
 
 /// The value `transport.shm.run` has in the embedded default; `up` replaces it with
 /// a name unique to this run so two runs on one host never share services.

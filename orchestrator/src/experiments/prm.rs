@@ -5,7 +5,6 @@
 //! TD3 (or loads `--checkpoint`), writes `summary.json`.
 
 use crate::config::{AlgoKind, Config, EnvKind};
-use roam_run::RunDir;
 use anyhow::{Context, Result, bail};
 use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
 use roam_plan::{ActionValue, LocalPolicy};
@@ -13,6 +12,7 @@ use roam_rl::agent::Agent;
 use roam_rl::nn::Mlp;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::Td3;
+use roam_run::RunDir;
 use std::path::PathBuf;
 
 /// The trained actor on raw NavEnv observations (min-pooled as in training).

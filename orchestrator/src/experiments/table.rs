@@ -9,8 +9,8 @@
 
 use crate::config::Config;
 use crate::plot::{PlotOptions, Series, line_plot};
-use roam_run::RunDir;
 use anyhow::{Context, Result, bail};
+use roam_run::RunDir;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
