@@ -215,13 +215,17 @@ impl From<TableArgs> for TableOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Cli, Command};
     use clap::Parser;
 
+    /// `orchestrator experiment` on its own (the command line above it adds nothing).
+    #[derive(Debug, Parser)]
+    struct Experiments {
+        #[command(flatten)]
+        args: ExperimentArgs,
+    }
+
     fn parse(args: &[&str]) -> Experiment {
-        let cli = Cli::try_parse_from([&["orchestrator", "experiment"][..], args].concat()).unwrap();
-        let Command::Experiment(a) = cli.command else { panic!("not an experiment command") };
-        a.into_experiment()
+        Experiments::try_parse_from([&["experiment"][..], args].concat()).unwrap().args.into_experiment()
     }
 
     /// The flags' defaults are the options' defaults, so Rust callers and the
