@@ -8,7 +8,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&dir)?;
     for n in 1..=3 {
         let path = dir.join(format!("scene{n}.svg"));
-        std::fs::write(&path, roam_sim::nav::render::scene_picture(n)?)?;
+        std::fs::write(&path, roam_sim::nav::picture::scene_picture(n)?)?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -375,7 +375,7 @@ fn scene_pictures_in_docs_are_current() {
     for n in 1..=3 {
         let path = dir.join(format!("scene{n}.svg"));
         let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
-        let now = roam_sim::nav::render::scene_picture(n).unwrap();
+        let now = roam_sim::nav::picture::scene_picture(n).unwrap();
         assert!(
             on_disk == now,
             "{} is stale: run `cargo run -p roam-sim --example render_scenes`",

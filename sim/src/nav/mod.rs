@@ -7,6 +7,7 @@ pub mod geometry;
 pub mod grid;
 pub mod lidar;
 pub mod nav_env;
+pub mod picture;
 pub mod render;
 pub mod reward;
 pub mod ros_map;

@@ -193,28 +193,3 @@ pub fn render_svg(world: &World, overlay: &SvgOverlay) -> String {
 fn escape(t: &str) -> String {
     t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
-
-/// The picture of built-in scene `n` kept in `docs/scenes/scene{n}.svg`: the
-/// world with the first episode of seed 0 (start, goal and a 60-beam scan).
-/// `cargo run -p roam-sim --example render_scenes` rewrites the files; a test
-/// checks they are current.
-pub fn scene_picture(n: u32) -> Result<String, crate::error::SimError> {
-    use crate::env::Env;
-    let env_cfg = super::nav_env::NavConfig { scene: n, ..Default::default() };
-    let mut env = super::nav_env::NavEnv::new(env_cfg)?;
-    let mut obs = vec![0.0f32; env.observation_space().dim()];
-    env.reset(Some(0), &mut obs);
-    let title = format!("{}: {}; seed 0, 60 beams", env.scene_name(), scene_summary(env.world()));
-    Ok(env.render_svg(Some(&title), &[]))
-}
-
-fn scene_summary(w: &World) -> String {
-    let (lo, hi) = w.extent();
-    format!(
-        "{:.0}x{:.0} m, {} fixed + {} moving",
-        hi.x - lo.x,
-        hi.y - lo.y,
-        w.static_shapes().len(),
-        w.moving().len()
-    )
-}
