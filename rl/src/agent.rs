@@ -7,7 +7,7 @@
 //! same scale whatever the robot's limits.
 
 use crate::checkpoint::{self, Checkpoint, CheckpointError, TensorRef};
-use crate::ddqn::ActionGrid;
+use crate::action_grid::ActionGrid;
 use crate::nn::Mlp;
 use crate::replay::Batch;
 use std::collections::BTreeMap;

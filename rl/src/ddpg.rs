@@ -13,11 +13,11 @@
 //! lr 3e-4, batch 256, τ 0.005) so it is comparable with TD3 on the same budget.
 
 use crate::agent::{Agent, UpdateStats, concat_rows};
-use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
-use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss, polyak_update};
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp};
 use crate::ou_noise::{OuConfig, OuNoise};
 use crate::replay::Batch;
-use crate::td3::dims;
+use crate::update::{PolicyBuffers, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -85,9 +85,9 @@ impl Ddpg {
     pub fn new(obs_dim: usize, act_dim: usize, cfg: DdpgConfig, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let act = cfg.activation;
-        let mut actor = Mlp::new(&dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
+        let mut actor = Mlp::new(&layer_dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
         let mut critic =
-            Mlp::new(&dims(obs_dim + act_dim, &cfg.hidden, 1), act, Activation::Identity, &mut rng);
+            Mlp::new(&layer_dims(obs_dim + act_dim, &cfg.hidden, 1), act, Activation::Identity, &mut rng);
         let b = cfg.batch_size;
         for n in [&mut actor, &mut critic] {
             n.reserve(b);
@@ -149,34 +149,16 @@ impl Agent for Ddpg {
         let ta = self.actor_target.forward(&batch.next_obs, b);
         concat_rows(&batch.next_obs, ta, o, a, &mut self.sa);
         let qt = self.critic_target.forward(&self.sa, b);
-        let g = self.cfg.gamma;
-        for (((y, r), d), q) in self.y.iter_mut().zip(&batch.reward).zip(&batch.done).zip(qt) {
-            *y = r + g * (1.0 - d) * q;
-        }
+        td_targets(&mut self.y, &batch.reward, &batch.done, self.cfg.gamma, qt.iter().copied());
         // 2. Eq. 21: critic regression.
         concat_rows(&batch.obs, &batch.action, o, a, &mut self.sa);
-        let q = self.critic.forward(&self.sa, b);
-        let q_mean = q.iter().sum::<f32>() / b as f32;
-        let critic_loss = loss::mse(q, &self.y, &mut self.dq);
-        self.critic.backward(&self.dq);
-        let (p, g) = self.critic.params_and_grads();
-        self.critic_opt.step(p, g);
+        let (critic_loss, q_mean) = regress(&mut self.critic, &mut self.critic_opt, &self.sa, &self.y, &mut self.dq);
         // 3. Eq. 20: actor ascent on Q through the (just updated) critic.
-        let pi = self.actor.forward(&batch.obs, b);
-        concat_rows(&batch.obs, pi, o, a, &mut self.sa);
-        let q = self.critic.forward(&self.sa, b);
-        let actor_loss = -q.iter().sum::<f32>() / b as f32;
-        self.dq.fill(-1.0 / b as f32);
-        let dsa = self.critic.input_grad(&self.dq);
-        for (g, row) in self.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
-            g.copy_from_slice(&row[o..]);
-        }
-        self.actor.backward(&self.grad_a);
-        let (p, g) = self.actor.params_and_grads();
-        self.actor_opt.step(p, g);
+        let bufs = PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq, grad_a: &mut self.grad_a };
+        let actor_loss = policy_step(&mut self.actor, &mut self.actor_opt, &mut self.critic, &batch.obs, bufs);
         // 4. Eq. 22 (standard form).
-        polyak_update(&mut self.actor_target, &self.actor, self.cfg.tau);
-        polyak_update(&mut self.critic_target, &self.critic, self.cfg.tau);
+        let targets = [(&mut self.actor_target, &self.actor), (&mut self.critic_target, &self.critic)];
+        soft_update(targets, self.cfg.tau);
         self.updates += 1;
         UpdateStats { critic_loss, actor_loss: Some(actor_loss), q_mean }
     }
@@ -190,25 +172,24 @@ impl Agent for Ddpg {
     }
 
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
-        let mut m = BTreeMap::new();
-        m.insert("updates".into(), self.updates.to_string());
-        let mut t = mlp_tensors("actor", &self.actor);
-        t.extend(mlp_tensors("actor_target", &self.actor_target));
-        t.extend(mlp_tensors("critic", &self.critic));
-        t.extend(mlp_tensors("critic_target", &self.critic_target));
-        t.extend(adam_tensors("actor_optim", &self.actor_opt, &mut m));
-        t.extend(adam_tensors("critic_optim", &self.critic_opt, &mut m));
-        (t, m)
+        let nets = [
+            ("actor", &self.actor),
+            ("actor_target", &self.actor_target),
+            ("critic", &self.critic),
+            ("critic_target", &self.critic_target),
+        ];
+        save_state(&nets, &[("actor_optim", &self.actor_opt), ("critic_optim", &self.critic_opt)], self.updates)
     }
 
     fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
-        ck.load_mlp("actor", &mut self.actor)?;
-        ck.load_mlp("actor_target", &mut self.actor_target)?;
-        ck.load_mlp("critic", &mut self.critic)?;
-        ck.load_mlp("critic_target", &mut self.critic_target)?;
-        ck.load_adam("actor_optim", &mut self.actor_opt)?;
-        ck.load_adam("critic_optim", &mut self.critic_opt)?;
-        self.updates = ck.meta_u64("updates")?;
+        let mut nets = [
+            ("actor", &mut self.actor),
+            ("actor_target", &mut self.actor_target),
+            ("critic", &mut self.critic),
+            ("critic_target", &mut self.critic_target),
+        ];
+        let mut opts = [("actor_optim", &mut self.actor_opt), ("critic_optim", &mut self.critic_opt)];
+        self.updates = load_state(ck, &mut nets, &mut opts)?;
         Ok(())
     }
 }

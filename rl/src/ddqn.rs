@@ -19,11 +19,12 @@
 //! and the learner refuses transitions whose action is not on the grid
 //! ([`ActionGrid::exact_index`]).
 
+pub use crate::action_grid::{ActionGrid, GRID_TOLERANCE, argmax};
 use crate::agent::{Agent, UpdateStats};
-use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
-use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss, polyak_update};
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss};
 use crate::replay::Batch;
-use crate::td3::dims;
+use crate::update::{adam_step, layer_dims, load_state, save_state, soft_update, td_targets};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -78,90 +79,6 @@ impl Default for DdqnConfig {
             activation: Activation::Relu,
             threads: 1,
         }
-    }
-}
-
-/// The discretised action set: `bins` evenly spaced values in `[-1, 1]` per action
-/// dimension, `bins^act_dim` actions, index `k` the mixed-radix number of the
-/// per-dimension bin indices (dimension 0 least significant).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ActionGrid {
-    bins: usize,
-    act_dim: usize,
-}
-
-/// How far (absolute, normalised units) a received action may lie from its grid value
-/// and still count as on the grid: far below the spacing `2 / (bins − 1)` ≥ 0.03 of
-/// the largest allowed `bins` (64), above the rounding of anyone computing
-/// `−1 + 2j/(bins − 1)` in f32 another way.
-pub const GRID_TOLERANCE: f32 = 1e-5;
-
-impl ActionGrid {
-    /// Panics if `bins < 2` (the config layer validates it first).
-    pub fn new(bins: usize, act_dim: usize) -> Self {
-        assert!(bins >= 2, "DDQN needs at least 2 bins per action dimension");
-        Self { bins, act_dim }
-    }
-
-    pub fn bins(&self) -> usize {
-        self.bins
-    }
-
-    pub fn act_dim(&self) -> usize {
-        self.act_dim
-    }
-
-    /// `bins^act_dim`: the Q-network's outputs.
-    pub fn n_actions(&self) -> usize {
-        self.bins.pow(self.act_dim as u32)
-    }
-
-    /// The normalised continuous action of discrete index `k` (`out.len() == act_dim`).
-    pub fn action_of(&self, mut k: usize, out: &mut [f32]) {
-        let n = self.bins;
-        for o in out.iter_mut() {
-            *o = -1.0 + 2.0 * (k % n) as f32 / (n - 1) as f32;
-            k /= n;
-        }
-    }
-
-    /// The discrete index of a normalised action (nearest bin per dimension).
-    pub fn index_of(&self, a: &[f32]) -> usize {
-        let n = self.bins;
-        a.iter().rev().fold(0, |k, v| k * n + self.bin_of(*v))
-    }
-
-    fn bin_of(&self, v: f32) -> usize {
-        let n = self.bins;
-        (((v.clamp(-1.0, 1.0) + 1.0) * 0.5 * (n - 1) as f32).round() as usize).min(n - 1)
-    }
-
-    /// The index of `a` if every entry is one of the grid values (within
-    /// [`GRID_TOLERANCE`]), else `None`: what the learner accepts from the wire.
-    pub fn exact_index(&self, a: &[f32]) -> Option<usize> {
-        if a.len() != self.act_dim {
-            return None;
-        }
-        let n = self.bins;
-        let mut k = 0;
-        for v in a.iter().rev() {
-            let j = self.bin_of(*v);
-            let grid = -1.0 + 2.0 * j as f32 / (n - 1) as f32;
-            let d = (v - grid).abs();
-            if d.is_nan() || d > GRID_TOLERANCE {
-                return None;
-            }
-            k = k * n + j;
-        }
-        Some(k)
-    }
-
-    /// The greedy action of one row of Q-values: writes `action_of(argmax q)` into
-    /// `out` and returns the index.
-    pub fn greedy(&self, q: &[f32], out: &mut [f32]) -> usize {
-        let k = argmax(q);
-        self.action_of(k, out);
-        k
     }
 }
 
@@ -224,7 +141,7 @@ impl Ddqn {
         let grid = ActionGrid::new(cfg.bins, act_dim);
         let n_actions = grid.n_actions();
         let mut q =
-            Mlp::new(&dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
+            Mlp::new(&layer_dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
         q.reserve(cfg.batch_size);
         q.set_threads(cfg.threads);
         let b = cfg.batch_size;
@@ -272,17 +189,6 @@ impl Ddqn {
     }
 }
 
-/// The index of the largest entry (the first one on ties).
-pub fn argmax(row: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, v) in row.iter().enumerate() {
-        if *v > row[best] {
-            best = i;
-        }
-    }
-    best
-}
-
 impl Agent for Ddqn {
     fn name(&self) -> &'static str {
         "ddqn"
@@ -323,9 +229,8 @@ impl Agent for Ddqn {
             *best = argmax(row);
         }
         let qt = self.q_target.forward(&batch.next_obs, b);
-        for i in 0..b {
-            self.y[i] = batch.reward[i] + self.cfg.gamma * (1.0 - batch.done[i]) * qt[i * na + self.best[i]];
-        }
+        let at_best = qt.chunks_exact(na).zip(&self.best).map(|(row, k)| row[*k]);
+        td_targets(&mut self.y, &batch.reward, &batch.done, self.cfg.gamma, at_best);
         // Regress Q(s, a_taken) on y; the other outputs get zero gradient.
         for i in 0..b {
             self.best[i] = self.grid.index_of(&batch.action[i * a..(i + 1) * a]);
@@ -341,11 +246,10 @@ impl Agent for Ddqn {
             self.grad[i * na + self.best[i]] = self.dpred[i];
         }
         self.q.backward(&self.grad);
-        let (p, g) = self.q.params_and_grads();
-        self.opt.step(p, g);
+        adam_step(&mut self.q, &mut self.opt);
         self.updates += 1;
         if self.updates.is_multiple_of(self.cfg.target_update_every) {
-            polyak_update(&mut self.q_target, &self.q, self.cfg.tau);
+            soft_update([(&mut self.q_target, &self.q)], self.cfg.tau);
         }
         UpdateStats { critic_loss: l, actor_loss: None, q_mean }
     }
@@ -363,20 +267,14 @@ impl Agent for Ddqn {
     }
 
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
-        let mut m = BTreeMap::new();
-        m.insert("updates".into(), self.updates.to_string());
+        let (t, mut m) = save_state(&[("q", &self.q), ("q_target", &self.q_target)], &[("q_optim", &self.opt)], self.updates);
         m.insert("epsilon".into(), self.schedule.epsilon().to_string());
-        let mut t = mlp_tensors("q", &self.q);
-        t.extend(mlp_tensors("q_target", &self.q_target));
-        t.extend(adam_tensors("q_optim", &self.opt, &mut m));
         (t, m)
     }
 
     fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
-        ck.load_mlp("q", &mut self.q)?;
-        ck.load_mlp("q_target", &mut self.q_target)?;
-        ck.load_adam("q_optim", &mut self.opt)?;
-        self.updates = ck.meta_u64("updates")?;
+        let mut nets = [("q", &mut self.q), ("q_target", &mut self.q_target)];
+        self.updates = load_state(ck, &mut nets, &mut [("q_optim", &mut self.opt)])?;
         let eps = ck.meta_str("epsilon")?.parse().map_err(|_| CheckpointError::Meta {
             path: ck.path.clone(),
             key: "epsilon".into(),
@@ -410,32 +308,6 @@ mod tests {
             d.end_episode();
         }
         assert_eq!(d.epsilon(), 0.05);
-    }
-
-    #[test]
-    fn exact_index_accepts_grid_values_only_and_greedy_maps_argmax() {
-        let g = ActionGrid::new(5, 2);
-        assert_eq!(g.n_actions(), 25);
-        let mut a = [0.0; 2];
-        for k in 0..25 {
-            g.action_of(k, &mut a);
-            assert_eq!(g.exact_index(&a), Some(k));
-            // Within the tolerance still counts; well off the grid does not.
-            assert_eq!(g.exact_index(&[a[0] + 0.5 * GRID_TOLERANCE, a[1]]), Some(k));
-        }
-        for off in [[0.25, 0.0], [0.0, -0.3], [0.5 + 1e-3, 1.0], [1.5, 0.0], [f32::NAN, 0.0]] {
-            assert_eq!(g.exact_index(&off), None, "{off:?}");
-        }
-        assert_eq!(g.exact_index(&[0.0]), None, "wrong length");
-        // Index 1 + 3·5 = 16 ↔ (bin 1, bin 3) = (-0.5, 0.5).
-        let mut q = [0.0f32; 25];
-        q[16] = 2.0;
-        q[3] = 1.0;
-        assert_eq!(g.greedy(&q, &mut a), 16);
-        assert_eq!(a, [-0.5, 0.5]);
-        // Ties go to the first index.
-        assert_eq!(g.greedy(&[1.0; 25], &mut a), 0);
-        assert_eq!(a, [-1.0, -1.0]);
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! and the on-policy estimators of the paper's background (`advantage`: GAE, PPO's
 //! clipped and dual-clip objectives, V-trace).
 
+pub mod action_grid;
 pub mod advantage;
 pub mod agent;
 pub mod checkpoint;
@@ -19,3 +20,4 @@ pub mod reduction;
 pub mod replay;
 pub mod td3;
 pub mod trainer;
+pub mod update;

@@ -25,10 +25,13 @@
 //! on two threads, docs/benchmarks.md).
 
 use crate::agent::{Agent, UpdateStats, concat_rows};
-use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef, adam_tensors, mlp_tensors};
-use crate::nn::{Activation, Adam, AdamConfig, Mlp, Workspace, loss, polyak_update};
+use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
+use crate::nn::{Activation, Adam, AdamConfig, Mlp, Workspace};
 use crate::noise::{GaussianNoise, clipped_normal};
 use crate::replay::Batch;
+use crate::update::{
+    PolicyBuffers, action_grads, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -151,37 +154,12 @@ fn sum_and_step(
     opt.step_summed_parallel(net.params_mut(), first, rest, grads_of, target);
 }
 
-pub(crate) fn dims(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
-    let mut d = vec![input];
-    d.extend_from_slice(hidden);
-    d.push(output);
-    d
-}
-
-/// One critic's regression step (eq. 34 for one term): forward, MSE, backward, Adam.
-fn critic_step(
-    critic: &mut Mlp,
-    opt: &mut Adam,
-    sa: &[f32],
-    y: &[f32],
-    dq: &mut [f32],
-    b: usize,
-) -> (f32, f32) {
-    let q = critic.forward(sa, b);
-    let q_mean = q.iter().sum::<f32>() / b as f32;
-    let l = loss::mse(q, y, dq);
-    critic.backward(dq);
-    let (p, g) = critic.params_and_grads();
-    opt.step(p, g);
-    (l, q_mean)
-}
-
 impl Td3 {
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let act = cfg.activation;
-        let mut actor = Mlp::new(&dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
-        let cdims = dims(obs_dim + act_dim, &cfg.hidden, 1);
+        let mut actor = Mlp::new(&layer_dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
+        let cdims = layer_dims(obs_dim + act_dim, &cfg.hidden, 1);
         let mut critic1 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
         let mut critic2 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
         let b = cfg.batch_size;
@@ -273,10 +251,8 @@ impl Td3 {
         self.critic2_target.forward(&self.sa, b);
         // Eq. 33: clipped double Q; `done` is 1 only for true terminals.
         let (q1, q2) = (self.critic1_target.output(), self.critic2_target.output());
-        let g = self.cfg.gamma;
-        for i in 0..b {
-            self.y[i] = batch.reward[i] + g * (1.0 - batch.done[i]) * q1[i].min(q2[i]);
-        }
+        let twin_min = q1.iter().zip(q2).map(|(x, y)| x.min(*y));
+        td_targets(&mut self.y[..b], &batch.reward, &batch.done, self.cfg.gamma, twin_min);
     }
 
     /// Eq. 34: both critics regress on `y`.
@@ -286,29 +262,19 @@ impl Td3 {
         let (sa, y) = (&self.sa[..], &self.y[..b]);
         let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut self.dq1[..b]);
         let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut self.dq2[..b]);
-        let (l1, q1) = critic_step(c1, o1, sa, y, d1, b);
-        let (l2, _) = critic_step(c2, o2, sa, y, d2, b);
+        let (l1, q1) = regress(c1, o1, sa, y, d1);
+        let (l2, _) = regress(c2, o2, sa, y, d2);
         (l1 + l2, q1)
     }
 
     /// Eq. 20 through Q1: `∂(−mean Q1(s, π(s)))/∂θ_π` by backprop through the
     /// critic (its own weights untouched), then Adam on the actor.
     fn update_actor(&mut self, batch: &Batch) -> f32 {
-        let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
-        let pi = self.actor.forward(&batch.obs, b);
-        concat_rows(&batch.obs, pi, o, a, &mut self.sa);
-        let q = self.critic1.forward(&self.sa, b);
-        let actor_loss = -q.iter().sum::<f32>() / b as f32;
-        self.dq1[..b].fill(-1.0 / b as f32);
-        let dsa = self.critic1.input_grad(&self.dq1[..b]);
-        for (g, row) in self.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
-            g.copy_from_slice(&row[o..]);
-        }
-        self.actor.backward(&self.grad_a[..b * a]);
-        let (p, g) = self.actor.params_and_grads();
-        self.actor_opt.step(p, g);
-        actor_loss
+        let (b, a) = (batch.size, self.act_dim);
+        let bufs = PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq1[..b], grad_a: &mut self.grad_a[..b * a] };
+        policy_step(&mut self.actor, &mut self.actor_opt, &mut self.critic1, &batch.obs, bufs)
     }
+
     /// Steps 1–3 data-parallel: each shard computes the target and both critics'
     /// gradients for its rows; gradients are summed, then one Adam step per critic,
     /// and with `polyak` the critics' targets are averaged (step 4's share).
@@ -337,10 +303,8 @@ impl Td3 {
                 let q1t = c1t.forward_in(&mut sh.critic1_target, &sh.sa, m);
                 let q2t = c2t.forward_in(&mut sh.critic2_target, &sh.sa, m);
                 // Eq. 33.
-                for (j, y) in sh.y.iter_mut().enumerate() {
-                    let k = r.start + j;
-                    *y = batch.reward[k] + gamma * (1.0 - batch.done[k]) * q1t[j].min(q2t[j]);
-                }
+                let twin_min = q1t.iter().zip(q2t).map(|(x, y)| x.min(*y));
+                td_targets(&mut sh.y, &batch.reward[r.clone()], &batch.done[r.clone()], gamma, twin_min);
                 // Eq. 34: each critic's MSE over the whole batch, this shard's share.
                 concat_rows(
                     &batch.obs[r.start * o..r.end * o],
@@ -404,9 +368,7 @@ impl Td3 {
                 let q: f64 = c1.forward_in(&mut sh.critic1, &sh.sa, m).iter().map(|v| *v as f64).sum();
                 sh.dq.fill(d);
                 let dsa = c1.input_grad_in(&mut sh.critic1, &sh.dq);
-                for (g, row) in sh.grad_a.chunks_exact_mut(a).zip(dsa.chunks_exact(o + a)) {
-                    g.copy_from_slice(&row[o..]);
-                }
+                action_grads(dsa, o, a, &mut sh.grad_a);
                 actor.backward_in(&mut sh.actor, &sh.grad_a);
                 q
             })
@@ -439,10 +401,14 @@ impl Td3 {
         let mut actor_loss = None;
         if delayed {
             actor_loss = Some(self.update_actor(batch));
-            let tau = self.cfg.tau;
-            polyak_update(&mut self.actor_target, &self.actor, tau);
-            polyak_update(&mut self.critic1_target, &self.critic1, tau);
-            polyak_update(&mut self.critic2_target, &self.critic2, tau);
+            soft_update(
+                [
+                    (&mut self.actor_target, &self.actor),
+                    (&mut self.critic1_target, &self.critic1),
+                    (&mut self.critic2_target, &self.critic2),
+                ],
+                self.cfg.tau,
+            );
         }
         UpdateStats { critic_loss, actor_loss, q_mean }
     }
@@ -489,31 +455,34 @@ impl Agent for Td3 {
     }
 
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
-        let mut m = BTreeMap::new();
-        m.insert("updates".into(), self.updates.to_string());
-        let mut t = mlp_tensors("actor", &self.actor);
-        t.extend(mlp_tensors("actor_target", &self.actor_target));
-        t.extend(mlp_tensors("critic1", &self.critic1));
-        t.extend(mlp_tensors("critic2", &self.critic2));
-        t.extend(mlp_tensors("critic1_target", &self.critic1_target));
-        t.extend(mlp_tensors("critic2_target", &self.critic2_target));
-        t.extend(adam_tensors("actor_optim", &self.actor_opt, &mut m));
-        t.extend(adam_tensors("critic1_optim", &self.critic1_opt, &mut m));
-        t.extend(adam_tensors("critic2_optim", &self.critic2_opt, &mut m));
-        (t, m)
+        let nets = [
+            ("actor", &self.actor),
+            ("actor_target", &self.actor_target),
+            ("critic1", &self.critic1),
+            ("critic2", &self.critic2),
+            ("critic1_target", &self.critic1_target),
+            ("critic2_target", &self.critic2_target),
+        ];
+        let opts =
+            [("actor_optim", &self.actor_opt), ("critic1_optim", &self.critic1_opt), ("critic2_optim", &self.critic2_opt)];
+        save_state(&nets, &opts, self.updates)
     }
 
     fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
-        ck.load_mlp("actor", &mut self.actor)?;
-        ck.load_mlp("actor_target", &mut self.actor_target)?;
-        ck.load_mlp("critic1", &mut self.critic1)?;
-        ck.load_mlp("critic2", &mut self.critic2)?;
-        ck.load_mlp("critic1_target", &mut self.critic1_target)?;
-        ck.load_mlp("critic2_target", &mut self.critic2_target)?;
-        ck.load_adam("actor_optim", &mut self.actor_opt)?;
-        ck.load_adam("critic1_optim", &mut self.critic1_opt)?;
-        ck.load_adam("critic2_optim", &mut self.critic2_opt)?;
-        self.updates = ck.meta_u64("updates")?;
+        let mut nets = [
+            ("actor", &mut self.actor),
+            ("actor_target", &mut self.actor_target),
+            ("critic1", &mut self.critic1),
+            ("critic2", &mut self.critic2),
+            ("critic1_target", &mut self.critic1_target),
+            ("critic2_target", &mut self.critic2_target),
+        ];
+        let mut opts = [
+            ("actor_optim", &mut self.actor_opt),
+            ("critic1_optim", &mut self.critic1_opt),
+            ("critic2_optim", &mut self.critic2_opt),
+        ];
+        self.updates = load_state(ck, &mut nets, &mut opts)?;
         Ok(())
     }
 }
