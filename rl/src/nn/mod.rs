@@ -1,14 +1,12 @@
 //! The MLP engine: dense layers with explicit forward/backward ([`mlp`]),
-//! optimisers ([`adam`], [`sgd`]), Polyak target averaging ([`polyak`]) and losses
+//! the Adam optimiser ([`adam`]), Polyak target averaging ([`polyak`]) and losses
 //! ([`loss`]). All of it works on flat `f32` parameter vectors.
 
 pub mod adam;
 pub mod loss;
 pub mod mlp;
 pub mod polyak;
-pub mod sgd;
 
 pub use adam::{Adam, AdamConfig};
 pub use mlp::{Activation, Mlp, NnError, Workspace, matmul_gflops};
 pub use polyak::polyak_update;
-pub use sgd::{Sgd, SgdConfig};
