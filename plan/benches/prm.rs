@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
 
     let scans = record_scans(&env, 300, 0, 5);
     let model = fit(&scans, &NmfConfig { rank: 20, iters: 150, ..Default::default() }).unwrap().model;
-    let v = scans.column(0);
+    let v: Vec<f64> = scans.column(0).iter().copied().collect();
     let (mut h, mut scratch) = (vec![0.0; 20], vec![0.0; 40]);
     g.bench_function("nmf_transform_60_to_20_x200", |b| {
         b.iter(|| {

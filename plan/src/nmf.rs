@@ -17,11 +17,13 @@
 //! denominator only arises with a zero numerator (a zero row/column), and then the
 //! entry is left as it is (no `ε` is added, which would break monotonicity).
 //!
-//! Dependency-free (only [`crate::dense::Matrix`]); DESIGN gives state reduction
-//! to `roam-rl`, so this file moves there at merge.
+//! The products run on nalgebra ([`crate::dense::Matrix`] is its `DMatrix<f64>`);
+//! [`Nmf::transform_into`] works in caller buffers through nalgebra's vector views,
+//! so transforming a scan allocates nothing.
 
-use crate::dense::Matrix;
+use crate::dense::{Matrix, mul_vec};
 use crate::error::PlanError;
+use nalgebra::{DVectorView, DVectorViewMut};
 
 /// The objective the updates minimise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -81,13 +83,13 @@ fn splitmix(state: &mut u64) -> f64 {
 }
 
 fn check_input(v: &Matrix, rank: usize) -> Result<(), PlanError> {
-    if rank == 0 || rank > v.rows().max(1) * v.cols().max(1) {
+    if rank == 0 || rank > v.nrows().max(1) * v.ncols().max(1) {
         return Err(PlanError::config("rank", rank, "1 ..= rows·cols of V"));
     }
-    if v.rows() == 0 || v.cols() == 0 {
+    if v.nrows() == 0 || v.ncols() == 0 {
         return Err(PlanError::shape("V (non-empty)", 1, 0));
     }
-    if let Some(x) = v.data().iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+    if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
         return Err(PlanError::Distribution(format!(
             "NMF input has an entry {x}; entries must be finite and ≥ 0"
         )));
@@ -98,25 +100,25 @@ fn check_input(v: &Matrix, rank: usize) -> Result<(), PlanError> {
 /// `V ≈ W·H` by multiplicative updates; returns `(W, H, error)` via [`NmfFit`].
 pub fn fit(v: &Matrix, cfg: &NmfConfig) -> Result<NmfFit, PlanError> {
     check_input(v, cfg.rank)?;
-    let (n, s, r) = (v.rows(), v.cols(), cfg.rank);
+    let (n, s, r) = (v.nrows(), v.ncols(), cfg.rank);
     // Initial entries uniform in (0.5, 1.5)·√(mean V / r): W·H then has about V's
     // scale, and no entry starts at 0 (a zero never moves under the updates).
-    let mean = v.data().iter().sum::<f64>() / (n * s) as f64;
+    let mean = v.sum() / (n * s) as f64;
     let scale = (mean.max(1e-12) / r as f64).sqrt();
     let mut st = cfg.seed ^ 0x6e6d_665f_696e_6974;
-    let mut w = Matrix::zeros(n, r);
-    let mut h = Matrix::zeros(r, s);
-    w.data_mut().iter_mut().for_each(|x| *x = scale * (0.5 + splitmix(&mut st)));
-    h.data_mut().iter_mut().for_each(|x| *x = scale * (0.5 + splitmix(&mut st)));
+    // Drawn in row-major order, W's entries first: the same factors for a seed as
+    // before the move to nalgebra's column-major storage.
+    let mut w = Matrix::from_row_iterator(n, r, (0..n * r).map(|_| scale * (0.5 + splitmix(&mut st))));
+    let mut h = Matrix::from_row_iterator(r, s, (0..r * s).map(|_| scale * (0.5 + splitmix(&mut st))));
     let mut history = Vec::with_capacity(cfg.iters);
     for _ in 0..cfg.iters {
         match cfg.objective {
             Objective::Frobenius => {
-                let num = w.tmul(v); // WᵀV
-                let den = w.tmul(&w).mul(&h); // WᵀWH
+                let num = w.tr_mul(v); // WᵀV
+                let den = w.tr_mul(&w) * &h; // WᵀWH
                 scale_by(&mut h, &num, &den);
-                let num = v.mult(&h); // VHᵀ
-                let den = w.mul(&h.mult(&h)); // WHHᵀ
+                let num = v * h.transpose(); // VHᵀ
+                let den = &w * (&h * h.transpose()); // WHHᵀ
                 scale_by(&mut w, &num, &den);
             }
             Objective::KullbackLeibler => {
@@ -127,7 +129,7 @@ pub fn fit(v: &Matrix, cfg: &NmfConfig) -> Result<NmfFit, PlanError> {
         history.push(objective(v, &w, &h, cfg.objective));
     }
     let error = history.last().copied().unwrap_or_else(|| objective(v, &w, &h, cfg.objective));
-    let wtw = w.tmul(&w);
+    let wtw = w.tr_mul(&w);
     Ok(NmfFit { model: Nmf { w, wtw }, h, error, history })
 }
 
@@ -139,7 +141,7 @@ pub fn factorize(v: &Matrix, rank: usize, iters: usize) -> Result<(Matrix, Matri
 
 /// `x ← x ⊙ num ⊘ den` (entries with `den = 0` kept).
 fn scale_by(x: &mut Matrix, num: &Matrix, den: &Matrix) {
-    for ((x, n), d) in x.data_mut().iter_mut().zip(num.data()).zip(den.data()) {
+    for ((x, n), d) in x.iter_mut().zip(num.iter()).zip(den.iter()) {
         if *d > 0.0 {
             *x *= n / d;
         }
@@ -147,12 +149,12 @@ fn scale_by(x: &mut Matrix, num: &Matrix, den: &Matrix) {
 }
 
 fn kl_update_h(v: &Matrix, w: &Matrix, h: &mut Matrix) {
-    let ratio = kl_ratio(v, &w.mul(h));
-    let num = w.tmul(&ratio); // Σ_i W_ia V_iμ/(WH)_iμ
-    let colsum: Vec<f64> = (0..w.cols()).map(|a| (0..w.rows()).map(|i| w[(i, a)]).sum()).collect();
-    for a in 0..h.rows() {
+    let ratio = kl_ratio(v, &(w * &*h));
+    let num = w.tr_mul(&ratio); // Σ_i W_ia V_iμ/(WH)_iμ
+    let colsum: Vec<f64> = w.column_iter().map(|c| c.sum()).collect();
+    for a in 0..h.nrows() {
         if colsum[a] > 0.0 {
-            for m in 0..h.cols() {
+            for m in 0..h.ncols() {
                 h[(a, m)] *= num[(a, m)] / colsum[a];
             }
         }
@@ -160,11 +162,11 @@ fn kl_update_h(v: &Matrix, w: &Matrix, h: &mut Matrix) {
 }
 
 fn kl_update_w(v: &Matrix, w: &mut Matrix, h: &Matrix) {
-    let ratio = kl_ratio(v, &w.mul(h));
-    let num = ratio.mult(h); // Σ_μ V_iμ/(WH)_iμ H_aμ
-    let rowsum: Vec<f64> = (0..h.rows()).map(|a| h.row(a).iter().sum()).collect();
-    for i in 0..w.rows() {
-        for a in 0..w.cols() {
+    let ratio = kl_ratio(v, &(&*w * h));
+    let num = ratio * h.transpose(); // Σ_μ V_iμ/(WH)_iμ H_aμ
+    let rowsum: Vec<f64> = h.row_iter().map(|r| r.sum()).collect();
+    for i in 0..w.nrows() {
+        for a in 0..w.ncols() {
             if rowsum[a] > 0.0 {
                 w[(i, a)] *= num[(i, a)] / rowsum[a];
             }
@@ -175,7 +177,7 @@ fn kl_update_w(v: &Matrix, w: &mut Matrix, h: &Matrix) {
 /// `V ⊘ WH` with `0/0 = 0`.
 fn kl_ratio(v: &Matrix, wh: &Matrix) -> Matrix {
     let mut r = v.clone();
-    for (x, d) in r.data_mut().iter_mut().zip(wh.data()) {
+    for (x, d) in r.iter_mut().zip(wh.iter()) {
         *x = if *d > 0.0 { *x / d } else { 0.0 };
     }
     r
@@ -183,13 +185,12 @@ fn kl_ratio(v: &Matrix, wh: &Matrix) -> Matrix {
 
 /// The objective value: `‖V − WH‖_F` or `D(V‖WH)`.
 pub fn objective(v: &Matrix, w: &Matrix, h: &Matrix, obj: Objective) -> f64 {
-    let wh = w.mul(h);
+    let wh = w * h;
     match obj {
-        Objective::Frobenius => v.frobenius_distance(&wh),
+        Objective::Frobenius => (v - wh).norm(),
         Objective::KullbackLeibler => v
-            .data()
             .iter()
-            .zip(wh.data())
+            .zip(wh.iter())
             .map(|(a, b)| if *a > 0.0 { a * (a / b).ln() - a + b } else { *b })
             .sum(),
     }
@@ -198,8 +199,8 @@ pub fn objective(v: &Matrix, w: &Matrix, h: &Matrix, obj: Objective) -> f64 {
 impl Nmf {
     /// A model from a given basis (n × r, non-negative).
     pub fn from_basis(w: Matrix) -> Result<Nmf, PlanError> {
-        check_input(&w, w.cols().max(1))?;
-        let wtw = w.tmul(&w);
+        check_input(&w, w.ncols().max(1))?;
+        let wtw = w.tr_mul(&w);
         Ok(Nmf { w, wtw })
     }
     pub fn basis(&self) -> &Matrix {
@@ -207,10 +208,10 @@ impl Nmf {
     }
     /// `n`: the input dimension.
     pub fn input_dim(&self) -> usize {
-        self.w.rows()
+        self.w.nrows()
     }
     pub fn rank(&self) -> usize {
-        self.w.cols()
+        self.w.ncols()
     }
 
     /// `h = argmin_{h ≥ 0} ‖v − Wh‖²` (W fixed) by `iters` multiplicative updates
@@ -223,22 +224,17 @@ impl Nmf {
         h
     }
 
-    /// [`Nmf::transform`] into caller buffers (`h`: r, `scratch`: 2r); no allocation.
+    /// [`Nmf::transform`] into caller buffers (`v`: [`Nmf::input_dim`], `h`: r,
+    /// `scratch`: 2r); no allocation. Panics on other lengths.
     pub fn transform_into(&self, v: &[f64], iters: usize, h: &mut [f64], scratch: &mut [f64]) {
         let r = self.rank();
-        let (wtv, den) = scratch.split_at_mut(r);
-        wtv.fill(0.0);
-        for (i, vi) in v.iter().enumerate() {
-            for (x, a) in wtv.iter_mut().zip(self.w.row(i)) {
-                *x += a * vi;
-            }
-        }
+        let (wtv, den) = scratch[..2 * r].split_at_mut(r);
+        DVectorViewMut::from_slice(wtv, r).gemv_tr(1.0, &self.w, &DVectorView::from_slice(v, v.len()), 0.0);
         let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
         h.fill((mean.max(1e-12) / r as f64).sqrt());
         for _ in 0..iters {
-            for (a, d) in den.iter_mut().enumerate() {
-                *d = self.wtw.row(a).iter().zip(h.iter()).map(|(x, y)| x * y).sum();
-            }
+            // WᵀW is symmetric: its product with h is the rows' dot products.
+            DVectorViewMut::from_slice(den, r).gemv(1.0, &self.wtw, &DVectorView::from_slice(h, r), 0.0);
             for ((x, n), d) in h.iter_mut().zip(wtv.iter()).zip(den.iter()) {
                 if *d > 0.0 {
                     *x *= n / d;
@@ -249,17 +245,18 @@ impl Nmf {
 
     /// `W·h`.
     pub fn reconstruct(&self, h: &[f64]) -> Vec<f64> {
-        self.w.mul_vec(h)
+        mul_vec(&self.w, h)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dense::from_row_major;
 
     fn random_nonneg(rows: usize, cols: usize, seed: u64) -> Matrix {
         let mut st = seed;
-        Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| splitmix(&mut st)).collect()).unwrap()
+        Matrix::from_row_iterator(rows, cols, (0..rows * cols).map(|_| splitmix(&mut st)))
     }
 
     #[test]
@@ -277,7 +274,7 @@ mod tests {
                     );
                 }
                 assert!(f.history[149] < 0.9 * f.history[0]);
-                assert!(f.model.basis().data().iter().chain(f.h.data()).all(|x| *x >= 0.0));
+                assert!(f.model.basis().iter().chain(f.h.iter()).all(|x| *x >= 0.0));
             }
         }
     }
@@ -285,10 +282,10 @@ mod tests {
     #[test]
     fn recovers_an_exactly_low_rank_matrix() {
         let (w0, h0) = (random_nonneg(20, 3, 1), random_nonneg(3, 50, 2));
-        let v = w0.mul(&h0);
+        let v = &w0 * &h0;
         let (w, h, err) = factorize(&v, 3, 2000).unwrap();
-        assert!(err / v.frobenius_norm() < 1e-2, "relative error {}", err / v.frobenius_norm());
-        assert_eq!((w.rows(), w.cols(), h.rows(), h.cols()), (20, 3, 3, 50));
+        assert!(err / v.norm() < 1e-2, "relative error {}", err / v.norm());
+        assert_eq!((w.nrows(), w.ncols(), h.nrows(), h.ncols()), (20, 3, 3, 50));
         // Same seed, same factors.
         let (w2, _, err2) = factorize(&v, 3, 2000).unwrap();
         assert_eq!((w, err), (w2, err2));
@@ -298,7 +295,7 @@ mod tests {
     fn transform_matches_fit_and_reduces_residual() {
         let v = random_nonneg(24, 60, 7);
         let f = fit(&v, &NmfConfig { rank: 6, iters: 400, ..Default::default() }).unwrap();
-        let col = v.column(3);
+        let col: Vec<f64> = v.column(3).iter().copied().collect();
         let res = |h: &[f64]| {
             f.model.reconstruct(h).iter().zip(&col).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt()
         };
@@ -311,12 +308,12 @@ mod tests {
             prev = r;
         }
         // With enough iterations, transform's fit of a training column is as good as fit's H.
-        assert!(prev <= res(&f.h.column(3)) * 1.05 + 1e-9);
+        assert!(prev <= res(f.h.column(3).as_slice()) * 1.05 + 1e-9);
     }
 
     #[test]
     fn bad_input_is_rejected() {
-        let v = Matrix::from_vec(2, 2, vec![1.0, -1.0, 0.0, 2.0]).unwrap();
+        let v = from_row_major(2, 2, &[1.0, -1.0, 0.0, 2.0]).unwrap();
         assert!(
             fit(&v, &NmfConfig { rank: 1, ..Default::default() }).unwrap_err().to_string().contains("-1")
         );

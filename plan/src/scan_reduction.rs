@@ -9,7 +9,7 @@
 //! a lower reconstruction error for NMF says NMF keeps more of the scan, not that
 //! it is the safer input for a policy.)
 
-use crate::dense::Matrix;
+use crate::dense::{Matrix, from_columns};
 use crate::error::PlanError;
 use crate::nmf::{NmfConfig, fit};
 use crate::policy::{GoToGoal, LocalPolicy};
@@ -44,7 +44,7 @@ pub fn record_scans(env: &NavEnv, count: usize, seed: u64, every: usize) -> Matr
             }
         }
     }
-    Matrix::from_columns(&cols).expect("equal scan lengths")
+    from_columns(&cols).expect("equal scan lengths")
 }
 
 /// Min-pooling of `scan` into `bins` contiguous bins (bin `b` covers beams
@@ -79,16 +79,17 @@ pub fn compare_reductions(
     features: usize,
     iters: usize,
 ) -> Result<ReductionComparison, PlanError> {
-    if train.rows() != test.rows() {
-        return Err(PlanError::shape("test scan length", train.rows(), test.rows()));
+    if train.nrows() != test.nrows() {
+        return Err(PlanError::shape("test scan length", train.nrows(), test.nrows()));
     }
-    if features == 0 || features > train.rows() {
-        return Err(PlanError::config("features", features, &format!("1 ..= beams = {}", train.rows())));
+    if features == 0 || features > train.nrows() {
+        return Err(PlanError::config("features", features, &format!("1 ..= beams = {}", train.nrows())));
     }
     let f = fit(train, &NmfConfig { rank: features, iters, ..Default::default() })?;
     let (mut nmf2, mut pool2, mut norm2) = (0.0, 0.0, 0.0);
-    for j in 0..test.cols() {
-        let v = test.column(j);
+    for j in 0..test.ncols() {
+        let col = test.column(j);
+        let v = col.as_slice();
         let rec = f.model.reconstruct(&f.model.transform(&v, 200));
         let pool = min_pool_reconstruct(&v, features);
         for i in 0..v.len() {
@@ -98,10 +99,10 @@ pub fn compare_reductions(
         }
     }
     Ok(ReductionComparison {
-        beams: train.rows(),
+        beams: train.nrows(),
         features,
-        train_scans: train.cols(),
-        test_scans: test.cols(),
+        train_scans: train.ncols(),
+        test_scans: test.ncols(),
         nmf_error: (nmf2 / norm2).sqrt(),
         min_pool_error: (pool2 / norm2).sqrt(),
     })
@@ -124,8 +125,8 @@ mod tests {
         let env = NavEnv::with_scene(NavConfig::default(), Scene::builtin(2).unwrap()).unwrap();
         let train = record_scans(&env, 300, 0, 5);
         let test = record_scans(&env, 100, 10_000, 5);
-        assert_eq!((train.rows(), train.cols()), (60, 300));
-        assert!(train.data().iter().all(|x| *x > 0.0 && *x <= 1.0));
+        assert_eq!((train.nrows(), train.ncols()), (60, 300));
+        assert!(train.iter().all(|x| *x > 0.0 && *x <= 1.0));
         for features in [5, 20] {
             let c = compare_reductions(&train, &test, features, 150).unwrap();
             // Measured (train seed 0, test seed 10000): 5 → 0.35 vs 0.62, 20 → 0.19 vs 0.29;

@@ -35,7 +35,7 @@
 //! ([`local_backup_error`]) the bound holds, and `|b·α − b̃·α̃| ≤ ‖e‖∞`.
 
 use super::Pomdp;
-use crate::dense::{Matrix, solve};
+use crate::dense::{Matrix, from_columns, mul_vec, solve, tr_mul_vec};
 use crate::error::PlanError;
 use crate::nmf::{NmfConfig, fit};
 
@@ -55,54 +55,52 @@ pub struct Compression {
 impl Compression {
     /// The compressed model for a basis `W` (n × l of full column rank).
     pub fn from_basis(p: &Pomdp, w: Matrix) -> Result<Compression, PlanError> {
-        if w.rows() != p.n_states {
-            return Err(PlanError::shape("basis rows", p.n_states, w.rows()));
+        if w.nrows() != p.n_states {
+            return Err(PlanError::shape("basis rows", p.n_states, w.nrows()));
         }
-        let l = w.cols();
-        let wtw = w.tmul(&w);
+        let l = w.ncols();
+        let wtw = w.tr_mul(&w);
         let lsq = |m: &Matrix| {
-            solve(&wtw, &w.tmul(m)).ok_or_else(|| {
+            solve(&wtw, &w.tr_mul(m)).ok_or_else(|| {
                 PlanError::Distribution(format!(
                     "compression basis of rank < {l} (WᵀW singular); lower the rank"
                 ))
             })
         };
-        let col = |v: Vec<f64>| Matrix::from_vec(v.len(), 1, v).expect("column");
+        let col = |v: Vec<f64>| Matrix::from_vec(v.len(), 1, v);
         let mut g = Vec::with_capacity(p.n_actions);
         for a in 0..p.n_actions {
             let mut ga = Vec::with_capacity(p.n_obs);
             for z in 0..p.n_obs {
                 let mut gw = Matrix::zeros(p.n_states, l);
                 for j in 0..l {
-                    for (s, x) in p.backup(a, z, &w.column(j)).into_iter().enumerate() {
-                        gw[(s, j)] = x;
-                    }
+                    gw.set_column(j, &p.backup(a, z, w.column(j).as_slice()).into());
                 }
                 ga.push(lsq(&gw)?);
             }
             g.push(ga);
         }
         let r = (0..p.n_actions)
-            .map(|a| lsq(&col(p.reward[a].clone())).map(|m| m.data().to_vec()))
+            .map(|a| lsq(&col(p.reward[a].clone())).map(|m| m.as_slice().to_vec()))
             .collect::<Result<_, _>>()?;
-        let e = lsq(&col(vec![1.0; p.n_states]))?.data().to_vec();
+        let e = lsq(&col(vec![1.0; p.n_states]))?.as_slice().to_vec();
         Ok(Compression { basis: w, g, r, e })
     }
 
     /// `l`: the compressed dimension.
     pub fn dim(&self) -> usize {
-        self.basis.cols()
+        self.basis.ncols()
     }
 
     /// `b̃ = F b` with `F = Wᵀ`.
     pub fn compress(&self, b: &[f64]) -> Vec<f64> {
-        self.basis.tmul_vec(b)
+        tr_mul_vec(&self.basis, b)
     }
 
     /// The compressed belief update; `(b̃', P(z|a,b))`, or `None` when the
     /// compressed `P(z|a,b) ≤ 0`.
     pub fn update(&self, bt: &[f64], a: usize, z: usize) -> Option<(Vec<f64>, f64)> {
-        let u = self.g[a][z].tmul_vec(bt);
+        let u = tr_mul_vec(&self.g[a][z], bt);
         let pz: f64 = u.iter().zip(&self.e).map(|(x, y)| x * y).sum();
         if pz <= 0.0 {
             return None;
@@ -185,7 +183,7 @@ pub fn krylov_basis(p: &Pomdp, tol: f64) -> Matrix {
             .collect();
     }
     let columns: Vec<Vec<f64>> = basis.into_iter().map(|(q, _)| q).collect();
-    Matrix::from_columns(&columns).expect("equal lengths")
+    from_columns(&columns).expect("equal lengths")
 }
 
 /// How many times its estimated rounding error a residual must be to count as a
@@ -252,7 +250,7 @@ pub fn krylov_iterates(p: &Pomdp, depth: usize, max_vectors: usize) -> Matrix {
         level = next;
     }
     all.truncate(max_vectors);
-    Matrix::from_columns(&all).expect("equal lengths")
+    from_columns(&all).expect("equal lengths")
 }
 
 /// VDC-NMF: `K ≈ W H` by Lee–Seung NMF, compression with the basis `W ≥ 0`.
@@ -303,7 +301,7 @@ pub fn alpha_compressed(c: &Compression, discount: f64, plan: &Plan) -> Vec<f64>
     let mut v = c.r[plan.action].clone();
     for (z, ch) in plan.children.iter().enumerate() {
         let ac = alpha_compressed(c, discount, ch);
-        for (x, y) in v.iter_mut().zip(c.g[plan.action][z].mul_vec(&ac)) {
+        for (x, y) in v.iter_mut().zip(mul_vec(&c.g[plan.action][z], &ac)) {
             *x += discount * y;
         }
     }
@@ -315,13 +313,13 @@ pub fn alpha_compressed(c: &Compression, discount: f64, plan: &Plan) -> Vec<f64>
 pub fn local_backup_error(p: &Pomdp, c: &Compression, plan: &Plan) -> f64 {
     let w = &c.basis;
     let mut err: Vec<f64> =
-        p.reward[plan.action].iter().zip(w.mul_vec(&c.r[plan.action])).map(|(a, b)| a - b).collect();
+        p.reward[plan.action].iter().zip(mul_vec(w, &c.r[plan.action])).map(|(a, b)| a - b).collect();
     let mut worst: f64 = 0.0;
     for (z, ch) in plan.children.iter().enumerate() {
         worst = worst.max(local_backup_error(p, c, ch));
         let ac = alpha_compressed(c, p.discount, ch);
-        let exact = p.backup(plan.action, z, &w.mul_vec(&ac));
-        let approx = w.mul_vec(&c.g[plan.action][z].mul_vec(&ac));
+        let exact = p.backup(plan.action, z, &mul_vec(w, &ac));
+        let approx = mul_vec(w, &mul_vec(&c.g[plan.action][z], &ac));
         for ((x, e), a) in err.iter_mut().zip(exact).zip(approx) {
             *x += p.discount * (e - a);
         }
@@ -423,7 +421,7 @@ mod tests {
         let lossless = vdc_lossless(&p).unwrap().dim();
         for rank in [3, 5, lossless] {
             let c = vdc_nmf(&p, &VdcNmfConfig::new(rank)).unwrap();
-            assert!(c.basis.data().iter().all(|x| *x >= 0.0));
+            assert!(c.basis.iter().all(|x| *x >= 0.0));
             let mut pick = lcg(7 + rank as u64);
             let mut worst_rel: f64 = 0.0;
             for _ in 0..4 {
