@@ -3,7 +3,7 @@
 //! normalised action.
 //!
 //! Its own module because three parties use exactly the same mapping: the
-//! [`crate::ddqn::Ddqn`] agent, the [`crate::agent::Agent`] interface (which hands
+//! `ddqn::Ddqn` agent, the `agent::Agent` interface (which hands
 //! it to the service roles) and the roles themselves — the inference server answers
 //! `action_of(argmax Q)` ([`ActionGrid::greedy`]), the actor draws ε-greedy indices,
 //! and the learner refuses transitions whose action is not on the grid

@@ -213,7 +213,7 @@ impl World {
     }
 
     /// Exact range along the ray `o + t·d` (unit `d`), capped at `t_max`. This is
-    /// the plain reference the fast [`Lidar`](super::lidar::Lidar) is checked
+    /// the plain reference the fast `lidar::Lidar` is checked
     /// against; it tests every shape.
     pub fn ray_cast(&self, o: Vec2, d: Vec2, t_max: f64) -> f64 {
         let mut best = t_max;
