@@ -5,7 +5,7 @@ pub mod backoff;
 pub mod child;
 pub mod cli;
 pub mod cmd;
-pub mod config;
+pub use roam_config as config;
 pub mod experiments;
 pub mod logging;
 pub mod plot;

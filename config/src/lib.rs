@@ -15,7 +15,7 @@ use roam_rl::td3::Td3Config;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+pub const DEFAULT_TOML: &str = include_str!("../default.toml");
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
