@@ -1,6 +1,9 @@
 //! The `[actor]` section: envs per actor process, exploration noise (TD3/DDPG; Double
 //! DQN actors explore ε-greedily by `[algo.ddqn]`, see `exploration.rs`) and how many
-//! transitions go into one push to the learner.
+//! transitions go into one push to the learner; its range checks.
+
+use roam_config_core::check::{in_range, within};
+use roam_config_core::{ConfigError, KeyPath, Validate};
 
 /// Actor-role parameters with their defaults.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -23,24 +26,17 @@ impl Default for ActorConfig {
     }
 }
 
-impl ActorConfig {
+impl Validate for ActorConfig {
     /// Range checks; the error names key, value and allowed range.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=1024).contains(&self.envs) {
-            return Err(format!("actor.envs = {} is not in 1..=1024", self.envs));
-        }
-        if !(self.noise_sigma.is_finite() && (0.0..=10.0).contains(&self.noise_sigma)) {
-            return Err(format!("actor.noise_sigma = {} is not in 0..=10", self.noise_sigma));
-        }
-        if !(self.noise_spread.is_finite() && (0.0..=1.0).contains(&self.noise_spread)) {
-            return Err(format!("actor.noise_spread = {} is not in 0..=1", self.noise_spread));
-        }
-        if !(1..=65536).contains(&self.push_batch) {
-            return Err(format!("actor.push_batch = {} is not in 1..=65536", self.push_batch));
-        }
-        Ok(())
+    fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
+        in_range(at, "envs", self.envs, 1, 1024)?;
+        within(at, "noise_sigma", self.noise_sigma, 0.0, 10.0)?;
+        within(at, "noise_spread", self.noise_spread, 0.0, 1.0)?;
+        in_range(at, "push_batch", self.push_batch, 1, 65536)
     }
+}
 
+impl ActorConfig {
     /// σ_i of actor `id` among `actors` (Ape-X style geometric spread).
     pub fn sigma_for(&self, id: usize, actors: usize) -> f32 {
         if actors <= 1 {
@@ -61,9 +57,10 @@ mod tests {
         assert!((c.sigma_for(0, 3) - 0.4).abs() < 1e-6);
         assert!((c.sigma_for(1, 3) - 0.2).abs() < 1e-6);
         assert!((c.sigma_for(2, 3) - 0.1).abs() < 1e-6);
-        let e = ActorConfig { envs: 0, ..Default::default() }.validate().unwrap_err();
-        assert!(e.contains("actor.envs") && e.contains("1..=1024"), "{e}");
-        let e = ActorConfig { noise_spread: 2.0, ..Default::default() }.validate().unwrap_err();
-        assert!(e.contains("actor.noise_spread"), "{e}");
+        let at = KeyPath::new("actor");
+        let e = ActorConfig { envs: 0, ..Default::default() }.validate(&at).unwrap_err().to_string();
+        assert_eq!(e, "`actor.envs` = 0; allowed: 1..=1024");
+        let e = ActorConfig { noise_spread: 2.0, ..Default::default() }.validate(&at).unwrap_err().to_string();
+        assert_eq!(e, "`actor.noise_spread` = 2; allowed: [0, 1]");
     }
 }

@@ -131,7 +131,8 @@ pub fn run<E: Env>(
     metrics: ActorMetrics,
     shutdown: CancellationToken,
 ) -> Result<ActorReport, ActorError> {
-    params.actor.validate().map_err(ActorError::Config)?;
+    roam_config_core::Validate::validate(&params.actor, &"actor".into())
+        .map_err(|e| ActorError::Config(e.to_string()))?;
     if envs.is_empty() {
         return Err(ActorError::Config("an actor needs at least one env (actor.envs >= 1)".into()));
     }

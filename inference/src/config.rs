@@ -1,5 +1,7 @@
-//! The `[inference]` section: how the server batches.
+//! The `[inference]` section: how the server batches, and its range checks.
 
+use roam_config_core::check::in_range;
+use roam_config_core::{ConfigError, KeyPath, Validate};
 use std::time::Duration;
 
 /// Dynamic-batching parameters (defaults suit 2–8 actors of 8–32 envs each).
@@ -21,24 +23,16 @@ impl Default for InferenceConfig {
     }
 }
 
-impl InferenceConfig {
+impl Validate for InferenceConfig {
     /// Checks every key against its allowed range; the error names key, value and range.
-    pub fn validate(&self) -> Result<(), crate::InferenceError> {
-        let bad = |key: &str, v: String, range: &str| {
-            Err(crate::InferenceError::Config(format!("inference.{key} = {v} is not in {range}")))
-        };
-        if !(1..=65536).contains(&self.max_batch_rows) {
-            return bad("max_batch_rows", self.max_batch_rows.to_string(), "1..=65536");
-        }
-        if self.max_wait_us > 100_000 {
-            return bad("max_wait_us", self.max_wait_us.to_string(), "0..=100000");
-        }
-        if !(1..=1000).contains(&self.idle_poll_ms) {
-            return bad("idle_poll_ms", self.idle_poll_ms.to_string(), "1..=1000");
-        }
-        Ok(())
+    fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
+        in_range(at, "max_batch_rows", self.max_batch_rows, 1, 65536)?;
+        in_range(at, "max_wait_us", self.max_wait_us, 0, 100_000)?;
+        in_range(at, "idle_poll_ms", self.idle_poll_ms, 1, 1000)
     }
+}
 
+impl InferenceConfig {
     pub fn max_wait(&self) -> Duration {
         Duration::from_micros(self.max_wait_us)
     }

@@ -19,6 +19,7 @@ pub mod stats;
 
 use std::sync::Arc;
 
+use roam_config_core::{KeyPath, Validate};
 use roam_proto::transport::grpc::{self, GrpcWeightsSource};
 use roam_proto::transport::{
     CancellationToken, Link, ObsEndpoint, TransportConfig, TransportError, TransportKind, WeightsSource,
@@ -62,7 +63,7 @@ impl InferenceTransport {
         counters: Arc<RejectCounters>,
         shutdown: &CancellationToken,
     ) -> Result<(Self, Option<std::net::SocketAddr>), InferenceError> {
-        cfg.validate().map_err(InferenceError::Config)?;
+        cfg.validate(&KeyPath::new("transport")).map_err(|e| InferenceError::Config(e.to_string()))?;
         let inproc = |link: &str| {
             InferenceError::Config(format!(
                 "transport.{link} = inproc needs the single-process runner (roam_proto::transport::inproc)"
@@ -112,7 +113,7 @@ pub fn run(
     stats: Arc<InferenceStats>,
     shutdown: CancellationToken,
 ) -> Result<(), InferenceError> {
-    config.validate()?;
+    config.validate(&KeyPath::new("inference")).map_err(|e| InferenceError::Config(e.to_string()))?;
     let (od, ad) = (policies.active.obs_dim(), policies.active.act_dim());
     if (policies.spare.obs_dim(), policies.spare.act_dim(), policies.spare.params_len())
         != (od, ad, policies.active.params_len())

@@ -286,8 +286,8 @@ fn rejected_observations_are_counted_in_the_stats() {
 #[test]
 fn bad_config_names_the_key_and_range() {
     let cfg = InferenceConfig { max_batch_rows: 0, ..Default::default() };
-    let msg = cfg.validate().unwrap_err().to_string();
-    assert!(msg.contains("inference.max_batch_rows = 0") && msg.contains("1..=65536"), "{msg}");
+    let msg = roam_config_core::Validate::validate(&cfg, &"inference".into()).unwrap_err().to_string();
+    assert!(msg.contains("`inference.max_batch_rows` = 0") && msg.contains("1..=65536"), "{msg}");
 }
 
 /// `run` over a transport built from configuration: the learner side is played by the test.

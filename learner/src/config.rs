@@ -2,6 +2,9 @@
 //! checkpoints, and how it ingests. Replay capacity, minimum size and the
 //! samples-per-insert ratio live in `[replay]` (shared with `orchestrator train`).
 
+use roam_config_core::check::{at_least, in_range};
+use roam_config_core::{ConfigError, KeyPath, Validate};
+
 /// Learner-role parameters with their defaults.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -14,8 +17,6 @@ pub struct LearnerConfig {
     pub keep_checkpoints: usize,
     /// Transition batches buffered between the ingest thread and the update loop (1..=65536).
     pub ingest_queue: usize,
-    /// Ingest threads pulling from the transition source (1..=16).
-    pub ingest_threads: usize,
     /// One learner.csv row per this many updates (1..).
     pub log_every: u64,
     /// Write the replay's transitions beside the final checkpoint (the run finished
@@ -39,7 +40,6 @@ impl Default for LearnerConfig {
             checkpoint_every: 5000,
             keep_checkpoints: 3,
             ingest_queue: 4,
-            ingest_threads: 1,
             log_every: 250,
             save_replay: true,
             replay_save_every_ms: 600_000,
@@ -47,24 +47,25 @@ impl Default for LearnerConfig {
     }
 }
 
-impl LearnerConfig {
+impl Validate for LearnerConfig {
     /// Range checks; the error names key, value and allowed range.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=1_000_000).contains(&self.publish_every) {
-            return Err(format!("learner.publish_every = {} is not in 1..=1000000", self.publish_every));
-        }
-        if !(1..=1000).contains(&self.keep_checkpoints) {
-            return Err(format!("learner.keep_checkpoints = {} is not in 1..=1000", self.keep_checkpoints));
-        }
-        if !(1..=65536).contains(&self.ingest_queue) {
-            return Err(format!("learner.ingest_queue = {} is not in 1..=65536", self.ingest_queue));
-        }
-        if !(1..=16).contains(&self.ingest_threads) {
-            return Err(format!("learner.ingest_threads = {} is not in 1..=16", self.ingest_threads));
-        }
-        if self.log_every == 0 {
-            return Err("learner.log_every = 0 must be >= 1".into());
-        }
-        Ok(())
+    fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
+        in_range(at, "publish_every", self.publish_every, 1, 1_000_000)?;
+        in_range(at, "keep_checkpoints", self.keep_checkpoints, 1, 1000)?;
+        in_range(at, "ingest_queue", self.ingest_queue, 1, 65536)?;
+        at_least(at, "log_every", self.log_every, 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_pass_and_errors_name_the_key() {
+        let at = KeyPath::new("learner");
+        LearnerConfig::default().validate(&at).unwrap();
+        let e = LearnerConfig { publish_every: 0, ..Default::default() }.validate(&at).unwrap_err();
+        assert_eq!(e.to_string(), "`learner.publish_every` = 0; allowed: 1..=1000000");
     }
 }

@@ -6,7 +6,7 @@
 //! checkpoints atomically every `checkpoint_every` updates and on shutdown, and stops
 //! by itself once `steps` transitions were ingested.
 //!
-//! Threads: one (or `ingest_threads`) ingest thread(s) pull from the
+//! Threads: one ingest thread pulls from the
 //! [`TransitionSource`] (which validated every message: a rejected batch never
 //! gets here) into a bounded channel; the calling thread owns the replay and the
 //! agent and alternates "insert while the limiter allows" with "update while the
@@ -390,7 +390,8 @@ pub fn run(
     metrics: LearnerMetrics,
     shutdown: CancellationToken,
 ) -> Result<LearnerReport, LearnerError> {
-    params.learner.validate().map_err(LearnerError::Config)?;
+    roam_config_core::Validate::validate(&params.learner, &"learner".into())
+        .map_err(|e| LearnerError::Config(e.to_string()))?;
     let grid = agent.action_grid();
     let (od, ad) = (agent.obs_dim(), agent.act_dim());
     let mut limiter = RateLimiter::new(params.rate).map_err(|e| LearnerError::Config(e.to_string()))?;

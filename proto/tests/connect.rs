@@ -5,6 +5,7 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
+use roam_config_core::Validate;
 use common::*;
 use roam_proto::transport::{
     CancellationToken, InprocHub, TransportConfig, TransportError, TransportKind, actor_ends, learner_ends,
@@ -74,10 +75,11 @@ fn inproc_needs_the_hub_and_the_hub_connects_everything() {
 #[test]
 fn bad_transport_config_names_the_key() {
     let mut cfg = TransportConfig { timeout_ms: 0, ..Default::default() };
-    assert!(cfg.validate().unwrap_err().contains("transport.timeout_ms = 0"));
+    let at = roam_config_core::KeyPath::new("transport");
+    assert!(cfg.validate(&at).unwrap_err().to_string().contains("`transport.timeout_ms` = 0"));
     cfg.timeout_ms = 10;
     cfg.shm.run = "a/b".into();
-    assert!(cfg.validate().unwrap_err().contains("transport.shm.run"));
+    assert!(cfg.validate(&at).unwrap_err().to_string().contains("`transport.shm.run`"));
     let parsed: Result<TransportConfig, _> = toml::from_str("kind = \"carrier-pigeon\"");
     assert!(parsed.is_err());
     let parsed: Result<TransportConfig, _> = toml::from_str("knd = \"grpc\"");

@@ -8,7 +8,9 @@
 
 pub mod advantage;
 pub mod agent;
+pub mod build;
 pub mod checkpoint;
+pub mod config;
 pub mod ddpg;
 pub mod ddqn;
 pub mod nn;

@@ -6,6 +6,7 @@
 //! treat Pendulum, the lidar navigation world and the trajectory-tracking robot
 //! alike.
 
+pub mod config;
 pub mod env;
 pub mod error;
 pub mod nav;

@@ -15,7 +15,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result, bail};
 use roam_proto::transport::{self, CancellationToken};
 use roam_proto::validate::{Limits, RejectCounters};
-use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
+use roam_rl::build::action_grid;
+use roam_rl::ddqn::EpsilonSchedule;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_sim::Env;
 use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
@@ -65,24 +66,13 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
     l
 }
 
-/// The agent of `algo.kind` (TD3, DDPG or Double DQN) for the learner, and for the
-/// inference server the shape of the network it serves.
-fn actor_network(cfg: &Config, d: &Dims) -> Result<Box<dyn roam_rl::agent::Agent>> {
-    Ok(crate::cmd::train::make_agent(cfg, d.obs, d.act))
-}
-
-/// The discrete action set of `algo.kind = ddqn` (`algo.ddqn.bins` per action dimension).
-fn ddqn_grid(cfg: &Config, d: &Dims) -> ActionGrid {
-    ActionGrid::new(cfg.algo.ddqn.bins, d.act)
-}
-
 /// The served policy, chosen by `algo.kind`: the actor network itself (TD3/DDPG: its
 /// output is the action) or the Q-network answered greedily over its grid (Double DQN).
 fn serving_policy(cfg: &Config, d: &Dims, net: roam_rl::nn::Mlp) -> Result<Box<dyn roam_inference::Policy>> {
     let net = reserved(net, cfg.inference.max_batch_rows);
     Ok(match cfg.algo.kind {
         AlgoKind::Td3 | AlgoKind::Ddpg => Box::new(net),
-        AlgoKind::Ddqn => Box::new(roam_inference::GreedyQPolicy::new(net, ddqn_grid(cfg, d))?),
+        AlgoKind::Ddqn => Box::new(roam_inference::GreedyQPolicy::new(net, action_grid(&cfg.algo, d.act))?),
     })
 }
 
@@ -91,7 +81,7 @@ fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     match cfg.algo.kind {
         AlgoKind::Td3 | AlgoKind::Ddpg => roam_actor::Exploration::Gaussian,
         AlgoKind::Ddqn => roam_actor::Exploration::EpsilonGreedy {
-            grid: ddqn_grid(cfg, d),
+            grid: action_grid(&cfg.algo, d.act),
             schedule: EpsilonSchedule::new(&cfg.algo.ddqn),
         },
     }
@@ -153,7 +143,7 @@ impl Side {
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
-    let agent = actor_network(&cfg, &d)?;
+    let agent = cfg.agent_spec(d.obs, d.act).build();
     let run_dir = crate::run_dir::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
     let resume_from = if args.resume || args.auto_resume {
@@ -215,7 +205,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
 pub fn inference(args: RoleArgs) -> Result<()> {
     let cfg = load(&args)?;
     let d = dims(&cfg)?;
-    let agent = actor_network(&cfg, &d)?;
+    let agent = cfg.agent_spec(d.obs, d.act).build();
     let net = agent.policy().clone();
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();

@@ -4,45 +4,15 @@
 //! and with `--json` one object with the final figures on stdout.
 
 use crate::cli::TrainArgs;
-use crate::config::{AlgoKind, Config, EnvKind};
+use crate::config::{Config, EnvKind};
 use crate::run_dir::{CsvWriter, EpisodeRow, EpisodeWriter, RunDir, RunDirError};
 use anyhow::{Context, Result};
 use roam_rl::agent::Agent;
-use roam_rl::ddpg::Ddpg;
-use roam_rl::ddqn::Ddqn;
 use roam_rl::reduction::{MinPool, StateReducer};
-use roam_rl::td3::Td3;
-use roam_rl::trainer::{
-    self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary, TrainerConfig,
-};
+use roam_rl::trainer::{self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary};
 use roam_sim::{Env, Pendulum};
 use std::path::Path;
 use std::time::Instant;
-
-/// Builds the configured algorithm for the given (reduced) dimensions.
-pub fn make_agent(cfg: &Config, obs_dim: usize, act_dim: usize) -> Box<dyn Agent> {
-    let seed = cfg.run.seed;
-    match cfg.algo.kind {
-        AlgoKind::Td3 => Box::new(Td3::new(obs_dim, act_dim, cfg.algo.td3.clone(), seed)),
-        AlgoKind::Ddpg => Box::new(Ddpg::new(obs_dim, act_dim, cfg.algo.ddpg.clone(), seed)),
-        AlgoKind::Ddqn => Box::new(Ddqn::new(obs_dim, act_dim, cfg.algo.ddqn.clone(), seed)),
-    }
-}
-
-pub fn trainer_config(cfg: &Config) -> TrainerConfig {
-    TrainerConfig {
-        steps: cfg.run.steps,
-        episodes: cfg.run.episodes,
-        random_steps: cfg.run.random_steps,
-        eval_every: cfg.run.eval_every,
-        eval_episodes: cfg.run.eval_episodes,
-        seed: cfg.run.seed,
-        eval_seed: 1_000_000 + cfg.run.seed * 1000,
-        replay_capacity: cfg.replay.capacity,
-        rate: cfg.rate_limiter(),
-        learner_log_every: cfg.run.learner_log_every,
-    }
-}
 
 /// Columns of `learner.csv` and `eval.csv` (episodes.csv uses the run directory's
 /// shared `EPISODE_COLUMNS`).
@@ -192,14 +162,14 @@ pub fn train_on<E: Env>(
         None
     };
     let obs_dim = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
-    let mut agent = make_agent(cfg, obs_dim, act_dim);
+    let mut agent = cfg.agent_spec(obs_dim, act_dim).build();
     let mut obs = RunObserver::new(dir, cfg.run.steps, navigation)?;
     let summary = trainer::train(
         &mut env,
         &mut eval_env,
         agent.as_mut(),
         reducer.as_ref().map(|r| r as &dyn StateReducer),
-        &trainer_config(cfg),
+        &cfg.trainer_config(),
         &mut obs,
     )?;
     obs.finish()?;

@@ -1,9 +1,28 @@
-//! The `[transport]` section: which transport carries each link, and where.
+//! The `[transport]` section: which transport carries each link, and where; its
+//! range checks ([`Validate`]).
 
 use std::time::Duration;
 
+use roam_config_core::check::{ensure, in_range};
+use roam_config_core::{ConfigError, KeyPath, Validate};
+
 use super::{Spin, TransportKind};
 use crate::shm::ShmConfig;
+
+impl Validate for TransportConfig {
+    /// Checks every key; the error names key, value and allowed range. The addresses
+    /// are checked where they are bound or dialled (a host name is allowed).
+    fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
+        in_range(at, "timeout_ms", self.timeout_ms, 1, 600_000)?;
+        in_range(at, "sleep_us", self.sleep_us, 0, 100_000)?;
+        in_range(at, "spin_us", self.spin_us, 0, 1_000_000)?;
+        in_range(at, "transitions_queue", self.transitions_queue, 1, 4096)?;
+        let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+        let run = &self.shm.run;
+        let fine = !run.is_empty() && run.chars().all(ok) && run.len() <= 64;
+        ensure(fine, &at.join("shm"), "run", format!("{run:?}"), "1..=64 characters of [A-Za-z0-9_-]")
+    }
+}
 
 /// One of the three flows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,33 +102,6 @@ impl TransportConfig {
 
     pub fn spin(&self) -> Spin {
         Spin { spin: Duration::from_micros(self.spin_us), sleep: Duration::from_micros(self.sleep_us) }
-    }
-
-    /// Checks every key; the error names key, value and allowed range.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=600_000).contains(&self.timeout_ms) {
-            return Err(format!("transport.timeout_ms = {} is not in 1..=600000", self.timeout_ms));
-        }
-        if self.sleep_us > 100_000 {
-            return Err(format!("transport.sleep_us = {} is not in 0..=100000", self.sleep_us));
-        }
-        if self.spin_us > 1_000_000 {
-            return Err(format!("transport.spin_us = {} is not in 0..=1000000", self.spin_us));
-        }
-        if !(1..=4096).contains(&self.transitions_queue) {
-            return Err(format!(
-                "transport.transitions_queue = {} is not in 1..=4096",
-                self.transitions_queue
-            ));
-        }
-        let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
-        if self.shm.run.is_empty() || !self.shm.run.chars().all(ok) || self.shm.run.len() > 64 {
-            return Err(format!(
-                "transport.shm.run = {:?} must be 1..=64 characters of [A-Za-z0-9_-]",
-                self.shm.run
-            ));
-        }
-        Ok(())
     }
 
     /// The shared-memory links of this configuration.

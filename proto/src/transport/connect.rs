@@ -5,6 +5,7 @@
 use std::net::SocketAddr;
 use std::sync::Arc;
 
+use roam_config_core::{KeyPath, Validate};
 use super::config::{Link, TransportConfig};
 use super::grpc::{self, GrpcActionClient, GrpcTransitionSink};
 use super::{
@@ -26,7 +27,7 @@ fn needs_hub(link: &str) -> TransportError {
 
 /// An actor's two ends: its inference client and its transition sink.
 pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
-    cfg.validate().map_err(TransportError::Other)?;
+    cfg.validate(&KeyPath::new("transport")).map_err(|e| TransportError::Other(e.to_string()))?;
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
         TransportKind::Grpc => Box::new(GrpcActionClient::connect(
             &cfg.inference_addr,
@@ -56,7 +57,7 @@ pub fn learner_ends(
     counters: Arc<RejectCounters>,
     shutdown: &CancellationToken,
 ) -> Result<LearnerEnds, TransportError> {
-    cfg.validate().map_err(TransportError::Other)?;
+    cfg.validate(&KeyPath::new("transport")).map_err(|e| TransportError::Other(e.to_string()))?;
     let (tk, wk) = (cfg.kind_for(Link::Transitions), cfg.kind_for(Link::Weights));
     if tk == TransportKind::Inproc {
         return Err(needs_hub("transitions"));

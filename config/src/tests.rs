@@ -1,0 +1,137 @@
+//! Loading, layering and the errors of [`Config::load`].
+
+use super::*;
+use roam_rl::ddpg::DdpgConfig;
+use roam_rl::ddqn::DdqnConfig;
+use roam_rl::td3::Td3Config;
+use std::path::PathBuf;
+
+/// A scratch directory for config files, removed on drop.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Self {
+        let d = std::env::temp_dir().join(format!("roam-cfg-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+
+    fn file(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn set_err(sets: &[&str]) -> String {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Config::load(None, &sets).unwrap_err().to_string()
+}
+
+#[test]
+fn default_loads_and_reads_back_through_the_checked_loader() {
+    let c = Config::load(None, &[]).unwrap();
+    // The algorithms' own defaults, with the embedded config's 64×64 networks.
+    let hidden = vec![64, 64];
+    assert_eq!(c.algo.td3, Td3Config { hidden: hidden.clone(), ..Td3Config::default() });
+    assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), ..DdqnConfig::default() });
+    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, ..DdpgConfig::default() });
+    let dir = Scratch::new("back");
+    let p = dir.file("resolved.toml", &c.to_toml().unwrap());
+    assert_eq!(Config::load(Some(&p), &[]).unwrap(), c);
+}
+
+#[test]
+fn a_renamed_or_removed_key_is_an_error_that_names_what_to_do() {
+    let dir = Scratch::new("old");
+    // What run directories before `[auth]` hold.
+    let p = dir.file("config.toml", "[metrics]\naddr = \"127.0.0.1:9464\"\ntoken_env = \"\"\n");
+    let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+    assert_eq!(e, format!("{}: `metrics.token_env` was renamed to `auth.token_env`", p.display()));
+    let e = set_err(&["learner.ingest_threads=2"]);
+    assert!(e.starts_with("--set learner.ingest_threads=2: `learner.ingest_threads` was removed"), "{e}");
+}
+
+#[test]
+fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
+    let c = Config::load(None, &["algo.td3.actor_lr=1e-3".into(), "network.hidden=[32, 32]".into()]).unwrap();
+    assert_eq!((c.algo.td3.actor_lr, c.algo.td3.hidden.as_slice()), (1e-3, &[32, 32][..]));
+    let e = set_err(&["algo.td3.actor_lrr=1"]);
+    assert_eq!(e, "unknown key `algo.td3.actor_lrr` in --set algo.td3.actor_lrr=1; did you mean `algo.td3.actor_lr`?");
+    let e = set_err(&["algo.td3.gamma=1.5"]);
+    assert_eq!(e, "--set algo.td3.gamma=1.5: `algo.td3.gamma` = 1.5; allowed: [0, 1]");
+    let e = set_err(&["algo.kind=sac"]);
+    assert!(e.starts_with("--set algo.kind=sac: `algo.kind` = \"sac\": unknown variant `sac`"), "{e}");
+    assert!(e.contains("td3"), "{e}");
+    let e = set_err(&["algo.td3.hidden=[3]"]);
+    assert!(e.contains("`algo.td3.hidden` is set through `network.hidden`"), "{e}");
+    let e = set_err(&["replay.error_buffer=0.5"]);
+    assert!(e.starts_with("--set replay.error_buffer=0.5: `replay.error_buffer` = 0.5"), "{e}");
+    let e = set_err(&["learner.publish_evry=3"]);
+    assert!(e.ends_with("did you mean `learner.publish_every`?"), "{e}");
+    let e = set_err(&["up.actorz=3"]);
+    assert!(e.ends_with("did you mean `up.actors`?"), "{e}");
+    let e = set_err(&["metrics.addr=nowhere"]);
+    assert!(e.contains("`metrics.addr` = \"nowhere\""), "{e}");
+    let e = set_err(&["learner.publish_every=0"]);
+    assert!(e.contains("`learner.publish_every` = 0; allowed: 1..=1000000"), "{e}");
+    let e = set_err(&["transport.timeout_msx=1"]);
+    assert!(e.ends_with("did you mean `transport.timeout_ms`?"), "{e}");
+    let e = set_err(&["actor.noise_sigmaa=1"]);
+    assert!(e.ends_with("did you mean `actor.noise_sigma`?"), "{e}");
+}
+
+#[test]
+fn file_layer_is_checked_and_named() {
+    let dir = Scratch::new("file");
+    let p = dir.file("c.toml", "[run]\nsteps = 500\n[algo.ddqn]\nbins = 3\n");
+    let c = Config::load(Some(&p), &[]).unwrap();
+    assert_eq!((c.run.steps, c.algo.ddqn.bins, c.run.eval_episodes), (500, 3, 10));
+    std::fs::write(&p, "[runn]\nsteps = 500\n").unwrap();
+    let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+    assert_eq!(e, format!("unknown key `runn` in {}; did you mean `run`?", p.display()));
+    std::fs::write(&p, "[run]\nsteps = \"many\"\n").unwrap();
+    let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+    assert!(e.contains("`run.steps` = \"many\": expected an integer"), "{e}");
+    std::fs::write(&p, "[env]\nkind = \"tracking\"\n[env.tracking]\nepisode_time = 30.0\n").unwrap();
+    let c = Config::load(Some(&p), &[]).unwrap();
+    assert_eq!((c.env.kind, c.env.tracking.episode_time), (EnvKind::Tracking, 30.0));
+    std::fs::write(&p, "[env]\nkind = \"nav\"\nscene = 3\nlaser_bins = 20\n[env.nav]\nbeams = 80\n").unwrap();
+    let c = Config::load(Some(&p), &[]).unwrap();
+    assert_eq!((c.env.nav.scene, c.laser_beams()), (3, 80));
+    let e = Config::load(Some(&p), &["env.laser_bins=81".into()]).unwrap_err().to_string();
+    assert!(e.starts_with("--set env.laser_bins=81: `env.laser_bins` = 81") && e.contains("(80"), "{e}");
+    let e = Config::load(Some(&p), &["env.nav.beams=0".into()]).unwrap_err().to_string();
+    assert!(e.starts_with("--set env.nav.beams=0: `env.nav.beams` = 0"), "{e}");
+    std::fs::write(&p, "[env.tracking]\nepisode_tim = 30.0\n").unwrap();
+    let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        format!("unknown key `env.tracking.episode_tim` in {}; did you mean `env.tracking.episode_time`?", p.display())
+    );
+    std::fs::write(&p, "[env]\nkind = \"tracking\"\n[env.tracking.robot]\nmass = -1.0\n").unwrap();
+    let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
+    assert!(e.starts_with(&format!("{}: `env.tracking.robot.mass` = -1", p.display())), "{e}");
+}
+
+#[test]
+fn service_sections() {
+    let c = Config::load(None, &[]).unwrap();
+    assert_eq!((c.env.kind, c.env.scene, c.laser_bins(), c.up.actors), (EnvKind::Nav, 2, 20, 2));
+    assert_eq!(c.transport.kind, roam_proto::transport::TransportKind::Grpc);
+    assert_eq!(c.transport.transitions_queue, 4);
+    assert_eq!(c.learner, roam_learner::LearnerConfig::default());
+    assert_eq!(c.actor, roam_actor::ActorConfig::default());
+    let sets = ["transport.kind=shm".into(), "learner.publish_every=7".into(), "actor.envs=2".into()];
+    let c = Config::load(None, &sets).unwrap();
+    assert_eq!(c.transport.kind, roam_proto::transport::TransportKind::Shm);
+    assert_eq!((c.learner.publish_every, c.actor.envs), (7, 2));
+    let c = Config::load(None, &["transport.act=\"shm\"".into()]).unwrap();
+    assert_eq!(c.transport.act, Some(roam_proto::transport::TransportKind::Shm));
+}
