@@ -60,7 +60,8 @@ mod tests {
         let at = KeyPath::new("actor");
         let e = ActorConfig { envs: 0, ..Default::default() }.validate(&at).unwrap_err().to_string();
         assert_eq!(e, "`actor.envs` = 0; allowed: 1..=1024");
-        let e = ActorConfig { noise_spread: 2.0, ..Default::default() }.validate(&at).unwrap_err().to_string();
+        let e =
+            ActorConfig { noise_spread: 2.0, ..Default::default() }.validate(&at).unwrap_err().to_string();
         assert_eq!(e, "`actor.noise_spread` = 2; allowed: [0, 1]");
     }
 }

@@ -6,7 +6,13 @@ use crate::{ConfigError, KeyPath};
 use std::fmt::Display;
 
 /// `Err(invalid)` unless `ok`.
-pub fn ensure(ok: bool, at: &KeyPath, key: &str, value: impl Display, allowed: &str) -> Result<(), ConfigError> {
+pub fn ensure(
+    ok: bool,
+    at: &KeyPath,
+    key: &str,
+    value: impl Display,
+    allowed: &str,
+) -> Result<(), ConfigError> {
     if ok { Ok(()) } else { Err(ConfigError::invalid(at.join(key), value, allowed)) }
 }
 
@@ -22,7 +28,12 @@ pub fn in_range<T: PartialOrd + Display + Copy>(
 }
 
 /// `v >= min` (integers).
-pub fn at_least<T: PartialOrd + Display + Copy>(at: &KeyPath, key: &str, v: T, min: T) -> Result<(), ConfigError> {
+pub fn at_least<T: PartialOrd + Display + Copy>(
+    at: &KeyPath,
+    key: &str,
+    v: T,
+    min: T,
+) -> Result<(), ConfigError> {
     ensure(v >= min, at, key, v, &format!(">= {min}"))
 }
 
@@ -51,7 +62,12 @@ pub fn within<T: Into<f64> + Display + Copy>(
 }
 
 /// A fraction: `[0, 1]`, or `(0, 1]` with `open_low`.
-pub fn unit<T: Into<f64> + Display + Copy>(at: &KeyPath, key: &str, v: T, open_low: bool) -> Result<(), ConfigError> {
+pub fn unit<T: Into<f64> + Display + Copy>(
+    at: &KeyPath,
+    key: &str,
+    v: T,
+    open_low: bool,
+) -> Result<(), ConfigError> {
     let x: f64 = v.into();
     let low_ok = if open_low { x > 0.0 } else { x >= 0.0 };
     ensure(x.is_finite() && low_ok && x <= 1.0, at, key, v, if open_low { "(0, 1]" } else { "[0, 1]" })

@@ -24,8 +24,13 @@ impl Layers {
     /// Starts from the embedded default, which is also the schema.
     pub fn new(default_toml: &str, rules: Rules) -> Result<Self, ConfigError> {
         let schema: toml::Table = parse(default_toml, &Origin::Default)?;
-        let mut layers =
-            Layers { merged: toml::Table::new(), schema: schema.clone(), rules, origins: BTreeMap::new(), layer: 0 };
+        let mut layers = Layers {
+            merged: toml::Table::new(),
+            schema: schema.clone(),
+            rules,
+            origins: BTreeMap::new(),
+            layer: 0,
+        };
         layers.merge(schema, Origin::Default);
         Ok(layers)
     }
@@ -47,7 +52,8 @@ impl Layers {
 
     /// Checks `table` against the schema and merges it over the layers so far.
     pub fn add(&mut self, table: toml::Table, origin: Origin) -> Result<(), ConfigError> {
-        schema::check(&table, &self.schema, &KeyPath::root(), &self.rules).map_err(|e| e.with_origin(origin.clone()))?;
+        schema::check(&table, &self.schema, &KeyPath::root(), &self.rules)
+            .map_err(|e| e.with_origin(origin.clone()))?;
         self.merge(table, origin);
         Ok(())
     }
@@ -104,7 +110,8 @@ impl Layers {
     }
 
     fn syntax(&self, at: &KeyPath, message: String) -> ConfigError {
-        ConfigError::new(Problem::Syntax { message: format!("[{at}]: {message}") }).with_origin(self.origin_of(at))
+        ConfigError::new(Problem::Syntax { message: format!("[{at}]: {message}") })
+            .with_origin(self.origin_of(at))
     }
 
     /// Maps a serde error on `text` (the subtree `sub` at `at`) to the key it is about.
@@ -125,7 +132,8 @@ impl Layers {
 
 fn parse(text: &str, origin: &Origin) -> Result<toml::Table, ConfigError> {
     toml::from_str(text).map_err(|e| {
-        ConfigError::new(Problem::Syntax { message: format!("not valid TOML: {e}") }).with_origin(origin.clone())
+        ConfigError::new(Problem::Syntax { message: format!("not valid TOML: {e}") })
+            .with_origin(origin.clone())
     })
 }
 
@@ -235,7 +243,10 @@ mod tests {
         let mut l = layers();
         l.add_set("env.nav.beamz=3").unwrap();
         let e = l.section::<Nav>(&KeyPath::new("env.nav")).unwrap_err();
-        assert_eq!(e.to_string(), "unknown key `env.nav.beamz` in --set env.nav.beamz=3; did you mean `env.nav.beams`?");
+        assert_eq!(
+            e.to_string(),
+            "unknown key `env.nav.beamz` in --set env.nav.beamz=3; did you mean `env.nav.beams`?"
+        );
         let mut l = layers();
         l.add_set("env.nav.map=3").unwrap();
         let e = l.section::<Nav>(&KeyPath::new("env.nav")).unwrap_err().to_string();

@@ -78,7 +78,12 @@ pub(crate) fn check(
     Ok(())
 }
 
-fn check_value(v: &toml::Value, expected: &toml::Value, key: &KeyPath, rules: &Rules) -> Result<(), ConfigError> {
+fn check_value(
+    v: &toml::Value,
+    expected: &toml::Value,
+    key: &KeyPath,
+    rules: &Rules,
+) -> Result<(), ConfigError> {
     match (expected, v) {
         (toml::Value::Table(s), toml::Value::Table(u)) => check(u, s, key, rules),
         (toml::Value::Table(_), _) => Err(wrong_type(key, v, "a table (section)")),
@@ -130,7 +135,9 @@ mod tests {
 
     #[test]
     fn unknown_renamed_elsewhere_and_wrong_type() {
-        let schema = table("[learner]\npublish_every = 50\nlog_every = 1\n[algo.td3]\ngamma = 0.99\n[env]\nkind = \"nav\"");
+        let schema = table(
+            "[learner]\npublish_every = 50\nlog_every = 1\n[algo.td3]\ngamma = 0.99\n[env]\nkind = \"nav\"\n[metrics]\naddr = \"\"",
+        );
         let rules = Rules {
             open: vec!["env.nav".into()],
             keys: vec![
@@ -140,7 +147,10 @@ mod tests {
         };
         let root = KeyPath::root();
         let e = check(&table("[learner]\npublish_evry = 3"), &schema, &root, &rules).unwrap_err();
-        assert_eq!(e.to_string(), "unknown key `learner.publish_evry`; did you mean `learner.publish_every`?");
+        assert_eq!(
+            e.to_string(),
+            "unknown key `learner.publish_evry`; did you mean `learner.publish_every`?"
+        );
         let e = check(&table("[metrics]\ntoken_env = \"\""), &schema, &root, &rules).unwrap_err();
         assert_eq!(e.to_string(), "`metrics.token_env` was renamed to `auth.token_env`");
         let e = check(&table("[algo.td3]\nhidden = [3]"), &schema, &root, &rules).unwrap_err();

@@ -63,14 +63,15 @@ impl Validate for EnvConfig {
     /// The simulator section of the chosen `kind` is checked (the other one is unused).
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         in_range(at, "scene", self.scene, 1, 3)?;
-        let beams = self.laser_beams();
-        let allowed = format!("<= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)");
-        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)?;
+        // The simulator first: the laser check below reads its beams.
         match self.kind {
             // The simulators also have an inherent `validate()`: call the trait's.
-            EnvKind::Nav => Validate::validate(&self.nav, &at.join("nav")),
-            EnvKind::Tracking => Validate::validate(&self.tracking, &at.join("tracking")),
-            EnvKind::Pendulum => Ok(()),
+            EnvKind::Nav => Validate::validate(&self.nav, &at.join("nav"))?,
+            EnvKind::Tracking => Validate::validate(&self.tracking, &at.join("tracking"))?,
+            EnvKind::Pendulum => {}
         }
+        let beams = self.laser_beams();
+        let allowed = format!("<= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)");
+        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)
     }
 }

@@ -116,7 +116,13 @@ impl Config {
         self.auth.validate(&at("auth"))?;
         let top = self.metrics.actor_base_port as usize + self.up.actors;
         let allowed = format!("base + up.actors ({}) <= 65535", self.up.actors);
-        roam_config_core::check::ensure(top <= 65535, &at("metrics"), "actor_base_port", self.metrics.actor_base_port, &allowed)
+        roam_config_core::check::ensure(
+            top <= 65535,
+            &at("metrics"),
+            "actor_base_port",
+            self.metrics.actor_base_port,
+            &allowed,
+        )
     }
 
     /// Beams the laser reduction pools (see [`EnvConfig::laser_beams`]).

@@ -55,8 +55,13 @@ impl AuthConfig {
     pub fn token(&self) -> Result<Option<roam_telemetry::Token>, ConfigError> {
         roam_telemetry::Token::from_vars(&self.token_env, &self.token_file_env, |k| std::env::var(k).ok())
             .map_err(|e| {
-                let value = format!("token_env = {:?}, token_file_env = {:?}", self.token_env, self.token_file_env);
-                ConfigError::invalid(KeyPath::new("auth"), value, format!("variables naming a usable token: {e}"))
+                let value =
+                    format!("token_env = {:?}, token_file_env = {:?}", self.token_env, self.token_file_env);
+                ConfigError::invalid(
+                    KeyPath::new("auth"),
+                    value,
+                    format!("variables naming a usable token: {e}"),
+                )
             })
     }
 }
@@ -81,7 +86,13 @@ impl Validate for UpConfig {
         in_range(at, "actors", self.actors, 1, 256)?;
         at_least(at, "restart_backoff_ms", self.restart_backoff_ms, 1)?;
         let allowed = format!(">= up.restart_backoff_ms = {}", self.restart_backoff_ms);
-        ensure(self.restart_max_ms >= self.restart_backoff_ms, at, "restart_max_ms", self.restart_max_ms, &allowed)?;
+        ensure(
+            self.restart_max_ms >= self.restart_backoff_ms,
+            at,
+            "restart_max_ms",
+            self.restart_max_ms,
+            &allowed,
+        )?;
         at_least(at, "stop_timeout_ms", self.stop_timeout_ms, 1)?;
         at_least(at, "health_timeout_ms", self.health_timeout_ms, 1)?;
         at_least(at, "progress_every_ms", self.progress_every_ms, 100)

@@ -63,7 +63,10 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
     let c = Config::load(None, &["algo.td3.actor_lr=1e-3".into(), "network.hidden=[32, 32]".into()]).unwrap();
     assert_eq!((c.algo.td3.actor_lr, c.algo.td3.hidden.as_slice()), (1e-3, &[32, 32][..]));
     let e = set_err(&["algo.td3.actor_lrr=1"]);
-    assert_eq!(e, "unknown key `algo.td3.actor_lrr` in --set algo.td3.actor_lrr=1; did you mean `algo.td3.actor_lr`?");
+    assert_eq!(
+        e,
+        "unknown key `algo.td3.actor_lrr` in --set algo.td3.actor_lrr=1; did you mean `algo.td3.actor_lr`?"
+    );
     let e = set_err(&["algo.td3.gamma=1.5"]);
     assert_eq!(e, "--set algo.td3.gamma=1.5: `algo.td3.gamma` = 1.5; allowed: [0, 1]");
     let e = set_err(&["algo.kind=sac"]);
@@ -113,7 +116,10 @@ fn file_layer_is_checked_and_named() {
     let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
     assert_eq!(
         e,
-        format!("unknown key `env.tracking.episode_tim` in {}; did you mean `env.tracking.episode_time`?", p.display())
+        format!(
+            "unknown key `env.tracking.episode_tim` in {}; did you mean `env.tracking.episode_time`?",
+            p.display()
+        )
     );
     std::fs::write(&p, "[env]\nkind = \"tracking\"\n[env.tracking.robot]\nmass = -1.0\n").unwrap();
     let e = Config::load(Some(&p), &[]).unwrap_err().to_string();

@@ -24,7 +24,8 @@ const EXPLICIT: [(&str, &str); 5] = [
 
 /// Keys under a prefix that only matter with another key set (in both the
 /// default and the changed configuration): the agent is built for `algo.kind` only.
-const CONTEXT: [(&str, &str); 2] = [("algo.ddpg.", "algo.kind=\"ddpg\""), ("algo.ddqn.", "algo.kind=\"ddqn\"")];
+const CONTEXT: [(&str, &str); 2] =
+    [("algo.ddpg.", "algo.kind=\"ddpg\""), ("algo.ddqn.", "algo.kind=\"ddqn\"")];
 
 /// What the roles and commands receive, by name.
 fn received(cfg: &Config) -> Vec<(&'static str, String)> {
@@ -73,7 +74,9 @@ fn changed(v: &toml::Value) -> toml::Value {
             }
             Err(_) => format!("{s}X"),
         }),
-        Array(a) => Array(a.iter().map(|x| if let Integer(n) = x { Integer(n * 2) } else { x.clone() }).collect()),
+        Array(a) => {
+            Array(a.iter().map(|x| if let Integer(n) = x { Integer(n * 2) } else { x.clone() }).collect())
+        }
         other => panic!("no mechanical change for {other}"),
     }
 }

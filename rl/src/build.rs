@@ -57,7 +57,13 @@ impl AgentSpec {
 }
 
 /// The agent of `algo.kind` for these sizes and seed.
-pub fn agent(algo: &AlgoConfig, net: &NetworkConfig, obs_dim: usize, act_dim: usize, seed: u64) -> Box<dyn Agent> {
+pub fn agent(
+    algo: &AlgoConfig,
+    net: &NetworkConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    seed: u64,
+) -> Box<dyn Agent> {
     AgentSpec::new(algo, net, obs_dim, act_dim, seed).build()
 }
 

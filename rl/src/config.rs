@@ -203,7 +203,10 @@ mod tests {
         assert!(e.contains("`network.hidden` = [64, 0]"), "{e}");
         let r = ReplayConfig { capacity: 10, min_size: 1, samples_per_insert: 2.0, error_buffer: 0.5 };
         let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
-        assert!(e.contains("`replay.error_buffer` = 0.5") && e.contains(">= max(1, samples_per_insert) = 2"), "{e}");
+        assert!(
+            e.contains("`replay.error_buffer` = 0.5") && e.contains(">= max(1, samples_per_insert) = 2"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -211,6 +214,9 @@ mod tests {
         let mut a = algo();
         a.threads = 3;
         a.propagate(&NetworkConfig { hidden: vec![8], activation: Activation::Tanh });
-        assert_eq!((a.td3.hidden.as_slice(), a.ddpg.activation, a.ddqn.threads), (&[8][..], Activation::Tanh, 3));
+        assert_eq!(
+            (a.td3.hidden.as_slice(), a.ddpg.activation, a.ddqn.threads),
+            (&[8][..], Activation::Tanh, 3)
+        );
     }
 }
