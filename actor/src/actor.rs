@@ -140,7 +140,8 @@ impl<E: Env> Actor<E> {
         metrics: ActorMetrics,
         shutdown: CancellationToken,
     ) -> Result<Self, ActorError> {
-        params.actor.validate().map_err(|e| ActorError::Config(e.to_string()))?;
+        roam_config_core::Validate::validate(&params.actor, &"actor".into())
+            .map_err(|e| ActorError::Config(e.to_string()))?;
         let Some(first) = envs.first() else {
             return Err(ActorError::Config("an actor needs at least one env (actor.envs >= 1)".into()));
         };

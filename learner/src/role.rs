@@ -64,7 +64,8 @@ impl<'p> Learner<'p> {
         rejected: Arc<RejectCounters>,
         metrics: LearnerMetrics,
     ) -> Result<Self, LearnerError> {
-        p.learner.validate().map_err(|e| LearnerError::Config(e.to_string()))?;
+        roam_config_core::Validate::validate(&p.learner, &"learner".into())
+            .map_err(|e| LearnerError::Config(e.to_string()))?;
         let (od, ad) = (agent.obs_dim(), agent.act_dim());
         let limiter = RateLimiter::new(p.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
         let replay = Replay::new(p.replay_capacity, od, ad, p.seed)?;

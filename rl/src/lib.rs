@@ -9,7 +9,9 @@
 pub mod action_grid;
 pub mod advantage;
 pub mod agent;
+pub mod build;
 pub mod checkpoint;
+pub mod config;
 pub mod ddpg;
 pub mod ddqn;
 pub mod nn;

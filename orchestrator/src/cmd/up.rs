@@ -201,7 +201,7 @@ impl Up {
     ) -> (ChildSpec, Target) {
         let config = self.run_dir.config_path().display().to_string();
         let target = Target::new(role, name.clone(), format!("http://{metrics}/metrics"));
-        let log = self.run_path.join("logs").join(format!("{name}.log"));
+        let log = self.run_dir.logs_dir().join(format!("{name}.log"));
         let spec = ChildSpec::new(name, role, &self.exe)
             .args([role.to_owned(), "--config".into(), config])
             .args(role_args)
@@ -336,11 +336,15 @@ fn resolve_config(args: &UpArgs) -> Result<Config> {
         sets.push(format!("transport.kind=\"{}\"", transport_name(kind)));
     }
     let resumed_config = match (&args.run_dir, args.resume, &args.config) {
-        (Some(dir), true, None) => Some(dir.join("config.toml")).filter(|p| p.is_file()),
+        (Some(dir), true, None) => {
+            // Refuse a snapshot of an unknown format version before reading its keys.
+            RunDir::open(dir)?.check_config_snapshot()?;
+            Some(dir.join("config.toml")).filter(|p| p.is_file())
+        }
         _ => None,
     };
     let file = args.config.clone().or(resumed_config);
-    Config::load(file.as_deref(), &sets)
+    Ok(Config::load(file.as_deref(), &sets)?)
 }
 
 /// `--run-dir` (existing, with `--resume`), else a new `runs/<run.name or time>`.
