@@ -1,4 +1,4 @@
-//! `orchestrator experiment nmf`: laser-scan reduction (PAPER.md §2) — NMF features
+//! `orchestrator experiment nmf`: laser-scan reduction (docs/paper.md §4) — NMF features
 //! against min-pooling into the same number of bins, by relative reconstruction
 //! error on held-out NavEnv scans (`roam_plan::scan_reduction::compare_reductions`),
 //! for several feature counts. Writes `nmf.csv`, `nmf.svg` and `summary.json`.

@@ -1,4 +1,4 @@
-//! `orchestrator experiment pomdp`: POMDP belief-space reduction (PAPER.md §2, the
+//! `orchestrator experiment pomdp`: POMDP belief-space reduction (docs/paper.md §4, the
 //! paper's §3.1.1) on the corridor model — factored representation, zero-probability
 //! pruning (eqs. 14–17), lossless value-directed compression and VDC-NMF against the
 //! eq. 18 error bound (`roam_plan::pomdp::study`). Writes `pomdp.csv` (one row per

@@ -1,4 +1,4 @@
-//! `orchestrator experiment prm`: global planning (PAPER.md §4) — a PRM whose
+//! `orchestrator experiment prm`: global planning (docs/paper.md §8) — a PRM whose
 //! edges are judged by value-function linkage (eq. 27) with a trained TD3 actor and
 //! critic, against plain straight-line collision checking, both driven hop by hop
 //! by the same actor (`roam_plan::experiment::compare_prm`). Trains a navigation

@@ -1,4 +1,4 @@
-//! Runs the PRM comparison of PAPER.md §4 on Scene 2 with the hand-written
+//! Runs the PRM comparison of docs/paper.md §8 on Scene 2 with the hand-written
 //! go-to-goal policy and the analytic clearance critic, prints the table, and
 //! writes `docs/plots/prm_scene2.svg` (see `experiment::scene2_picture`).
 //!

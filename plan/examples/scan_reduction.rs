@@ -1,4 +1,4 @@
-//! NMF vs min-pooling reconstruction error on NavEnv scans (PAPER.md §2), for
+//! NMF vs min-pooling reconstruction error on NavEnv scans (docs/paper.md §4), for
 //! 5, 10 and 20 features and three seeds, in Scenes 1, 2 and 3.
 //!
 //! `cargo run --release -p roam-plan --example scan_reduction`

@@ -1,4 +1,4 @@
-//! The PRM experiment of PAPER.md §4: the same scene, sampled points and queries,
+//! The PRM experiment of docs/paper.md §8: the same scene, sampled points and queries,
 //! with edges judged by value linkage (eq. 27) and by straight-line collision
 //! checking; each found path is then driven hop by hop with the local policy.
 //! Pure: returns the numbers (and the roadmaps for pictures); printing and files

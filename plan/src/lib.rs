@@ -1,6 +1,6 @@
-//! roam's global planner (PAPER.md §4): a probabilistic roadmap whose edges are
+//! roam's global planner (docs/paper.md §8): a probabilistic roadmap whose edges are
 //! judged by the learned critic (eq. 27), followed hop by hop with the local RL
-//! policy; and state-space reduction (PAPER.md §2): NMF of laser scans and POMDP
+//! policy; and state-space reduction (docs/paper.md §4): NMF of laser scans and POMDP
 //! belief-space compression (pruning, eqs. 14–17, the error bound eq. 18, VDC-NMF).
 //!
 //! The learning core (`roam-rl`) is not a dependency of the algorithms here: the

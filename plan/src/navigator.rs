@@ -1,4 +1,4 @@
-//! Following a roadmap path with the local RL planner (PAPER.md §4, query phase):
+//! Following a roadmap path with the local RL planner (docs/paper.md §8, query phase):
 //! "the movement between two neighbouring points on the path is considered as one
 //! local planning". Each hop is one NavEnv episode started with
 //! [`NavEnv::reset_to`] from the robot's current state (pose and velocities kept

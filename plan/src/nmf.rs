@@ -1,5 +1,5 @@
 //! Non-negative matrix factorisation with the Lee–Seung multiplicative update
-//! rules (PAPER.md §2): `V ≈ W·H` with `V` (n × s, non-negative), `W` (n × r),
+//! rules (docs/paper.md §4): `V ≈ W·H` with `V` (n × s, non-negative), `W` (n × r),
 //! `H` (r × s), all entries ≥ 0.
 //!
 //! Used twice: laser-scan reduction (`V`'s columns are scans of `n` beams; a

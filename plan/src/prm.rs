@@ -1,4 +1,4 @@
-//! The probabilistic roadmap of PAPER.md §4 (paper §3.2).
+//! The probabilistic roadmap of docs/paper.md §8 (paper §3.2).
 //!
 //! * **Learning phase** ([`Roadmap::build`]): sample `n` points uniformly in the
 //!   world's free space (a robot disc plus `clearance` must fit), then for every
@@ -36,7 +36,7 @@ pub struct PrmConfig {
     pub samples: usize,
     /// Nearest neighbours each point tries to link. Default: `10`.
     pub k: usize,
-    /// Robot disc radius (m). Default: `0.2` (PAPER.md §1).
+    /// Robot disc radius (m). Default: `0.2` (roam's choice, docs/paper.md §11).
     pub robot_radius: f64,
     /// Free space required around a sample beyond the robot radius (m). Default: `0.1`.
     pub clearance: f64,
@@ -190,7 +190,7 @@ impl Default for ValueLinkageConfig {
 ///
 /// The paper prints `P(q, q') ≤ P_th`, but its own text says "the larger the
 /// action state value … the higher the probability that q to q' is reachable",
-/// so roam links on `≥` (PAPER.md §4).
+/// so roam links on `≥` (docs/paper.md §8, §12).
 ///
 /// Headings are stratified: `φ_i = φ₀ + 2πi/m` with a seeded random `φ₀` per
 /// pair, which has lower variance than `m` independent draws and the same mean.

@@ -1,4 +1,4 @@
-//! Laser-scan reduction compared (PAPER.md §2): NMF features (Lee–Seung,
+//! Laser-scan reduction compared (docs/paper.md §4): NMF features (Lee–Seung,
 //! [`crate::nmf`]) against min-pooling into the same number of bins (the rl
 //! crate's reducer), on scans recorded from NavEnv.
 //!

@@ -1,4 +1,4 @@
-//! Shortest paths on the roadmap (PAPER.md §4, query phase): A* with the
+//! Shortest paths on the roadmap (docs/paper.md §8, query phase): A* with the
 //! Euclidean heuristic, and Dijkstra as the fallback for graphs whose edge costs
 //! are not bounded below by the straight-line distance (where A*'s heuristic
 //! would not be admissible).

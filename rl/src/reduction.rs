@@ -1,4 +1,4 @@
-//! Laser-state reduction (PAPER.md §2, §3.1.1): observations whose first `N`
+//! Laser-state reduction (docs/paper.md §4, the paper's §3.1.1): observations whose first `N`
 //! entries are laser ranges are reduced to `k` entries per scan; the rest of the
 //! observation (goal distance and bearing, velocities) passes through. Min-pooling
 //! keeps the nearest obstacle of each angular sector, which is what collision

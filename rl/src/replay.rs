@@ -1,4 +1,4 @@
-//! Uniform experience replay (PAPER.md §3, DDPG's "experience playback"): a ring
+//! Uniform experience replay (docs/paper.md §5, DDPG's "experience playback"): a ring
 //! buffer over flat `f32` storage, one contiguous array per field, so inserting a
 //! transition copies a few floats and never allocates, and sampling gathers rows
 //! into a preallocated [`Batch`].

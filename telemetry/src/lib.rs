@@ -1,7 +1,7 @@
 //! roam's telemetry and operations plumbing, shared by every role and the
-//! orchestrator (DESIGN.md "Metrics"):
+//! orchestrator (docs/architecture.md):
 //!
-//! - [`metrics`]: the Prometheus metrics of DESIGN.md as one set per role
+//! - [`metrics`]: roam's Prometheus metrics (names in deploy/README.md) as one set per role
 //!   ([`ActorMetrics`], [`LearnerMetrics`], [`InferenceMetrics`], [`SupervisorMetrics`]);
 //! - [`success_rate`]: the paper's sliding 50-episode success-rate window;
 //! - [`server`]: the `/metrics`, `/status`, `/healthz` HTTP server;

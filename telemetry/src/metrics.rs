@@ -1,4 +1,4 @@
-//! The Prometheus metrics of DESIGN.md, grouped into one set per role.
+//! roam's Prometheus metrics (names in deploy/README.md), grouped into one set per role.
 //!
 //! A role process creates a [`Registry`], registers the set(s) it owns
 //! (`ActorMetrics::register(&mut registry)` …), keeps the returned handle (cheap to
@@ -9,7 +9,7 @@
 //! merged through [`crate::aggregate`].
 //!
 //! Counters are registered without the `_total` suffix; prometheus-client appends it
-//! on encoding, so the exposition shows exactly the names of DESIGN.md.
+//! on encoding, so the exposition shows exactly the names listed in deploy/README.md.
 
 use std::sync::{Arc, Mutex};
 

@@ -1,4 +1,4 @@
-//! Discrete POMDPs and belief-space reduction (PAPER.md §2, paper §3.1.1).
+//! Discrete POMDPs and belief-space reduction (docs/paper.md §4, paper §3.1.1).
 //!
 //! * [`Pomdp`] — the flat model: `T(s'|s,a)` (sparse rows), `O(z|s',a)`,
 //!   `R(s,a)`, discount; states carry the factor sizes of a factored model so

@@ -1,5 +1,5 @@
 //! The belief-space reduction study behind `orchestrator experiment pomdp`
-//! (PAPER.md §2, the paper's §3.1.1): on the corridor model ([`super::corridor`])
+//! (docs/paper.md §4, the paper's §3.1.1): on the corridor model ([`super::corridor`])
 //! it measures what each of the paper's reductions buys and what it costs.
 //!
 //! * **Factored model**: numbers stored by the DBN against the flat model.

@@ -1,6 +1,6 @@
 //! A dense multilayer perceptron with explicit forward and backward passes.
 //!
-//! This is the engine the DESIGN's measurements chose over a framework: fixed
+//! This is the engine roam chose over a framework (docs/architecture.md, docs/benchmarks.md): fixed
 //! topology, `f32`, matrix products through the `gemm` crate, every buffer
 //! preallocated (a forward or backward pass at a batch size seen before allocates
 //! nothing).

@@ -1,5 +1,5 @@
 //! Polyak (soft) target update `θ' ← τ·θ + (1−τ)·θ'` — the standard form; the
-//! paper's eq. 22 prints τ on the wrong side (PAPER.md §3).
+//! paper's eq. 22 prints τ on the wrong side (docs/paper.md §12).
 
 use super::Mlp;
 

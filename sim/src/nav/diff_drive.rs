@@ -1,4 +1,4 @@
-//! The differential-drive robot of PAPER.md §1: a disc of radius 0.2 m driven by
+//! The differential-drive robot of docs/paper.md §2: a disc (radius 0.2 m, roam's choice) driven by
 //! target velocities `(v_l', v_a')` (linear, angular) once per control period.
 //!
 //! Within a period of `dt` seconds split into `substeps` equal sub-steps, each
@@ -21,7 +21,7 @@
 
 use super::geometry::{sin_cos, wrap_angle};
 
-/// Robot parameters (defaults: PAPER.md §1 plus roam's choices, see `NavConfig`).
+/// Robot parameters (defaults: roam's choices, the paper gives none, docs/paper.md §11; see `NavConfig`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiffDriveConfig {
     pub radius: f64,

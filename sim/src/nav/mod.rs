@@ -1,4 +1,4 @@
-//! The lidar navigation simulator of PAPER.md §1: geometry and occupancy grids,
+//! The lidar navigation simulator of docs/paper.md §2: geometry and occupancy grids,
 //! ROS maps, the world, the lidar, the differential-drive robot, scenes, the
 //! reward of eq. 19, the [`NavEnv`] environment and an SVG renderer.
 

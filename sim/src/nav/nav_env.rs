@@ -1,4 +1,4 @@
-//! The local-planning MDP of PAPER.md §1 as an [`Env`]: a differential-drive robot
+//! The local-planning MDP of docs/paper.md §2 as an [`Env`]: a differential-drive robot
 //! with a lidar drives to a goal in a scene.
 //!
 //! * **Episode.** `reset` samples a start pose (uniform heading) and a goal, both
@@ -43,9 +43,9 @@ use std::path::PathBuf;
 /// Every parameter of the navigation env. Deserialises from a TOML `[env]`
 /// section; missing keys take the defaults below, unknown keys are errors.
 ///
-/// Defaults: PAPER.md §1 where it gives a value (radius 0.2 m, period 0.1 s,
+/// Defaults: the paper's where it gives a value (docs/paper.md §2, §11:
 /// 6° beams over 360° → 64-D state, reward eq. 19); otherwise roam's choices,
-/// sized for the 8 m × 8 m scenes: a TurtleBot-class lidar (0.12–3.5 m), 0.5 m/s
+/// sized for the 8 m × 8 m scenes: radius 0.2 m, period 0.1 s, a TurtleBot-class lidar (0.12–3.5 m), 0.5 m/s
 /// and 2 rad/s top speeds, 300 steps (30 s, enough for the longest start–goal
 /// distance with detours). Reward: `R_s = 100`, `R_f = −100`, `R_m = −0.1`. With
 /// `R_m = −0.1` a step costs 0.1 per metre still to go, so a typical 3 m episode

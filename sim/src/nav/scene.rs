@@ -1,4 +1,4 @@
-//! Scenes: the worlds of PAPER.md §1 as TOML data files, loaded into a [`World`].
+//! Scenes: the worlds of docs/paper.md §3 as TOML data files, loaded into a [`World`].
 //!
 //! Scenes 1–3 live in `sim/scenes/scene{1,2,3}.toml` and are compiled into the
 //! binary (`include_str!`), so [`Scene::builtin`] needs no files. Any other scene
@@ -124,7 +124,7 @@ enum MovingSpec {
 const MAX_SIDE: f64 = 1000.0;
 
 impl Scene {
-    /// Scene 1, 2 or 3 of PAPER.md §1 (embedded in the binary).
+    /// Scene 1, 2 or 3 (docs/paper.md §3) (embedded in the binary).
     pub fn builtin(n: u32) -> Result<Scene, SimError> {
         let text = match n {
             1 => SCENE1,

@@ -1,4 +1,4 @@
-//! External disturbance acting on the tracking robot (PAPER.md §5, paper §6).
+//! External disturbance acting on the tracking robot (docs/paper.md §9, paper §6).
 //!
 //! Per component `[F_x, F_y, τ]` the disturbance is
 //!

@@ -1,4 +1,4 @@
-//! Planar rigid-body dynamics of the tracking robot (PAPER.md §5, paper eq. 37).
+//! Planar rigid-body dynamics of the tracking robot (docs/paper.md §9, paper eq. 37).
 //!
 //! The standard 3-DOF surge / sway / yaw model (Fossen's horizontal-plane model,
 //! with the rigid-body Coriolis / centripetal terms), written in the body frame

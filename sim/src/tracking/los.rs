@@ -1,4 +1,4 @@
-//! Line-of-sight (LOS) guidance toward the reference (PAPER.md §5, paper §4.3).
+//! Line-of-sight (LOS) guidance toward the reference (docs/paper.md §9, paper §4.3).
 //!
 //! The errors are the reference point minus the robot, expressed in the path
 //! frame at the reference point (x along the reference heading `ψ_ref`, y to its

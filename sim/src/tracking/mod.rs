@@ -1,5 +1,5 @@
 //! The trajectory-tracking simulator and controllers of the paper's §4 and §6
-//! (PAPER.md §5): a planar under-actuated robot (surge, sway, yaw) driven by a
+//! (docs/paper.md §9): a planar under-actuated robot (surge, sway, yaw) driven by a
 //! longitudinal force and a yaw torque under external disturbance, chasing a
 //! reference trajectory with LOS guidance.
 //!

@@ -1,4 +1,4 @@
-//! The tracking reward, paper eqs. 38–40 (PAPER.md §5).
+//! The tracking reward, paper eqs. 38–40 (docs/paper.md §9).
 //!
 //! ```text
 //!   r1 = λ(2e^{−k1|u_e|} − 1) + (2e^{−k2|ψ_e|} − 1) + (2e^{−k3 √(x_e² + y_e²)} − 1)   (38)

@@ -1,4 +1,4 @@
-//! The trajectory-tracking environment of the paper's §4 (PAPER.md §5): the
+//! The trajectory-tracking environment of the paper's §4 (docs/paper.md §9): the
 //! [`dynamics`](super::dynamics) robot under [`disturbance`](super::disturbance)
 //! chases a [`Trajectory`](super::Trajectory) with LOS guidance, as an [`Env`] for TD3.
 //!
