@@ -39,8 +39,11 @@ impl Rules {
         })
     }
 
+    /// `key` is an open subtree or lies anywhere below one (`transport.shm.prefix`
+    /// is below `transport`): the owning crate's serde type checks it.
     pub(crate) fn is_open(&self, key: &KeyPath) -> bool {
-        self.open.iter().any(|o| o == key.as_str())
+        let k = key.as_str();
+        self.open.iter().any(|o| k == o || k.strip_prefix(o.as_str()).is_some_and(|rest| rest.starts_with('.')))
     }
 }
 
@@ -159,6 +162,11 @@ mod tests {
         assert!(e.to_string().contains("`learner.log_every` = \"many\": expected an integer"), "{e}");
         // A number where a float belongs, and any key in an open subtree, pass.
         check(&table("[algo.td3]\ngamma = 1\n[env.nav]\nbeams = 80"), &schema, &root, &rules).unwrap();
+        // So does a key in a table nested below an open subtree (`transport.shm.prefix`
+        // below `transport`), but not one in a sibling whose name starts the same.
+        check(&table("[env.nav.map]\nyaml = \"m.yaml\""), &schema, &root, &rules).unwrap();
+        let e = check(&table("[env.navx]\nbeams = 80"), &schema, &root, &rules).unwrap_err();
+        assert!(matches!(e.problem, Problem::UnknownKey { .. }), "{e}");
         let e = check(&table("[env]\nnav = 3"), &schema, &root, &rules).unwrap_err();
         assert!(e.to_string().contains("expected a table"), "{e}");
         let e = check(&table("[env]\nkindd = 3"), &schema, &root, &rules).unwrap_err();

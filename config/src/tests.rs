@@ -141,3 +141,17 @@ fn service_sections() {
     let c = Config::load(None, &["transport.act=\"shm\"".into()]).unwrap();
     assert_eq!(c.transport.act, Some(roam_proto::transport::TransportKind::Shm));
 }
+
+/// The snapshot `up` writes (with the per-run `transport.shm.prefix`, a key the
+/// embedded default leaves out) loads again: that is what every child reads.
+#[test]
+fn the_resolved_snapshot_with_an_shm_prefix_loads_again() {
+    let mut c = Config::load(None, &["run.seed=7".into()]).unwrap();
+    c.transport.shm.run = "up123".into();
+    c.transport.shm.prefix = Some("up123_".into());
+    let dir = Scratch::new("snapshot");
+    let path = dir.file("config.toml", &c.to_toml().unwrap());
+    let back = Config::load(Some(&path), &[]).unwrap();
+    assert_eq!(back.transport.shm.prefix.as_deref(), Some("up123_"));
+    assert_eq!(back.run.seed, 7);
+}
