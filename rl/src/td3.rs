@@ -139,6 +139,31 @@ fn shard_rows(i: usize, n: usize, b: usize) -> Range<usize> {
     i * b / n..(i + 1) * b / n
 }
 
+/// Runs `f` on every shard in parallel with that shard's rows of a batch of `b`:
+/// the one setup of both data-parallel passes.
+fn par_shards<'s, T: Send>(
+    shards: &'s mut [Shard],
+    b: usize,
+    f: impl Fn(Range<usize>, &mut Shard) -> T + Sync + Send + 's,
+) -> impl ParallelIterator<Item = T> + 's {
+    let n = shards.len();
+    shards.par_iter_mut().enumerate().map(move |(i, sh)| f(shard_rows(i, n, b), sh))
+}
+
+/// Eq. 34's output gradient on a shard's rows, `dq = 2 (q − y) / B` with
+/// `inv_b = 1 / B`; returns the rows' squared error and the sum of their `q`.
+#[inline]
+fn mse_grads(q: &[f32], y: &[f32], inv_b: f32, dq: &mut [f32]) -> (f64, f64) {
+    let (mut sse, mut qsum) = (0.0f64, 0.0f64);
+    for ((d, q), y) in dq.iter_mut().zip(q).zip(y) {
+        let e = q - y;
+        sse += (e * e) as f64;
+        qsum += *q as f64;
+        *d = 2.0 * e * inv_b;
+    }
+    (sse, qsum)
+}
+
 /// Adam on `net` with the shards' summed gradients (`first` plus `grads_of` of each
 /// of `rest`), fused chunk by chunk with the Polyak averaging of `target` when
 /// given; chunked across the current rayon pool.
@@ -281,57 +306,41 @@ impl Td3 {
     fn update_critics_parallel(&mut self, batch: &Batch, polyak: bool) -> (f32, f32) {
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
         clipped_normal(&mut self.rng, self.cfg.policy_noise, self.cfg.noise_clip, &mut self.smooth[..b * a]);
-        let n = self.shards.len();
         let (gamma, smooth) = (self.cfg.gamma, &self.smooth[..]);
         let (actor_t, c1t, c2t) = (&self.actor_target, &self.critic1_target, &self.critic2_target);
         let (c1, c2) = (&self.critic1, &self.critic2);
         let inv_b = 1.0 / b as f32;
-        let (sse1, sse2, qsum) = self
-            .shards
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, sh)| {
-                let r = shard_rows(i, n, b);
-                let m = r.len();
-                let next_obs = &batch.next_obs[r.start * o..r.end * o];
-                // Eq. 35 on this shard's rows.
-                let ta = actor_t.forward_in(&mut sh.actor_target, next_obs, m);
-                for ((na, t), s) in sh.next_a.iter_mut().zip(ta).zip(&smooth[r.start * a..r.end * a]) {
-                    *na = (t + s).clamp(-1.0, 1.0);
-                }
-                concat_rows(next_obs, &sh.next_a, o, a, &mut sh.sa);
-                let q1t = c1t.forward_in(&mut sh.critic1_target, &sh.sa, m);
-                let q2t = c2t.forward_in(&mut sh.critic2_target, &sh.sa, m);
-                // Eq. 33.
-                let twin_min = q1t.iter().zip(q2t).map(|(x, y)| x.min(*y));
-                td_targets(&mut sh.y, &batch.reward[r.clone()], &batch.done[r.clone()], gamma, twin_min);
-                // Eq. 34: each critic's MSE over the whole batch, this shard's share.
-                concat_rows(
-                    &batch.obs[r.start * o..r.end * o],
-                    &batch.action[r.start * a..r.end * a],
-                    o,
-                    a,
-                    &mut sh.sa,
-                );
-                let mut out = (0.0f64, 0.0f64, 0.0f64);
-                let q1 = c1.forward_in(&mut sh.critic1, &sh.sa, m);
-                for ((d, q), y) in sh.dq.iter_mut().zip(q1).zip(&sh.y) {
-                    let e = q - y;
-                    out.0 += (e * e) as f64;
-                    out.2 += *q as f64;
-                    *d = 2.0 * e * inv_b;
-                }
-                c1.backward_in(&mut sh.critic1, &sh.dq);
-                let q2 = c2.forward_in(&mut sh.critic2, &sh.sa, m);
-                for ((d, q), y) in sh.dq.iter_mut().zip(q2).zip(&sh.y) {
-                    let e = q - y;
-                    out.1 += (e * e) as f64;
-                    *d = 2.0 * e * inv_b;
-                }
-                c2.backward_in(&mut sh.critic2, &sh.dq);
-                out
-            })
-            .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
+        let (sse1, sse2, qsum) = par_shards(&mut self.shards, b, |r, sh| {
+            let m = r.len();
+            let next_obs = &batch.next_obs[r.start * o..r.end * o];
+            // Eq. 35 on this shard's rows.
+            let ta = actor_t.forward_in(&mut sh.actor_target, next_obs, m);
+            for ((na, t), s) in sh.next_a.iter_mut().zip(ta).zip(&smooth[r.start * a..r.end * a]) {
+                *na = (t + s).clamp(-1.0, 1.0);
+            }
+            concat_rows(next_obs, &sh.next_a, o, a, &mut sh.sa);
+            let q1t = c1t.forward_in(&mut sh.critic1_target, &sh.sa, m);
+            let q2t = c2t.forward_in(&mut sh.critic2_target, &sh.sa, m);
+            // Eq. 33.
+            let twin_min = q1t.iter().zip(q2t).map(|(x, y)| x.min(*y));
+            td_targets(&mut sh.y, &batch.reward[r.clone()], &batch.done[r.clone()], gamma, twin_min);
+            // Eq. 34: each critic's MSE over the whole batch, this shard's share.
+            concat_rows(
+                &batch.obs[r.start * o..r.end * o],
+                &batch.action[r.start * a..r.end * a],
+                o,
+                a,
+                &mut sh.sa,
+            );
+            let q1 = c1.forward_in(&mut sh.critic1, &sh.sa, m);
+            let (sse1, qsum) = mse_grads(q1, &sh.y, inv_b, &mut sh.dq);
+            c1.backward_in(&mut sh.critic1, &sh.dq);
+            let q2 = c2.forward_in(&mut sh.critic2, &sh.sa, m);
+            let (sse2, _) = mse_grads(q2, &sh.y, inv_b, &mut sh.dq);
+            c2.backward_in(&mut sh.critic2, &sh.dq);
+            (sse1, sse2, qsum)
+        })
+        .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
         // Sum, Adam and (on policy-delay updates) the critics' Polyak averaging —
         // which needs only the stepped critics, so it can run before the actor
         // step — fused chunk by chunk, both critics in one parallel section.
@@ -352,27 +361,21 @@ impl Td3 {
     /// with the actor target's Polyak averaging.
     fn update_actor_parallel(&mut self, batch: &Batch) -> f32 {
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);
-        let n = self.shards.len();
         let (actor, c1) = (&self.actor, &self.critic1);
         let d = -1.0 / b as f32;
-        let qsum = self
-            .shards
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, sh)| {
-                let r = shard_rows(i, n, b);
-                let m = r.len();
-                let obs = &batch.obs[r.start * o..r.end * o];
-                let pi = actor.forward_in(&mut sh.actor, obs, m);
-                concat_rows(obs, pi, o, a, &mut sh.sa);
-                let q: f64 = c1.forward_in(&mut sh.critic1, &sh.sa, m).iter().map(|v| *v as f64).sum();
-                sh.dq.fill(d);
-                let dsa = c1.input_grad_in(&mut sh.critic1, &sh.dq);
-                action_grads(dsa, o, a, &mut sh.grad_a);
-                actor.backward_in(&mut sh.actor, &sh.grad_a);
-                q
-            })
-            .sum::<f64>();
+        let qsum = par_shards(&mut self.shards, b, |r, sh| {
+            let m = r.len();
+            let obs = &batch.obs[r.start * o..r.end * o];
+            let pi = actor.forward_in(&mut sh.actor, obs, m);
+            concat_rows(obs, pi, o, a, &mut sh.sa);
+            let q: f64 = c1.forward_in(&mut sh.critic1, &sh.sa, m).iter().map(|v| *v as f64).sum();
+            sh.dq.fill(d);
+            let dsa = c1.input_grad_in(&mut sh.critic1, &sh.dq);
+            action_grads(dsa, o, a, &mut sh.grad_a);
+            actor.backward_in(&mut sh.actor, &sh.grad_a);
+            q
+        })
+        .sum::<f64>();
         let (first, rest) = self.shards.split_first_mut().expect("parallel update without shards");
         let target = Some((&mut self.actor_target, self.cfg.tau));
         sum_and_step(
