@@ -84,3 +84,19 @@ pub trait Env {
     /// writes the next observation into `obs`.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step;
 }
+
+/// Reseeds an environment's random stream when `reset` is given a seed (the
+/// [`Env::reset`] contract); with `None` the stream continues.
+#[inline]
+pub(crate) fn reseed(rng: &mut rand_chacha::ChaCha8Rng, seed: Option<u64>) {
+    if let Some(seed) = seed {
+        *rng = rand::SeedableRng::seed_from_u64(seed);
+    }
+}
+
+/// One entry of a normalised action as the dynamics read it: clipped to `[-1, 1]`,
+/// NaN read as 0 (a NaN would poison the state for the rest of the episode).
+#[inline]
+pub(crate) fn unit_action(a: f32) -> f64 {
+    if a.is_nan() { 0.0 } else { a.clamp(-1.0, 1.0) as f64 }
+}

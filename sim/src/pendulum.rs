@@ -6,7 +6,7 @@
 //! trajectory to float precision. The time limit (200 steps) is part of the env,
 //! as `gymnasium.make("Pendulum-v1")` wraps it in `TimeLimit`.
 
-use crate::env::{BoxSpace, Env, Outcome, Step};
+use crate::env::{BoxSpace, Env, Outcome, Step, reseed};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -99,9 +99,7 @@ impl Env for Pendulum {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        reseed(&mut self.rng, seed);
         self.theta = self.rng.random_range(-PI..PI);
         self.theta_dot = self.rng.random_range(-1.0..1.0);
         self.steps = 0;

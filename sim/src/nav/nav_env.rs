@@ -32,7 +32,7 @@ use super::render::{SvgOverlay, render_svg};
 use super::reward::{RewardConfig, StepEvent, reward};
 use super::scene::Scene;
 use super::world::World;
-use crate::env::{BoxSpace, Env, Outcome, Step};
+use crate::env::{BoxSpace, Env, Outcome, Step, reseed, unit_action};
 use crate::error::SimError;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -473,9 +473,7 @@ impl Env for NavEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        reseed(&mut self.rng, seed);
         let mut rng = std::mem::replace(&mut self.rng, ChaCha8Rng::seed_from_u64(0));
         let (start, goal) = self.sample_episode(&mut rng).unwrap_or(self.fallback);
         self.rng = rng;
@@ -483,10 +481,7 @@ impl Env for NavEnv {
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
-        let act = |i: usize| {
-            let a = action.get(i).copied().unwrap_or(0.0);
-            if a.is_nan() { 0.0 } else { a.clamp(-1.0, 1.0) as f64 }
-        };
+        let act = |i: usize| unit_action(action.get(i).copied().unwrap_or(0.0));
         self.robot.step(act(0) * self.cfg.max_linear_velocity, act(1) * self.cfg.max_angular_velocity);
         self.steps += 1;
         if self.world.has_moving() {

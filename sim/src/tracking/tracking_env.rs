@@ -34,7 +34,7 @@ use super::error::TrackingError;
 use super::los::guidance;
 use super::reward::ControlWindow;
 use super::trajectory::wrap_angle;
-use crate::env::{BoxSpace, Env, Outcome, Step};
+use crate::env::{BoxSpace, Env, Outcome, Step, reseed, unit_action};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -158,9 +158,7 @@ impl Env for TrackingEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        reseed(&mut self.rng, seed);
         let st = &self.cfg.start;
         let noise = |rng: &mut ChaCha8Rng, a: f64| if a > 0.0 { rng.random_range(-a..=a) } else { 0.0 };
         let along = st.along + noise(&mut self.rng, st.position_noise);
@@ -186,10 +184,7 @@ impl Env for TrackingEnv {
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
-        let a: [f64; 2] = std::array::from_fn(|i| {
-            let x = action[i];
-            if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 }
-        });
+        let a: [f64; 2] = std::array::from_fn(|i| unit_action(action[i]));
         let cfg = &self.cfg;
         let (dist, random) = (&cfg.disturbance, self.random.value);
         self.state = integrate(
