@@ -69,33 +69,17 @@ pub struct PrmReport {
     pub results: Vec<StrategyRow>,
 }
 
+/// One strategy's results as the report writes them: plan's result, flattened,
+/// and its hop success rate.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StrategyRow {
-    pub strategy: String,
-    pub edges: usize,
-    pub pairs_checked: usize,
-    pub queries: usize,
-    pub paths_found: usize,
-    pub mean_path_length: f64,
-    pub hops: usize,
-    pub hop_successes: usize,
+    #[serde(flatten)]
+    pub result: StrategyResult,
     pub hop_success_rate: f64,
-    pub goals_reached: usize,
 }
 
 fn row(s: &StrategyResult) -> StrategyRow {
-    StrategyRow {
-        strategy: s.strategy.to_string(),
-        edges: s.edges,
-        pairs_checked: s.pairs_checked,
-        queries: s.queries,
-        paths_found: s.paths_found,
-        mean_path_length: s.mean_path_length,
-        hops: s.hops,
-        hop_successes: s.hop_successes,
-        hop_success_rate: s.hop_success_rate(),
-        goals_reached: s.goals_reached,
-    }
+    StrategyRow { result: s.clone(), hop_success_rate: s.hop_success_rate() }
 }
 
 pub fn run(e: &PrmExperiment) -> Result<PrmReport> {

@@ -12,7 +12,7 @@ use roam_rl::agent::Agent;
 use roam_sim::tracking::tracking_env::{OBS_DIM, write_observation};
 use roam_sim::tracking::{
     EvalOptions, Evaluation, KanayamaController, KanayamaGains, PdController, PdGains, Reference, RobotState,
-    TrackingConfig, TrackingController, evaluate, to_csv,
+    TrackingConfig, TrackingController, TrackingErrors, evaluate, to_csv,
 };
 use std::path::{Path, PathBuf};
 
@@ -66,19 +66,13 @@ pub struct TrackingExperiment {
     pub eval: EvalOptions,
 }
 
-/// Errors of the three controllers.
+/// Errors of one of the three controllers: sim's summary (flattened, its keys in
+/// its order) and the run's total reward.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ControllerResult {
     pub controller: String,
-    pub rms_position: f64,
-    pub max_position: f64,
-    pub rms_x: f64,
-    pub rms_y: f64,
-    pub max_x: f64,
-    pub max_y: f64,
-    pub radius_error_rms: f64,
-    pub wheel_left_rms: f64,
-    pub wheel_right_rms: f64,
+    #[serde(flatten)]
+    pub errors: TrackingErrors,
     pub total_reward: f64,
 }
 
@@ -95,20 +89,7 @@ pub struct TrackingReport {
 }
 
 fn result(name: &str, e: &Evaluation) -> ControllerResult {
-    let r = &e.errors;
-    ControllerResult {
-        controller: name.to_string(),
-        rms_position: r.rms_position,
-        max_position: r.max_position,
-        rms_x: r.rms_x,
-        rms_y: r.rms_y,
-        max_x: r.max_x,
-        max_y: r.max_y,
-        radius_error_rms: r.radius_error_rms,
-        wheel_left_rms: r.wheel_left_rms,
-        wheel_right_rms: r.wheel_right_rms,
-        total_reward: e.total_reward,
-    }
+    ControllerResult { controller: name.to_string(), errors: e.errors, total_reward: e.total_reward }
 }
 
 /// Writes the figures (Figs. 12–17 of the paper) for the evaluated controllers.
@@ -204,7 +185,12 @@ pub fn format_table(r: &TrackingReport) -> String {
     for c in &r.results {
         s += &format!(
             "{:<10} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>12.4}\n",
-            c.controller, c.rms_position, c.max_position, c.max_x, c.max_y, c.radius_error_rms
+            c.controller,
+            c.errors.rms_position,
+            c.errors.max_position,
+            c.errors.max_x,
+            c.errors.max_y,
+            c.errors.radius_error_rms
         );
     }
     s

@@ -63,8 +63,8 @@ impl PrmExperimentConfig {
     }
 }
 
-/// Results of one strategy.
-#[derive(Debug, Clone, PartialEq)]
+/// Results of one strategy (serialised into the PRM experiment's report).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StrategyResult {
     pub strategy: &'static str,
     /// Directed edges of the roadmap (a straight-line link counts twice).

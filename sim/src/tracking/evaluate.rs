@@ -76,8 +76,10 @@ pub struct TrackingSample {
     pub reward: f64,
 }
 
-/// Error summary over the samples after the convergence time.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// Error summary over the samples after the convergence time. Serialises as the
+/// tracking experiment's per-controller summary, which leaves out the fields
+/// marked `skip_serializing`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct TrackingErrors {
     /// RMS and max of `‖p_ref − p‖` \[m\].
     pub rms_position: f64,
@@ -89,12 +91,15 @@ pub struct TrackingErrors {
     pub max_y: f64,
     /// RMS, max and mean (signed) of the path error \[m\]; the radius error on a circle.
     pub radius_error_rms: f64,
+    #[serde(skip_serializing)]
     pub radius_error_max: f64,
+    #[serde(skip_serializing)]
     pub radius_error_mean: f64,
     /// RMS wheel speed errors \[rad/s\].
     pub wheel_left_rms: f64,
     pub wheel_right_rms: f64,
     /// Number of samples summarised.
+    #[serde(skip_serializing)]
     pub samples: usize,
 }
 
