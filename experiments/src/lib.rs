@@ -140,14 +140,16 @@ pub struct TableOptions {
 
 impl Default for PomdpOptions {
     fn default() -> Self {
+        // The study's own defaults, so that they have one home.
+        let s = roam_plan::pomdp::study::StudyConfig::default();
         Self {
-            length: 16,
-            ranks: vec![2, 4, 8, 12, 16],
-            plans: 10,
-            plan_depth: 3,
-            steps: 40,
-            nmf_iters: 2000,
-            seed: 0,
+            length: s.length,
+            ranks: s.ranks,
+            plans: s.plans,
+            plan_depth: s.plan_depth,
+            steps: s.steps,
+            nmf_iters: s.nmf_iters,
+            seed: s.seed,
             out: None,
             json: false,
         }
@@ -206,6 +208,32 @@ pub(crate) fn write_file(path: &std::path::Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Loads the train config at `path` with `sets` (the experiment's own keys), then
+/// `run.steps` when given, then the user's `--set` overrides, in that order.
+fn load_train_config(
+    path: &std::path::Path,
+    mut sets: Vec<String>,
+    steps: Option<u64>,
+    user: Vec<String>,
+) -> Result<Config> {
+    if let Some(s) = steps {
+        sets.push(format!("run.steps={s}"));
+    }
+    sets.extend(user);
+    Ok(Config::load(Some(path), &sets)?)
+}
+
+/// Prints an experiment's summary on stdout: `report` as one line of JSON with
+/// `json`, else what `print_table` prints.
+fn print_summary<T: serde::Serialize>(json: bool, report: &T, print_table: impl FnOnce(&T)) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(report)?);
+    } else {
+        print_table(report);
+    }
+    Ok(())
+}
+
 /// Runs `experiment`, writes its outputs and prints its summary on stdout (JSON
 /// with `json`, else a table).
 pub fn run(experiment: Experiment) -> Result<()> {
@@ -222,12 +250,7 @@ pub fn run(experiment: Experiment) -> Result<()> {
 
 fn run_tracking(a: TrackingOptions) -> Result<()> {
     let path = table::spec_path("tracking", a.config.as_deref());
-    let mut sets = vec![format!("run.seed={}", a.seed)];
-    if let Some(s) = a.steps {
-        sets.push(format!("run.steps={s}"));
-    }
-    sets.extend(a.set);
-    let config = Config::load(Some(&path), &sets)?;
+    let config = load_train_config(&path, vec![format!("run.seed={}", a.seed)], a.steps, a.set)?;
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/tracking-seed{}", a.seed)));
     let exp = tracking::TrackingExperiment {
         config,
@@ -239,12 +262,7 @@ fn run_tracking(a: TrackingOptions) -> Result<()> {
         },
     };
     let report = tracking::run(&exp)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", tracking::format_table(&report));
-    }
-    Ok(())
+    print_summary(a.json, &report, |r| print!("{}", tracking::format_table(r)))
 }
 
 fn run_table(name: &str, a: TableOptions) -> Result<()> {
@@ -253,12 +271,7 @@ fn run_table(name: &str, a: TableOptions) -> Result<()> {
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/{name}-seed{}", a.seed.unwrap_or(0))));
     let ov = table::TableOverrides { episodes: a.episodes, seed: a.seed, set: a.set };
     let report = table::run(&path, &spec, &ov, &out)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", table::format_table(&report));
-    }
-    Ok(())
+    print_summary(a.json, &report, |r| print!("{}", table::format_table(r)))
 }
 
 fn run_nmf(a: NmfOptions) -> Result<()> {
@@ -273,15 +286,12 @@ fn run_nmf(a: NmfOptions) -> Result<()> {
         out: a.out.unwrap_or_else(|| PathBuf::from(format!("runs/nmf-scene{}", a.scene))),
     };
     let rows = nmf::run(&e)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&rows)?);
-    } else {
+    print_summary(a.json, &rows, |rows| {
         println!("features  NMF error  min-pool error  (scene {}, {} beams)", e.scene, e.beams);
-        for r in &rows {
+        for r in rows {
             println!("{:>8}  {:>9.4}  {:>14.4}", r.features, r.nmf_error, r.min_pool_error);
         }
-    }
-    Ok(())
+    })
 }
 
 fn run_pomdp(a: PomdpOptions) -> Result<()> {
@@ -298,12 +308,7 @@ fn run_pomdp(a: PomdpOptions) -> Result<()> {
         out: a.out.unwrap_or_else(|| PathBuf::from(format!("runs/pomdp-seed{}", a.seed))),
     };
     let study = pomdp::run(&e)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&study)?);
-    } else {
-        print!("{}", pomdp::format_summary(&study));
-    }
-    Ok(())
+    print_summary(a.json, &study, |s| print!("{}", pomdp::format_summary(s)))
 }
 
 fn run_prm(a: PrmOptions) -> Result<()> {
@@ -312,31 +317,24 @@ fn run_prm(a: PrmOptions) -> Result<()> {
     let prm = roam_plan::experiment::PrmExperimentConfig::from_toml_str(&text)
         .map_err(|e| anyhow::anyhow!("{}: {e}", spec.display()))?;
     let train = a.train_config.unwrap_or_else(|| std::path::Path::new(CONFIG_DIR).join("nav_scene1.toml"));
-    let mut sets = vec![format!("env.scene={}", a.scene), format!("run.seed={}", a.seed)];
-    if let Some(s) = a.steps {
-        sets.push(format!("run.steps={s}"));
-    }
-    sets.extend(a.set);
-    let config = Config::load(Some(&train), &sets)?;
+    let sets = vec![format!("env.scene={}", a.scene), format!("run.seed={}", a.seed)];
+    let config = load_train_config(&train, sets, a.steps, a.set)?;
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/prm-scene{}-seed{}", a.scene, a.seed)));
     let r = prm::run(&prm::PrmExperiment { config, checkpoint: a.checkpoint, prm, out })?;
-    if a.json {
-        println!("{}", serde_json::to_string(&r)?);
-    } else {
+    print_summary(a.json, &r, |r| {
         println!("PRM on scene {} with {}", r.scene, r.checkpoint);
         for s in &r.results {
             println!(
                 "{:<14} edges {:>5}  paths {}/{}  hops {}/{} ({:.0}%)  goals {}",
-                s.strategy,
-                s.edges,
-                s.paths_found,
-                s.queries,
-                s.hop_successes,
-                s.hops,
+                s.result.strategy,
+                s.result.edges,
+                s.result.paths_found,
+                s.result.queries,
+                s.result.hop_successes,
+                s.result.hops,
                 100.0 * s.hop_success_rate,
-                s.goals_reached
+                s.result.goals_reached
             );
         }
-    }
-    Ok(())
+    })
 }
