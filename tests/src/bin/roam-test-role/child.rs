@@ -59,18 +59,6 @@ pub fn run(args: ChildArgs) -> anyhow::Result<()> {
         let _ =
             writeln!(std::io::stderr(), "{}: serving /healthz and /metrics on port {}", args.name, args.port);
         let mut term = signal(SignalKind::terminate())?;
-        let crash = async {
-            match b.crash_after {
-                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
-                None => std::future::pending().await,
-            }
-        };
-        let finish = async {
-            match b.exit_after {
-                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
-                None => std::future::pending().await,
-            }
-        };
         let work = async {
             // Some "env steps" so the metrics move.
             loop {
@@ -80,13 +68,13 @@ pub fn run(args: ChildArgs) -> anyhow::Result<()> {
         };
         tokio::select! {
             _ = term.recv() => {}
-            _ = crash => {
+            _ = sleep_or_never(b.crash_after) => {
                 // Not eprintln!: with the supervisor gone, stderr may be a broken pipe.
                 let _ = writeln!(std::io::stderr(), "{}: crashing as asked", args.name);
                 std::process::exit(3);
             }
             _ = work => {}
-            _ = finish => {
+            _ = sleep_or_never(b.exit_after) => {
                 stop_server.cancel();
                 server.await??;
                 return Ok(());
@@ -97,16 +85,30 @@ pub fn run(args: ChildArgs) -> anyhow::Result<()> {
             std::future::pending::<()>().await;
         }
         if let Some(path) = &b.stop_log {
-            let mut f = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(path)
-                .with_context(|| format!("opening the stop log {}", path.display()))?;
-            // One write with O_APPEND: lines of concurrent children never interleave.
-            f.write_all(format!("{}\n", args.name).as_bytes())?;
+            append_stop_log(path, &args.name)?;
         }
         stop_server.cancel();
         server.await??;
         Ok(())
     })
+}
+
+/// Sleeps `seconds` when given, else never returns (a behaviour not asked for).
+async fn sleep_or_never(seconds: Option<f64>) {
+    match seconds {
+        Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Appends `name` and a newline to the stop log at `path`.
+fn append_stop_log(path: &std::path::Path, name: &str) -> anyhow::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening the stop log {}", path.display()))?;
+    // One write with O_APPEND: lines of concurrent children never interleave.
+    f.write_all(format!("{}\n", name).as_bytes())?;
+    Ok(())
 }
