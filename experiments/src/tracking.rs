@@ -220,4 +220,28 @@ mod tests {
             env.step(&a, &mut obs);
         }
     }
+
+    /// summary.json keeps its per-controller keys, in their order, now that the
+    /// errors are sim's struct flattened.
+    #[test]
+    fn controller_result_keys_are_the_summarys() {
+        let r = ControllerResult { controller: "pd".into(), errors: TrackingErrors::default(), total_reward: 1.0 };
+        let text = serde_json::to_string(&r).unwrap();
+        let want = [
+            "controller",
+            "rms_position",
+            "max_position",
+            "rms_x",
+            "rms_y",
+            "max_x",
+            "max_y",
+            "radius_error_rms",
+            "wheel_left_rms",
+            "wheel_right_rms",
+            "total_reward",
+        ];
+        let at: Vec<usize> = want.iter().map(|k| text.find(&format!("\"{k}\":")).expect(k)).collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{text}");
+        assert_eq!(text.matches("\":").count(), want.len(), "{text}");
+    }
 }
