@@ -90,8 +90,8 @@ pub fn compare_reductions(
     for j in 0..test.ncols() {
         let col = test.column(j);
         let v = col.as_slice();
-        let rec = f.model.reconstruct(&f.model.transform(&v, 200));
-        let pool = min_pool_reconstruct(&v, features);
+        let rec = f.model.reconstruct(&f.model.transform(v, 200));
+        let pool = min_pool_reconstruct(v, features);
         for i in 0..v.len() {
             nmf2 += (rec[i] - v[i]).powi(2);
             pool2 += (pool[i] - v[i]).powi(2);

@@ -1,5 +1,5 @@
-//! An agent from its configuration: the one place that turns `[algo]` + `[network]`
-//! + the (reduced) observation and action sizes + a seed into the `Box<dyn Agent>`
+//! An agent from its configuration: the one place that turns `[algo]`, `[network]`,
+//! the (reduced) observation and action sizes and a seed into the `Box<dyn Agent>`
 //! of TD3, DDPG or Double DQN. `orchestrator train`, the learner and inference roles
 //! and the experiments all build through here, so they agree on the network shape.
 
