@@ -7,25 +7,17 @@ use roam_rl::td3::Td3Config;
 use std::path::PathBuf;
 
 /// A scratch directory for config files, removed on drop.
-struct Scratch(PathBuf);
+struct Scratch(roam_tests::TempDir);
 
 impl Scratch {
     fn new(tag: &str) -> Self {
-        let d = std::env::temp_dir().join(format!("roam-cfg-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        Scratch(d)
+        Scratch(roam_tests::tempdir(&format!("cfg-{tag}")))
     }
 
     fn file(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.0.join(name);
+        let p = self.0.path().join(name);
         std::fs::write(&p, text).unwrap();
         p
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 

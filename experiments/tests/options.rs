@@ -4,13 +4,7 @@
 //! end-to-end runs are in `orchestrator/tests/experiments.rs`.
 
 use roam_experiments::{Experiment, NmfOptions, PomdpOptions, run};
-use std::path::PathBuf;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-exp-options-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use roam_tests::scratch as tmp;
 
 #[test]
 fn nmf_runs_from_its_options() {
@@ -20,21 +14,20 @@ fn nmf_runs_from_its_options() {
         train_scans: 40,
         test_scans: 10,
         iters: 20,
-        out: Some(out.clone()),
+        out: Some(out.to_path_buf()),
         ..Default::default()
     };
     run(Experiment::Nmf(options)).unwrap();
     let csv = std::fs::read_to_string(out.join("nmf.csv")).unwrap();
     assert_eq!(csv.lines().count(), 2, "header + one feature count:\n{csv}");
     assert!(out.join("nmf.svg").is_file());
-    std::fs::remove_dir_all(&out).unwrap();
 }
 
 #[test]
 fn a_bad_option_is_named() {
     let out = tmp("pomdp");
     let e =
-        run(Experiment::Pomdp(PomdpOptions { plan_depth: 7, out: Some(out.clone()), ..Default::default() }))
+        run(Experiment::Pomdp(PomdpOptions { plan_depth: 7, out: Some(out.to_path_buf()), ..Default::default() }))
             .unwrap_err()
             .to_string();
     assert!(e.contains("plan_depth") && e.contains("1..=4"), "{e}");

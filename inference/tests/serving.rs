@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use roam_inference::batcher::Batcher;
 use roam_inference::hot_swap::ActiveSlot;
 use roam_inference::{
-    InferenceConfig, InferenceStats, InferenceTransport, LinearPolicy, Policies, Policy, run,
+    InferenceConfig, InferenceError, InferenceStats, InferenceTransport, LinearPolicy, Policies, Policy, run,
 };
 use roam_proto::transport::grpc::{self, GrpcActionClient};
 use roam_proto::transport::{
@@ -50,6 +50,18 @@ fn limits() -> Limits {
     let mut l = Limits::new(OD, AD);
     l.weight_floats = AD * OD + AD;
     l
+}
+
+/// `run` on a thread of its own until `stop` is cancelled; join it for `run`'s result.
+fn serve(
+    cfg: &InferenceConfig,
+    policies: Policies,
+    transport: InferenceTransport,
+    stats: &Arc<InferenceStats>,
+    stop: &CancellationToken,
+) -> std::thread::JoinHandle<Result<(), InferenceError>> {
+    let (cfg, stats, stop) = (cfg.clone(), stats.clone(), stop.clone());
+    std::thread::spawn(move || run(&cfg, policies, transport, stats, stop))
 }
 
 /// A scripted endpoint: every request is queued before the batcher looks.
@@ -151,19 +163,13 @@ fn hot_swap_mid_stream_never_mixes_or_drops_a_batch() {
     let (ep, conn) = inproc::inference_link(limits(), counters.clone());
     let (mut wpub, wsrc) = inproc::weights_link(limits(), counters.clone());
     let stop = CancellationToken::new();
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let cfg = InferenceConfig { max_wait_us: 200, ..Default::default() };
-            run(
-                &cfg,
-                policies(),
-                InferenceTransport { obs: Box::new(ep), weights: Some(Box::new(wsrc)) },
-                stats,
-                stop,
-            )
-        })
-    };
+    let server = serve(
+        &InferenceConfig { max_wait_us: 200, ..Default::default() },
+        policies(),
+        InferenceTransport { obs: Box::new(ep), weights: Some(Box::new(wsrc)) },
+        &stats,
+        &stop,
+    );
     const LAST: u64 = 40;
     let publisher = std::thread::spawn(move || {
         for v in 1..=LAST {
@@ -226,18 +232,13 @@ fn wrong_length_weights_keep_the_old_version_serving() {
     l.weight_floats = 0; // let the bad set through the transport so the policy refuses it
     let (mut wpub, wsrc) = inproc::weights_link(l, counters.clone());
     let stop = CancellationToken::new();
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::spawn(move || {
-            run(
-                &InferenceConfig::default(),
-                policies(),
-                InferenceTransport { obs: Box::new(ep), weights: Some(Box::new(wsrc)) },
-                stats,
-                stop,
-            )
-        })
-    };
+    let server = serve(
+        &InferenceConfig::default(),
+        policies(),
+        InferenceTransport { obs: Box::new(ep), weights: Some(Box::new(wsrc)) },
+        &stats,
+        &stop,
+    );
     wpub.publish(1, &[1.0; 3]).unwrap();
     let mut c = conn.client(0);
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -260,18 +261,13 @@ fn rejected_observations_are_counted_in_the_stats() {
     let stats = Arc::new(InferenceStats::new(counters.clone()));
     let (ep, conn) = inproc::inference_link(limits(), counters.clone());
     let stop = CancellationToken::new();
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::spawn(move || {
-            run(
-                &InferenceConfig::default(),
-                policies(),
-                InferenceTransport { obs: Box::new(ep), weights: None },
-                stats,
-                stop,
-            )
-        })
-    };
+    let server = serve(
+        &InferenceConfig::default(),
+        policies(),
+        InferenceTransport { obs: Box::new(ep), weights: None },
+        &stats,
+        &stop,
+    );
     let mut c = conn.client(0);
     let err = c.act(&[1.0, f32::NAN, 0.0], 1, &mut [0.0; AD]).unwrap_err();
     assert!(matches!(err, TransportError::Rejected(ref r) if r.reason == RejectReason::NonFinite), "{err}");
@@ -310,10 +306,7 @@ fn serve_from_config(kind: TransportKind, tag: &str) {
         _ => (Box::new(cfg.shm_links(limits()).weights_publisher().unwrap()), None),
     };
     let (transport, addr) = InferenceTransport::connect(&cfg, limits(), counters.clone(), &stop).unwrap();
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::spawn(move || run(&InferenceConfig::default(), policies(), transport, stats, stop))
-    };
+    let server = serve(&InferenceConfig::default(), policies(), transport, &stats, &stop);
     let mut client: Box<dyn ActionClient> = match kind {
         TransportKind::Grpc => Box::new(
             GrpcActionClient::connect(&addr.unwrap().to_string(), 0, Duration::from_secs(10), None).unwrap(),
@@ -367,19 +360,13 @@ fn stats_feed_the_roles_prometheus_metrics() {
     let stats = Arc::new(InferenceStats::with_metrics(counters.clone(), metrics.clone()));
     let (ep, conn) = inproc::inference_link(limits(), counters.clone());
     let stop = CancellationToken::new();
-    let server = {
-        let (stats, stop) = (stats.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let p = Policies { version: 3, ..policies() };
-            run(
-                &InferenceConfig::default(),
-                p,
-                InferenceTransport { obs: Box::new(ep), weights: None },
-                stats,
-                stop,
-            )
-        })
-    };
+    let server = serve(
+        &InferenceConfig::default(),
+        Policies { version: 3, ..policies() },
+        InferenceTransport { obs: Box::new(ep), weights: None },
+        &stats,
+        &stop,
+    );
     let mut c = conn.client(0);
     for _ in 0..5 {
         c.act(&[1.0, 2.0, 3.0], 1, &mut [0.0; AD]).unwrap();

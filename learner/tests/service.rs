@@ -31,6 +31,7 @@ use roam_rl::td3::{Td3, Td3Config};
 use roam_run::{ActionMapping, CheckpointMeta, ReplayMeta, RunDir};
 use roam_sim::{Env, NavConfig, NavEnv};
 use roam_telemetry::{ActorMetrics, InferenceMetrics, LearnerMetrics, Registry};
+use roam_tests::scratch;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Algo {
@@ -228,8 +229,7 @@ fn check_off_grid_and_epsilon(run: &Run) {
 
 /// Trains, checks the run directory, resumes, checks the continuation.
 fn train_checkpoint_and_resume(algo: Algo) {
-    let dir = std::env::temp_dir().join(format!("roam-learner-svc-{}-{}", algo.name(), std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch(&format!("learner-svc-{}", algo.name()));
     let run = service_run(algo, &dir, 1500, None);
     let r = &run.report;
     assert!(r.finished, "{r:?}");
@@ -266,7 +266,6 @@ fn train_checkpoint_and_resume(algo: Algo) {
     assert!(off <= 110.0, "{} updates, expected ~{expected}: {r2:?}", r2.updates);
     let rogue = if algo == Algo::Ddqn { 1 } else { 0 };
     assert_eq!(run2.counters.get(RejectReason::OffGrid), rogue);
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The first run's files: `latest`, the checkpoint and its metadata, the replay
@@ -347,13 +346,28 @@ fn with_action(mut b: pb::TransitionBatch, action: &[f32]) -> pb::TransitionBatc
     b
 }
 
+/// Runs a hand-fed learner until it has taken `steps` transitions (it stops by
+/// itself; `min_size` out of reach, so no update runs) and returns its report.
+fn run_to(
+    algo: Algo,
+    dir: &Path,
+    (od, ad): (usize, usize),
+    steps: u64,
+    lt: LearnerTransport,
+    lm: &LearnerMetrics,
+) -> LearnerReport {
+    let mut p = params(dir, steps, None);
+    p.rate.min_size = 1000;
+    let r = roam_learner::run(&p, algo.agent(od, ad), lt, lm.clone(), CancellationToken::new()).unwrap();
+    assert!(r.finished, "{algo:?} stops by itself at {steps} steps: {r:?}");
+    r
+}
+
 /// Malformed batches (the transport's checks) are rejected for every algorithm.
 #[test]
 fn bad_batches_never_reach_the_replay() {
     for algo in [Algo::Td3, Algo::Ddpg, Algo::Ddqn] {
-        let dir =
-            std::env::temp_dir().join(format!("roam-learner-bad-{}-{}", algo.name(), std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = scratch(&format!("learner-bad-{}", algo.name()));
         let (od, ad) = (4, 2);
         let (fed, lt) = common::hand_fed(od, ad);
         let (mut sink, counters, lm, reg) = (fed.sink, fed.counters, fed.metrics, fed.registry);
@@ -372,10 +386,7 @@ fn bad_batches_never_reach_the_replay() {
         }
         sink.push(&good(5, 4)).unwrap();
         // Steps = 5: the learner stops by itself after the one good batch.
-        let mut p = params(&dir, 5, None);
-        p.rate.min_size = 1000;
-        let r = roam_learner::run(&p, algo.agent(od, ad), lt, lm.clone(), CancellationToken::new()).unwrap();
-        assert!(r.finished);
+        let r = run_to(algo, &dir, (od, ad), 5, lt, &lm);
         assert_eq!((r.env_steps, r.replay_size, r.updates), (5, 5, 0), "{algo:?} {r:?}");
         assert_eq!(lm.replay_size.get(), 5);
         assert_eq!(counters.total(), 4);
@@ -387,7 +398,6 @@ fn bad_batches_never_reach_the_replay() {
                 "{text}"
             );
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 
@@ -396,9 +406,7 @@ fn bad_batches_never_reach_the_replay() {
 #[test]
 fn off_grid_batches_never_reach_the_ddqn_replay() {
     for algo in [Algo::Td3, Algo::Ddpg, Algo::Ddqn] {
-        let dir =
-            std::env::temp_dir().join(format!("roam-learner-grid-{}-{}", algo.name(), std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = scratch(&format!("learner-grid-{}", algo.name()));
         let (od, ad) = (4, 2);
         let (fed, lt) = common::hand_fed(od, ad);
         let (mut sink, counters, lm, reg) = (fed.sink, fed.counters, fed.metrics, fed.registry);
@@ -416,10 +424,7 @@ fn off_grid_batches_never_reach_the_ddqn_replay() {
         }
         sink.push(&with_action(batch(od, ad, 5, 3), &[0.0, -1.0])).unwrap();
         let steps = if algo == Algo::Ddqn { 5 } else { 15 };
-        let mut p = params(&dir, steps, None);
-        p.rate.min_size = 1000;
-        let r = roam_learner::run(&p, algo.agent(od, ad), lt, lm.clone(), CancellationToken::new()).unwrap();
-        assert!(r.finished);
+        let r = run_to(algo, &dir, (od, ad), steps, lt, &lm);
         assert_eq!((r.env_steps, r.replay_size, r.updates), (steps, steps as usize, 0), "{algo:?} {r:?}");
         let rejected = if algo == Algo::Ddqn { 3 } else { 0 };
         assert_eq!(counters.get(RejectReason::OffGrid), rejected);
@@ -429,7 +434,6 @@ fn off_grid_batches_never_reach_the_ddqn_replay() {
             let text = roam_telemetry::metrics::encode_registry(&reg);
             assert!(text.contains("roam_rejected_messages_total{reason=\"off_grid\"} 3"), "{text}");
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 
@@ -460,8 +464,7 @@ impl FedRun {
 
 #[test]
 fn a_killed_learner_resumes_with_its_periodic_replay() {
-    let dir = std::env::temp_dir().join(format!("roam-learner-periodic-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch("learner-periodic");
     let (od, ad) = (4, 2);
     let replay_file = dir.join("checkpoints/replay.safetensors");
     let mut p = params(&dir, 3000, None);
@@ -504,5 +507,4 @@ fn a_killed_learner_resumes_with_its_periodic_replay() {
     assert!(r2.finished && r2.env_steps == 3500, "{r2:?}");
     assert_eq!(r2.replay_size as u64, saved_len + 500, "{r2:?}");
     assert!(r2.updates > r1.updates, "{r1:?} then {r2:?}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

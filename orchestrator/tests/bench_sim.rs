@@ -1,10 +1,6 @@
 //! `orchestrator bench sim` as a user runs it: the JSON last line and bad input.
 
-use std::process::Command;
-
-fn orchestrator(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_orchestrator")).args(args).env_remove("RUST_BACKTRACE").output().unwrap()
-}
+use roam_tests::{assert_fails_with, last_json, orchestrator};
 
 #[test]
 fn json_last_line_has_the_figures() {
@@ -12,26 +8,21 @@ fn json_last_line_has_the_figures() {
         let mut args = vec!["bench", "sim", "--scene", "1", "--beams", "20", "--seconds", "0.2", "--json"];
         args.extend_from_slice(extra);
         let out = orchestrator(&args);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        let stdout = String::from_utf8(out.stdout).unwrap();
-        let last = stdout.lines().last().unwrap();
-        let v: serde_json::Value = serde_json::from_str(last).unwrap();
+        let first = String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string();
+        let v = last_json("bench sim", out);
         assert!(v["steps_per_sec"].as_f64().unwrap() > 0.0);
         assert_eq!(v["beams"], 20);
         assert_eq!(v["scene"], 1);
         assert_eq!(v["envs"], if extra.is_empty() { 1 } else { 4 });
         assert_eq!(v["obs_dim"], 24);
-        assert!(stdout.lines().next().unwrap().contains("steps/s"));
+        assert!(first.contains("steps/s"), "{first}");
     }
 }
 
 #[test]
 fn ros_map_world_runs() {
     let map = concat!(env!("CARGO_MANIFEST_DIR"), "/../sim/tests/data/map.yaml");
-    let out = orchestrator(&["bench", "sim", "--map", map, "--seconds", "0.2", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let v = last_json("bench sim --map", orchestrator(&["bench", "sim", "--map", map, "--seconds", "0.2", "--json"]));
     assert!(v["scene"].is_null() && v["map"].as_str().unwrap().ends_with("map.yaml"));
 }
 
@@ -43,9 +34,6 @@ fn bad_input_is_an_error_naming_the_value() {
         (&["bench", "sim", "--envs", "0"][..], "--envs"),
         (&["bench", "sim", "--map", "/nonexistent/map.yaml"][..], "/nonexistent/map.yaml"),
     ] {
-        let out = orchestrator(args);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(want), "{args:?}: {err}");
+        assert_fails_with(&orchestrator(args), want);
     }
 }

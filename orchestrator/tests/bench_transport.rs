@@ -1,21 +1,10 @@
 //! `orchestrator bench transport` as a user runs it: the JSON last line and bad input.
 
-use std::process::Command;
+use roam_tests::{assert_fails_with, last_json, orchestrator_command};
 
+/// `orchestrator <args>` with warnings only on stderr (the bench logs each phase).
 fn orchestrator(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_orchestrator"))
-        .args(args)
-        .env_remove("RUST_BACKTRACE")
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap()
-}
-
-/// The JSON object on the last stdout line of a successful run.
-fn last_json(what: &str, out: std::process::Output) -> serde_json::Value {
-    assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    serde_json::from_str(stdout.lines().last().unwrap()).unwrap()
+    orchestrator_command().args(args).env("RUST_LOG", "warn").output().unwrap()
 }
 
 #[test]
@@ -98,22 +87,14 @@ fn grpc_with_a_token() {
 
 #[test]
 fn bad_arguments_are_named() {
-    let out = orchestrator(&["bench", "transport", "--seconds", "0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds 0 is not in (0, 600]"));
-    let out = orchestrator(&["bench", "transport", "--batch", "1000"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--batch 1000 is not in 1..=256"));
-    let out = orchestrator(&["bench", "transport", "--transport", "pigeon"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not one of grpc, shm, inproc"));
-    let out = orchestrator(&["bench", "transport", "--policy", "cnn"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear, mlp"));
-    let out = orchestrator(&["bench", "transport", "--clients", "0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--clients 0 is not in 1..=64"));
-    let out = orchestrator(&["bench", "transport", "--hidden", "64,0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("every width must be >= 1"));
+    for (args, want) in [
+        (&["--seconds", "0"][..], "--seconds 0 is not in (0, 600]"),
+        (&["--batch", "1000"][..], "--batch 1000 is not in 1..=256"),
+        (&["--transport", "pigeon"][..], "not one of grpc, shm, inproc"),
+        (&["--policy", "cnn"][..], "allowed values are linear, mlp"),
+        (&["--clients", "0"][..], "--clients 0 is not in 1..=64"),
+        (&["--hidden", "64,0"][..], "every width must be >= 1"),
+    ] {
+        assert_fails_with(&orchestrator(&[&["bench", "transport"][..], args].concat()), want);
+    }
 }

@@ -4,13 +4,8 @@
 use clap::Parser;
 use roam_experiments as experiments;
 use roam_orchestrator::cli::{Cli, Command};
-use std::path::{Path, PathBuf};
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use roam_tests::scratch as tmp;
+use std::path::Path;
 
 fn run(args: &[&str]) {
     let cli = Cli::try_parse_from(args).unwrap();
@@ -71,7 +66,6 @@ fn tracking_experiment_runs_end_to_end() {
         assert_svg(&out.join(format!("{f}.svg")));
     }
     assert!(out.join("train/episodes.csv").exists() || out.join("train/eval.csv").exists());
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 fn table_runs(name: &str, variants: usize) {
@@ -94,7 +88,6 @@ fn table_runs(name: &str, variants: usize) {
         assert!(f[1].parse::<u64>().is_ok() && f[3].parse::<f64>().is_ok(), "{l}");
     }
     assert_svg(&out.join("success.svg"));
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -127,7 +120,6 @@ fn a_bad_spec_names_the_file_and_key() {
     std::fs::write(&p, "title = \"x\"\nbase = \"b.toml\"\nepisode = 3\n").unwrap();
     let e = format!("{:#}", experiments::table::TableSpec::load(&p).unwrap_err());
     assert!(e.contains("t.toml") && e.contains("episode"), "{e}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -156,7 +148,6 @@ fn nmf_experiment_runs_end_to_end() {
         assert!(f[1] > 0.0 && f[1] < 1.0 && f[2] > 0.0 && f[2] < 1.0, "{l}");
     }
     assert_svg(&out.join("nmf.svg"));
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -182,7 +173,6 @@ fn pomdp_experiment_runs_end_to_end() {
     let Command::Experiment(a) = cli.command else { unreachable!() };
     let e = experiments::run(a.into_experiment()).unwrap_err().to_string();
     assert!(e.contains("plan_depth") && e.contains("1..=4"), "{e}");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -200,5 +190,4 @@ fn prm_experiment_runs_end_to_end() {
         assert!(x["hop_successes"].as_u64() <= x["hops"].as_u64(), "{x}");
         assert!(x["queries"].as_u64() == Some(20), "{x}");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }

@@ -63,8 +63,7 @@ fn latest(dir: &Path) -> String {
 fn a_checkpoint_write_killed_before_its_rename_resumes_the_previous_version() {
     let pid = std::process::id();
     let base = 20000 + (pid % 20000) as u16 + 40;
-    let dir = std::env::temp_dir().join(format!("roam-failpoint-{pid}"));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = roam_tests::scratch("failpoint");
     let addr = format!("127.0.0.1:{}", base + 1);
     let sets: Vec<String> = vec![
         "env.scene=1".into(),
@@ -98,5 +97,4 @@ fn a_checkpoint_write_killed_before_its_rename_resumes_the_previous_version() {
     assert_eq!(latest(&dir), "2.safetensors");
     let files = checkpoint_files(&dir);
     assert!(files.iter().all(|f| !roam_run::is_temp_file(f)), "no temp file left: {files:?}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -101,8 +101,7 @@ fn ddqn_roles_over_grpc_finish_and_resume() {
 fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16, resume: [&str; 2]) {
     let pid = std::process::id();
     let base = 20000 + (pid % 20000) as u16 + port_offset;
-    let dir = std::env::temp_dir().join(format!("roam-roles-{name}-{pid}"));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = roam_tests::scratch(&format!("roles-{name}"));
     let d = dir.to_str().unwrap();
     let mut sets: Vec<String> = vec![
         "env.scene=1".into(),
@@ -132,5 +131,4 @@ fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16, resume: [&str;
     let (steps2, updates2, version2) =
         (field(&done2, "done:"), field(&done2, "steps,"), field(&done2, "version"));
     assert!(steps2 >= 2000 && updates2 > updates && version2 > version, "{done} then {done2}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

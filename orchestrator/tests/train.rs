@@ -1,11 +1,7 @@
 //! `orchestrator train` and `orchestrator bench learner` as a user runs them: the
 //! run directory, the final JSON, the checkpoint, and bad configuration.
 
-use std::process::Command;
-
-fn orchestrator(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_orchestrator")).args(args).env_remove("RUST_BACKTRACE").output().unwrap()
-}
+use roam_tests::{orchestrator, scratch};
 
 const TINY: [&str; 14] = [
     "--set",
@@ -26,7 +22,7 @@ const TINY: [&str; 14] = [
 
 #[test]
 fn run_directory_and_json() {
-    let dir = std::env::temp_dir().join(format!("roam-train-{}", std::process::id()));
+    let dir = scratch("train");
     let d = dir.to_str().unwrap();
     for (algo, extra) in [
         ("td3", vec![]),
@@ -76,7 +72,6 @@ fn run_directory_and_json() {
         let latest = std::fs::read_to_string(run.join("checkpoints/latest")).unwrap();
         assert!(run.join("checkpoints").join(latest.trim()).exists());
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -216,8 +216,8 @@ mod tests {
             ]
         );
         assert_eq!(ts[0].shape, vec![8, 4]);
-        let dir = std::env::temp_dir().join(format!("roam-ckpt-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = roam_tests::tempdir("ckpt");
+        let dir = tmp.path();
         let path = dir.join("a.safetensors");
         save(&path, &ts, &meta).unwrap();
         let ck = Checkpoint::load(&path).unwrap();
@@ -238,6 +238,5 @@ mod tests {
         // Only the two files written.
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
         assert_eq!(left.len(), 2);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -570,8 +570,8 @@ mod tests {
         let s1 = a.update(&batches[0]);
         let s2 = a.update(&batches[1]);
         assert!(s1.actor_loss.is_none() && s2.actor_loss.is_some());
-        let dir = std::env::temp_dir().join(format!("roam-td3-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = roam_tests::tempdir("td3");
+        let dir = tmp.path();
         let path = dir.join("td3.safetensors");
         a.save(&path).unwrap();
         let mut b = Td3::new(3, 1, cfg, 123);
@@ -581,7 +581,6 @@ mod tests {
             assert_eq!(a.update(bt), b.update(bt));
         }
         assert_eq!(a.actor.params(), b.actor.params());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

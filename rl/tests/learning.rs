@@ -51,6 +51,16 @@ fn run_pendulum(agent: &mut dyn Agent, steps: u64, seed: u64) -> f64 {
     s.final_eval.mean_return
 }
 
+/// Trains a fresh agent per seed for 10,000 Pendulum steps; each one's eval return
+/// must reach `floor`.
+fn learns_pendulum(name: &str, floor: f64, make: impl Fn(u64) -> Box<dyn Agent>) {
+    for seed in seeds() {
+        let ret = run_pendulum(make(seed).as_mut(), 10_000, seed);
+        eprintln!("{} pendulum seed {seed}: eval return {ret:.1}", name.to_lowercase());
+        assert!(ret >= floor, "{name} seed {seed}: eval return {ret}");
+    }
+}
+
 /// TD3 swings Pendulum up within 10,000 steps: random play scores about −1200;
 /// across seeds 0–4 this configuration reached −171 … −262 (20 eval episodes).
 #[test]
@@ -62,12 +72,7 @@ fn td3_learns_pendulum() {
         gamma: 0.98,
         ..Default::default()
     };
-    for seed in seeds() {
-        let mut agent = Td3::new(3, 1, cfg.clone(), seed);
-        let ret = run_pendulum(&mut agent, 10_000, seed);
-        eprintln!("td3 pendulum seed {seed}: eval return {ret:.1}");
-        assert!(ret >= -400.0, "TD3 seed {seed}: eval return {ret}");
-    }
+    learns_pendulum("TD3", -400.0, |seed| Box::new(Td3::new(3, 1, cfg.clone(), seed)));
 }
 
 /// DDPG with OU noise learns Pendulum too: seeds 0–4 reached −176 … −187.
@@ -80,12 +85,7 @@ fn ddpg_learns_pendulum() {
         gamma: 0.98,
         ..Default::default()
     };
-    for seed in seeds() {
-        let mut agent = Ddpg::new(3, 1, cfg.clone(), seed);
-        let ret = run_pendulum(&mut agent, 10_000, seed);
-        eprintln!("ddpg pendulum seed {seed}: eval return {ret:.1}");
-        assert!(ret >= -300.0, "DDPG seed {seed}: eval return {ret}");
-    }
+    learns_pendulum("DDPG", -300.0, |seed| Box::new(Ddpg::new(3, 1, cfg.clone(), seed)));
 }
 
 /// A one-dimensional corridor: the agent starts near the middle and must reach

@@ -67,9 +67,8 @@ mod tests {
 
     #[test]
     fn replaces_whole_and_leaves_no_temp_file() {
-        let dir = std::env::temp_dir().join(format!("roam-atomic-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = roam_tests::tempdir("atomic");
+        let dir = tmp.path();
         let path = dir.join("f");
         atomic_write(&path, b"one").unwrap();
         atomic_write(&path, b"two").unwrap();
@@ -82,6 +81,5 @@ mod tests {
             std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         assert!(names.iter().all(|n| !is_temp_file(n)), "{names:?}");
         assert!(is_temp_file(".7.safetensors.tmp-12-0") && !is_temp_file("7.safetensors"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

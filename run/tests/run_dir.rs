@@ -11,13 +11,7 @@ use roam_run::{
     atomic_write, read_rows,
 };
 use std::io::Write;
-use std::path::PathBuf;
-
-fn tmp(tag: &str) -> PathBuf {
-    let p = std::env::temp_dir().join(format!("roam-rundir-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&p);
-    p
-}
+use roam_tests::scratch as tmp;
 
 fn episode(env_step: u64, actor: u32, outcome: &str) -> EpisodeRow {
     EpisodeRow {
@@ -65,7 +59,6 @@ fn summary_from_the_last_episode_row_and_latest() {
         text.starts_with("2951 episodes (the last ended at env step 300032), success 92 % over the last 50"),
         "{text}"
     );
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -96,7 +89,6 @@ fn layout_names_logs_and_collisions() {
     std::fs::write(foreign.join("x"), "x").unwrap();
     assert!(matches!(RunDir::create_or_open(&foreign), Err(RunDirError::Exists { .. })));
     assert!(matches!(RunDir::open(&foreign), Err(RunDirError::NotARunDir { .. })));
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -158,7 +150,6 @@ fn csv_append_resume_quote_torn_line_and_read_back() {
         "{e}"
     );
     assert!(read_rows::<LearnerRow>(&run.learner_csv_path()).is_err());
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -178,7 +169,6 @@ fn config_snapshot_has_a_format_and_other_formats_are_refused() {
     std::fs::write(run.config_path(), "# roam run configuration, format 7 (roam 9.0.0)\n").unwrap();
     let e = run.check_config_snapshot().unwrap_err().to_string();
     assert!(e.contains("config snapshot format version 7") && e.contains("reads version 1"), "{e}");
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -211,7 +201,6 @@ fn latest_pointer_pruning_and_temp_files() {
     assert!(e.to_string().contains("does not exist"), "{e}");
     atomic_write(&run.checkpoints_dir().join("latest"), b"junk").unwrap();
     assert!(run.latest_checkpoint().unwrap_err().to_string().contains("junk"));
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -264,7 +253,6 @@ fn checkpoint_metadata_roundtrip_migration_and_refusals() {
     std::fs::write(&v9, roam_rl::checkpoint::to_safetensors(&t, &keys).unwrap()).unwrap();
     let e = run.load_checkpoint(&v9, &mut td3(8)).unwrap_err().to_string();
     assert!(e.contains("format version unknown"), "{e}");
-    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]
@@ -305,5 +293,4 @@ fn replay_snapshot_belongs_to_a_checkpoint() {
     let (t, _) = replay.state();
     run.write_replay(&roam_rl::checkpoint::to_safetensors(&t, &keys).unwrap()).unwrap();
     assert!(matches!(run.replay_for(2).unwrap(), ReplayMatch::Usable { saved: 2, .. }));
-    std::fs::remove_dir_all(&base).unwrap();
 }

@@ -126,12 +126,11 @@ fn bad_map_files_are_explained() {
         Err(SimError::Io { path, .. }) => assert!(path.ends_with("map.yaml")),
         other => panic!("{other:?}"),
     }
-    let dir = std::env::temp_dir().join(format!("roam-sim-badmap-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = roam_tests::tempdir("sim-badmap");
+    let dir = dir.path();
     std::fs::write(dir.join("map.yaml"), ok.replace("a.pgm", "missing.pgm")).unwrap();
     let e = load_ros_map(&dir.join("map.yaml")).unwrap_err().to_string();
     assert!(e.contains("missing.pgm"), "{e}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -8,12 +8,7 @@ use roam_supervise::backoff::{Backoff, RestartPolicy};
 use roam_supervise::child::ChildSpec;
 use roam_supervise::supervisor::{StopReason, Supervisor, SupervisorConfig};
 use roam_telemetry::{CancellationToken, SupervisorMetrics};
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-supervise-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use roam_tests::scratch as tmp;
 
 fn sh(name: &str, script: &str) -> ChildSpec {
     ChildSpec::new(name, "job", "/bin/sh").args(["-c", script])
@@ -43,7 +38,6 @@ async fn output_goes_to_the_log_file_over_restarts() {
         assert!(text.contains(&format!("out {n}\n")) && text.contains(&format!("err {n}\n")), "{text}");
     }
     assert!(text.find("out 1").unwrap() < text.find("out 2").unwrap(), "appended in order: {text}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -56,5 +50,4 @@ async fn a_log_file_that_cannot_be_opened_names_the_child_and_the_file() {
     let supervisor = Supervisor::new(SupervisorConfig::default(), SupervisorMetrics::default());
     let err = supervisor.run(vec![spec], CancellationToken::new()).await.unwrap_err().to_string();
     assert!(err.contains("\"job\"") && err.contains("logs/job.log"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -7,21 +7,18 @@
 //! (the freshly built stand-in) only to the integration tests of the package that
 //! defines the binary.
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use roam_supervise::backoff::{Backoff, RestartPolicy};
 use roam_supervise::child::{ChildSpec, HealthCheck};
 use roam_supervise::supervisor::{StatusHandle, StopReason, Supervisor, SupervisorConfig, SupervisorError};
 use roam_telemetry::{CancellationToken, Registry, Samples, SupervisorMetrics, encode_registry, http_get};
+use roam_tests::{Reaper, Scratch, alive, children_of, free_port, scratch, try_signal};
 
 const EXE: &str = env!("CARGO_BIN_EXE_roam-test-role");
 /// Generous bound for anything to happen on 2 busy cores; tests normally take far less.
 const PATIENCE: Duration = Duration::from_secs(30);
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
 
 fn fast_restart() -> RestartPolicy {
     RestartPolicy::on_failure().with_backoff(Backoff {
@@ -43,30 +40,6 @@ fn config() -> SupervisorConfig {
     SupervisorConfig { stop_timeout: Duration::from_secs(10), health_poll: Duration::from_millis(50) }
 }
 
-/// Alive = exists and is not a zombie.
-fn alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(stat) => stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().next()) != Some("Z"),
-        Err(_) => false,
-    }
-}
-
-/// Pids whose parent is `parent`, from /proc.
-fn children_of(parent: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Some(pid) = entry.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { continue };
-        // Fields after the parenthesised command name: state, ppid, …
-        let mut rest = stat.rsplit_once(')').map(|(_, r)| r.split_whitespace()).into_iter().flatten();
-        let (_state, ppid) = (rest.next(), rest.next());
-        if ppid.and_then(|p| p.parse::<u32>().ok()) == Some(parent) && alive(pid) {
-            out.push(pid);
-        }
-    }
-    out
-}
-
 async fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
     let start = Instant::now();
     while !cond() {
@@ -84,24 +57,8 @@ fn running(status: &StatusHandle, name: &str) -> Option<u32> {
     status.child(name).filter(|c| c.state == "running").and_then(|c| c.pid)
 }
 
-/// SIGKILLs any listed process still alive when dropped, so a failing assertion
-/// leaves no orphan holding the test harness's output pipe open.
-struct Reaper(Vec<u32>);
-
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        for &pid in &self.0 {
-            if alive(pid) {
-                // SAFETY: kill(2) on a pid this test started.
-                unsafe { libc::kill(pid as i32, libc::SIGKILL) };
-            }
-        }
-    }
-}
-
 fn kill(pid: u32, signal: i32) {
-    // SAFETY: kill(2) on a pid we started.
-    assert_eq!(unsafe { libc::kill(pid as i32, signal) }, 0, "kill({pid}, {signal})");
+    try_signal(pid, signal).unwrap_or_else(|e| panic!("kill({pid}, {signal}): {e}"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -246,7 +203,7 @@ async fn a_child_deaf_to_sigterm_is_killed_after_the_grace_period() {
 /// they are all healthy; returns the supervisor, its children's pids, the ports.
 async fn start_dummy_up(
     children: &[(&str, &str)],
-    stop_log: &PathBuf,
+    stop_log: &Path,
     metrics_port: Option<u16>,
 ) -> (tokio::process::Child, Vec<u32>) {
     let ports: Vec<u16> = children.iter().map(|_| free_port()).collect();
@@ -273,10 +230,9 @@ async fn start_dummy_up(
     (supervisor, kids)
 }
 
-fn stop_log(tag: &str) -> PathBuf {
-    let p = std::env::temp_dir().join(format!("roam-stoplog-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_file(&p);
-    p
+/// Where the stand-in supervisor records the order its children stopped in.
+fn stop_log(tag: &str) -> Scratch {
+    scratch(&format!("stoplog-{tag}"))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

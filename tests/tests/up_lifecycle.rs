@@ -13,20 +13,14 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use roam_tests::{
-    Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, signal, wait_until,
+    Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, scratch as tmp, signal, wait_until,
 };
 
 const LIMIT: Duration = Duration::from_secs(60);
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-up-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
 /// `up` with stand-in roles on a free metrics port, every child port chosen by `up`
 /// (port 0); `learner` = the stand-in learner's behaviour flags (`ROAM_TEST_ROLE_LEARNER`).
-fn start_up(run_dir: &PathBuf, metrics_port: u16, learner: &str, extra: &[&str]) -> Child {
+fn start_up(run_dir: &Path, metrics_port: u16, learner: &str, extra: &[&str]) -> Child {
     let mut cmd = Command::new(orchestrator_bin());
     cmd.env("ROAM_ROLE_EXE", env!("CARGO_BIN_EXE_roam-test-role"))
         .env("ROAM_TEST_ROLE_LEARNER", learner)
@@ -134,7 +128,6 @@ fn up_serves_status_restarts_a_killed_actor_and_stops_cleanly() {
         assert_eq!(log.matches(&format!("{name}: serving")).count(), starts, "{name}.log:\n{log}");
         assert!(out.1.contains(&format!("{name}: serving")), "{name} on up's stderr");
     }
-    let _ = std::fs::remove_dir_all(&run_dir);
 }
 
 /// Waits (bounded) for `up` of `run_dir` to exit: (success, its log).
@@ -169,7 +162,6 @@ fn a_clean_learner_exit_ends_the_run_and_a_crash_fails_it() {
     let log = std::fs::read_to_string(run_dir.join("logs/learner.log")).unwrap();
     assert_eq!(log.matches("learner: crashing as asked").count(), 5, "every start in its log:\n{log}");
     assert!(children_of(up.id()).is_empty());
-    let _ = std::fs::remove_dir_all(&run_dir);
 }
 
 #[test]
@@ -193,5 +185,4 @@ fn a_port_in_use_is_a_clear_error() {
     assert!(!ok);
     assert!(stderr.contains("metrics.learner_addr") && stderr.contains("in use"), "{stderr}");
     assert!(children_of(up.id()).is_empty());
-    let _ = std::fs::remove_dir_all(&run_dir);
 }

@@ -30,8 +30,8 @@ use std::time::Duration;
 use roam_proto::pb;
 use roam_proto::tonic;
 use roam_tests::{
-    Reaper, Samples, alive, children_of, free_port, http_get, http_get_with, logged_addr, orchestrator_bin,
-    scrape, scrape_with, signal, wait_until,
+    Reaper, Samples, Scratch, alive, children_of, free_port, http_get, http_get_with, logged_addr, orchestrator_bin,
+    scrape, scrape_with, scratch as tmp, signal, wait_until,
 };
 
 static HEAVY: Mutex<()> = Mutex::new(());
@@ -41,12 +41,6 @@ const LEARN_STEPS: u64 = 40_000;
 const LEARN_LIMIT: Duration = Duration::from_secs(400);
 const MIN_RISE: f64 = 0.15;
 const LAST_50_MIN: f64 = 0.5;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-svc-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 /// The settings every run here shares: Scene 1, a budget no test reaches, ports by `up`.
 fn common_sets(seed: u64) -> Vec<String> {
@@ -67,7 +61,8 @@ fn common_sets(seed: u64) -> Vec<String> {
 struct Run {
     up: Child,
     port: u16,
-    run_dir: PathBuf,
+    /// Removed, with the log beside it, when the run is dropped.
+    run_dir: Scratch,
     log: PathBuf,
     prefix: String,
     reaper: Reaper,
@@ -145,7 +140,6 @@ impl Run {
     fn stop(mut self) {
         signal(self.up.id(), libc::SIGTERM);
         self.ended_clean("after SIGTERM", LIMIT);
-        self.remove_files();
     }
 
     /// Waits (up to `limit`) for `up` to exit, then asserts the clean end: exit 0, no
@@ -164,11 +158,6 @@ impl Run {
             std::fs::read_dir(self.run_dir.join("checkpoints")).unwrap().count() > 0,
             "the learner checkpointed {how}"
         );
-    }
-
-    fn remove_files(&self) {
-        let _ = std::fs::remove_dir_all(&self.run_dir);
-        let _ = std::fs::remove_file(&self.log);
     }
 }
 
@@ -373,7 +362,6 @@ fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
     let mut lines = csv.lines();
     let header = lines.next().unwrap().split(',').map(str::to_owned).collect();
     let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
-    run.remove_files();
     Episodes { header, rows }
 }
 
@@ -592,5 +580,4 @@ fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
         assert!(wait_until(LIMIT, || !alive(child.id())), "role exits on SIGTERM");
     }
     drop(reaper);
-    let _ = std::fs::remove_dir_all(&dir);
 }
