@@ -199,8 +199,8 @@ mod tests {
 
     #[test]
     fn env_then_file_then_none() {
-        let dir = std::env::temp_dir().join(format!("roam-auth-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = roam_tests::tempdir("auth");
+        let dir = tmp.path();
         let file = dir.join("token");
         std::fs::write(&file, "from-file\n").unwrap();
         let file_s = file.display().to_string();
@@ -218,7 +218,6 @@ mod tests {
         let m = missing.display().to_string();
         let e = Token::from_lookup(|k| (k == TOKEN_FILE_ENV).then(|| m.clone())).unwrap_err();
         assert!(e.to_string().contains("missing"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
