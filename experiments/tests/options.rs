@@ -26,10 +26,13 @@ fn nmf_runs_from_its_options() {
 #[test]
 fn a_bad_option_is_named() {
     let out = tmp("pomdp");
-    let e =
-        run(Experiment::Pomdp(PomdpOptions { plan_depth: 7, out: Some(out.to_path_buf()), ..Default::default() }))
-            .unwrap_err()
-            .to_string();
+    let e = run(Experiment::Pomdp(PomdpOptions {
+        plan_depth: 7,
+        out: Some(out.to_path_buf()),
+        ..Default::default()
+    }))
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("plan_depth") && e.contains("1..=4"), "{e}");
     assert!(!out.join("pomdp.csv").exists());
 }

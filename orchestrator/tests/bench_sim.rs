@@ -22,7 +22,10 @@ fn json_last_line_has_the_figures() {
 #[test]
 fn ros_map_world_runs() {
     let map = concat!(env!("CARGO_MANIFEST_DIR"), "/../sim/tests/data/map.yaml");
-    let v = last_json("bench sim --map", orchestrator(&["bench", "sim", "--map", map, "--seconds", "0.2", "--json"]));
+    let v = last_json(
+        "bench sim --map",
+        orchestrator(&["bench", "sim", "--map", map, "--seconds", "0.2", "--json"]),
+    );
     assert!(v["scene"].is_null() && v["map"].as_str().unwrap().ends_with("map.yaml"));
 }
 

@@ -10,8 +10,8 @@ use roam_run::{
     CheckpointMeta, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, ReplayMatch, RunDir, RunDirError,
     atomic_write, read_rows,
 };
-use std::io::Write;
 use roam_tests::scratch as tmp;
+use std::io::Write;
 
 fn episode(env_step: u64, actor: u32, outcome: &str) -> EpisodeRow {
     EpisodeRow {

@@ -13,7 +13,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use roam_tests::{
-    Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, scratch as tmp, signal, wait_until,
+    Reaper, alive, children_of, free_port, http_get, orchestrator_bin, scrape, scratch as tmp, signal,
+    wait_until,
 };
 
 const LIMIT: Duration = Duration::from_secs(60);

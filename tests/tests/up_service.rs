@@ -30,8 +30,8 @@ use std::time::Duration;
 use roam_proto::pb;
 use roam_proto::tonic;
 use roam_tests::{
-    Reaper, Samples, Scratch, alive, children_of, free_port, http_get, http_get_with, logged_addr, orchestrator_bin,
-    scrape, scrape_with, scratch as tmp, signal, wait_until,
+    Reaper, Samples, Scratch, alive, children_of, free_port, http_get, http_get_with, logged_addr,
+    orchestrator_bin, scrape, scrape_with, scratch as tmp, signal, wait_until,
 };
 
 static HEAVY: Mutex<()> = Mutex::new(());
