@@ -7,21 +7,21 @@ fn orchestrator(args: &[&str]) -> std::process::Output {
     orchestrator_command().args(args).env("RUST_LOG", "warn").output().unwrap()
 }
 
+/// A 0.1 s `bench transport` over `transport` at `batch` rows (plus `extra`): its
+/// JSON last line.
+fn bench(transport: &str, batch: u32, extra: &[&str]) -> serde_json::Value {
+    let batch = batch.to_string();
+    let mut args =
+        vec!["bench", "transport", "--transport", transport, "--batch", &batch, "--seconds", "0.1"];
+    args.extend_from_slice(extra);
+    args.push("--json");
+    last_json(&args[3..].join(" "), orchestrator(&args))
+}
+
 #[test]
 fn json_last_line_has_round_trip_and_broadcast_figures() {
     for transport in ["inproc", "shm", "grpc"] {
-        let out = orchestrator(&[
-            "bench",
-            "transport",
-            "--transport",
-            transport,
-            "--batch",
-            "4",
-            "--seconds",
-            "0.1",
-            "--json",
-        ]);
-        let v = last_json(transport, out);
+        let v = bench(transport, 4, &[]);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["transport"], transport);
         assert_eq!(rt["batch"], 4);
@@ -39,24 +39,7 @@ fn json_last_line_has_round_trip_and_broadcast_figures() {
 #[test]
 fn several_clients_and_a_wider_network() {
     for transport in ["shm", "grpc"] {
-        let out = orchestrator(&[
-            "bench",
-            "transport",
-            "--transport",
-            transport,
-            "--batch",
-            "8",
-            "--seconds",
-            "0.1",
-            "--clients",
-            "2",
-            "--policy",
-            "mlp",
-            "--hidden",
-            "256,256",
-            "--json",
-        ]);
-        let v = last_json(transport, out);
+        let v = bench(transport, 8, &["--clients", "2", "--policy", "mlp", "--hidden", "256,256"]);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["clients"], 2);
         assert!(rt["n"].as_u64().unwrap() >= 2, "both clients made round trips: {rt}");
@@ -68,19 +51,7 @@ fn several_clients_and_a_wider_network() {
 /// checking a bearer token (a wrong or missing one would fail the run).
 #[test]
 fn grpc_with_a_token() {
-    let args = [
-        "bench",
-        "transport",
-        "--transport",
-        "grpc",
-        "--batch",
-        "4",
-        "--seconds",
-        "0.1",
-        "--token",
-        "--json",
-    ];
-    let v = last_json("grpc --token", orchestrator(&args));
+    let v = bench("grpc", 4, &["--token"]);
     assert!(v["round_trip"][0]["n"].as_u64().unwrap() > 0);
     assert_eq!(v["weights"][0]["n"], 30);
 }

@@ -132,6 +132,24 @@ impl Run {
         }
         s
     }
+    /// SIGKILLs child `name` (of `role`), waits until `up` counts its restart and
+    /// every role is healthy again, and checks it runs as a new process; the new status.
+    fn kill_9_and_see_it_restarted(
+        &mut self,
+        s: &serde_json::Value,
+        name: &str,
+        role: &str,
+    ) -> serde_json::Value {
+        let victim = self.pid_of(s, name);
+        signal(victim, libc::SIGKILL);
+        let ok = wait_until(LIMIT, || {
+            self.metrics().get("roam_process_restarts_total", &[("role", role)]).is_some_and(|v| v >= 1.0)
+        });
+        assert!(ok, "the {role}'s restart is counted\n{}", self.log());
+        let s = self.wait_healthy();
+        assert_ne!(self.pid_of(&s, name), victim, "{name} runs again as a new process");
+        s
+    }
     fn pid_of(&self, s: &serde_json::Value, name: &str) -> u32 {
         s["children"].as_array().unwrap().iter().find(|c| c["name"] == name).unwrap()["pid"].as_u64().unwrap()
             as u32
@@ -231,14 +249,7 @@ fn up_over_grpc_trains_survives_kill_9_of_an_actor_and_stops_clean() {
     assert_eq!(s["transport"], "grpc");
     trains_over(&run);
 
-    let victim = run.pid_of(&s, "actor-0");
-    signal(victim, libc::SIGKILL);
-    let ok = wait_until(LIMIT, || {
-        run.metrics().get("roam_process_restarts_total", &[("role", "actor")]).is_some_and(|v| v >= 1.0)
-    });
-    assert!(ok, "the actor's restart is counted\n{}", run.log());
-    let s = run.wait_healthy();
-    assert_ne!(run.pid_of(&s, "actor-0"), victim, "actor-0 runs again as a new process");
+    run.kill_9_and_see_it_restarted(&s, "actor-0", "actor");
     // Training goes on after the restart.
     let now = figures(&run.metrics());
     wait_growth(&run, now);
@@ -258,14 +269,7 @@ fn up_over_grpc_restarts_a_killed_learner_from_its_checkpoint() {
     let learned =
         |m: &Samples| (m.max("roam_learner_env_steps", &[]).unwrap_or(0.0), figures(m).1, figures(m).2);
     let before = learned(&run.metrics());
-    let victim = run.pid_of(&s, "learner");
-    signal(victim, libc::SIGKILL);
-    let ok = wait_until(LIMIT, || {
-        run.metrics().get("roam_process_restarts_total", &[("role", "learner")]).is_some_and(|v| v >= 1.0)
-    });
-    assert!(ok, "the learner's restart is counted\n{}", run.log());
-    let s = run.wait_healthy();
-    assert_ne!(run.pid_of(&s, "learner"), victim, "the learner runs again as a new process");
+    run.kill_9_and_see_it_restarted(&s, "learner", "learner");
     // Resumed, not restarted from scratch: the run's step count, updates and version
     // all continue past what they were before the kill.
     let mut now = before;
