@@ -8,11 +8,11 @@
 
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 fn learner(dir: &Path, sets: &[String], resume: bool, failpoint: bool) -> Child {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_orchestrator"));
+    let mut c = roam_tests::orchestrator_command();
     c.args(["learner", "--run-dir", dir.to_str().unwrap()]);
     if resume {
         c.arg("--resume");

@@ -3,11 +3,11 @@
 //! when it goes away, the inference server stops on SIGTERM; then `--resume` continues
 //! the version and the counters from the checkpoint.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 fn spawn(args: &[&str], sets: &[String]) -> Child {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_orchestrator"));
+    let mut c = roam_tests::orchestrator_command();
     c.args(args);
     for s in sets {
         c.args(["--set", s]);
