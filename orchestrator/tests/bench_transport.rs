@@ -1,38 +1,27 @@
 //! `orchestrator bench transport` as a user runs it: the JSON last line and bad input.
 
-use std::process::Command;
+use roam_tests::{assert_fails_with, last_json, orchestrator_command};
 
+/// `orchestrator <args>` with warnings only on stderr (the bench logs each phase).
 fn orchestrator(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_orchestrator"))
-        .args(args)
-        .env_remove("RUST_BACKTRACE")
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap()
+    orchestrator_command().args(args).env("RUST_LOG", "warn").output().unwrap()
 }
 
-/// The JSON object on the last stdout line of a successful run.
-fn last_json(what: &str, out: std::process::Output) -> serde_json::Value {
-    assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    serde_json::from_str(stdout.lines().last().unwrap()).unwrap()
+/// A 0.1 s `bench transport` over `transport` at `batch` rows (plus `extra`): its
+/// JSON last line.
+fn bench(transport: &str, batch: u32, extra: &[&str]) -> serde_json::Value {
+    let batch = batch.to_string();
+    let mut args =
+        vec!["bench", "transport", "--transport", transport, "--batch", &batch, "--seconds", "0.1"];
+    args.extend_from_slice(extra);
+    args.push("--json");
+    last_json(&args[3..].join(" "), orchestrator(&args))
 }
 
 #[test]
 fn json_last_line_has_round_trip_and_broadcast_figures() {
     for transport in ["inproc", "shm", "grpc"] {
-        let out = orchestrator(&[
-            "bench",
-            "transport",
-            "--transport",
-            transport,
-            "--batch",
-            "4",
-            "--seconds",
-            "0.1",
-            "--json",
-        ]);
-        let v = last_json(transport, out);
+        let v = bench(transport, 4, &[]);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["transport"], transport);
         assert_eq!(rt["batch"], 4);
@@ -50,24 +39,7 @@ fn json_last_line_has_round_trip_and_broadcast_figures() {
 #[test]
 fn several_clients_and_a_wider_network() {
     for transport in ["shm", "grpc"] {
-        let out = orchestrator(&[
-            "bench",
-            "transport",
-            "--transport",
-            transport,
-            "--batch",
-            "8",
-            "--seconds",
-            "0.1",
-            "--clients",
-            "2",
-            "--policy",
-            "mlp",
-            "--hidden",
-            "256,256",
-            "--json",
-        ]);
-        let v = last_json(transport, out);
+        let v = bench(transport, 8, &["--clients", "2", "--policy", "mlp", "--hidden", "256,256"]);
         let rt = &v["round_trip"][0];
         assert_eq!(rt["clients"], 2);
         assert!(rt["n"].as_u64().unwrap() >= 2, "both clients made round trips: {rt}");
@@ -79,41 +51,21 @@ fn several_clients_and_a_wider_network() {
 /// checking a bearer token (a wrong or missing one would fail the run).
 #[test]
 fn grpc_with_a_token() {
-    let args = [
-        "bench",
-        "transport",
-        "--transport",
-        "grpc",
-        "--batch",
-        "4",
-        "--seconds",
-        "0.1",
-        "--token",
-        "--json",
-    ];
-    let v = last_json("grpc --token", orchestrator(&args));
+    let v = bench("grpc", 4, &["--token"]);
     assert!(v["round_trip"][0]["n"].as_u64().unwrap() > 0);
     assert_eq!(v["weights"][0]["n"], 30);
 }
 
 #[test]
 fn bad_arguments_are_named() {
-    let out = orchestrator(&["bench", "transport", "--seconds", "0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds 0 is not in (0, 600]"));
-    let out = orchestrator(&["bench", "transport", "--batch", "1000"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--batch 1000 is not in 1..=256"));
-    let out = orchestrator(&["bench", "transport", "--transport", "pigeon"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not one of grpc, shm, inproc"));
-    let out = orchestrator(&["bench", "transport", "--policy", "cnn"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("allowed values are linear, mlp"));
-    let out = orchestrator(&["bench", "transport", "--clients", "0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--clients 0 is not in 1..=64"));
-    let out = orchestrator(&["bench", "transport", "--hidden", "64,0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("every width must be >= 1"));
+    for (args, want) in [
+        (&["--seconds", "0"][..], "--seconds 0 is not in (0, 600]"),
+        (&["--batch", "1000"][..], "--batch 1000 is not in 1..=256"),
+        (&["--transport", "pigeon"][..], "not one of grpc, shm, inproc"),
+        (&["--policy", "cnn"][..], "allowed values are linear, mlp"),
+        (&["--clients", "0"][..], "--clients 0 is not in 1..=64"),
+        (&["--hidden", "64,0"][..], "every width must be >= 1"),
+    ] {
+        assert_fails_with(&orchestrator(&[&["bench", "transport"][..], args].concat()), want);
+    }
 }

@@ -3,11 +3,11 @@
 //! when it goes away, the inference server stops on SIGTERM; then `--resume` continues
 //! the version and the counters from the checkpoint.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 fn spawn(args: &[&str], sets: &[String]) -> Child {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_orchestrator"));
+    let mut c = roam_tests::orchestrator_command();
     c.args(args);
     for s in sets {
         c.args(["--set", s]);
@@ -101,8 +101,7 @@ fn ddqn_roles_over_grpc_finish_and_resume() {
 fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16, resume: [&str; 2]) {
     let pid = std::process::id();
     let base = 20000 + (pid % 20000) as u16 + port_offset;
-    let dir = std::env::temp_dir().join(format!("roam-roles-{name}-{pid}"));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = roam_tests::scratch(&format!("roles-{name}"));
     let d = dir.to_str().unwrap();
     let mut sets: Vec<String> = vec![
         "env.scene=1".into(),
@@ -132,5 +131,4 @@ fn finish_and_resume(name: &str, algo: &[&str], port_offset: u16, resume: [&str;
     let (steps2, updates2, version2) =
         (field(&done2, "done:"), field(&done2, "steps,"), field(&done2, "version"));
     assert!(steps2 >= 2000 && updates2 > updates && version2 > version, "{done} then {done2}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -30,8 +30,8 @@ use std::time::Duration;
 use roam_proto::pb;
 use roam_proto::tonic;
 use roam_tests::{
-    Reaper, Samples, alive, children_of, free_port, http_get, http_get_with, logged_addr, orchestrator_bin,
-    scrape, scrape_with, signal, wait_until,
+    Reaper, Samples, Scratch, alive, children_of, free_port, http_get, http_get_with, logged_addr,
+    orchestrator_bin, scrape, scrape_with, scratch as tmp, signal, wait_until,
 };
 
 static HEAVY: Mutex<()> = Mutex::new(());
@@ -41,12 +41,6 @@ const LEARN_STEPS: u64 = 40_000;
 const LEARN_LIMIT: Duration = Duration::from_secs(400);
 const MIN_RISE: f64 = 0.15;
 const LAST_50_MIN: f64 = 0.5;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("roam-svc-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 /// The settings every run here shares: Scene 1, a budget no test reaches, ports by `up`.
 fn common_sets(seed: u64) -> Vec<String> {
@@ -67,7 +61,8 @@ fn common_sets(seed: u64) -> Vec<String> {
 struct Run {
     up: Child,
     port: u16,
-    run_dir: PathBuf,
+    /// Removed, with the log beside it, when the run is dropped.
+    run_dir: Scratch,
     log: PathBuf,
     prefix: String,
     reaper: Reaper,
@@ -137,6 +132,24 @@ impl Run {
         }
         s
     }
+    /// SIGKILLs child `name` (of `role`), waits until `up` counts its restart and
+    /// every role is healthy again, and checks it runs as a new process; the new status.
+    fn kill_9_and_see_it_restarted(
+        &mut self,
+        s: &serde_json::Value,
+        name: &str,
+        role: &str,
+    ) -> serde_json::Value {
+        let victim = self.pid_of(s, name);
+        signal(victim, libc::SIGKILL);
+        let ok = wait_until(LIMIT, || {
+            self.metrics().get("roam_process_restarts_total", &[("role", role)]).is_some_and(|v| v >= 1.0)
+        });
+        assert!(ok, "the {role}'s restart is counted\n{}", self.log());
+        let s = self.wait_healthy();
+        assert_ne!(self.pid_of(&s, name), victim, "{name} runs again as a new process");
+        s
+    }
     fn pid_of(&self, s: &serde_json::Value, name: &str) -> u32 {
         s["children"].as_array().unwrap().iter().find(|c| c["name"] == name).unwrap()["pid"].as_u64().unwrap()
             as u32
@@ -145,7 +158,6 @@ impl Run {
     fn stop(mut self) {
         signal(self.up.id(), libc::SIGTERM);
         self.ended_clean("after SIGTERM", LIMIT);
-        self.remove_files();
     }
 
     /// Waits (up to `limit`) for `up` to exit, then asserts the clean end: exit 0, no
@@ -164,11 +176,6 @@ impl Run {
             std::fs::read_dir(self.run_dir.join("checkpoints")).unwrap().count() > 0,
             "the learner checkpointed {how}"
         );
-    }
-
-    fn remove_files(&self) {
-        let _ = std::fs::remove_dir_all(&self.run_dir);
-        let _ = std::fs::remove_file(&self.log);
     }
 }
 
@@ -242,14 +249,7 @@ fn up_over_grpc_trains_survives_kill_9_of_an_actor_and_stops_clean() {
     assert_eq!(s["transport"], "grpc");
     trains_over(&run);
 
-    let victim = run.pid_of(&s, "actor-0");
-    signal(victim, libc::SIGKILL);
-    let ok = wait_until(LIMIT, || {
-        run.metrics().get("roam_process_restarts_total", &[("role", "actor")]).is_some_and(|v| v >= 1.0)
-    });
-    assert!(ok, "the actor's restart is counted\n{}", run.log());
-    let s = run.wait_healthy();
-    assert_ne!(run.pid_of(&s, "actor-0"), victim, "actor-0 runs again as a new process");
+    run.kill_9_and_see_it_restarted(&s, "actor-0", "actor");
     // Training goes on after the restart.
     let now = figures(&run.metrics());
     wait_growth(&run, now);
@@ -269,14 +269,7 @@ fn up_over_grpc_restarts_a_killed_learner_from_its_checkpoint() {
     let learned =
         |m: &Samples| (m.max("roam_learner_env_steps", &[]).unwrap_or(0.0), figures(m).1, figures(m).2);
     let before = learned(&run.metrics());
-    let victim = run.pid_of(&s, "learner");
-    signal(victim, libc::SIGKILL);
-    let ok = wait_until(LIMIT, || {
-        run.metrics().get("roam_process_restarts_total", &[("role", "learner")]).is_some_and(|v| v >= 1.0)
-    });
-    assert!(ok, "the learner's restart is counted\n{}", run.log());
-    let s = run.wait_healthy();
-    assert_ne!(run.pid_of(&s, "learner"), victim, "the learner runs again as a new process");
+    run.kill_9_and_see_it_restarted(&s, "learner", "learner");
     // Resumed, not restarted from scratch: the run's step count, updates and version
     // all continue past what they were before the kill.
     let mut now = before;
@@ -373,7 +366,6 @@ fn finish_at_budget(mut run: Run, steps: u64, limit: Duration) -> Episodes {
     let mut lines = csv.lines();
     let header = lines.next().unwrap().split(',').map(str::to_owned).collect();
     let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
-    run.remove_files();
     Episodes { header, rows }
 }
 
@@ -592,5 +584,4 @@ fn bad_messages_are_rejected_counted_and_never_reach_the_replay() {
         assert!(wait_until(LIMIT, || !alive(child.id())), "role exits on SIGTERM");
     }
     drop(reaper);
-    let _ = std::fs::remove_dir_all(&dir);
 }
