@@ -381,6 +381,9 @@ impl WeightsSource for GrpcWeightsSource {
         let mut newest = match self.rx.recv_timeout(timeout) {
             Ok(w) => w,
             Err(std_mpsc::RecvTimeoutError::Timeout) => return Ok(None),
+            // The task stops only when this source is shut down: nothing more comes,
+            // and that is no failure (a warning here was logged at every clean stop).
+            Err(std_mpsc::RecvTimeoutError::Disconnected) if self.stop.is_cancelled() => return Ok(None),
             Err(std_mpsc::RecvTimeoutError::Disconnected) => {
                 return Err(TransportError::Local("the weights stream task stopped".into()));
             }
