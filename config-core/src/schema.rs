@@ -43,7 +43,9 @@ impl Rules {
     /// is below `transport`): the owning crate's serde type checks it.
     pub(crate) fn is_open(&self, key: &KeyPath) -> bool {
         let k = key.as_str();
-        self.open.iter().any(|o| k == o || k.strip_prefix(o.as_str()).is_some_and(|rest| rest.starts_with('.')))
+        self.open
+            .iter()
+            .any(|o| k == o || k.strip_prefix(o.as_str()).is_some_and(|rest| rest.starts_with('.')))
     }
 }
 

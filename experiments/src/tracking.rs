@@ -225,7 +225,11 @@ mod tests {
     /// errors are sim's struct flattened.
     #[test]
     fn controller_result_keys_are_the_summarys() {
-        let r = ControllerResult { controller: "pd".into(), errors: TrackingErrors::default(), total_reward: 1.0 };
+        let r = ControllerResult {
+            controller: "pd".into(),
+            errors: TrackingErrors::default(),
+            total_reward: 1.0,
+        };
         let text = serde_json::to_string(&r).unwrap();
         let want = [
             "controller",

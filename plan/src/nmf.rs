@@ -188,11 +188,9 @@ pub fn objective(v: &Matrix, w: &Matrix, h: &Matrix, obj: Objective) -> f64 {
     let wh = w * h;
     match obj {
         Objective::Frobenius => (v - wh).norm(),
-        Objective::KullbackLeibler => v
-            .iter()
-            .zip(wh.iter())
-            .map(|(a, b)| if *a > 0.0 { a * (a / b).ln() - a + b } else { *b })
-            .sum(),
+        Objective::KullbackLeibler => {
+            v.iter().zip(wh.iter()).map(|(a, b)| if *a > 0.0 { a * (a / b).ln() - a + b } else { *b }).sum()
+        }
     }
 }
 

@@ -5,8 +5,8 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
-use roam_config_core::Validate;
 use common::*;
+use roam_config_core::Validate;
 use roam_proto::transport::{
     CancellationToken, InprocHub, TransportConfig, TransportError, TransportKind, actor_ends, learner_ends,
 };

@@ -6,8 +6,8 @@
 //! [`scale_action`]. Replay stores normalised actions too, so the critics see the
 //! same scale whatever the robot's limits.
 
-use crate::checkpoint::{self, Checkpoint, CheckpointError, TensorRef};
 use crate::action_grid::ActionGrid;
+use crate::checkpoint::{self, Checkpoint, CheckpointError, TensorRef};
 use crate::nn::Mlp;
 use crate::replay::Batch;
 use std::collections::BTreeMap;

@@ -17,7 +17,9 @@ use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
 use crate::nn::{Activation, Adam, AdamConfig, Mlp};
 use crate::ou_noise::{OuConfig, OuNoise};
 use crate::replay::Batch;
-use crate::update::{PolicyBuffers, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets};
+use crate::update::{
+    PolicyBuffers, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -152,10 +154,12 @@ impl Agent for Ddpg {
         td_targets(&mut self.y, &batch.reward, &batch.done, self.cfg.gamma, qt.iter().copied());
         // 2. Eq. 21: critic regression.
         concat_rows(&batch.obs, &batch.action, o, a, &mut self.sa);
-        let (critic_loss, q_mean) = regress(&mut self.critic, &mut self.critic_opt, &self.sa, &self.y, &mut self.dq);
+        let (critic_loss, q_mean) =
+            regress(&mut self.critic, &mut self.critic_opt, &self.sa, &self.y, &mut self.dq);
         // 3. Eq. 20: actor ascent on Q through the (just updated) critic.
         let bufs = PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq, grad_a: &mut self.grad_a };
-        let actor_loss = policy_step(&mut self.actor, &mut self.actor_opt, &mut self.critic, &batch.obs, bufs);
+        let actor_loss =
+            policy_step(&mut self.actor, &mut self.actor_opt, &mut self.critic, &batch.obs, bufs);
         // 4. Eq. 22 (standard form).
         let targets = [(&mut self.actor_target, &self.actor), (&mut self.critic_target, &self.critic)];
         soft_update(targets, self.cfg.tau);
@@ -178,7 +182,11 @@ impl Agent for Ddpg {
             ("critic", &self.critic),
             ("critic_target", &self.critic_target),
         ];
-        save_state(&nets, &[("actor_optim", &self.actor_opt), ("critic_optim", &self.critic_opt)], self.updates)
+        save_state(
+            &nets,
+            &[("actor_optim", &self.actor_opt), ("critic_optim", &self.critic_opt)],
+            self.updates,
+        )
     }
 
     fn load_state(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {

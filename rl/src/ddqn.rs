@@ -140,8 +140,12 @@ impl Ddqn {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let grid = ActionGrid::new(cfg.bins, act_dim);
         let n_actions = grid.n_actions();
-        let mut q =
-            Mlp::new(&layer_dims(obs_dim, &cfg.hidden, n_actions), cfg.activation, Activation::Identity, &mut rng);
+        let mut q = Mlp::new(
+            &layer_dims(obs_dim, &cfg.hidden, n_actions),
+            cfg.activation,
+            Activation::Identity,
+            &mut rng,
+        );
         q.reserve(cfg.batch_size);
         q.set_threads(cfg.threads);
         let b = cfg.batch_size;
@@ -267,7 +271,11 @@ impl Agent for Ddqn {
     }
 
     fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
-        let (t, mut m) = save_state(&[("q", &self.q), ("q_target", &self.q_target)], &[("q_optim", &self.opt)], self.updates);
+        let (t, mut m) = save_state(
+            &[("q", &self.q), ("q_target", &self.q_target)],
+            &[("q_optim", &self.opt)],
+            self.updates,
+        );
         m.insert("epsilon".into(), self.schedule.epsilon().to_string());
         (t, m)
     }

@@ -30,7 +30,8 @@ use crate::nn::{Activation, Adam, AdamConfig, Mlp, Workspace};
 use crate::noise::{GaussianNoise, clipped_normal};
 use crate::replay::Batch;
 use crate::update::{
-    PolicyBuffers, action_grads, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets,
+    PolicyBuffers, action_grads, layer_dims, load_state, policy_step, regress, save_state, soft_update,
+    td_targets,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -296,7 +297,8 @@ impl Td3 {
     /// critic (its own weights untouched), then Adam on the actor.
     fn update_actor(&mut self, batch: &Batch) -> f32 {
         let (b, a) = (batch.size, self.act_dim);
-        let bufs = PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq1[..b], grad_a: &mut self.grad_a[..b * a] };
+        let bufs =
+            PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq1[..b], grad_a: &mut self.grad_a[..b * a] };
         policy_step(&mut self.actor, &mut self.actor_opt, &mut self.critic1, &batch.obs, bufs)
     }
 
@@ -466,8 +468,11 @@ impl Agent for Td3 {
             ("critic1_target", &self.critic1_target),
             ("critic2_target", &self.critic2_target),
         ];
-        let opts =
-            [("actor_optim", &self.actor_opt), ("critic1_optim", &self.critic1_opt), ("critic2_optim", &self.critic2_opt)];
+        let opts = [
+            ("actor_optim", &self.actor_opt),
+            ("critic1_optim", &self.critic1_opt),
+            ("critic2_optim", &self.critic2_opt),
+        ];
         save_state(&nets, &opts, self.updates)
     }
 

@@ -46,7 +46,13 @@ pub(crate) fn td_targets(
 /// One regression step of a critic on the targets `y` (DDPG's eq. 21, one term of
 /// TD3's eq. 34): forward on `input` (`b` rows), MSE, backward, Adam. `dq` is the
 /// loss-gradient buffer (`b` entries). Returns `(loss, mean Q)`.
-pub(crate) fn regress(critic: &mut Mlp, opt: &mut Adam, input: &[f32], y: &[f32], dq: &mut [f32]) -> (f32, f32) {
+pub(crate) fn regress(
+    critic: &mut Mlp,
+    opt: &mut Adam,
+    input: &[f32],
+    y: &[f32],
+    dq: &mut [f32],
+) -> (f32, f32) {
     let b = y.len();
     let q = critic.forward(input, b);
     let q_mean = q.iter().sum::<f32>() / b as f32;
@@ -76,7 +82,13 @@ pub(crate) struct PolicyBuffers<'a> {
 /// `−mean Q(s, π(s))`, its gradient `∂Q/∂a` backpropagated through `critic` (whose
 /// own weights are left untouched) into `actor`, and one Adam step on the actor.
 /// Returns the loss.
-pub(crate) fn policy_step(actor: &mut Mlp, opt: &mut Adam, critic: &mut Mlp, obs: &[f32], buf: PolicyBuffers<'_>) -> f32 {
+pub(crate) fn policy_step(
+    actor: &mut Mlp,
+    opt: &mut Adam,
+    critic: &mut Mlp,
+    obs: &[f32],
+    buf: PolicyBuffers<'_>,
+) -> f32 {
     let b = buf.dq.len();
     let a = buf.grad_a.len() / b;
     let o = obs.len() / b;
