@@ -1,9 +1,10 @@
 //! roam's test kit, the one home of test setup for every crate's tests: scratch
 //! directories ([`scratch`], via `tempfile`), running the real `orchestrator`
 //! binary ([`orchestrator`]), free ports and logged addresses, `GET` and `/metrics`
-//! scrapes, and checking from `/proc` that no process outlived a test. The
-//! end-to-end tests that start whole `orchestrator up` runs live in this package's
-//! `tests/`; the test-only stand-in roles are its binary `roam-test-role`
+//! scrapes, checking from `/proc` that no process outlived a test, and the tests'
+//! Python ([`python`]: the `.venv` of `requirements-test.txt`, with protoc from
+//! grpcio-tools). The end-to-end tests that start whole `orchestrator up` runs live
+//! in this package's `tests/`; the test-only stand-in roles are its binary `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
 //! `CARGO_BIN_EXE_roam-test-role`.
 //!
@@ -14,11 +15,13 @@
 mod net;
 mod orchestrator;
 mod process;
+mod python;
 mod scratch;
 
 pub use net::{free_port, http_get, http_get_with, logged_addr, scrape, scrape_with, wait_until};
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
+pub use python::{TEST_COMMAND, protoc_python, python, python_command, workspace_root};
 pub use roam_telemetry::Samples;
 pub use scratch::{Scratch, scratch, tempdir};
 pub use tempfile::TempDir;
