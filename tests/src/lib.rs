@@ -1,7 +1,7 @@
 //! roam's test kit, the one home of test setup for every crate's tests: scratch
 //! directories ([`scratch`], via `tempfile`), running the real `orchestrator`
 //! binary ([`orchestrator`]), free ports and logged addresses, `GET` and `/metrics`
-//! scrapes, and checking from `/proc` that no process outlived a test. The
+//! scrapes, read-only bind mounts ([`ReadOnly`]) for disk faults, and checking from `/proc` that no process outlived a test. The
 //! end-to-end tests that start whole `orchestrator up` runs live in this package's
 //! `tests/`; the test-only stand-in roles are its binary `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
@@ -11,11 +11,13 @@
 //! cycle this makes for the crates it depends on (telemetry, supervise): their
 //! integration tests link the one ordinary build of the crate.
 
+mod mount;
 mod net;
 mod orchestrator;
 mod process;
 mod scratch;
 
+pub use mount::ReadOnly;
 pub use net::{free_port, http_get, http_get_with, logged_addr, scrape, scrape_with, wait_until};
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
