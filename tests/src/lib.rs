@@ -17,7 +17,7 @@ mod orchestrator;
 mod process;
 mod scratch;
 
-pub use mount::ReadOnly;
+pub use mount::{ReadOnly, Tmpfs};
 pub use net::{free_port, http_get, http_get_with, logged_addr, scrape, scrape_with, wait_until};
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
