@@ -36,14 +36,16 @@ pub fn check_on_grid(b: &pb::TransitionBatch, grid: &ActionGrid) -> Result<(), R
 }
 
 /// Starts the ingest thread; its batches arrive on the returned receiver (at most
-/// `queue` waiting) until `stop` is cancelled.
+/// `queue` waiting) until `stop` is cancelled. The thread hands the source back when
+/// it ends, so the learner can tell the actors how the run ended
+/// ([`TransitionSource::end_run`]) after its final checkpoint.
 pub(crate) fn spawn(
     source: Box<dyn TransitionSource>,
     queue: usize,
     stop: CancellationToken,
     grid: Option<ActionGrid>,
     rejected: Arc<RejectCounters>,
-) -> std::io::Result<(std::thread::JoinHandle<()>, Receiver<pb::TransitionBatch>)> {
+) -> std::io::Result<(std::thread::JoinHandle<Box<dyn TransitionSource>>, Receiver<pb::TransitionBatch>)> {
     let (tx, rx) = sync_channel(queue);
     let thread = std::thread::Builder::new()
         .name("learner-ingest".into())
@@ -57,11 +59,22 @@ fn ingest(
     stop: CancellationToken,
     grid: Option<ActionGrid>,
     rejected: Arc<RejectCounters>,
+) -> Box<dyn TransitionSource> {
+    pull(source.as_mut(), &tx, &stop, grid.as_ref(), &rejected);
+    source
+}
+
+fn pull(
+    source: &mut dyn TransitionSource,
+    tx: &SyncSender<pb::TransitionBatch>,
+    stop: &CancellationToken,
+    grid: Option<&ActionGrid>,
+    rejected: &RejectCounters,
 ) {
     while !stop.is_cancelled() {
         match source.recv_timeout(Duration::from_millis(50)) {
             Ok(Some(b)) => {
-                if let Some(g) = &grid
+                if let Some(g) = grid
                     && let Err(r) = check_on_grid(&b, g)
                 {
                     let r = rejected.reject(r);
@@ -71,7 +84,7 @@ fn ingest(
                     }
                     continue;
                 }
-                if !hand_over(&tx, b, &stop) {
+                if !hand_over(tx, b, stop) {
                     return;
                 }
             }

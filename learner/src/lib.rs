@@ -43,7 +43,7 @@ pub use ingest::check_on_grid;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use roam_proto::transport::{CancellationToken, TransitionSource, WeightsPublisher};
+use roam_proto::transport::{CancellationToken, RunEnd, TransitionSource, WeightsPublisher};
 use roam_proto::validate::RejectCounters;
 use roam_rl::agent::Agent;
 use roam_rl::rate_limiter::RateLimiterConfig;
@@ -138,6 +138,15 @@ pub fn run(
         learner.run_loop(&rx, &shutdown)
     });
     stop.cancel();
-    let _ = ingest_thread.join();
-    learner.finish(result)
+    // The actors' streams stay open (held, not read) until the final checkpoint says
+    // how the run ended: a learner that fails must never look finished to them.
+    let source = ingest_thread.join();
+    let report = learner.finish(result);
+    if let Ok(mut source) = source {
+        source.end_run(&match &report {
+            Ok(_) => RunEnd::Finished,
+            Err(e) => RunEnd::Failed(e.to_string()),
+        });
+    }
+    report
 }

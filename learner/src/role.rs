@@ -338,8 +338,11 @@ impl<'p> Learner<'p> {
         sync_rejections(&self.metrics, &self.rejected);
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;
-        self.checkpoint()?;
+        // A background replay save must never be cut off by an exit (its temp file
+        // would stay): wait for it whether or not the final checkpoint could be written.
+        let checkpointed = self.checkpoint();
         self.replay_saver.wait();
+        checkpointed?;
         if self.p.learner.save_replay {
             let bytes = replay_snapshot_bytes(&self.replay, self.version, &self.p.run_dir.replay_path())?;
             let path = self.p.run_dir.write_replay(&bytes)?;

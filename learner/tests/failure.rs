@@ -34,7 +34,12 @@ fn agent() -> Box<dyn Agent> {
 
 fn params(dir: &Path, steps: u64) -> LearnerParams {
     LearnerParams {
-        learner: LearnerConfig { publish_every: 10, checkpoint_every: 20, log_every: 10, ..Default::default() },
+        learner: LearnerConfig {
+            publish_every: 10,
+            checkpoint_every: 20,
+            log_every: 10,
+            ..Default::default()
+        },
         steps,
         replay_capacity: 10_000,
         rate: RateLimiterConfig { min_size: 64, samples_per_insert: 0.5, error_buffer: 100.0 },
@@ -96,11 +101,15 @@ fn spawn_learner(
     })
 }
 
-fn grpc_learner(dir: &Path, steps: u64) -> (std::thread::JoinHandle<Result<roam_learner::LearnerReport, String>>, String) {
+fn grpc_learner(
+    dir: &Path,
+    steps: u64,
+) -> (std::thread::JoinHandle<Result<roam_learner::LearnerReport, String>>, String) {
     let counters = Arc::new(RejectCounters::default());
     let (source, publisher, addr) =
         serve_learner("127.0.0.1:0", limits(), counters.clone(), 4, CancellationToken::new(), None).unwrap();
-    let transport = LearnerTransport { source: Box::new(source), publisher: Box::new(publisher), rejected: counters };
+    let transport =
+        LearnerTransport { source: Box::new(source), publisher: Box::new(publisher), rejected: counters };
     (spawn_learner(params(dir, steps), transport), addr.to_string())
 }
 

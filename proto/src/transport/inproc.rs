@@ -4,19 +4,22 @@
 //! allocate once warm.
 //!
 //! Errors: in one process a role drops its end of a link only when it stops, so a
-//! closed channel is the one failure there is. The learner decides when a run ends,
-//! so a learner end that is gone is [`TransportError::Finished`]; an inference end
+//! closed channel is the one failure there is. The learner decides when a run ends:
+//! a learner end that is gone is [`TransportError::Finished`] when the learner said
+//! so ([`TransitionSource::end_run`] with [`RunEnd::Finished`]) and
+//! [`TransportError::Unavailable`] when it failed or never said; an inference end
 //! that is gone is [`TransportError::Unavailable`], as over the other transports
 //! ([`gone`] is the one place that says so).
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
+use std::sync::{Arc, OnceLock};
+
 use super::{
-    ActReply, ActionClient, ObsEndpoint, PendingSlots, Ticket, TransitionSink, TransitionSource,
+    ActReply, ActionClient, ObsEndpoint, PendingSlots, RunEnd, Ticket, TransitionSink, TransitionSource,
     TransportError, WeightsPublisher, WeightsSource, WeightsUpdate,
 };
 use crate::pb;
@@ -26,15 +29,20 @@ use crate::validate::{Gate, Limits, RejectCounters, Rejection, WeightsGate};
 const INFERENCE: &str = "the inference server (in-process)";
 const LEARNER: &str = "the learner (in-process)";
 
-/// The error for a link whose other end `peer` was dropped (see the module comment).
-fn gone(peer: &'static str, what: &str) -> TransportError {
+/// The error for a link whose other end `peer` was dropped (see the module comment);
+/// `end` is how the learner said its run ended, if it did.
+fn gone(peer: &'static str, what: &str, end: Option<&RunEnd>) -> TransportError {
     let detail = format!("its end of the {what} link was dropped");
-    if peer == LEARNER {
-        TransportError::finished(peer, detail)
-    } else {
-        TransportError::unavailable(peer, detail)
+    match end {
+        Some(RunEnd::Finished) if peer == LEARNER => TransportError::finished(peer, detail),
+        Some(RunEnd::Failed(why)) => TransportError::unavailable(peer, format!("{detail}: it failed: {why}")),
+        _ if peer == LEARNER => TransportError::unavailable(peer, format!("{detail} without ending the run")),
+        _ => TransportError::unavailable(peer, detail),
     }
 }
+
+/// How the learner said its run ended, shared by a transitions link's ends.
+type Ended = Arc<OnceLock<RunEnd>>;
 
 type Reply = Result<(ActReply, Vec<f32>), Rejection>;
 
@@ -120,7 +128,7 @@ impl InprocActionClient {
                 Ok(r) => return Ok(r),
                 Err(RecvTimeoutError::Timeout) if self.alive.load(Ordering::Acquire) => {}
                 // Gone: an answer sent just before the drop still counts.
-                Err(_) => return self.reply_rx.try_recv().map_err(|_| gone(INFERENCE, "act")),
+                Err(_) => return self.reply_rx.try_recv().map_err(|_| gone(INFERENCE, "act", None)),
             }
         }
     }
@@ -140,7 +148,7 @@ impl ActionClient for InprocActionClient {
             buf,
             reply: self.reply_tx.clone(),
         };
-        self.tx.send(req).map_err(|_| gone(INFERENCE, "act"))?;
+        self.tx.send(req).map_err(|_| gone(INFERENCE, "act", None))?;
         let (reply, buf) = self.wait_reply()??;
         super::check_answer_len(INFERENCE, buf.len(), actions.len())?;
         actions.copy_from_slice(&buf);
@@ -222,29 +230,37 @@ pub fn transitions_link(
     counters: Arc<RejectCounters>,
 ) -> (InprocTransitionConnector, InprocTransitionSource) {
     let (tx, rx) = mpsc::sync_channel(capacity.max(1));
-    (InprocTransitionConnector { tx }, InprocTransitionSource { rx, gate: Gate::new(limits, counters) })
+    let ended = Ended::default();
+    let source = InprocTransitionSource { rx, gate: Gate::new(limits, counters), ended: ended.clone() };
+    (InprocTransitionConnector { tx, ended }, source)
 }
 
 #[derive(Clone)]
 pub struct InprocTransitionConnector {
     tx: SyncSender<pb::TransitionBatch>,
+    ended: Ended,
 }
 
 impl InprocTransitionConnector {
     pub fn sink(&self) -> InprocTransitionSink {
-        InprocTransitionSink { tx: Some(self.tx.clone()), summary: pb::PushSummary::default() }
+        InprocTransitionSink {
+            tx: Some(self.tx.clone()),
+            summary: pb::PushSummary::default(),
+            ended: self.ended.clone(),
+        }
     }
 }
 
 pub struct InprocTransitionSink {
     tx: Option<SyncSender<pb::TransitionBatch>>,
     summary: pb::PushSummary,
+    ended: Ended,
 }
 
 impl TransitionSink for InprocTransitionSink {
     fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
         let tx = self.tx.as_ref().ok_or_else(|| TransportError::Local("push after finish".into()))?;
-        tx.send(batch.clone()).map_err(|_| gone(LEARNER, "transitions"))?;
+        tx.send(batch.clone()).map_err(|_| gone(LEARNER, "transitions", self.ended.get()))?;
         super::tally(&mut self.summary, batch);
         Ok(())
     }
@@ -258,6 +274,7 @@ impl TransitionSink for InprocTransitionSink {
 pub struct InprocTransitionSource {
     rx: Receiver<pb::TransitionBatch>,
     gate: Gate,
+    ended: Ended,
 }
 
 impl TransitionSource for InprocTransitionSource {
@@ -279,6 +296,10 @@ impl TransitionSource for InprocTransitionSource {
             }
         }
     }
+
+    fn end_run(&mut self, end: &RunEnd) {
+        let _ = self.ended.set(end.clone());
+    }
 }
 
 /// Creates the weights link (learner publisher, inference source).
@@ -299,7 +320,9 @@ pub struct InprocWeightsPublisher {
 
 impl WeightsPublisher for InprocWeightsPublisher {
     fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError> {
-        self.tx.send(WeightsUpdate { version, flat: flat.to_vec() }).map_err(|_| gone(INFERENCE, "weights"))
+        self.tx
+            .send(WeightsUpdate { version, flat: flat.to_vec() })
+            .map_err(|_| gone(INFERENCE, "weights", None))
     }
 }
 
@@ -315,7 +338,9 @@ impl WeightsSource for InprocWeightsSource {
             match self.rx.recv_timeout(timeout) {
                 Ok(w) => self.backlog.push_back(w),
                 Err(RecvTimeoutError::Timeout) => return Ok(None),
-                Err(RecvTimeoutError::Disconnected) => return Err(gone(LEARNER, "weights")),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(gone(LEARNER, "weights", Some(&RunEnd::Finished)));
+                }
             }
         }
         while let Ok(w) = self.rx.try_recv() {

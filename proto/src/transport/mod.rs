@@ -21,7 +21,11 @@
 //! meaning (see its table); roles decide on the variant alone.
 //!
 //! Shutdown: servers take a [`CancellationToken`]; dropping an endpoint closes its
-//! ports (for iceoryx2 that removes the shared-memory segments it created).
+//! ports (for iceoryx2 that removes the shared-memory segments it created). The
+//! learner ends its actors' streams with how its run ended ([`RunEnd`]): only a run
+//! that ended on purpose reads as `Finished` on the other side; a learner that failed,
+//! or whose source was dropped without [`TransitionSource::end_run`], reads as
+//! `Unavailable`, so its actors fail loudly and are restarted with it.
 
 pub mod auth;
 pub mod config;
@@ -245,10 +249,27 @@ pub trait TransitionSink: Send {
     fn finish(&mut self) -> Result<pb::PushSummary, TransportError>;
 }
 
+/// How the learner's run ended, as it tells its actors ([`TransitionSource::end_run`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RunEnd {
+    /// On purpose: the budget reached, or told to stop. Actors see [`TransportError::Finished`].
+    Finished,
+    /// The learner failed (the reason): actors see [`TransportError::Unavailable`], so
+    /// they exit non-zero and a supervisor restarts them with the learner.
+    Failed(String),
+}
+
 /// Learner side of the transitions flow: validated batches from all actors.
 pub trait TransitionSource: Send {
     /// The next validated batch, waiting at most `timeout`.
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<pb::TransitionBatch>, TransportError>;
+    /// Ends every actor's stream with `end`, once the learner knows how its run ended
+    /// (after its final checkpoint). A source dropped without it ended in failure:
+    /// the streams end as [`RunEnd::Failed`] then, never as the run's end. shm has no
+    /// stream to end (its publishers wait for the next subscriber): nothing to do.
+    fn end_run(&mut self, end: &RunEnd) {
+        let _ = end;
+    }
 }
 
 /// A complete, validated parameter vector of one version.

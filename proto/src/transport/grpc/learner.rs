@@ -4,7 +4,11 @@
 //!
 //! A learner that stops on purpose (its budget reached, SIGTERM) ends every Push call
 //! with its summary, so an actor can tell that ([`TransportError::Finished`]) from a
-//! learner that vanished ([`TransportError::Unavailable`]).
+//! learner that vanished ([`TransportError::Unavailable`]). When the learner stops,
+//! the Push handlers hold their calls until it says how its run ended
+//! ([`TransitionSource::end_run`], after its final checkpoint): `Finished` answers
+//! with the summary, a failure (or a source dropped without saying) with
+//! `UNAVAILABLE` naming the reason, which the actor reads as a failed learner.
 
 use std::net::SocketAddr;
 use std::pin::Pin;
@@ -24,13 +28,17 @@ use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
-    CancellationToken, TransitionSink, TransitionSource, TransportError, WeightsPublisher, WeightsSource,
-    WeightsUpdate, tally, weights_message,
+    CancellationToken, RunEnd, TransitionSink, TransitionSource, TransportError, WeightsPublisher,
+    WeightsSource, WeightsUpdate, tally, weights_message,
 };
 use crate::validate::{Gate, Limits, RejectCounters, WeightsGate};
 
 /// HTTP/2 stream receive window of the learner's server, in bytes (see `serve_learner`).
 const LEARNER_STREAM_WINDOW: u32 = 128 * 1024;
+
+/// How long [`TransitionSource::end_run`] lets the server deliver the answers before
+/// its runtime goes (a graceful stop of connections whose calls all ended).
+const DRAIN: Duration = Duration::from_secs(2);
 
 // ---------------------------------------------------------------- server
 
@@ -40,6 +48,23 @@ struct LearnerSvc {
     limits: Limits,
     counters: Arc<RejectCounters>,
     stop: CancellationToken,
+    /// How the run ended, set by [`TransitionSource::end_run`]; the sender dropped
+    /// without a value means the learner failed.
+    ended: watch::Receiver<Option<RunEnd>>,
+}
+
+impl LearnerSvc {
+    /// The answer to a Push call the learner stopped reading: waits until the learner
+    /// says how its run ended, then the summary (on purpose) or UNAVAILABLE (failed).
+    async fn outcome(&self, summary: pb::PushSummary) -> Result<Response<pb::PushSummary>, Status> {
+        let mut ended = self.ended.clone();
+        let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
+        match end {
+            Some(RunEnd::Finished) => Ok(Response::new(summary)),
+            Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
+            None => Err(Status::unavailable("the learner stopped without ending the run")),
+        }
+    }
 }
 
 type WeightsStream = Pin<Box<dyn Stream<Item = Result<pb::Weights, Status>> + Send>>;
@@ -80,18 +105,23 @@ impl pb::learner_server::Learner for LearnerSvc {
         let mut gate = Gate::new(self.limits, self.counters.clone());
         loop {
             let next = tokio::select! {
-                _ = self.stop.cancelled() => return Ok(Response::new(summary)),
+                _ = self.stop.cancelled() => break,
                 m = inbound.message() => m?,
             };
-            let Some(m) = next else { break };
+            // The actor ended its stream: the call's normal end.
+            let Some(m) = next else { return Ok(Response::new(summary)) };
             gate.transitions(Some(0), &m).map_err(|r| r.to_status())?;
             tally(&mut summary, &m);
             // Awaiting the bounded queue is the back-pressure: HTTP/2 flow control stops the actor.
-            if self.to_learner.send(m).await.is_err() {
-                return Ok(Response::new(summary)); // the learner stopped ingesting
+            let sent = tokio::select! {
+                _ = self.stop.cancelled() => false,
+                r = self.to_learner.send(m) => r.is_ok(),
+            };
+            if !sent {
+                break; // the learner stopped ingesting
             }
         }
-        Ok(Response::new(summary))
+        self.outcome(summary).await
     }
 
     type WeightsStream = WeightsStream;
@@ -131,15 +161,22 @@ pub(super) fn serve_learner_with(
     let (listener, local) = bind(&rt, addr)?;
     let (to_learner, from_actors) = mpsc::channel(queue.max(1));
     let (wtx, wrx) = watch::channel(None);
+    let (end_tx, ended) = watch::channel(None);
     let stop = shutdown.child_token();
     let auth = RequireToken::new(token, counters.clone());
-    let svc =
-        LearnerServer::new(LearnerSvc { to_learner, weights: wrx, limits, counters, stop: stop.clone() })
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let svc = LearnerServer::new(LearnerSvc {
+        to_learner,
+        weights: wrx,
+        limits,
+        counters,
+        stop: stop.clone(),
+        ended,
+    })
+    .max_decoding_message_size(MAX_MESSAGE_BYTES)
+    .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let svc = InterceptedService::new(svc, auth);
     let stop2 = stop.clone();
-    rt.spawn(async move {
+    let server = rt.spawn(async move {
         let (reporter, health) = tonic_health::server::health_reporter();
         reporter.set_serving::<LearnerServer<LearnerSvc>>().await;
         reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
@@ -160,11 +197,14 @@ pub(super) fn serve_learner_with(
     });
     tracing::info!(%local, "learner gRPC server listening");
     let guard = Arc::new(StopOnDrop(stop));
-    Ok((
-        GrpcTransitionSource { rx: from_actors, rt: rt.clone(), _guard: guard.clone() },
-        GrpcWeightsPublisher { tx: wtx, _rt: rt, _guard: guard },
-        local,
-    ))
+    let source = GrpcTransitionSource {
+        rx: from_actors,
+        rt: rt.clone(),
+        end_tx,
+        server: Some(server),
+        guard: guard.clone(),
+    };
+    Ok((source, GrpcWeightsPublisher { tx: wtx, _rt: rt, _guard: guard }, local))
 }
 
 struct StopOnDrop(CancellationToken);
@@ -178,7 +218,10 @@ impl Drop for StopOnDrop {
 pub struct GrpcTransitionSource {
     rx: mpsc::Receiver<pb::TransitionBatch>,
     rt: Arc<Runtime>,
-    _guard: Arc<StopOnDrop>,
+    /// How the run ended, for the Push handlers (dropped unset: the learner failed).
+    end_tx: watch::Sender<Option<RunEnd>>,
+    server: Option<tokio::task::JoinHandle<()>>,
+    guard: Arc<StopOnDrop>,
 }
 
 impl TransitionSource for GrpcTransitionSource {
@@ -191,6 +234,16 @@ impl TransitionSource for GrpcTransitionSource {
             Err(_) => Ok(None),
             Ok(Some(m)) => Ok(Some(m)),
             Ok(None) => Err(TransportError::Local("the learner gRPC server stopped".into())),
+        }
+    }
+
+    /// Answers every held Push call with `end`, stops the server and gives it
+    /// [`DRAIN`] to deliver the answers before the runtime goes with this source.
+    fn end_run(&mut self, end: &RunEnd) {
+        self.end_tx.send_replace(Some(end.clone()));
+        self.guard.0.cancel();
+        if let Some(server) = self.server.take() {
+            let _ = self.rt.block_on(async { tokio::time::timeout(DRAIN, server).await });
         }
     }
 }
