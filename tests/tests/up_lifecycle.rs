@@ -22,10 +22,14 @@ const LIMIT: Duration = Duration::from_secs(60);
 /// `up` with stand-in roles on a free metrics port, every child port chosen by `up`
 /// (port 0); `learner` = the stand-in learner's behaviour flags (`ROAM_TEST_ROLE_LEARNER`).
 fn start_up(run_dir: &Path, metrics_port: u16, learner: &str, extra: &[&str]) -> Child {
+    start_up_with(run_dir, metrics_port, &[("ROAM_TEST_ROLE_LEARNER", learner)], extra)
+}
+
+/// [`start_up`] with the stand-ins' behaviour variables `roles` (`ROAM_TEST_ROLE_<ROLE>`).
+fn start_up_with(run_dir: &Path, metrics_port: u16, roles: &[(&str, &str)], extra: &[&str]) -> Child {
     let mut cmd = Command::new(orchestrator_bin());
-    cmd.env("ROAM_ROLE_EXE", env!("CARGO_BIN_EXE_roam-test-role"))
-        .env("ROAM_TEST_ROLE_LEARNER", learner)
-        .args(["up", "--actors", "2", "--run-dir"])
+    cmd.env("ROAM_ROLE_EXE", env!("CARGO_BIN_EXE_roam-test-role")).envs(roles.iter().copied());
+    cmd.args(["up", "--actors", "2", "--run-dir"])
         .arg(run_dir)
         .args(["--set", &format!("metrics.addr=127.0.0.1:{metrics_port}")])
         .args(["--set", "metrics.learner_addr=127.0.0.1:0", "--set", "metrics.inference_addr=127.0.0.1:0"])
@@ -186,4 +190,31 @@ fn a_port_in_use_is_a_clear_error() {
     assert!(!ok);
     assert!(stderr.contains("metrics.learner_addr") && stderr.contains("in use"), "{stderr}");
     assert!(children_of(up.id()).is_empty());
+}
+
+/// The progress watchdog: a run whose roles report no env steps fails after
+/// `up.watchdog_ms` with a non-zero exit and a message naming the counter, how long
+/// it stood still and its last value, instead of running for ever.
+#[test]
+fn up_fails_when_no_env_steps_are_made_for_the_watchdog_time() {
+    let run_dir = tmp("watchdog");
+    let port = free_port();
+    let still = "--no-steps";
+    let roles = [
+        ("ROAM_TEST_ROLE_LEARNER", still),
+        ("ROAM_TEST_ROLE_INFERENCE", still),
+        ("ROAM_TEST_ROLE_ACTOR", still),
+    ];
+    let mut up = start_up_with(&run_dir, port, &roles, &["--set", "up.watchdog_ms=2000"]);
+    let _reaper = Reaper(vec![up.id()]);
+    let ended = wait_until(LIMIT, || !alive(up.id()));
+    let log = std::fs::read_to_string(log_path(&run_dir)).unwrap_or_default();
+    assert!(ended, "up ends by itself when no env steps are made\n{log}");
+    let status = up.wait().unwrap();
+    assert!(!status.success(), "a run that makes no progress fails: {status}\n{log}");
+    assert!(
+        log.contains("watchdog: no env steps for") && log.contains("roam_env_steps_total"),
+        "the message names the counter and the time\n{log}"
+    );
+    assert!(children_of(up.id()).is_empty(), "no child outlives up");
 }

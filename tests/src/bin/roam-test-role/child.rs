@@ -1,5 +1,5 @@
 //! A stand-in child process: serves `/healthz` and `/metrics` (with an env-step
-//! counter that moves) like a role, stops on SIGTERM, and on request crashes,
+//! counter that moves, or on request stands still) like a role, stops on SIGTERM, and on request crashes,
 //! finishes, never becomes healthy or ignores SIGTERM.
 
 use std::io::Write;
@@ -42,6 +42,9 @@ pub struct Behaviour {
     /// Append `<name>` to this file on SIGTERM, before exiting.
     #[arg(long)]
     pub stop_log: Option<std::path::PathBuf>,
+    /// Keep the env-step counter still (a run that makes no progress).
+    #[arg(long)]
+    pub no_steps: bool,
 }
 
 pub fn run(args: ChildArgs) -> anyhow::Result<()> {
@@ -60,9 +63,11 @@ pub fn run(args: ChildArgs) -> anyhow::Result<()> {
             writeln!(std::io::stderr(), "{}: serving /healthz and /metrics on port {}", args.name, args.port);
         let mut term = signal(SignalKind::terminate())?;
         let work = async {
-            // Some "env steps" so the metrics move.
+            // Some "env steps" so the metrics move (unless asked to stand still).
             loop {
-                metrics.env_steps.inc();
+                if !b.no_steps {
+                    metrics.env_steps.inc();
+                }
                 tokio::time::sleep(Duration::from_millis(10)).await;
             }
         };
