@@ -6,7 +6,8 @@
 //!   SIGTERM ends the run with no process and no iceoryx2 file of the run left;
 //! - gRPC: kill -9 of an actor is repaired (restarted, counted in
 //!   `roam_process_restarts_total{role="actor"}`) and training continues; kill -9
-//!   of the learner too: it is restarted from its checkpoint and resumes;
+//!   of the learner too: it is restarted from its checkpoint and resumes, over shm
+//!   as well (where `up` also removes a dead earlier run's shared-memory files);
 //! - learning: on Scene 1 with a short step budget the sliding success rate rises
 //!   from the first 50 episodes to the last 50, and `up` stops by itself at the
 //!   budget (the learner's final checkpoint written, nothing left running);
@@ -279,6 +280,34 @@ fn up_over_grpc_restarts_a_killed_learner_from_its_checkpoint() {
     });
     assert!(grew, "training continues after the restart: {before:?} -> {now:?}\n{}", run.log());
     assert!(run.log().contains("resuming from checkpoint"), "the new learner resumed\n{}", run.log());
+    run.stop();
+}
+
+/// Over shared memory too, a learner killed with SIGKILL is restarted from its
+/// checkpoint and training goes on (the actors' pushes wait for the new learner's
+/// subscriber); SIGTERM then leaves no iceoryx2 file of the run. At its start `up`
+/// removes the shared-memory files of an earlier `up` that is gone.
+#[test]
+fn up_over_shm_restarts_a_killed_learner_and_cleans_stale_shared_memory() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    // A file as a killed `up` (pid 99999999 is above any pid_max) leaves behind.
+    let stale = Path::new("/dev/shm/up99999999x1_roam_test_global_mgmt");
+    std::fs::write(stale, b"0123456789abcdef").unwrap();
+    let mut run = start("shmlrestart", "shm", 7, &["learner.checkpoint_every=200".into()]);
+    let s = run.wait_healthy();
+    assert!(!stale.exists(), "up removed the stale shared-memory file of a dead run\n{}", run.log());
+    let latest = run.run_dir.join("checkpoints/latest");
+    assert!(wait_until(LIMIT, || latest.is_file()), "a first checkpoint\n{}", run.log());
+    let learned =
+        |m: &Samples| (m.max("roam_learner_env_steps", &[]).unwrap_or(0.0), figures(m).1, figures(m).2);
+    let before = learned(&run.metrics());
+    run.kill_9_and_see_it_restarted(&s, "learner", "learner");
+    let mut now = before;
+    let grew = wait_until(LIMIT, || {
+        now = learned(&run.metrics());
+        now.0 > before.0 && now.1 > before.1 && now.2 > before.2
+    });
+    assert!(grew, "training continues over shm after the restart: {before:?} -> {now:?}\n{}", run.log());
     run.stop();
 }
 
