@@ -174,8 +174,10 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let addr = args.role.metrics_addr.clone().unwrap_or(cfg.metrics.learner_addr.clone());
     let side = side(&cfg, &addr, registry, &shutdown)?;
     let counters = Arc::new(RejectCounters::default());
+    // The weights it publishes size the learner server's message cap.
+    let lim = roam_proto::validate::Limits { weight_floats: agent.policy().params_len(), ..limits(&cfg, &d) };
     let (source, publisher, bound) =
-        transport::learner_ends(&cfg.transport, limits(&cfg, &d), counters.clone(), &shutdown)
+        transport::learner_ends(&cfg.transport, lim, counters.clone(), &shutdown)
             .context("learner transport ([transport])")?;
     if let Some(a) = bound {
         tracing::info!("learner gRPC on {a}");

@@ -15,6 +15,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status, Streaming};
 
+use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
 use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, incoming, runtime};
 use crate::pb::{self, inference_client::InferenceClient, inference_server::InferenceServer};
 use crate::transport::auth::{RequireToken, SendToken};
@@ -45,8 +46,17 @@ async fn forward_obs(
     tx: mpsc::Sender<Result<pb::ActionBatch, Status>>,
     to_batcher: std_mpsc::Sender<ObsReq>,
     mut gate: Gate,
+    counters: Arc<RejectCounters>,
 ) {
-    while let Ok(Some(msg)) = inbound.message().await {
+    loop {
+        let msg = match inbound.message().await {
+            Ok(Some(msg)) => msg,
+            Ok(None) => break,
+            Err(s) => {
+                let _ = tx.send(Err(super::caps::oversize(s, &counters))).await;
+                break;
+            }
+        };
         if let Err(r) = gate.obs_batch(0, &msg) {
             let _ = tx.send(Err(r.to_status())).await;
             break;
@@ -66,7 +76,7 @@ impl pb::inference_server::Inference for InferenceSvc {
         // Room for every answer an actor may have outstanding; actors send one at a time.
         let (tx, rx) = mpsc::channel(8);
         let gate = Gate::new(self.limits, self.counters.clone());
-        tokio::spawn(forward_obs(req.into_inner(), tx, self.to_batcher.clone(), gate));
+        tokio::spawn(forward_obs(req.into_inner(), tx, self.to_batcher.clone(), gate, self.counters.clone()));
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
     }
 }
@@ -83,9 +93,10 @@ pub fn serve_inference(
     let (listener, local) = bind(&rt, addr)?;
     let (tx, rx) = std_mpsc::channel();
     let auth = RequireToken::new(token, counters.clone());
+    let caps = MessageCaps::for_limits(&limits);
     let svc = InferenceServer::new(InferenceSvc { to_batcher: tx, limits, counters })
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+        .max_decoding_message_size(caps.obs)
+        .max_encoding_message_size(caps.actions);
     let svc = InterceptedService::new(svc, auth);
     let stop = shutdown.child_token();
     let stop2 = stop.clone();
@@ -94,6 +105,7 @@ pub fn serve_inference(
         reporter.set_serving::<InferenceServer<InferenceSvc>>().await;
         reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
         let res = super::server_builder(KEEPALIVE)
+            .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
             .add_service(health)
             .add_service(svc)
             .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())

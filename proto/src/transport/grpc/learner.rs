@@ -24,6 +24,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status, Streaming};
 
+use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
 use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, incoming, runtime};
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
 use crate::transport::auth::{RequireToken, SendToken};
@@ -106,7 +107,7 @@ impl pb::learner_server::Learner for LearnerSvc {
         loop {
             let next = tokio::select! {
                 _ = self.stop.cancelled() => break,
-                m = inbound.message() => m?,
+                m = inbound.message() => m.map_err(|s| super::caps::oversize(s, &self.counters))?,
             };
             // The actor ended its stream: the call's normal end.
             let Some(m) = next else { return Ok(Response::new(summary)) };
@@ -164,6 +165,7 @@ pub(super) fn serve_learner_with(
     let (end_tx, ended) = watch::channel(None);
     let stop = shutdown.child_token();
     let auth = RequireToken::new(token, counters.clone());
+    let caps = MessageCaps::for_limits(&limits);
     let svc = LearnerServer::new(LearnerSvc {
         to_learner,
         weights: wrx,
@@ -172,8 +174,8 @@ pub(super) fn serve_learner_with(
         stop: stop.clone(),
         ended,
     })
-    .max_decoding_message_size(MAX_MESSAGE_BYTES)
-    .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    .max_decoding_message_size(caps.transitions)
+    .max_encoding_message_size(caps.weights);
     let svc = InterceptedService::new(svc, auth);
     let stop2 = stop.clone();
     let server = rt.spawn(async move {
@@ -187,6 +189,7 @@ pub(super) fn serve_learner_with(
         let res = super::server_builder(keepalive)
             .initial_stream_window_size(LEARNER_STREAM_WINDOW)
             .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
+            .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
             .add_service(health)
             .add_service(svc)
             .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())

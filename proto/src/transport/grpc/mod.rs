@@ -26,9 +26,16 @@
 //! Errors: [`from_status`] and [`connect_error`] are the one place where a gRPC status
 //! or a tonic transport error becomes a [`TransportError`].
 //!
+//! Limits: each server caps a message at about twice the largest legitimate one of
+//! the configured dimensions and a connection at a few concurrent streams
+//! ([`caps`]); an oversize message is refused before its body is read and counted
+//! as `too_large`.
+//!
 //! Files: this module (runtime, binding, channels, keepalive, error mapping),
-//! [`inference`] (the Act link), [`learner`] (the Push and Weights links).
+//! [`caps`] (message and stream limits), [`inference`] (the Act link), [`learner`]
+//! (the Push and Weights links).
 
+pub mod caps;
 mod inference;
 #[cfg(test)]
 mod keepalive_tests;
@@ -48,7 +55,9 @@ pub use learner::{
     GrpcTransitionSink, GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, serve_learner,
 };
 
-/// Largest gRPC message accepted (weights of large networks; validation caps further).
+/// Largest gRPC message a roam *client* sends or accepts (its own data, or its
+/// server's answers); servers cap what they accept by the configured dimensions
+/// ([`caps::MessageCaps`]).
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
 
 /// HTTP/2 keepalive of a connection: after `interval` without receiving anything, send
