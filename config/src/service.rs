@@ -47,6 +47,10 @@ pub struct UpConfig {
     pub health_timeout_ms: u64,
     /// Interval of the progress summary line, ms.
     pub progress_every_ms: u64,
+    /// The progress watchdog: the run fails when the env steps or the learner's
+    /// updates stay still this long, ms (0 = no watchdog). See `config/default.toml`
+    /// for why the default is what it is.
+    pub watchdog_ms: u64,
 }
 
 impl AuthConfig {
@@ -95,6 +99,13 @@ impl Validate for UpConfig {
         )?;
         at_least(at, "stop_timeout_ms", self.stop_timeout_ms, 1)?;
         at_least(at, "health_timeout_ms", self.health_timeout_ms, 1)?;
-        at_least(at, "progress_every_ms", self.progress_every_ms, 100)
+        at_least(at, "progress_every_ms", self.progress_every_ms, 100)?;
+        ensure(
+            self.watchdog_ms == 0 || self.watchdog_ms >= 1000,
+            at,
+            "watchdog_ms",
+            self.watchdog_ms,
+            "0 (off) or >= 1000",
+        )
     }
 }

@@ -16,7 +16,9 @@
 //! 4. Ctrl-C / SIGTERM stops the actors, then inference, then the learner (so it
 //!    writes its final checkpoint), each with SIGTERM, a grace period, SIGKILL;
 //! 5. after every child has exited the run's iceoryx2 resources are removed
-//!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm.
+//!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm;
+//! 6. a progress watchdog ([`watchdog`], `up.watchdog_ms`) stops the run and fails it
+//!    when the env steps or the learner's updates stand still too long.
 //!
 //! Each child's stdout and stderr also go to `<run dir>/logs/<child name>.log`.
 //! Ports: a child address with port 0 (`metrics.learner_addr`, `metrics.inference_addr`,
@@ -30,6 +32,7 @@
 
 mod ports;
 mod status;
+mod watchdog;
 
 use std::ffi::OsString;
 use std::net::SocketAddr;
@@ -250,6 +253,7 @@ impl Up {
             // Bound before starting anything: a port in use is an error now, not a hang later.
             let server = self.serve(&supervisor, &view, &latest).await?.spawn(stop_aux.clone());
             let every = Duration::from_millis(self.cfg.up.progress_every_ms);
+            let stalled = self.start_watchdog(&view, &shutdown, &stop_aux);
             let progress = tokio::spawn(progress_loop(view, every, latest, stop_aux.clone()));
 
             let report = supervisor.run(specs, shutdown).await;
@@ -258,8 +262,27 @@ impl Up {
             if let Ok(Err(e)) = server.await {
                 tracing::warn!("metrics server: {e}");
             }
+            if let Some(stall) = stalled.lock().unwrap_or_else(|e| e.into_inner()).take() {
+                bail!("{stall}");
+            }
             Ok(report?)
         })
+    }
+
+    /// Starts the progress watchdog (unless `up.watchdog_ms = 0`); what it found, if anything.
+    fn start_watchdog(
+        &self,
+        view: &AggregateView,
+        shutdown: &CancellationToken,
+        stop: &CancellationToken,
+    ) -> Arc<Mutex<Option<watchdog::Stall>>> {
+        let verdict = Arc::new(Mutex::new(None));
+        if self.cfg.up.watchdog_ms > 0 {
+            let dog = watchdog::Watchdog::new(Duration::from_millis(self.cfg.up.watchdog_ms), Instant::now());
+            let (view, v) = (view.clone(), verdict.clone());
+            tokio::spawn(watchdog::watch(view, dog, v, shutdown.clone(), stop.clone()));
+        }
+        verdict
     }
 
     /// Binds the aggregate `/metrics` and `/status` on `metrics.addr`.
