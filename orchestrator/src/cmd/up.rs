@@ -7,16 +7,17 @@
 //!    `/healthz` with 200 before the next starts (the learner's endpoints are bound
 //!    before inference connects to it, inference before the actors);
 //! 2. a crashed actor or inference server is restarted with backoff and counted in
-//!    `roam_process_restarts_total{role}`; the learner is critical: its failure ends
-//!    the run with an error, its clean exit (budget `run.steps` reached) ends the run
-//!    with success;
+//!    `roam_process_restarts_total{role}`; the learner is critical: it is restarted
+//!    from its checkpoint (over gRPC and shm), five failures in a row end the run with
+//!    an error, its clean exit (budget `run.steps` reached) ends the run with success;
 //! 3. the aggregate `/metrics` (every child scraped and merged) and `/status` (JSON)
 //!    are served on `metrics.addr`, and a one-line progress summary is logged every
 //!    `up.progress_every_ms`;
 //! 4. Ctrl-C / SIGTERM stops the actors, then inference, then the learner (so it
 //!    writes its final checkpoint), each with SIGTERM, a grace period, SIGKILL;
 //! 5. after every child has exited the run's iceoryx2 resources are removed
-//!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm;
+//!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm, and at
+//!    the start those of earlier runs whose `up` is gone ([`shm_files`]);
 //! 6. a progress watchdog ([`watchdog`], `up.watchdog_ms`) stops the run and fails it
 //!    when the env steps or the learner's updates stand still too long.
 //!
@@ -31,6 +32,7 @@
 //! report.
 
 mod ports;
+mod shm_files;
 mod status;
 mod watchdog;
 
@@ -105,14 +107,19 @@ impl Up {
         let ports = assign_ports(&mut cfg)?;
         let metrics_addr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
         run_dir.write_config(&cfg.to_toml()?)?;
-        Ok(Up { args, cfg, token, run_dir, run_path, ports, metrics_addr, exe, started: Instant::now() })
+        let up =
+            Up { args, cfg, token, run_dir, run_path, ports, metrics_addr, exe, started: Instant::now() };
+        if up.uses_shm() {
+            shm_files::remove_stale();
+        }
+        Ok(up)
     }
 
-    /// Over gRPC a crashed learner is restarted from its last checkpoint (and replay
-    /// save); its actors, told so, fail when it vanishes and are restarted to
-    /// reconnect. Over shared memory a learner crash still ends the run (iceoryx2
-    /// gives the actors no sign of a vanished subscriber to act on).
-    fn learner_restarts(&self) -> bool {
+    /// Whether the actors must fail when the learner vanishes, to be restarted and
+    /// reconnect to the restarted learner: over gRPC (their Push stream is gone).
+    /// Over shared memory they need not: their pushes wait (back-pressure, retried)
+    /// until the new learner's subscriber takes them.
+    fn actors_reconnect(&self) -> bool {
         self.cfg.transport.kind_for(Link::Transitions) == TransportKind::Grpc
     }
 
@@ -136,14 +143,10 @@ impl Up {
         children.into_iter().unzip()
     }
 
-    /// The learner: critical; over gRPC restarted on failure from its checkpoint,
+    /// The learner: critical; restarted on failure from its checkpoint (any transport),
     /// giving up after five failures in a row (a bad checkpoint, a broken disk).
     fn learner(&mut self) -> (ChildSpec, Target) {
-        let policy = if self.learner_restarts() {
-            RestartPolicy::on_failure().with_backoff(self.backoff()).giving_up_after(5)
-        } else {
-            RestartPolicy::never()
-        };
+        let policy = RestartPolicy::on_failure().with_backoff(self.backoff()).giving_up_after(5);
         let args = vec!["--run-dir".into(), self.run_path.display().to_string()];
         let hold = std::mem::take(&mut self.ports.learner);
         let addr = self.cfg.metrics.learner_addr.clone();
@@ -177,7 +180,7 @@ impl Up {
     fn actor(&self, i: usize, hold: Option<TcpSocket>) -> (ChildSpec, Target) {
         let addr = actor_metrics_addr(&self.cfg, &self.ports.actors, i);
         let mut args = vec!["--id".into(), i.to_string()];
-        if self.learner_restarts() {
+        if self.actors_reconnect() {
             args.push("--learner-may-restart".into());
         }
         let policy = RestartPolicy::on_failure().with_backoff(self.backoff());
@@ -313,12 +316,17 @@ impl Up {
             .with_context(|| format!("`metrics.addr` = {addr}: cannot serve /metrics and /status"))
     }
 
+    fn uses_shm(&self) -> bool {
+        let t = &self.cfg.transport;
+        [t.act, t.transitions, t.weights].iter().any(|k| k.unwrap_or(t.kind) == TransportKind::Shm)
+    }
+
     /// Removes the run's iceoryx2 resources, so nothing is left in /dev/shm.
     fn release_shm(&self) {
         let t = &self.cfg.transport;
-        let uses_shm =
-            [t.act, t.transitions, t.weights].iter().any(|k| k.unwrap_or(t.kind) == TransportKind::Shm);
-        if uses_shm && let Err(e) = roam_proto::shm::release_domain(&t.shm) {
+        if self.uses_shm()
+            && let Err(e) = roam_proto::shm::release_domain(&t.shm)
+        {
             tracing::warn!("removing the run's shared memory ({}): {e}", t.shm.run);
         }
     }
