@@ -1,0 +1,138 @@
+//! A real `orchestrator up` (real learner, inference server and one actor over
+//! gRPC, Scene 1, a small network) stopped and crashed the ways an operator's tools
+//! do it, checking that nothing of the run is lost:
+//!
+//! - SIGTERM to the whole process group and then to `up` again (what coreutils
+//!   `timeout` does: it signals the child and then its group): the repeats are one
+//!   request, `up` exits 0, and the learner writes its final checkpoint (at the last
+//!   version it published) and its replay;
+//!
+//! The runs are heavy for 2 cores, so the tests of this binary take turns (`HEAVY`).
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use roam_tests::{Reaper, Scratch, alive, http_get, orchestrator_bin, scratch, signal, wait_until};
+
+static HEAVY: Mutex<()> = Mutex::new(());
+const LIMIT: Duration = Duration::from_secs(120);
+
+/// `up --actors 1` on a fresh run directory in a process group of its own (so a
+/// test can signal the group as `timeout` does), every port chosen by `up`.
+struct Run {
+    up: Child,
+    port: u16,
+    run_dir: Scratch,
+    log: PathBuf,
+    reaper: Reaper,
+}
+
+fn start(name: &str, extra: &[&str]) -> Run {
+    let run_dir = scratch(name);
+    let log = run_dir.with_extension("log");
+    let port = roam_tests::free_port();
+    let mut cmd = Command::new(orchestrator_bin());
+    cmd.args(["up", "--actors", "1", "--transport", "grpc", "--run-dir"]).arg(&run_dir);
+    let sets = [
+        "env.scene=1".to_string(),
+        "run.seed=3".into(),
+        "run.steps=100000000".into(),
+        "network.hidden=[32,32]".into(),
+        "replay.min_size=200".into(),
+        "learner.checkpoint_every=100".into(),
+        "learner.log_every=25".into(),
+        format!("metrics.addr=127.0.0.1:{port}"),
+        "metrics.learner_addr=127.0.0.1:0".into(),
+        "metrics.inference_addr=127.0.0.1:0".into(),
+        "metrics.actor_base_port=0".into(),
+        "transport.learner_addr=127.0.0.1:0".into(),
+        "transport.inference_addr=127.0.0.1:0".into(),
+        "up.restart_backoff_ms=100".into(),
+        "up.stop_timeout_ms=30000".into(),
+    ];
+    for s in sets.iter().map(String::as_str).chain(extra.iter().copied()) {
+        cmd.args(["--set", s]);
+    }
+    cmd.env_remove("ROAM_TOKEN").env_remove("ROAM_TOKEN_FILE");
+    let up = cmd
+        .process_group(0)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("orchestrator up starts");
+    let reaper = Reaper(vec![up.id()]);
+    Run { up, port, run_dir, log, reaper }
+}
+
+impl Run {
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+    fn learner_log(&self) -> String {
+        std::fs::read_to_string(self.run_dir.join("logs/learner.log")).unwrap_or_default()
+    }
+    fn status(&self) -> Option<serde_json::Value> {
+        let (code, body) = http_get(&format!("http://127.0.0.1:{}/status", self.port)).ok()?;
+        (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
+    }
+    /// Waits until every child runs; records their pids for the reaper.
+    fn wait_healthy(&mut self) -> serde_json::Value {
+        let mut s = serde_json::Value::Null;
+        let ok = wait_until(LIMIT, || {
+            self.status().is_some_and(|v| {
+                s = v;
+                ["learner", "inference", "actor"].iter().all(|r| s["roles"][r]["all_healthy"] == true)
+            })
+        });
+        assert!(ok, "every role healthy: {s}\n{}", self.log());
+        for c in s["children"].as_array().unwrap() {
+            self.reaper.0.push(c["pid"].as_u64().unwrap() as u32);
+        }
+        s
+    }
+    /// The version `checkpoints/latest` names (0 before the first checkpoint).
+    fn latest(&self) -> u64 {
+        std::fs::read_to_string(self.run_dir.join("checkpoints/latest"))
+            .ok()
+            .and_then(|t| t.trim().strip_suffix(".safetensors")?.parse().ok())
+            .unwrap_or(0)
+    }
+    /// Waits for `up` to exit; its exit code (None: killed by a signal).
+    fn wait_exit(&mut self) -> Option<i32> {
+        assert!(wait_until(LIMIT, || !alive(self.up.id())), "up exits\n{}", self.log());
+        self.up.wait().unwrap().code()
+    }
+}
+
+#[test]
+fn sigterm_to_the_group_and_again_to_up_still_writes_the_final_checkpoint_and_replay() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start("sigterm2", &[]);
+    run.wait_healthy();
+    assert!(wait_until(LIMIT, || run.latest() >= 2), "the learner trains and checkpoints\n{}", run.log());
+
+    // As `timeout -s TERM` does: TERM to the whole group, then to up itself. The
+    // second arrives once up has begun its shutdown (so it is seen as a repeat).
+    let pid = run.up.id();
+    // SAFETY: kill(2) with a negative pid signals that process group; no memory is touched.
+    assert_eq!(unsafe { libc::kill(-(pid as i32), libc::SIGTERM) }, 0);
+    assert!(wait_until(LIMIT, || run.log().contains("shutting down")), "up saw the signal\n{}", run.log());
+    signal(pid, libc::SIGTERM);
+
+    let code = run.wait_exit();
+    assert_eq!(code, Some(0), "up exits 0 after repeated SIGTERMs\n{}", run.log());
+    let log = run.learner_log();
+    let done = log.lines().find(|l| l.contains("learner done")).unwrap_or_else(|| {
+        panic!("the learner finished its shutdown (final checkpoint written)\n{log}\nup:\n{}", run.log())
+    });
+    let version = done.split("version ").nth(1).and_then(|v| v.split(',').next()).unwrap();
+    let version: u64 = version.trim().parse().unwrap();
+    assert_eq!(run.latest(), version, "the final checkpoint is the last version published: {done}");
+    assert!(log.contains("replay saved"), "the final replay was written\n{log}");
+    for &p in &run.reaper.0 {
+        assert!(!alive(p), "process {p} outlived up");
+    }
+}
