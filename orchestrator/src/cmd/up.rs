@@ -15,6 +15,7 @@
 //!    `up.progress_every_ms`;
 //! 4. Ctrl-C / SIGTERM stops the actors, then inference, then the learner (so it
 //!    writes its final checkpoint), each with SIGTERM, a grace period, SIGKILL;
+//!    repeated signals are one request ([`roam_supervise::signals`]);
 //! 5. after every child has exited the run's iceoryx2 resources are removed
 //!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm.
 //!
