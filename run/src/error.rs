@@ -37,6 +37,12 @@ pub enum RunDirError {
     Meta { path: PathBuf, key: String, message: String },
     #[error("{path}: checkpoint written for {found}, but this run builds {expected}")]
     Mismatch { path: PathBuf, found: String, expected: String },
+    #[error(
+        "run directory {} is locked by process {holder} ({path}): another run is using it; stop that run \
+         first (a lock whose process has exited does not block)",
+        path.parent().map_or(path.display(), |p| p.display())
+    )]
+    Locked { path: PathBuf, holder: String },
     #[error(transparent)]
     Checkpoint(#[from] roam_rl::checkpoint::CheckpointError),
 }

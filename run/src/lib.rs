@@ -6,6 +6,7 @@
 //!   episodes.csv          one EpisodeRow per finished episode
 //!   learner.csv           one LearnerRow per logging interval (train, up, experiments)
 //!   eval.csv              one EvalRow per evaluation (train)
+//!   lock                  the live run's PID, flock-ed while it runs (one run per directory)
 //!   checkpoints/<version>.safetensors   agent state + CheckpointMeta
 //!   checkpoints/latest    the newest checkpoint's file name
 //!   checkpoints/replay.safetensors      the replay snapshot + ReplayMeta
@@ -25,6 +26,7 @@ mod config_snapshot;
 mod csv_file;
 mod error;
 mod layout;
+mod lock;
 pub mod meta;
 mod name;
 mod replay;
@@ -36,6 +38,7 @@ pub use config_snapshot::{CONFIG_FORMAT_VERSION, config_format_version};
 pub use csv_file::{CsvWriter, OpenMode, Row, read_rows};
 pub use error::RunDirError;
 pub use layout::RunDir;
+pub use lock::{LOCK_FILE, LOCK_HOLDER_ENV, LockHold, RunLock};
 pub use meta::{
     ActionMapping, CheckpointMeta, EnvSettings, LearnerCounters, NetworkMeta, ObservationLayout, ReplayMeta,
 };

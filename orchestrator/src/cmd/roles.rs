@@ -167,6 +167,8 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let agent = cfg.agent_spec(d.obs, d.act).build();
     let run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
+    // Held (or, under `up`, checked) for the whole run: one run per run directory.
+    let _lock = run_dir.lock_or_join()?;
     let resume_from = resume_from(&args, &run_dir)?;
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();

@@ -1,7 +1,9 @@
 //! `orchestrator up`: the whole service on one machine. It resolves the
 //! configuration (embedded default ← `--config` ← `--set` ← `--actors` /
-//! `--transport`), creates the run directory and writes the resolved `config.toml`
-//! there, then supervises the roles as child processes:
+//! `--transport`), creates the run directory, locks it (`<run>/lock`: a second run
+//! on it is refused naming this `up`'s PID; the learner child runs under this lock)
+//! and writes the resolved `config.toml` there, then supervises the roles as child
+//! processes:
 //!
 //! 1. start order: learner, inference server, actors `0..N` — each must answer
 //!    `/healthz` with 200 before the next starts (the learner's endpoints are bound
@@ -41,7 +43,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result, bail};
 use roam_config::Config;
 use roam_proto::transport::{Link, TransportKind};
-use roam_run::RunDir;
+use roam_run::{LOCK_HOLDER_ENV, RunDir, RunLock};
 use roam_supervise::backoff::{Backoff, RestartPolicy};
 use roam_supervise::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
 use roam_supervise::supervisor::{StopReason, Supervisor, SupervisorConfig, SupervisorReport};
@@ -78,6 +80,9 @@ struct Up {
     cfg: Config,
     token: Option<Token>,
     run_dir: RunDir,
+    /// The run directory's lock, held until `up` exits; the learner it starts runs
+    /// under it (`roam_run::LOCK_HOLDER_ENV`).
+    _lock: RunLock,
     /// The run directory, absolute where possible (children run elsewhere).
     run_path: PathBuf,
     ports: AssignedPorts,
@@ -98,12 +103,25 @@ impl Up {
         let mut cfg = resolve_config(&args)?;
         let token = cfg.auth.token()?;
         let run_dir = open_run_dir(&args, &cfg)?;
+        // Before anything is written: one run per run directory.
+        let lock = run_dir.lock()?;
         let run_path = run_dir.path().canonicalize().unwrap_or_else(|_| run_dir.path().to_owned());
         name_shm(&mut cfg);
         let ports = assign_ports(&mut cfg)?;
         let metrics_addr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
         run_dir.write_config(&cfg.to_toml()?)?;
-        Ok(Up { args, cfg, token, run_dir, run_path, ports, metrics_addr, exe, started: Instant::now() })
+        Ok(Up {
+            args,
+            cfg,
+            token,
+            run_dir,
+            _lock: lock,
+            run_path,
+            ports,
+            metrics_addr,
+            exe,
+            started: Instant::now(),
+        })
     }
 
     /// Over gRPC a crashed learner is restarted from its last checkpoint (and replay
@@ -154,6 +172,7 @@ impl Up {
             (0, false) => vec![],
             _ => vec!["--auto-resume".into()],
         });
+        let spec = spec.env(LOCK_HOLDER_ENV, std::process::id().to_string());
         (spec.critical(true).late_args(late), target)
     }
 
