@@ -6,11 +6,15 @@
 //!   `timeout` does: it signals the child and then its group): the repeats are one
 //!   request, `up` exits 0, and the learner writes its final checkpoint (at the last
 //!   version it published) and its replay;
+//! - kill -9 of the learner after some checkpoints: the restarted learner rebuilds
+//!   exactly the replay of the checkpoint it resumes (as many transitions as the
+//!   checkpoint had ingested), and `learner.csv` / `episodes.csv` stay monotonic
+//!   with no duplicate rows.
 //!
 //! The runs are heavy for 2 cores, so the tests of this binary take turns (`HEAVY`).
 
 use std::os::unix::process::CommandExt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
@@ -93,6 +97,10 @@ impl Run {
         }
         s
     }
+    fn pid_of(&self, s: &serde_json::Value, name: &str) -> u32 {
+        s["children"].as_array().unwrap().iter().find(|c| c["name"] == name).unwrap()["pid"].as_u64().unwrap()
+            as u32
+    }
     /// The version `checkpoints/latest` names (0 before the first checkpoint).
     fn latest(&self) -> u64 {
         std::fs::read_to_string(self.run_dir.join("checkpoints/latest"))
@@ -105,6 +113,12 @@ impl Run {
         assert!(wait_until(LIMIT, || !alive(self.up.id())), "up exits\n{}", self.log());
         self.up.wait().unwrap().code()
     }
+}
+
+/// The value after `key=` in `line` (a tracing field), as a number.
+fn field(line: &str, key: &str) -> Option<u64> {
+    let rest = &line[line.find(&format!("{key}="))? + key.len() + 1..];
+    rest.split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()
 }
 
 #[test]
@@ -135,4 +149,74 @@ fn sigterm_to_the_group_and_again_to_up_still_writes_the_final_checkpoint_and_re
     for &p in &run.reaper.0 {
         assert!(!alive(p), "process {p} outlived up");
     }
+}
+
+/// Rows of a CSV file of the run: its header and its rows as strings.
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(str::to_owned).collect();
+    (header, lines.map(|l| l.split(',').map(str::to_owned).collect()).collect())
+}
+
+/// Column `name` of the rows as numbers.
+fn column(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<u64> {
+    let i = header.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column {name}"));
+    rows.iter().map(|r| r[i].parse().unwrap_or_else(|e| panic!("{name} = {:?}: {e}", r[i]))).collect()
+}
+
+fn assert_increasing(what: &str, v: &[u64], strictly: bool) {
+    for w in v.windows(2) {
+        let ok = if strictly { w[0] < w[1] } else { w[0] <= w[1] };
+        assert!(ok, "{what} goes {} -> {} (duplicate or non-monotonic rows): {v:?}", w[0], w[1]);
+    }
+}
+
+#[test]
+fn a_learner_killed_with_sigkill_resumes_its_exact_replay_and_keeps_the_csvs_monotonic() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = start("kill9", &[]);
+    let s = run.wait_healthy();
+    assert!(wait_until(LIMIT, || run.latest() >= 3), "several checkpoints\n{}", run.log());
+    let episodes_csv = run.run_dir.join("episodes.csv");
+    let episodes =
+        || std::fs::read_to_string(&episodes_csv).map_or(0, |t| t.lines().count().saturating_sub(1));
+    assert!(wait_until(LIMIT, || episodes() >= 3), "episodes are recorded\n{}", run.log());
+    // Kill it between two checkpoints, once learner.csv has rows after the last one
+    // (they must not come back twice after the resume).
+    let learner_csv = run.run_dir.join("learner.csv");
+    let past_checkpoint = || {
+        let (h, rows) = csv(&learner_csv);
+        column(&h, &rows, "updates").last().is_some_and(|u| u % 100 != 0)
+    };
+    assert!(wait_until(LIMIT, past_checkpoint), "rows after a checkpoint\n{}", run.log());
+    let victim = run.pid_of(&s, "learner");
+    signal(victim, libc::SIGKILL);
+
+    // The restarted learner resumes and says what it restored.
+    let resumed = || run.learner_log().lines().any(|l| l.contains("resumed") && l.contains("env_steps="));
+    assert!(wait_until(LIMIT, resumed), "the learner is restarted and resumes\n{}", run.learner_log());
+    let log = run.learner_log();
+    let line = log.lines().find(|l| l.contains("resumed") && l.contains("env_steps=")).unwrap();
+    let env_steps = field(line, "env_steps").unwrap();
+    let restored = log.lines().find(|l| l.contains("replay restored")).and_then(|l| field(l, "transitions"));
+    assert_eq!(
+        restored,
+        Some(env_steps),
+        "the replay after the resume holds the checkpoint's {env_steps} transitions\n{log}"
+    );
+
+    // Train a little more after the resume, then stop and check the CSVs.
+    let after = run.latest();
+    assert!(wait_until(LIMIT, || run.latest() > after), "training continues\n{}", run.learner_log());
+    assert!(wait_until(LIMIT, past_checkpoint), "rows after a checkpoint\n{}", run.log());
+    signal(run.up.id(), libc::SIGTERM);
+    assert_eq!(run.wait_exit(), Some(0), "up exits 0\n{}", run.log());
+    let (h, rows) = csv(&learner_csv);
+    assert_increasing("learner.csv updates", &column(&h, &rows, "updates"), true);
+    assert_increasing("learner.csv env_step", &column(&h, &rows, "env_step"), false);
+    let (h, rows) = csv(&run.run_dir.join("episodes.csv"));
+    assert!(!rows.is_empty(), "episodes were recorded");
+    assert_increasing("episodes.csv episode", &column(&h, &rows, "episode"), true);
+    assert_increasing("episodes.csv env_step", &column(&h, &rows, "env_step"), false);
 }
