@@ -12,10 +12,16 @@ const OPEN: [&str; 3] = ["env.nav", "env.tracking", "transport"];
 const RENAMED: [(&str, &str); 1] = [("metrics.token_env", "auth.token_env")];
 
 /// Removed keys: `(key, why)`.
-const REMOVED: [(&str, &str); 1] = [(
-    "learner.ingest_threads",
-    "the learner always ran one ingest thread and nothing read it; delete the key",
-)];
+const REMOVED: [(&str, &str); 2] = [
+    (
+        "learner.ingest_threads",
+        "the learner always ran one ingest thread and nothing read it; delete the key",
+    ),
+    (
+        "learner.replay_save_every_ms",
+        "the replay is now saved incrementally with every checkpoint (`learner.save_replay`); delete the key",
+    ),
+];
 
 /// The rules [`crate::Config::load`] checks every layer with.
 pub fn rules() -> Rules {

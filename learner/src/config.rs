@@ -19,18 +19,13 @@ pub struct LearnerConfig {
     pub ingest_queue: usize,
     /// One learner.csv row per this many updates (1..).
     pub log_every: u64,
-    /// Write the replay's transitions beside the final checkpoint (the run finished
-    /// or was stopped by a signal) as `checkpoints/replay.safetensors`, so that
-    /// `--resume` from that checkpoint continues with the same data and the same
-    /// update-to-data ratio. About 4·(2·obs + act + 2) bytes per stored transition:
-    /// 62 MB for the default run's 300,000 (24-dim state, 2-dim action).
+    /// Save the replay with every checkpoint (and the final one), so that a resume
+    /// from any checkpoint continues with exactly the replay it had: each save
+    /// writes only the transitions inserted since the previous one, in the
+    /// background, to `checkpoints/replay/` (segments, and one manifest per
+    /// checkpoint). About 4·(2·obs + act + 2) bytes per stored transition: 208 MB
+    /// for a full 1,000,000-transition replay (24-dim state, 2-dim action).
     pub save_replay: bool,
-    /// With `save_replay`, also write the replay at the first checkpoint after every
-    /// this many milliseconds (0 = only with the final checkpoint), from a copy in a
-    /// background thread, so that a learner killed before its final checkpoint
-    /// (kill -9, a lost node, an OOM kill) resumes missing at most this much data.
-    /// Each save copies the replay once in memory and writes it whole.
-    pub replay_save_every_ms: u64,
 }
 
 impl Default for LearnerConfig {
@@ -42,7 +37,6 @@ impl Default for LearnerConfig {
             ingest_queue: 4,
             log_every: 250,
             save_replay: true,
-            replay_save_every_ms: 600_000,
         }
     }
 }

@@ -27,7 +27,7 @@
 //!
 //! Everything on disk goes through `roam_run::RunDir`: `episodes.csv` and
 //! `learner.csv` as typed rows, checkpoints with their metadata schema, `latest`,
-//! pruning, the replay snapshot.
+//! pruning, the replay saved incrementally with every checkpoint.
 //!
 //! [`TransitionSource`]: roam_proto::transport::TransitionSource
 
@@ -104,8 +104,7 @@ pub struct LearnerReport {
     pub episodes: u64,
     pub replay_size: usize,
     pub last_checkpoint: Option<PathBuf>,
-    /// Periodic replay saves that completed (`learner.replay_save_every_ms`; the
-    /// final one not counted).
+    /// Replay saves that completed (one with each checkpoint, the final one included).
     pub replay_saves: u64,
     /// Ended because `steps` was reached (else: shutdown or transport loss).
     pub finished: bool,

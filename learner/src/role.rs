@@ -16,10 +16,7 @@ use roam_proto::validate::RejectCounters;
 use roam_rl::agent::Agent;
 use roam_rl::rate_limiter::RateLimiter;
 use roam_rl::replay::{Batch, Replay, Transition};
-use roam_run::{
-    CheckpointMeta, CsvWriter, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, ReplayMatch, RunDirError,
-    replay_snapshot_bytes,
-};
+use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, RunDirError};
 use roam_telemetry::{LearnerMetrics, SuccessWindow};
 
 use crate::interval::Interval;
@@ -127,32 +124,15 @@ impl<'p> Learner<'p> {
         Ok(())
     }
 
-    /// Refills the replay from the snapshot of checkpoint `version` or an earlier one
-    /// (a periodic save, `learner.replay_save_every_ms`: the transitions since are
-    /// missing, a warning says how old); returns whether it did. A missing snapshot
-    /// or one newer than the checkpoint leaves the replay empty with a warning.
+    /// Refills the replay saved with checkpoint `version` (`replay_saver.rs`) and
+    /// cuts the CSV files back to the checkpoint; returns whether a replay was restored.
     fn restore_replay(&mut self, version: u64) -> Result<bool, LearnerError> {
-        let (snapshot, saved) = match self.p.run_dir.replay_for(version)? {
-            ReplayMatch::Missing { path } => {
-                tracing::warn!(path = %path.display(), "no saved replay: the run refills replay.min_size first");
-                return Ok(false);
-            }
-            ReplayMatch::Newer { path, saved } => {
-                tracing::warn!(path = %path.display(), replay_version = saved, checkpoint_version = version,
-                    "the saved replay is newer than the checkpoint: not restored");
-                return Ok(false);
-            }
-            ReplayMatch::Usable { snapshot, saved } => (snapshot, saved),
-        };
-        let n = self.replay.restore(&snapshot)?;
-        let path = snapshot.path.display();
-        if saved < version {
-            tracing::warn!(path = %path, transitions = n, replay_version = saved, checkpoint_version = version,
-                "replay restored from a periodic save: the transitions ingested after it are missing");
-        } else {
-            tracing::info!(path = %path, transitions = n, "replay restored");
+        let (learner_rows, episode_rows) =
+            self.p.run_dir.truncate_to_checkpoint(self.agent.updates(), self.episodes)?;
+        if learner_rows + episode_rows > 0 {
+            tracing::info!(learner_rows, episode_rows, "dropped the CSV rows written after the checkpoint");
         }
-        Ok(true)
+        Ok(self.replay_saver.restore(&mut self.replay, version, &self.p.run_dir)?.is_some())
     }
 
     /// Publishes the agent's served network as the next version.
@@ -322,6 +302,9 @@ impl<'p> Learner<'p> {
             rate_inserts: self.limiter.inserts(),
             rate_samples: self.limiter.samples(),
         });
+        // Every row up to the checkpoint on disk first: a resume keeps exactly those.
+        self.episodes_csv.flush()?;
+        self.learner_csv.flush()?;
         let path = self.p.run_dir.write_checkpoint(self.version, self.agent.as_ref(), &meta)?;
         self.p.run_dir.prune_checkpoints(self.p.learner.keep_checkpoints)?;
         self.last_checkpoint = Some(path.clone());
@@ -339,12 +322,7 @@ impl<'p> Learner<'p> {
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;
         self.checkpoint()?;
-        self.replay_saver.wait();
-        if self.p.learner.save_replay {
-            let bytes = replay_snapshot_bytes(&self.replay, self.version, &self.p.run_dir.replay_path())?;
-            let path = self.p.run_dir.write_replay(&bytes)?;
-            tracing::info!(path = %path.display(), transitions = self.replay.len(), "replay saved");
-        }
+        self.replay_saver.finish(&self.replay, self.version, &self.p.run_dir)?;
         let finished = result?;
         Ok(LearnerReport {
             env_steps: self.env_steps,

@@ -7,8 +7,8 @@
 //! second learner resumes from the checkpoint with its replay. For Double DQN a
 //! rogue batch with an off-grid action is queued first and must be rejected and
 //! counted. The hand-fed tests check that malformed and off-grid batches never
-//! reach the replay, and that a "killed" learner resumes from its periodic replay
-//! save.
+//! reach the replay, and that a learner resumed from an earlier checkpoint (as
+//! after kill -9) gets exactly that checkpoint's replay and CSV rows.
 
 mod common;
 
@@ -28,7 +28,7 @@ use roam_rl::ddqn::{ActionGrid, Ddqn, DdqnConfig, EpsilonSchedule};
 use roam_rl::rate_limiter::RateLimiterConfig;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::{Td3, Td3Config};
-use roam_run::{ActionMapping, CheckpointMeta, ReplayMeta, RunDir};
+use roam_run::{ActionMapping, CheckpointMeta, RunDir};
 use roam_sim::{Env, NavConfig, NavEnv};
 use roam_telemetry::{ActorMetrics, InferenceMetrics, LearnerMetrics, Registry};
 use roam_tests::scratch;
@@ -291,9 +291,10 @@ fn check_run_dir(algo: Algo, dir: &Path, r: &LearnerReport) -> PathBuf {
         .filter(|e| e.as_ref().unwrap().file_name().to_str().unwrap().ends_with(".safetensors"))
         .count();
     assert!(kept <= LearnerConfig::default().keep_checkpoints + 1, "{kept} files");
-    // The final checkpoint's replay lies beside it, tagged with its version.
-    let replay = Checkpoint::load(&dir.join("checkpoints/replay.safetensors")).unwrap();
-    assert_eq!(ReplayMeta::from_snapshot(&replay).unwrap().checkpoint_version, r.version);
+    // The final checkpoint's replay manifest: every transition of the run.
+    let m =
+        RunDir::open(dir).unwrap().replay_manifest(r.version).unwrap().expect("the final replay manifest");
+    assert_eq!((m.checkpoint_version, m.len()), (r.version, r.env_steps));
     let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
     assert_eq!(episodes.lines().count() as u64, r.episodes + 1);
     let learner_csv = std::fs::read_to_string(dir.join("learner.csv")).unwrap();
@@ -463,48 +464,50 @@ impl FedRun {
 }
 
 #[test]
-fn a_killed_learner_resumes_with_its_periodic_replay() {
-    let dir = scratch("learner-periodic");
+fn a_learner_resumed_from_an_earlier_checkpoint_gets_exactly_its_replay_and_csv_rows() {
+    let dir = scratch("learner-incremental");
     let (od, ad) = (4, 2);
-    let replay_file = dir.join("checkpoints/replay.safetensors");
     let mut p = params(&dir, 3000, None);
     p.learner.checkpoint_every = 20;
-    p.learner.replay_save_every_ms = 1;
+    p.learner.log_every = 5;
     p.rate.min_size = 100;
 
-    // Run 1: a periodic save appears while the run goes on; keep a copy of it.
+    // Run 1 to its end: a replay save with every checkpoint, each only the new rows.
     let mut run = FedRun::start(p.clone(), od, ad);
-    run.feed(od, ad, 1000);
-    let t0 = std::time::Instant::now();
-    while !replay_file.is_file() {
-        assert!(t0.elapsed() < std::time::Duration::from_secs(60), "no periodic replay save appeared");
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    let periodic = std::fs::read(&replay_file).unwrap();
-    run.feed(od, ad, 2000);
+    run.feed(od, ad, 3000);
     let r1 = run.learner.join().unwrap().unwrap();
-    assert!(r1.finished && r1.env_steps == 3000 && r1.replay_saves >= 1, "{r1:?}");
+    assert!(r1.finished && r1.env_steps == 3000, "{r1:?}");
+    assert!(r1.replay_saves as u64 >= r1.updates / 20, "one save per checkpoint: {r1:?}");
 
-    // "kill -9" after that save: the final replay never got written.
-    std::fs::write(&replay_file, &periodic).unwrap();
-    let saved = Checkpoint::load(&replay_file).unwrap();
-    let saved_len = saved.meta_u64("replay.len").unwrap();
-    let saved_version = ReplayMeta::from_snapshot(&saved).unwrap().checkpoint_version;
-    assert!(
-        (100..3000).contains(&saved_len) && saved_version < r1.version,
-        "{saved_len} {saved_version} {r1:?}"
-    );
+    // As after kill -9 right after an earlier checkpoint: resume the oldest one kept.
+    let run_dir = RunDir::open(&dir).unwrap();
+    let mut kept: Vec<u64> = std::fs::read_dir(dir.join("checkpoints"))
+        .unwrap()
+        .filter_map(|e| e.unwrap().file_name().to_str()?.strip_suffix(".safetensors")?.parse().ok())
+        .collect();
+    kept.sort_unstable();
+    let v = kept[0];
+    assert!(v < r1.version, "{kept:?}");
+    let m = run_dir.replay_manifest(v).unwrap().expect("every kept checkpoint has its manifest");
+    let ck = Checkpoint::load(&run_dir.checkpoint_path(v)).unwrap();
+    let meta: CheckpointMeta = serde_json::from_str(ck.meta_str(CheckpointMeta::KEY).unwrap()).unwrap();
+    let c = meta.learner.unwrap();
+    assert_eq!(m.len(), c.env_steps, "the manifest holds the checkpoint's transitions");
+    let updates_at_v = ck.meta_u64("updates").unwrap();
 
-    // Run 2 resumes from the last checkpoint with the older replay: its transitions
-    // plus the new ones, and no second warm-up (updates continue at once).
-    let ck = r1.last_checkpoint.clone().unwrap();
-    let mut p2 = params(&dir, 3500, Some(ck));
+    let mut p2 = params(&dir, c.env_steps + 500, Some(run_dir.checkpoint_path(v)));
     p2.learner.checkpoint_every = 20;
+    p2.learner.log_every = 5;
     p2.rate.min_size = 100;
     let mut run = FedRun::start(p2, od, ad);
     run.feed(od, ad, 500);
     let r2 = run.learner.join().unwrap().unwrap();
-    assert!(r2.finished && r2.env_steps == 3500, "{r2:?}");
-    assert_eq!(r2.replay_size as u64, saved_len + 500, "{r2:?}");
-    assert!(r2.updates > r1.updates, "{r1:?} then {r2:?}");
+    assert!(r2.finished && r2.env_steps == c.env_steps + 500, "{r2:?}");
+    assert_eq!(r2.replay_size as u64, m.len() + 500, "exactly the checkpoint's replay, then the new rows");
+    // The rows run 1 wrote after checkpoint v are gone: no duplicates, monotonic.
+    let rows: Vec<roam_run::LearnerRow> = roam_run::read_rows(&dir.join("learner.csv")).unwrap();
+    assert!(rows.windows(2).all(|w| w[0].updates < w[1].updates && w[0].env_step <= w[1].env_step));
+    assert!(rows.iter().any(|r| r.updates > updates_at_v), "the resumed run logged");
+    let episodes: Vec<roam_run::EpisodeRow> = roam_run::read_rows(&dir.join("episodes.csv")).unwrap();
+    assert!(episodes.windows(2).all(|w| w[0].episode < w[1].episode && w[0].env_step <= w[1].env_step));
 }

@@ -9,7 +9,8 @@
 //!   lock                  the live run's PID, flock-ed while it runs (one run per directory)
 //!   checkpoints/<version>.safetensors   agent state + CheckpointMeta
 //!   checkpoints/latest    the newest checkpoint's file name
-//!   checkpoints/replay.safetensors      the replay snapshot + ReplayMeta
+//!   checkpoints/replay/   the replay, saved incrementally: segments + one manifest per checkpoint
+//!   checkpoints/replay.safetensors      the whole-replay snapshot of older runs (still read)
 //!   logs/<role>.log       each role's log (up redirects its children here)
 //!   plots/                figures drawn from the CSVs
 //! ```
@@ -24,18 +25,21 @@ mod atomic;
 mod checkpoints;
 mod config_snapshot;
 mod csv_file;
+mod csv_truncate;
 mod error;
 mod layout;
 mod lock;
 pub mod meta;
 mod name;
 mod replay;
+mod replay_store;
 mod rows;
 mod summary;
 
 pub use atomic::{BEFORE_RENAME, FAILPOINT_ENV, atomic_write, is_temp_file};
 pub use config_snapshot::{CONFIG_FORMAT_VERSION, config_format_version};
 pub use csv_file::{CsvWriter, OpenMode, Row, read_rows};
+pub use csv_truncate::truncate_rows;
 pub use error::RunDirError;
 pub use layout::RunDir;
 pub use lock::{LOCK_FILE, LOCK_HOLDER_ENV, LockHold, RunLock};
@@ -44,5 +48,6 @@ pub use meta::{
 };
 pub use name::default_run_name;
 pub use replay::{ReplayMatch, replay_snapshot_bytes};
+pub use replay_store::{REPLAY_MANIFEST_FORMAT, ReplayManifest, Segment, SegmentRef};
 pub use rows::{EpisodeRow, EvalRow, LearnerRow};
 pub use summary::RunSummary;

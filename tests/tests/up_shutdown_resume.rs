@@ -206,9 +206,10 @@ fn a_learner_killed_with_sigkill_resumes_its_exact_replay_and_keeps_the_csvs_mon
         "the replay after the resume holds the checkpoint's {env_steps} transitions\n{log}"
     );
 
-    // Train a little more after the resume, then stop and check the CSVs.
-    let after = run.latest();
-    assert!(wait_until(LIMIT, || run.latest() > after), "training continues\n{}", run.learner_log());
+    // Train a little more after the resume (new episodes too), then stop and check the CSVs.
+    let after = (run.latest(), episodes());
+    assert!(wait_until(LIMIT, || run.latest() > after.0), "training continues\n{}", run.learner_log());
+    assert!(wait_until(LIMIT, || episodes() >= after.1 + 3), "new episodes\n{}", run.learner_log());
     assert!(wait_until(LIMIT, past_checkpoint), "rows after a checkpoint\n{}", run.log());
     signal(run.up.id(), libc::SIGTERM);
     assert_eq!(run.wait_exit(), Some(0), "up exits 0\n{}", run.log());

@@ -141,11 +141,16 @@ impl Side {
 }
 
 /// The checkpoint `--resume` / `--auto-resume` continue from, if any.
-fn resume_from(args: &RoleLearnerArgs, run_dir: &roam_run::RunDir) -> Result<Option<std::path::PathBuf>> {
+fn resume_from(
+    args: &RoleLearnerArgs,
+    run_dir: &roam_run::RunDir,
+    cfg: &Config,
+) -> Result<Option<std::path::PathBuf>> {
     if !(args.resume || args.auto_resume) {
         return Ok(None);
     }
-    Ok(match run_dir.latest_checkpoint()? {
+    // The newest checkpoint whose replay was saved (`latest`, unless a crash cut its save short).
+    Ok(match run_dir.resume_point(cfg.learner.save_replay)? {
         Some((v, p)) => {
             tracing::info!("resuming from checkpoint version {v}: {}", p.display());
             Some(p)
@@ -169,7 +174,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
     // Held (or, under `up`, checked) for the whole run: one run per run directory.
     let _lock = run_dir.lock_or_join()?;
-    let resume_from = resume_from(&args, &run_dir)?;
+    let resume_from = resume_from(&args, &run_dir, &cfg)?;
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();
     let metrics = roam_telemetry::LearnerMetrics::register(&mut registry);
