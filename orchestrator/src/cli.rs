@@ -53,6 +53,30 @@ pub enum BenchCommand {
     Learner(BenchLearnerArgs),
     /// Inference round trip and weight-broadcast latency over each transport.
     Transport(BenchTransportArgs),
+    /// The learner's pause per replay save (incremental, with every checkpoint).
+    Replay(BenchReplayArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchReplayArgs {
+    /// Transitions in the (full) replay.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub capacity: usize,
+    /// Transitions inserted between two saves (two checkpoints).
+    #[arg(long, default_value_t = 10_000)]
+    pub delta: usize,
+    /// Saves measured.
+    #[arg(long, default_value_t = 10)]
+    pub saves: usize,
+    /// Observation size (24 = 20 laser bins + 4, the paper's reduced state).
+    #[arg(long, default_value_t = 24)]
+    pub obs: usize,
+    /// Action size.
+    #[arg(long, default_value_t = 2)]
+    pub act: usize,
+    /// Where the scratch run directory goes (removed at the end).
+    #[arg(long, default_value = "runs")]
+    pub dir: std::path::PathBuf,
 }
 
 #[derive(Debug, Args)]

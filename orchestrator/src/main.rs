@@ -14,6 +14,7 @@ fn main() -> anyhow::Result<()> {
             BenchCommand::Sim(args) => cmd::bench_sim::run(args),
             BenchCommand::Learner(args) => cmd::bench_learner::run(args),
             BenchCommand::Transport(args) => cmd::bench_transport::run(args),
+            BenchCommand::Replay(args) => cmd::bench_replay::run(args),
         },
         Command::Experiment(args) => roam_experiments::run(args.into_experiment()),
         Command::Train(args) => cmd::train::run(args),

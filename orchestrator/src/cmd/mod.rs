@@ -1,6 +1,7 @@
 //! One module per `orchestrator` subcommand.
 
 pub mod bench_learner;
+pub mod bench_replay;
 pub mod bench_sim;
 pub mod bench_transport;
 pub mod roles;
