@@ -140,6 +140,8 @@ impl RunDir {
 
     /// Writes the manifest of `m.checkpoint_version` (atomically; after its segments).
     pub fn write_manifest(&self, m: &ReplayManifest) -> Result<PathBuf, RunDirError> {
+        let dir = self.replay_dir();
+        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
         let path = self.manifest_path(m.checkpoint_version);
         let text = serde_json::to_string_pretty(m)
             .map_err(|e| RunDirError::Csv { path: path.clone(), message: e.to_string() })?;
