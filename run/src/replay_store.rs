@@ -310,7 +310,7 @@ mod tests {
             action: &[v / 10.0],
             reward: v,
             next_obs: &[v + 1.0, 0.0],
-            terminated: k % 3 == 0,
+            terminated: k.is_multiple_of(3),
         };
         r.push(t).unwrap();
     }
