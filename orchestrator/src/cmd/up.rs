@@ -1,7 +1,9 @@
 //! `orchestrator up`: the whole service on one machine. It resolves the
 //! configuration (embedded default ← `--config` ← `--set` ← `--actors` /
-//! `--transport`), creates the run directory and writes the resolved `config.toml`
-//! there, then supervises the roles as child processes:
+//! `--transport`), creates the run directory, locks it (`<run>/lock`: a second run
+//! on it is refused naming this `up`'s PID; the learner child runs under this lock)
+//! and writes the resolved `config.toml` there, then supervises the roles as child
+//! processes:
 //!
 //! 1. start order: learner, inference server, actors `0..N` — each must answer
 //!    `/healthz` with 200 before the next starts (the learner's endpoints are bound
@@ -15,6 +17,7 @@
 //!    `up.progress_every_ms`;
 //! 4. Ctrl-C / SIGTERM stops the actors, then inference, then the learner (so it
 //!    writes its final checkpoint), each with SIGTERM, a grace period, SIGKILL;
+//!    repeated signals are one request ([`roam_supervise::signals`]);
 //! 5. after every child has exited the run's iceoryx2 resources are removed
 //!    ([`roam_proto::shm::release_domain`]), so nothing is left in /dev/shm, and at
 //!    the start those of earlier runs whose `up` is gone ([`shm_files`]);
@@ -45,7 +48,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result, bail};
 use roam_config::Config;
 use roam_proto::transport::{Link, TransportKind};
-use roam_run::RunDir;
+use roam_run::{LOCK_HOLDER_ENV, RunDir, RunLock};
 use roam_supervise::backoff::{Backoff, RestartPolicy};
 use roam_supervise::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
 use roam_supervise::supervisor::{StopReason, Supervisor, SupervisorConfig, SupervisorReport};
@@ -82,6 +85,9 @@ struct Up {
     cfg: Config,
     token: Option<Token>,
     run_dir: RunDir,
+    /// The run directory's lock, held until `up` exits; the learner it starts runs
+    /// under it (`roam_run::LOCK_HOLDER_ENV`).
+    _lock: RunLock,
     /// The run directory, absolute where possible (children run elsewhere).
     run_path: PathBuf,
     ports: AssignedPorts,
@@ -102,13 +108,25 @@ impl Up {
         let mut cfg = resolve_config(&args)?;
         let token = cfg.auth.token()?;
         let run_dir = open_run_dir(&args, &cfg)?;
+        // Before anything is written: one run per run directory.
+        let lock = run_dir.lock()?;
         let run_path = run_dir.path().canonicalize().unwrap_or_else(|_| run_dir.path().to_owned());
         name_shm(&mut cfg);
         let ports = assign_ports(&mut cfg)?;
         let metrics_addr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
         run_dir.write_config(&cfg.to_toml()?)?;
-        let up =
-            Up { args, cfg, token, run_dir, run_path, ports, metrics_addr, exe, started: Instant::now() };
+        let up = Up {
+            args,
+            cfg,
+            token,
+            run_dir,
+            _lock: lock,
+            run_path,
+            ports,
+            metrics_addr,
+            exe,
+            started: Instant::now(),
+        };
         if up.uses_shm() {
             shm_files::remove_stale();
         }
@@ -159,6 +177,7 @@ impl Up {
             (0, false) => vec![],
             _ => vec!["--auto-resume".into()],
         });
+        let spec = spec.env(LOCK_HOLDER_ENV, std::process::id().to_string());
         (spec.critical(true).late_args(late), target)
     }
 
