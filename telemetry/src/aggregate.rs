@@ -9,12 +9,14 @@
 //! source's `role` and `instance` (labels a sample already carries are kept as-is).
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use prometheus_client::registry::Registry;
 
 use crate::auth::Token;
+use crate::continuity::{Continuity, Restart, is_cumulative};
 use crate::exposition::{MetricKind, Sample, encode_samples, parse_exposition};
 use crate::metrics::encode_registry;
 use crate::server::Endpoints;
@@ -57,9 +59,7 @@ pub fn aggregate(sources: &[Source]) -> Vec<Sample> {
                 continue;
             }
             // A summary's quantiles are not counts: they stay per source like gauges.
-            let cumulative =
-                kind.is_cumulative() && !(kind == MetricKind::Summary && sample.label("quantile").is_some());
-            if cumulative {
+            if is_cumulative(sample) {
                 let mut key_labels = sample.labels.clone();
                 key_labels.sort();
                 match sums.get(&(sample.name.clone(), key_labels.clone())) {
@@ -90,11 +90,20 @@ pub struct Target {
     pub role: String,
     pub instance: String,
     pub url: String,
+    /// What its counters do when it restarts (see [`crate::continuity`]).
+    pub restart: Restart,
 }
 
 impl Target {
     pub fn new(role: impl Into<String>, instance: impl Into<String>, url: impl Into<String>) -> Self {
-        Self { role: role.into(), instance: instance.into(), url: url.into() }
+        Self { role: role.into(), instance: instance.into(), url: url.into(), restart: Restart::default() }
+    }
+
+    /// The target restores its counters when restarted (the learner, from its
+    /// checkpoint) instead of counting from 0.
+    pub fn restores_counts(mut self) -> Self {
+        self.restart = Restart::RestoresCounts;
+        self
     }
 }
 
@@ -104,19 +113,31 @@ pub const SCRAPE_UP: &str = "roam_scrape_up";
 
 /// The orchestrator's aggregate `/metrics`: scrapes every [`Target`] concurrently,
 /// adds registries of its own process (the supervisor's metrics), and merges them.
-/// A target that does not answer (restarting, not started yet) is skipped and shows
-/// as `roam_scrape_up{role,instance} 0`.
+/// A target that does not answer (restarting, not started yet) shows as
+/// `roam_scrape_up{role,instance} 0` and keeps contributing its last counters; a
+/// restarted target's counters continue from its predecessor's
+/// ([`crate::continuity`]), so the merged counters never decrease.
 #[derive(Clone)]
 pub struct AggregateView {
     targets: Arc<Vec<Target>>,
     local: Vec<(String, String, Arc<Registry>)>,
     token: Option<Token>,
     timeout: Duration,
+    continuity: Arc<Mutex<Continuity>>,
+    /// Numbers the scrapes in the order they start (see [`Continuity::observe`]).
+    scrapes: Arc<AtomicU64>,
 }
 
 impl AggregateView {
     pub fn new(targets: Vec<Target>) -> Self {
-        Self { targets: Arc::new(targets), local: Vec::new(), token: None, timeout: Duration::from_secs(2) }
+        Self {
+            targets: Arc::new(targets),
+            local: Vec::new(),
+            token: None,
+            timeout: Duration::from_secs(2),
+            continuity: Arc::default(),
+            scrapes: Arc::default(),
+        }
     }
 
     /// Adds this process's own registry under `role`/`instance`.
@@ -139,6 +160,7 @@ impl AggregateView {
 
     /// Scrapes and merges once.
     pub async fn collect(&self) -> Vec<Sample> {
+        let seq = self.scrapes.fetch_add(1, Ordering::Relaxed);
         let mut set = tokio::task::JoinSet::new();
         for (i, t) in self.targets.iter().enumerate() {
             let (url, token, timeout) = (t.url.clone(), self.token.clone(), self.timeout);
@@ -161,6 +183,7 @@ impl AggregateView {
             }
         }
         let mut up = Vec::with_capacity(self.targets.len());
+        let mut continuity = self.continuity.lock().unwrap_or_else(|e| e.into_inner());
         for (t, samples) in self.targets.iter().zip(scraped) {
             up.push(Sample {
                 name: SCRAPE_UP.into(),
@@ -169,10 +192,14 @@ impl AggregateView {
                 family: SCRAPE_UP.into(),
                 kind: MetricKind::Gauge,
             });
-            if let Some(samples) = samples {
-                sources.push(Source::new(t.role.clone(), t.instance.clone(), samples));
-            }
+            let key = format!("{}/{}", t.role, t.instance);
+            let samples = match samples {
+                Some(samples) => continuity.observe(&key, t.restart, seq, samples),
+                None => continuity.retained(&key),
+            };
+            sources.push(Source::new(t.role.clone(), t.instance.clone(), samples));
         }
+        drop(continuity);
         sources.push(Source::new("orchestrator", "orchestrator", up));
         aggregate(&sources)
     }

@@ -7,7 +7,8 @@
 //! - [`server`]: the `/metrics`, `/status`, `/healthz` HTTP server;
 //! - [`client`]: the GET client that polls health and scrapes metrics;
 //! - [`exposition`] and [`aggregate`]: parse children's expositions and merge them
-//!   into the orchestrator's aggregate view;
+//!   into the orchestrator's aggregate view; [`continuity`] keeps its counters
+//!   monotonic over missed scrapes and restarted children;
 //! - [`auth`]: the shared bearer token for gRPC (tonic interceptors) and `/metrics`.
 //!
 //! Async code here runs on tokio; nothing in it is on a training hot path.
@@ -15,6 +16,7 @@
 pub mod aggregate;
 pub mod auth;
 pub mod client;
+pub mod continuity;
 pub mod exposition;
 pub mod metrics;
 pub mod server;

@@ -153,7 +153,8 @@ impl Up {
             (0, false) => vec![],
             _ => vec!["--auto-resume".into()],
         });
-        (spec.critical(true).late_args(late), target)
+        // Its counters (updates) resume from the checkpoint: the aggregate must not add them twice.
+        (spec.critical(true).late_args(late), target.restores_counts())
     }
 
     /// The inference server: a crash (non-zero exit, a signal) is restarted; a clean
