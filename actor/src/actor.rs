@@ -193,6 +193,7 @@ impl<E: Env> Actor<E> {
     pub fn run(mut self) -> Result<ActorReport, ActorError> {
         self.log_start();
         while !self.shutdown.is_cancelled() && !self.reached_max_steps() {
+            self.metrics.heartbeat.beat();
             if self.act()? == Flow::Stop {
                 break;
             }

@@ -16,6 +16,8 @@ pub struct MetricsConfig {
     pub inference_addr: String,
     /// Actor i serves on 127.0.0.1:(actor_base_port + i).
     pub actor_base_port: u16,
+    /// A role's `/healthz` fails once its main loop's heartbeat is older than this, ms.
+    pub heartbeat_timeout_ms: u64,
 }
 
 /// `[auth]`: the shared bearer token of a run — required by every gRPC link and by
@@ -47,6 +49,11 @@ pub struct UpConfig {
     pub health_timeout_ms: u64,
     /// Interval of the progress summary line, ms.
     pub progress_every_ms: u64,
+    /// Interval of the liveness probe of each running child's `/healthz`, ms (each
+    /// probe may take as long).
+    pub liveness_every_ms: u64,
+    /// Consecutive failed liveness probes after which a child is killed and restarted.
+    pub liveness_failures: u32,
 }
 
 impl AuthConfig {
@@ -70,7 +77,8 @@ impl Validate for MetricsConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         socket_addr(at, "addr", &self.addr)?;
         socket_addr(at, "learner_addr", &self.learner_addr)?;
-        socket_addr(at, "inference_addr", &self.inference_addr)
+        socket_addr(at, "inference_addr", &self.inference_addr)?;
+        in_range(at, "heartbeat_timeout_ms", self.heartbeat_timeout_ms, 100, 3_600_000)
     }
 }
 
@@ -95,6 +103,8 @@ impl Validate for UpConfig {
         )?;
         at_least(at, "stop_timeout_ms", self.stop_timeout_ms, 1)?;
         at_least(at, "health_timeout_ms", self.health_timeout_ms, 1)?;
-        at_least(at, "progress_every_ms", self.progress_every_ms, 100)
+        at_least(at, "progress_every_ms", self.progress_every_ms, 100)?;
+        in_range(at, "liveness_every_ms", self.liveness_every_ms, 100, 600_000)?;
+        in_range(at, "liveness_failures", self.liveness_failures, 1, 1000)
     }
 }

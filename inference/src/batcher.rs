@@ -80,6 +80,7 @@ impl Batcher {
         slot: &mut ActiveSlot,
         stats: &InferenceStats,
     ) -> Result<usize, TransportError> {
+        stats.beat();
         // Swap only here, between batches: a batch is computed by exactly one version.
         if let Some(v) = slot.swap_if_ready() {
             stats.weight_swaps.fetch_add(1, Ordering::Relaxed);

@@ -144,6 +144,13 @@ impl InferenceStats {
         }
     }
 
+    /// The batching loop made progress (its `/healthz` heartbeat).
+    pub fn beat(&self) {
+        if let Some(m) = &self.metrics {
+            m.heartbeat.beat();
+        }
+    }
+
     /// Copies rejections counted by the transport since the last call into the metrics.
     pub fn sync_rejections(&self) {
         let Some(m) = &self.metrics else { return };

@@ -178,6 +178,7 @@ impl<'p> Learner<'p> {
         shutdown: &CancellationToken,
     ) -> Result<bool, LearnerError> {
         loop {
+            self.metrics.heartbeat.beat();
             if shutdown.is_cancelled() {
                 return Ok(false);
             }
@@ -335,6 +336,8 @@ impl<'p> Learner<'p> {
         mut self,
         result: Result<bool, LearnerError>,
     ) -> Result<LearnerReport, LearnerError> {
+        // Writing the final checkpoint and replay may take long: that is no stuck loop.
+        self.metrics.heartbeat.pause();
         sync_rejections(&self.metrics, &self.rejected);
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;

@@ -22,6 +22,7 @@ use tokio::process::{Child, Command};
 use tokio_util::sync::CancellationToken;
 
 use crate::backoff::RestartPolicy;
+use crate::liveness::Liveness;
 use crate::log::Tee;
 
 /// How the supervisor knows a child is up.
@@ -97,6 +98,8 @@ pub struct ChildSpec {
     /// Extra environment variables (the supervisor's own are inherited).
     pub env: Vec<(OsString, OsString)>,
     pub health: HealthCheck,
+    /// Probing the health URL while it runs; `None`: only at the start.
+    pub liveness: Option<Liveness>,
     pub restart: RestartPolicy,
     /// Whether the run ends when this child exits for good (the learner).
     pub critical: bool,
@@ -120,6 +123,7 @@ impl ChildSpec {
             args: Vec::new(),
             env: Vec::new(),
             health: HealthCheck::None,
+            liveness: None,
             restart: RestartPolicy::on_failure(),
             critical: false,
             ports: PortHold::default(),
@@ -159,6 +163,12 @@ impl ChildSpec {
 
     pub fn health(mut self, health: HealthCheck) -> Self {
         self.health = health;
+        self
+    }
+
+    /// Probe the health URL while the child runs; killed after too many failures.
+    pub fn liveness(mut self, liveness: Liveness) -> Self {
+        self.liveness = Some(liveness);
         self
     }
 

@@ -81,6 +81,7 @@ use tokio_util::sync::CancellationToken;
 
 use crate::backoff::BackoffState;
 use crate::child::{self, ChildSpec, Health, HealthCheck, Stopped, describe_exit};
+use crate::liveness::{self, ProbeCount, Verdict};
 
 /// Timing of the supervisor.
 #[derive(Debug, Clone)]
@@ -155,7 +156,8 @@ pub struct ChildStatus {
     pub name: String,
     pub role: String,
     pub pid: Option<u32>,
-    /// `starting`, `running`, `backoff`, `stopping`, `exited`, `stopped`.
+    /// `starting`, `running`, `unresponsive` (failing its liveness probe),
+    /// `backoff`, `stopping`, `exited`, `stopped`.
     pub state: &'static str,
     pub restarts: u32,
     pub last_exit: Option<String>,
@@ -500,6 +502,13 @@ impl ChildTask {
                 self.stop_child(child, report).await;
                 return Outcome::Stopped;
             }
+            dead = self.probe_until_dead() => {
+                tracing::error!(child = %spec.name, "{dead}; killing it");
+                if let Some(pid) = child.id() {
+                    child::signal_group(pid, libc::SIGKILL);
+                }
+                child.wait().await
+            }
         };
         let Ok(status) = status else {
             // wait() itself failed (not expected on Linux): treat as a lost child.
@@ -513,6 +522,29 @@ impl ChildTask {
             c.last_exit = Some(exit);
         });
         Outcome::Exited { status, healthy_for: healthy_since.elapsed() }
+    }
+
+    /// Probes the running child's health URL by its liveness settings and returns
+    /// (why) once it failed too often in a row; never returns without them. Each
+    /// failure marks it `unresponsive`, a success `running` again.
+    async fn probe_until_dead(&self) -> String {
+        let (Some(live), HealthCheck::Http { url, .. }) = (self.spec.liveness, &self.spec.health) else {
+            return std::future::pending().await;
+        };
+        let mut count = ProbeCount::default();
+        loop {
+            tokio::time::sleep(live.every).await;
+            match count.record(liveness::probe(url, live.timeout).await, live.failures) {
+                Verdict::Live => self.status.update(self.index, |c| c.state = "running"),
+                Verdict::Unresponsive { in_a_row, reason } => {
+                    tracing::warn!(child = %self.spec.name, "liveness probe failed ({in_a_row} in a row): {reason}");
+                    self.status.update(self.index, |c| c.state = "unresponsive");
+                }
+                Verdict::Dead { in_a_row, reason } => {
+                    return format!("failed its liveness probe {in_a_row} times in a row (last: {reason})");
+                }
+            }
+        }
     }
 
     /// Counts a failed run of the child toward its policy's `max_failures_in_a_row`

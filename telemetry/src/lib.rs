@@ -4,7 +4,8 @@
 //! - [`metrics`]: roam's Prometheus metrics (names in deploy/README.md) as one set per role
 //!   ([`ActorMetrics`], [`LearnerMetrics`], [`InferenceMetrics`], [`SupervisorMetrics`]);
 //! - [`success_rate`]: the paper's sliding 50-episode success-rate window;
-//! - [`server`]: the `/metrics`, `/status`, `/healthz` HTTP server;
+//! - [`server`]: the `/metrics`, `/status`, `/healthz` HTTP server; [`health`]: the
+//!   liveness checks of `/healthz` (the main loop's [`Heartbeat`], named checks);
 //! - [`client`]: the GET client that polls health and scrapes metrics;
 //! - [`exposition`] and [`aggregate`]: parse children's expositions and merge them
 //!   into the orchestrator's aggregate view; [`continuity`] keeps its counters
@@ -18,6 +19,7 @@ pub mod auth;
 pub mod client;
 pub mod continuity;
 pub mod exposition;
+pub mod health;
 pub mod metrics;
 pub mod server;
 pub mod success_rate;
@@ -25,6 +27,7 @@ pub mod success_rate;
 pub use aggregate::{AggregateView, Source, Target, aggregate};
 pub use auth::{ClientAuth, ServerAuth, Token};
 pub use client::{http_get, scrape};
+pub use health::{HealthChecks, Heartbeat};
 pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_exposition};
 pub use metrics::{
     ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, encode_registry,

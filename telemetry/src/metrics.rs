@@ -20,6 +20,7 @@ use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::Registry;
 
+use crate::health::Heartbeat;
 use crate::success_rate::{PAPER_WINDOW, SuccessWindow};
 
 /// Exposition names (as scraped, with `_total` on counters), for parsers and tests.
@@ -108,6 +109,8 @@ pub struct ActorMetrics {
     /// Version of the policy that produced the latest actions.
     pub policy_version: Gauge,
     window: Arc<Mutex<SuccessWindow>>,
+    /// Beaten by the actor's loop; served as a `/healthz` check.
+    pub heartbeat: Heartbeat,
 }
 
 impl ActorMetrics {
@@ -124,6 +127,7 @@ impl ActorMetrics {
             episode_return: GaugeF64::default(),
             policy_version: Gauge::default(),
             window: Arc::new(Mutex::new(SuccessWindow::new(PAPER_WINDOW))),
+            heartbeat: Heartbeat::new(),
         };
         registry.register("roam_env_steps", "Environment steps taken", this.env_steps.clone());
         registry.register("roam_episodes", "Finished episodes, by outcome", this.episodes.clone());
@@ -182,6 +186,8 @@ pub struct LearnerMetrics {
     /// Learner version − version that produced the latest ingested data.
     pub policy_lag: Gauge,
     pub rejected: RejectedMessages,
+    /// Beaten by the learner's loop; served as a `/healthz` check.
+    pub heartbeat: Heartbeat,
 }
 
 impl LearnerMetrics {
@@ -194,6 +200,7 @@ impl LearnerMetrics {
             policy_version: Gauge::default(),
             policy_lag: Gauge::default(),
             rejected: RejectedMessages::register(registry),
+            heartbeat: Heartbeat::new(),
         };
         registry.register("roam_learner_updates", "Gradient updates done", this.updates.clone());
         registry.register(
@@ -237,6 +244,8 @@ pub struct InferenceMetrics {
     pub latency_seconds: Histogram,
     pub policy_version: Gauge,
     pub rejected: RejectedMessages,
+    /// Beaten by the batching loop; served as a `/healthz` check.
+    pub heartbeat: Heartbeat,
 }
 
 impl InferenceMetrics {
@@ -248,6 +257,7 @@ impl InferenceMetrics {
             latency_seconds: Histogram::new(exponential_buckets(1e-6, 2.0, 22)),
             policy_version: Gauge::default(),
             rejected: RejectedMessages::register(registry),
+            heartbeat: Heartbeat::new(),
         };
         registry.register(
             "roam_inference_batch_size",

@@ -7,7 +7,9 @@
 //! immediate, clear error instead of a silent background failure. Serving stops
 //! gracefully when the [`CancellationToken`] is cancelled. With a [`Token`]
 //! configured, `/metrics` and `/status` require `authorization: Bearer <token>`;
-//! `/healthz` never does (probes carry no secrets).
+//! `/healthz` never does (probes carry no secrets). `/healthz` answers 503
+//! `starting` until the process is ready, then 503 naming the first failing
+//! liveness check ([`crate::health`]: the main loop's heartbeat, …), else 200.
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -24,6 +26,7 @@ use prometheus_client::registry::Registry;
 use tokio_util::sync::CancellationToken;
 
 use crate::auth::Token;
+use crate::health::{HealthChecks, Heartbeat};
 use crate::metrics::{CONTENT_TYPE, encode_registry};
 
 /// Where a metrics server listens unless configured otherwise (the port of the
@@ -72,6 +75,7 @@ pub struct Endpoints {
     metrics: MetricsFn,
     status: Option<StatusFn>,
     ready: Option<Arc<AtomicBool>>,
+    checks: HealthChecks,
 }
 
 impl Endpoints {
@@ -90,7 +94,12 @@ impl Endpoints {
         F: Fn() -> Fut + Send + Sync + 'static,
         Fut: Future<Output = String> + Send + 'static,
     {
-        Self { metrics: Arc::new(move || Box::pin(f())), status: None, ready: None }
+        Self {
+            metrics: Arc::new(move || Box::pin(f())),
+            status: None,
+            ready: None,
+            checks: HealthChecks::default(),
+        }
     }
 
     /// `/status` answers with the JSON `f` produces (404 without one).
@@ -107,6 +116,22 @@ impl Endpoints {
     /// its checkpoint); without it, 200 as soon as the server runs.
     pub fn with_ready(mut self, ready: Arc<AtomicBool>) -> Self {
         self.ready = Some(ready);
+        self
+    }
+
+    /// `/healthz` also fails (503 naming it) while `check` answers `Err(reason)`.
+    pub fn with_check(
+        mut self,
+        name: impl Into<String>,
+        check: impl Fn() -> Result<(), String> + Send + Sync + 'static,
+    ) -> Self {
+        self.checks.add(name, check);
+        self
+    }
+
+    /// `/healthz` fails once `heartbeat` (the main loop's) is older than `limit`.
+    pub fn with_heartbeat(mut self, heartbeat: Heartbeat, limit: std::time::Duration) -> Self {
+        self.checks.add_heartbeat(heartbeat, limit);
         self
     }
 }
@@ -158,7 +183,10 @@ async fn healthz(State(state): State<AppState>) -> Response {
         Some(r) if !r.load(Ordering::Acquire) => {
             (StatusCode::SERVICE_UNAVAILABLE, "starting\n").into_response()
         }
-        _ => (StatusCode::OK, "ok\n").into_response(),
+        _ => match state.endpoints.checks.run() {
+            Ok(()) => (StatusCode::OK, "ok\n").into_response(),
+            Err(reason) => (StatusCode::SERVICE_UNAVAILABLE, format!("unhealthy: {reason}\n")).into_response(),
+        },
     }
 }
 

@@ -151,3 +151,46 @@ async fn aggregate_view_scrapes_children_and_marks_missing_ones() {
         t.await.unwrap().unwrap();
     }
 }
+
+/// `/healthz` fails (503, naming the check and the heartbeat's age) once the main
+/// loop's heartbeat is older than its limit, and while a named check fails.
+#[tokio::test]
+async fn a_stale_heartbeat_or_a_failing_check_fails_healthz() {
+    let heartbeat = roam_telemetry::Heartbeat::new();
+    let broken = Arc::new(AtomicBool::new(false));
+    let flag = broken.clone();
+    let endpoints = Endpoints::metrics_fn(|| async { String::new() })
+        .with_heartbeat(heartbeat.clone(), Duration::from_millis(1))
+        .with_check("weights", move || {
+            if flag.load(Ordering::Relaxed) { Err("not finite".into()) } else { Ok(()) }
+        });
+    let server = MetricsServer::bind(&any_port(), endpoints).await.unwrap();
+    let url = format!("http://{}/healthz", server.local_addr());
+    let shutdown = CancellationToken::new();
+    let task = server.spawn(shutdown.clone());
+
+    // Never beat (still restoring): live.
+    assert_eq!(http_get(&url, None, T).await.unwrap().status, 200);
+    heartbeat.beat();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let h = http_get(&url, None, T).await.unwrap();
+    assert_eq!(h.status, 503, "{}", h.body);
+    assert!(h.body.contains("heartbeat") && h.body.contains("s old (limit 0.0 s)"), "{}", h.body);
+
+    let endpoints = Endpoints::metrics_fn(|| async { String::new() })
+        .with_heartbeat(heartbeat.clone(), Duration::from_secs(3600))
+        .with_check("weights", {
+            let flag = broken.clone();
+            move || if flag.load(Ordering::Relaxed) { Err("not finite".into()) } else { Ok(()) }
+        });
+    let server = MetricsServer::bind(&any_port(), endpoints).await.unwrap();
+    let url = format!("http://{}/healthz", server.local_addr());
+    let task2 = server.spawn(shutdown.clone());
+    assert_eq!(http_get(&url, None, T).await.unwrap().status, 200);
+    broken.store(true, Ordering::Relaxed);
+    let h = http_get(&url, None, T).await.unwrap();
+    assert_eq!((h.status, h.body.as_str()), (503, "unhealthy: weights: not finite\n"));
+    shutdown.cancel();
+    task.await.unwrap().unwrap();
+    task2.await.unwrap().unwrap();
+}
