@@ -114,6 +114,14 @@ impl Config {
         self.metrics.validate(&at("metrics"))?;
         self.up.validate(&at("up"))?;
         self.auth.validate(&at("auth"))?;
+        let allowed = format!("<= run.steps = {} (the run would end before its first update)", self.run.steps);
+        roam_config_core::check::ensure(
+            self.replay.min_size as u64 <= self.run.steps,
+            &at("replay"),
+            "min_size",
+            self.replay.min_size,
+            &allowed,
+        )?;
         let top = self.metrics.actor_base_port as usize + self.up.actors;
         let allowed = format!("base + up.actors ({}) <= 65535", self.up.actors);
         roam_config_core::check::ensure(

@@ -6,3 +6,4 @@ pub mod cli;
 pub mod cmd;
 pub mod logging;
 pub mod progress;
+pub mod resources;

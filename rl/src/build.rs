@@ -56,6 +56,61 @@ impl AgentSpec {
     }
 }
 
+/// What an agent holds, estimated from its network shapes before anything is
+/// allocated (the resource check at start compares it with the memory and disk
+/// there are). Bytes saturate at `u64::MAX`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Footprint {
+    /// Trained parameters of every network (actor, critics or Q-network).
+    pub params: u64,
+    /// Memory: per trained network its parameters, gradients, two Adam moments and
+    /// its target copy (with the copy's gradient buffer), i.e. 6 floats per
+    /// parameter, plus forward/backward activations of one batch for it and its target.
+    pub memory_bytes: u64,
+    /// One checkpoint: parameters, targets and both Adam moments (4 floats per parameter).
+    pub checkpoint_bytes: u64,
+}
+
+/// Parameters of a dense MLP over `dims` (weights and biases).
+fn mlp_params(dims: &[usize]) -> u128 {
+    dims.windows(2).map(|w| w[0] as u128 * w[1] as u128 + w[1] as u128).sum()
+}
+
+fn saturate(x: u128) -> u64 {
+    x.min(u64::MAX as u128) as u64
+}
+
+impl AgentSpec {
+    /// The estimate of [`Footprint`] for this spec.
+    pub fn footprint(&self) -> Footprint {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let with = |input: usize, hidden: &[usize], out: usize| {
+            let mut d = vec![input];
+            d.extend_from_slice(hidden);
+            d.push(out);
+            d
+        };
+        let (nets, batch): (Vec<Vec<usize>>, usize) = match &self.algo {
+            AgentConfig::Td3(c) => {
+                (vec![with(o, &c.hidden, a), with(o + a, &c.hidden, 1), with(o + a, &c.hidden, 1)], c.batch_size)
+            }
+            AgentConfig::Ddpg(c) => (vec![with(o, &c.hidden, a), with(o + a, &c.hidden, 1)], c.batch_size),
+            AgentConfig::Ddqn(c) => {
+                let out = (c.bins as u128).saturating_pow(a as u32).min(usize::MAX as u128) as usize;
+                (vec![with(o, &c.hidden, out)], c.batch_size)
+            }
+        };
+        let params: u128 = nets.iter().map(|d| mlp_params(d)).sum();
+        let widths: u128 = nets.iter().map(|d| d.iter().map(|&w| w as u128).sum::<u128>()).sum();
+        let activations = batch as u128 * widths * 2 * 2;
+        Footprint {
+            params: saturate(params),
+            memory_bytes: saturate((params * 6 + activations) * 4),
+            checkpoint_bytes: saturate(params * 4 * 4),
+        }
+    }
+}
+
 /// The agent of `algo.kind` for these sizes and seed.
 pub fn agent(
     algo: &AlgoConfig,
@@ -76,6 +131,28 @@ pub fn action_grid(algo: &AlgoConfig, act_dim: usize) -> ActionGrid {
 mod tests {
     use super::*;
     use crate::nn::Activation;
+
+    #[test]
+    fn the_footprint_counts_every_network_and_saturates() {
+        let algo = AlgoConfig {
+            kind: AlgoKind::Td3,
+            threads: 1,
+            td3: Td3Config { batch_size: 2, ..Td3Config::default() },
+            ddpg: DdpgConfig::default(),
+            ddqn: DdqnConfig::default(),
+        };
+        let net = NetworkConfig { hidden: vec![4], activation: Activation::Relu };
+        let f = AgentSpec::new(&algo, &net, 3, 2, 0).footprint();
+        // actor 3-4-2: 16 + 10; two critics 5-4-1: 24 + 5 each.
+        assert_eq!(f.params, 26 + 2 * 29);
+        assert_eq!(f.checkpoint_bytes, 84 * 16);
+        // 6 floats per parameter, activations 2 rows × (9 + 10 + 10) widths × 4.
+        assert_eq!(f.memory_bytes, (84 * 6 + 2 * 29 * 4) * 4);
+        let huge = NetworkConfig { hidden: vec![100_000, 100_000], activation: Activation::Relu };
+        assert!(AgentSpec::new(&algo, &huge, 3, 2, 0).footprint().memory_bytes > 100 << 30);
+        let absurd = NetworkConfig { hidden: vec![usize::MAX; 8], activation: Activation::Relu };
+        assert_eq!(AgentSpec::new(&algo, &absurd, 3, 2, 0).footprint().memory_bytes, u64::MAX);
+    }
 
     #[test]
     fn each_kind_builds_its_agent_with_the_shared_network() {

@@ -97,6 +97,18 @@ fn check(field: &'static str, x: &[f32], expected: usize) -> Result<(), ReplayEr
     Ok(())
 }
 
+/// Bytes one stored transition takes: `obs` and `next_obs` (`obs_dim` f32 each),
+/// `action` (`act_dim` f32), `reward` and `terminated` (one f32 each).
+pub fn row_bytes(obs_dim: usize, act_dim: usize) -> u64 {
+    (2 * obs_dim as u64 + act_dim as u64 + 2) * 4
+}
+
+/// Bytes [`Replay::new`] allocates for `capacity` transitions (saturating), checked
+/// against the memory there is before the buffer is made.
+pub fn replay_bytes(capacity: usize, obs_dim: usize, act_dim: usize) -> u64 {
+    (capacity as u128 * row_bytes(obs_dim, act_dim) as u128).min(u64::MAX as u128) as u64
+}
+
 impl Replay {
     /// A buffer of `capacity` transitions; all storage is allocated here. `seed`
     /// fixes the sampling stream.
@@ -266,6 +278,14 @@ impl Replay {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn replay_bytes_is_what_new_allocates() {
+        let r = Replay::new(10, 3, 2, 0).unwrap();
+        let floats = r.obs.len() + r.next_obs.len() + r.action.len() + r.reward.len() + r.terminated.len();
+        assert_eq!(replay_bytes(10, 3, 2), floats as u64 * 4);
+        assert_eq!(replay_bytes(usize::MAX, 1000, 2), u64::MAX, "saturates");
+    }
 
     fn t(v: f32, term: bool) -> ([f32; 2], [f32; 1], [f32; 2], bool) {
         ([v, -v], [v / 10.0], [v + 1.0, -v - 1.0], term)

@@ -23,6 +23,7 @@ mod atomic;
 mod checkpoints;
 mod config_snapshot;
 mod csv_file;
+mod disk_use;
 mod error;
 mod layout;
 pub mod meta;
@@ -34,6 +35,7 @@ mod summary;
 pub use atomic::{BEFORE_RENAME, FAILPOINT_ENV, atomic_write, is_temp_file};
 pub use config_snapshot::{CONFIG_FORMAT_VERSION, config_format_version};
 pub use csv_file::{CsvWriter, OpenMode, Row, read_rows};
+pub use disk_use::{DiskUse, LOG_ALLOWANCE_BYTES};
 pub use error::RunDirError;
 pub use layout::RunDir;
 pub use meta::{

@@ -103,7 +103,15 @@ struct Side {
     pub ready: Arc<AtomicBool>,
 }
 
-fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationToken) -> Result<Side> {
+/// `heartbeat`: the role's main loop's, failing `/healthz` once older than
+/// `metrics.heartbeat_timeout_ms`.
+fn side(
+    cfg: &Config,
+    addr: &str,
+    registry: Registry,
+    heartbeat: roam_telemetry::Heartbeat,
+    shutdown: &CancellationToken,
+) -> Result<Side> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("metrics")
@@ -115,7 +123,9 @@ fn side(cfg: &Config, addr: &str, registry: Registry, shutdown: &CancellationTok
     let ready = Arc::new(AtomicBool::new(false));
     let mut sc = ServerConfig::new(addr);
     sc.token = token;
-    let endpoints = Endpoints::registry(Arc::new(registry)).with_ready(ready.clone());
+    let limit = std::time::Duration::from_millis(cfg.metrics.heartbeat_timeout_ms);
+    let endpoints =
+        Endpoints::registry(Arc::new(registry)).with_ready(ready.clone()).with_heartbeat(heartbeat, limit);
     let server = rt
         .block_on(MetricsServer::bind(&sc, endpoints))
         .with_context(|| format!("metrics server on {addr}"))?;
@@ -164,15 +174,17 @@ fn resume_from(args: &RoleLearnerArgs, run_dir: &roam_run::RunDir) -> Result<Opt
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
-    let agent = cfg.agent_spec(d.obs, d.act).build();
     let run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
+    // Before the networks and the replay are allocated.
+    crate::resources::check(&cfg, d.obs, d.act, Some(run_dir.path()))?;
+    let agent = cfg.agent_spec(d.obs, d.act).build();
     let resume_from = resume_from(&args, &run_dir)?;
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();
     let metrics = roam_telemetry::LearnerMetrics::register(&mut registry);
     let addr = args.role.metrics_addr.clone().unwrap_or(cfg.metrics.learner_addr.clone());
-    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let side = side(&cfg, &addr, registry, metrics.heartbeat.clone(), &shutdown)?;
     let counters = Arc::new(RejectCounters::default());
     let (source, publisher, bound) =
         transport::learner_ends(&cfg.transport, limits(&cfg, &d), counters.clone(), &shutdown)
@@ -222,7 +234,7 @@ pub fn inference(args: RoleArgs) -> Result<()> {
     let mut registry = Registry::default();
     let metrics = roam_telemetry::InferenceMetrics::register(&mut registry);
     let addr = args.metrics_addr.clone().unwrap_or(cfg.metrics.inference_addr.clone());
-    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let side = side(&cfg, &addr, registry, metrics.heartbeat.clone(), &shutdown)?;
     let counters = Arc::new(RejectCounters::default());
     let mut lim = limits(&cfg, &d);
     lim.weight_floats = net.params_len();
@@ -258,7 +270,7 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         Some(a) => a.clone(),
         None => format!("127.0.0.1:{}", cfg.metrics.actor_base_port as u32 + args.id),
     };
-    let side = side(&cfg, &addr, registry, &shutdown)?;
+    let side = side(&cfg, &addr, registry, metrics.heartbeat.clone(), &shutdown)?;
     let (client, sink) = transport::actor_ends(&cfg.transport, args.id, limits(&cfg, &d))
         .context("actor transport ([transport])")?;
     side.ready.store(true, Ordering::SeqCst);

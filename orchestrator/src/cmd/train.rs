@@ -31,7 +31,16 @@ fn overrides(args: &TrainArgs) -> Vec<String> {
 
 pub fn run(args: TrainArgs) -> Result<()> {
     let cfg = Config::load(args.config.as_deref(), &overrides(&args))?;
+    // The service's environments have their dimensions here; the tracking env
+    // (train only) is small by construction and not estimated.
+    let dims = (cfg.env.kind != EnvKind::Tracking).then(|| super::roles::dims(&cfg)).transpose()?;
+    if let Some(d) = &dims {
+        crate::resources::check(&cfg, d.obs, d.act, None)?;
+    }
     let dir = run_dir(&cfg, args.run_dir.as_deref())?;
+    if let Some(d) = &dims {
+        crate::resources::check(&cfg, d.obs, d.act, Some(dir.path()))?;
+    }
     dir.write_config(&cfg.to_toml()?)?;
     tracing::info!(
         "training {} on {} for {} steps (seed {}), run directory {}",

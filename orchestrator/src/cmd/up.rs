@@ -6,7 +6,10 @@
 //! 1. start order: learner, inference server, actors `0..N` — each must answer
 //!    `/healthz` with 200 before the next starts (the learner's endpoints are bound
 //!    before inference connects to it, inference before the actors);
-//! 2. a crashed actor or inference server is restarted with backoff and counted in
+//! 2. every running child's `/healthz` is probed every `up.liveness_every_ms`; after
+//!    `up.liveness_failures` failures in a row it is killed (SIGKILL) and treated as
+//!    crashed;
+//!    a crashed actor or inference server is restarted with backoff and counted in
 //!    `roam_process_restarts_total{role}`; the learner is critical: its failure ends
 //!    the run with an error, its clean exit (budget `run.steps` reached) ends the run
 //!    with success;
@@ -43,6 +46,7 @@ use roam_proto::transport::{Link, TransportKind};
 use roam_run::RunDir;
 use roam_supervise::backoff::{Backoff, RestartPolicy};
 use roam_supervise::child::{ChildSpec, HealthCheck, LateArgs, PortHold};
+use roam_supervise::liveness::Liveness;
 use roam_supervise::supervisor::{StopReason, Supervisor, SupervisorConfig, SupervisorReport};
 use roam_telemetry::{
     AggregateView, CancellationToken, MetricsServer, Registry, ServerConfig, SupervisorMetrics, Target, Token,
@@ -96,7 +100,10 @@ impl Up {
         };
         let mut cfg = resolve_config(&args)?;
         let token = cfg.auth.token()?;
+        let d = super::roles::dims(&cfg)?;
         let run_dir = open_run_dir(&args, &cfg)?;
+        // The learner's replay, networks and run directory fit, before any child starts.
+        crate::resources::check(&cfg, d.obs, d.act, Some(run_dir.path()))?;
         let run_path = run_dir.path().canonicalize().unwrap_or_else(|_| run_dir.path().to_owned());
         name_shm(&mut cfg);
         let ports = assign_ports(&mut cfg)?;
@@ -119,6 +126,13 @@ impl Up {
             max: Duration::from_millis(self.cfg.up.restart_max_ms),
             ..Backoff::default()
         }
+    }
+
+    /// How each running child's `/healthz` is probed (`up.liveness_*`): a SIGSTOPped
+    /// or wedged child is killed and restarted.
+    fn liveness(&self) -> Liveness {
+        let every = Duration::from_millis(self.cfg.up.liveness_every_ms);
+        Liveness { every, timeout: every, failures: self.cfg.up.liveness_failures }
     }
 
     /// The children in start order (learner, inference, actors) and their metrics
@@ -211,6 +225,7 @@ impl Up {
                 url: format!("http://{metrics}/healthz"),
                 timeout: Duration::from_millis(self.cfg.up.health_timeout_ms),
             })
+            .liveness(self.liveness())
             .restart(restart)
             .holding(PortHold::new(hold))
             .log_file(log);
