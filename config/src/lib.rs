@@ -114,7 +114,8 @@ impl Config {
         self.metrics.validate(&at("metrics"))?;
         self.up.validate(&at("up"))?;
         self.auth.validate(&at("auth"))?;
-        let allowed = format!("<= run.steps = {} (the run would end before its first update)", self.run.steps);
+        let allowed =
+            format!("<= run.steps = {} (the run would end before its first update)", self.run.steps);
         roam_config_core::check::ensure(
             self.replay.min_size as u64 <= self.run.steps,
             &at("replay"),

@@ -127,7 +127,11 @@ fn check_memory(cfg: &Config, need: &Need, obs_dim: usize, act_dim: usize) -> Re
         human(need.networks)
     );
     let (first, second) = if need.replay >= need.networks { (replay, nets) } else { (nets, replay) };
-    bail!("{first}, and {second}: {} in all, but only {} is available ({source})", human(total), human(available))
+    bail!(
+        "{first}, and {second}: {} in all, but only {} is available ({source})",
+        human(total),
+        human(available)
+    )
 }
 
 /// The run directory's estimated growth against the free space of its filesystem.
@@ -169,6 +173,9 @@ mod tests {
         assert!(available_memory().is_some_and(|(b, _)| b > 0));
         assert!(free_disk(Path::new("/")).is_some());
         assert_eq!(free_disk(Path::new("/nonexistent/never")), None);
-        assert_eq!((human(512), human(1536), human(3 << 30)), ("512 B".into(), "1.5 KiB".into(), "3.0 GiB".into()));
+        assert_eq!(
+            (human(512), human(1536), human(3 << 30)),
+            ("512 B".into(), "1.5 KiB".into(), "3.0 GiB".into())
+        );
     }
 }

@@ -91,9 +91,10 @@ impl AgentSpec {
             d
         };
         let (nets, batch): (Vec<Vec<usize>>, usize) = match &self.algo {
-            AgentConfig::Td3(c) => {
-                (vec![with(o, &c.hidden, a), with(o + a, &c.hidden, 1), with(o + a, &c.hidden, 1)], c.batch_size)
-            }
+            AgentConfig::Td3(c) => (
+                vec![with(o, &c.hidden, a), with(o + a, &c.hidden, 1), with(o + a, &c.hidden, 1)],
+                c.batch_size,
+            ),
             AgentConfig::Ddpg(c) => (vec![with(o, &c.hidden, a), with(o + a, &c.hidden, 1)], c.batch_size),
             AgentConfig::Ddqn(c) => {
                 let out = (c.bins as u128).saturating_pow(a as u32).min(usize::MAX as u128) as usize;

@@ -153,7 +153,10 @@ impl Validate for NetworkConfig {
 impl Validate for ReplayConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         at_least(at, "capacity", self.capacity, 1)?;
-        let allowed = format!("<= replay.capacity = {} (the replay never holds more: no update would run)", self.capacity);
+        let allowed = format!(
+            "<= replay.capacity = {} (the replay never holds more: no update would run)",
+            self.capacity
+        );
         ensure(self.min_size <= self.capacity, at, "min_size", self.min_size, &allowed)?;
         match RateLimiter::new(self.rate_limiter()) {
             Ok(_) => Ok(()),

@@ -32,9 +32,15 @@ pub struct ProbeCount {
 pub enum Verdict {
     Live,
     /// Failed `in_a_row` times so far, fewer than allowed.
-    Unresponsive { in_a_row: u32, reason: String },
+    Unresponsive {
+        in_a_row: u32,
+        reason: String,
+    },
     /// Failed as often in a row as allowed: kill it.
-    Dead { in_a_row: u32, reason: String },
+    Dead {
+        in_a_row: u32,
+        reason: String,
+    },
 }
 
 impl ProbeCount {

@@ -84,9 +84,10 @@ struct SourceState {
 impl SourceState {
     /// Whether `samples` show a restart: a cumulative sample below its last value.
     fn restarted(&self, samples: &[Sample]) -> bool {
-        samples.iter().filter(|s| is_cumulative(s) && signals_restart(s)).any(|s| {
-            self.index.get(&key_of(s)).is_some_and(|&i| s.value < self.tracked[i].raw)
-        })
+        samples
+            .iter()
+            .filter(|s| is_cumulative(s) && signals_restart(s))
+            .any(|s| self.index.get(&key_of(s)).is_some_and(|&i| s.value < self.tracked[i].raw))
     }
 
     fn apply(&mut self, samples: &[Sample], restart: Restart) {
@@ -255,8 +256,16 @@ mod tests {
         let mut c = Continuity::new();
         let two = "# TYPE c counter\nc_total{x=\"1\"} 5\nc_total{x=\"2\"} 7\n";
         c.observe("a", Restart::CountsFromZero, 0, parse_exposition(two).unwrap());
-        let out = c.observe("a", Restart::CountsFromZero, 1, parse_exposition("# TYPE c counter\nc_total{x=\"1\"} 6\n").unwrap());
+        let out = c.observe(
+            "a",
+            Restart::CountsFromZero,
+            1,
+            parse_exposition("# TYPE c counter\nc_total{x=\"1\"} 6\n").unwrap(),
+        );
         let s = Samples::new(out);
-        assert_eq!((s.get("c_total", &[("x", "1")]), s.get("c_total", &[("x", "2")])), (Some(6.0), Some(7.0)));
+        assert_eq!(
+            (s.get("c_total", &[("x", "1")]), s.get("c_total", &[("x", "2")])),
+            (Some(6.0), Some(7.0))
+        );
     }
 }

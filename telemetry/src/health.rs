@@ -86,7 +86,11 @@ pub struct HealthChecks {
 
 impl HealthChecks {
     /// Adds a check: `Err(reason)` makes `/healthz` answer 503 `<name>: <reason>`.
-    pub fn add(&mut self, name: impl Into<String>, check: impl Fn() -> Result<(), String> + Send + Sync + 'static) {
+    pub fn add(
+        &mut self,
+        name: impl Into<String>,
+        check: impl Fn() -> Result<(), String> + Send + Sync + 'static,
+    ) {
         self.checks.push((name.into(), Arc::new(check)));
     }
 

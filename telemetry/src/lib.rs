@@ -27,8 +27,8 @@ pub mod success_rate;
 pub use aggregate::{AggregateView, Source, Target, aggregate};
 pub use auth::{ClientAuth, ServerAuth, Token};
 pub use client::{http_get, scrape};
-pub use health::{HealthChecks, Heartbeat};
 pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_exposition};
+pub use health::{HealthChecks, Heartbeat};
 pub use metrics::{
     ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, encode_registry,
     names,

@@ -185,7 +185,9 @@ async fn healthz(State(state): State<AppState>) -> Response {
         }
         _ => match state.endpoints.checks.run() {
             Ok(()) => (StatusCode::OK, "ok\n").into_response(),
-            Err(reason) => (StatusCode::SERVICE_UNAVAILABLE, format!("unhealthy: {reason}\n")).into_response(),
+            Err(reason) => {
+                (StatusCode::SERVICE_UNAVAILABLE, format!("unhealthy: {reason}\n")).into_response()
+            }
         },
     }
 }

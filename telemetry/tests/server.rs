@@ -159,11 +159,12 @@ async fn a_stale_heartbeat_or_a_failing_check_fails_healthz() {
     let heartbeat = roam_telemetry::Heartbeat::new();
     let broken = Arc::new(AtomicBool::new(false));
     let flag = broken.clone();
-    let endpoints = Endpoints::metrics_fn(|| async { String::new() })
-        .with_heartbeat(heartbeat.clone(), Duration::from_millis(1))
-        .with_check("weights", move || {
-            if flag.load(Ordering::Relaxed) { Err("not finite".into()) } else { Ok(()) }
-        });
+    let endpoints =
+        Endpoints::metrics_fn(|| async { String::new() })
+            .with_heartbeat(heartbeat.clone(), Duration::from_millis(1))
+            .with_check("weights", move || {
+                if flag.load(Ordering::Relaxed) { Err("not finite".into()) } else { Ok(()) }
+            });
     let server = MetricsServer::bind(&any_port(), endpoints).await.unwrap();
     let url = format!("http://{}/healthz", server.local_addr());
     let shutdown = CancellationToken::new();

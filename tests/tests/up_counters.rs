@@ -61,7 +61,12 @@ impl Monotonic {
         let m = scrape(&format!("http://127.0.0.1:{port}/metrics")).unwrap().sum("roam_env_steps_total", &[]);
         let s = status(port).and_then(|s| s["env_steps"].as_u64()).expect("/status has env_steps");
         let log = || std::fs::read_to_string(log).unwrap_or_default();
-        assert!(m >= self.metrics, "/metrics roam_env_steps_total fell from {} to {m}\n{}", self.metrics, log());
+        assert!(
+            m >= self.metrics,
+            "/metrics roam_env_steps_total fell from {} to {m}\n{}",
+            self.metrics,
+            log()
+        );
         assert!(s >= self.status, "/status env_steps fell from {} to {s}\n{}", self.status, log());
         (self.metrics, self.status) = (m, s);
         self.readings += 1;
@@ -80,7 +85,13 @@ fn aggregate_counters_never_decrease_when_an_actor_is_killed() {
     let healthy = |s: &serde_json::Value| {
         ["learner", "inference", "actor"].iter().all(|r| s["roles"][r]["all_healthy"] == true)
     };
-    assert!(wait_until(LIMIT, || status(port).is_some_and(|v| { s = v; healthy(&s) })), "healthy: {s}");
+    assert!(
+        wait_until(LIMIT, || status(port).is_some_and(|v| {
+            s = v;
+            healthy(&s)
+        })),
+        "healthy: {s}"
+    );
     reaper.0.extend(["learner", "inference", "actor-0", "actor-1"].iter().filter_map(|n| pid_of(&s, n)));
 
     let mut seen = Monotonic::default();

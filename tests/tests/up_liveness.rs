@@ -62,7 +62,13 @@ fn a_sigstopped_actor_is_reported_unresponsive_then_killed_and_restarted() {
     let mut reaper = Reaper(vec![up.id()]);
 
     let mut s = serde_json::Value::Null;
-    assert!(wait_until(LIMIT, || status(port).is_some_and(|v| { s = v; healthy(&s) })), "healthy: {s}");
+    assert!(
+        wait_until(LIMIT, || status(port).is_some_and(|v| {
+            s = v;
+            healthy(&s)
+        })),
+        "healthy: {s}"
+    );
     reaper.0.extend(["learner", "inference", "actor-0", "actor-1"].iter().filter_map(|n| pid_of(&s, n)));
     let victim = pid_of(&s, "actor-0").unwrap();
 
