@@ -85,9 +85,9 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
 #[test]
 fn file_layer_is_checked_and_named() {
     let dir = Scratch::new("file");
-    let p = dir.file("c.toml", "[run]\nsteps = 500\n[algo.ddqn]\nbins = 3\n");
+    let p = dir.file("c.toml", "[run]\nsteps = 5000\n[algo.ddqn]\nbins = 3\n");
     let c = Config::load(Some(&p), &[]).unwrap();
-    assert_eq!((c.run.steps, c.algo.ddqn.bins, c.run.eval_episodes), (500, 3, 10));
+    assert_eq!((c.run.steps, c.algo.ddqn.bins, c.run.eval_episodes), (5000, 3, 10));
     std::fs::write(&p, "[runn]\nsteps = 500\n").unwrap();
     let e = Config::load(Some(&p), &[]).unwrap_err().to_string();
     assert_eq!(e, format!("unknown key `runn` in {}; did you mean `run`?", p.display()));
