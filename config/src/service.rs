@@ -16,6 +16,8 @@ pub struct MetricsConfig {
     pub inference_addr: String,
     /// Actor i serves on 127.0.0.1:(actor_base_port + i).
     pub actor_base_port: u16,
+    /// A role's `/healthz` fails once its main loop's heartbeat is older than this, ms.
+    pub heartbeat_timeout_ms: u64,
 }
 
 /// `[auth]`: the shared bearer token of a run — required by every gRPC link and by
@@ -51,6 +53,11 @@ pub struct UpConfig {
     /// updates stay still this long, ms (0 = no watchdog). See `config/default.toml`
     /// for why the default is what it is.
     pub watchdog_ms: u64,
+    /// Interval of the liveness probe of each running child's `/healthz`, ms (each
+    /// probe may take as long).
+    pub liveness_every_ms: u64,
+    /// Consecutive failed liveness probes after which a child is killed and restarted.
+    pub liveness_failures: u32,
 }
 
 impl AuthConfig {
@@ -74,7 +81,8 @@ impl Validate for MetricsConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         socket_addr(at, "addr", &self.addr)?;
         socket_addr(at, "learner_addr", &self.learner_addr)?;
-        socket_addr(at, "inference_addr", &self.inference_addr)
+        socket_addr(at, "inference_addr", &self.inference_addr)?;
+        in_range(at, "heartbeat_timeout_ms", self.heartbeat_timeout_ms, 100, 3_600_000)
     }
 }
 
@@ -106,6 +114,8 @@ impl Validate for UpConfig {
             "watchdog_ms",
             self.watchdog_ms,
             "0 (off) or >= 1000",
-        )
+        )?;
+        in_range(at, "liveness_every_ms", self.liveness_every_ms, 100, 600_000)?;
+        in_range(at, "liveness_failures", self.liveness_failures, 1, 1000)
     }
 }
