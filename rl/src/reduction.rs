@@ -6,12 +6,17 @@
 //! trait; NMF scan features (`roam_plan::nmf`) are compared against min-pooling by
 //! reconstruction error (`orchestrator experiment nmf`), not used as the state.
 
+use roam_sim::BoxSpace;
+
 /// Maps an observation of `in_dim()` entries to one of `out_dim()` entries.
 pub trait StateReducer: Send + Sync {
     fn in_dim(&self) -> usize;
     fn out_dim(&self) -> usize;
     /// `obs.len() == in_dim()`, `out.len() == out_dim()`.
     fn reduce(&self, obs: &[f32], out: &mut [f32]);
+    /// The range of the reduced observation when the input lies in `input`
+    /// (`input.dim() == in_dim()`): what the service checks reduced states against.
+    fn reduce_space(&self, input: &BoxSpace) -> BoxSpace;
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -62,6 +67,15 @@ impl StateReducer for MinPool {
         }
         out[self.bins..].copy_from_slice(&obs[self.beams..]);
     }
+
+    /// The minimum is monotone in every input, so each sector lies between the
+    /// minimum of its beams' lows and the minimum of their highs; the rest passes through.
+    fn reduce_space(&self, input: &BoxSpace) -> BoxSpace {
+        let mut out = BoxSpace { low: vec![0.0; self.out_dim()], high: vec![0.0; self.out_dim()] };
+        self.reduce(&input.low, &mut out.low);
+        self.reduce(&input.high, &mut out.high);
+        out
+    }
 }
 
 #[cfg(test)]
@@ -75,6 +89,19 @@ mod tests {
         let mut out = [0.0; 5];
         p.reduce(&obs, &mut out);
         assert_eq!(out, [1.0, 4.0, 2.0, 0.7, -0.2]);
+    }
+
+    #[test]
+    fn reduced_space_bounds_every_reduced_observation() {
+        let p = MinPool::new(5, 4, 2).unwrap();
+        let input = BoxSpace { low: vec![0.1, 0.2, 0.0, 0.3, -1.0], high: vec![1.0, 0.9, 0.8, 1.0, 1.0] };
+        let s = p.reduce_space(&input);
+        assert_eq!(s, BoxSpace { low: vec![0.1, 0.0, -1.0], high: vec![0.9, 0.8, 1.0] });
+        let mut out = [0.0; 3];
+        for obs in [input.low.clone(), input.high.clone(), vec![0.5, 0.2, 0.8, 0.3, 0.0]] {
+            p.reduce(&obs, &mut out);
+            assert!(s.contains(&out), "{out:?}");
+        }
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! treat Pendulum, the lidar navigation world and the trajectory-tracking robot
 //! alike.
 
+pub mod bounds;
 pub mod config;
 pub mod env;
 pub mod error;
@@ -14,6 +15,7 @@ pub mod pendulum;
 pub mod tracking;
 pub mod vec_env;
 
+pub use bounds::{EnvBounds, RewardRange};
 pub use env::{BoxSpace, Env, Outcome, Step};
 pub use error::SimError;
 pub use nav::{NavConfig, NavEnv, Scene, World};

@@ -43,7 +43,7 @@ use std::f64::consts::PI;
 pub const OBS_DIM: usize = 10;
 /// Action dimension (eq. 37).
 pub const ACT_DIM: usize = 2;
-const OBS_BOUND: [f32; OBS_DIM] = [10.0, 10.0, 1.0, 1.0, 3.0, 3.0, 3.0, 3.0, 1.0, 1.0];
+pub(crate) const OBS_BOUND: [f32; OBS_DIM] = [10.0, 10.0, 1.0, 1.0, 3.0, 3.0, 3.0, 3.0, 1.0, 1.0];
 
 /// Writes the eq. 36 observation for `state`, `reference` and the previous
 /// normalised action into `obs` (a TD3 tracking controller builds its input with
