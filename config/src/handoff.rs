@@ -4,9 +4,10 @@
 //! roles and the experiments take these instead of picking keys themselves, so the
 //! every-key test (`tests/every_key.rs`) sees what they see.
 
-use crate::Config;
+use crate::{Config, EnvKind};
 use roam_rl::build::AgentSpec;
 use roam_rl::trainer::TrainerConfig;
+use roam_sim::EnvBounds;
 
 impl Config {
     /// The single-process trainer's settings (`orchestrator train`, experiments).
@@ -29,5 +30,16 @@ impl Config {
     /// `.build()` makes it.
     pub fn agent_spec(&self, obs_dim: usize, act_dim: usize) -> AgentSpec {
         AgentSpec::new(&self.algo, &self.network, obs_dim, act_dim, self.run.seed)
+    }
+
+    /// What the run's environment can produce (`roam_sim::bounds`), from `[env]`
+    /// alone: the range every arriving observation, action and reward is checked
+    /// against, and the reward range the learner's divergence bound derives from.
+    pub fn env_bounds(&self) -> EnvBounds {
+        match self.env.kind {
+            EnvKind::Nav => self.env.nav.bounds(),
+            EnvKind::Pendulum => roam_sim::PendulumConfig::default().bounds(),
+            EnvKind::Tracking => self.env.tracking.bounds(),
+        }
     }
 }

@@ -73,20 +73,20 @@ impl InferenceTransport {
             TransportKind::Grpc => {
                 let (ep, addr) = grpc::serve_inference(
                     &cfg.inference_addr,
-                    limits,
+                    limits.clone(),
                     counters.clone(),
                     shutdown.clone(),
                     cfg.token.clone(),
                 )?;
                 (Box::new(ep), Some(addr))
             }
-            TransportKind::Shm => (Box::new(cfg.shm_links(limits).obs_endpoint(counters.clone())?), None),
+            TransportKind::Shm => (Box::new(cfg.shm_links(limits.clone()).obs_endpoint(counters.clone())?), None),
             TransportKind::Inproc => return Err(inproc("act")),
         };
         let weights: Box<dyn WeightsSource> = match cfg.kind_for(Link::Weights) {
             TransportKind::Grpc => Box::new(GrpcWeightsSource::connect(
                 &cfg.learner_addr,
-                limits,
+                limits.clone(),
                 counters,
                 shutdown.clone(),
                 cfg.token.as_ref(),

@@ -84,6 +84,10 @@ pub struct LearnerParams {
     pub observation: ObservationLayout,
     /// What the checkpoints record of the environment.
     pub env: EnvSettings,
+    /// Largest |Q| an update may reach before it counts as divergence, derived from
+    /// the environment's reward range (`roam_rl::divergence::q_bound`);
+    /// `f32::INFINITY` checks finiteness only.
+    pub q_bound: f32,
 }
 
 /// The learner's transport ends.

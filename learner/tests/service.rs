@@ -97,6 +97,7 @@ fn params(dir: &Path, steps: u64, resume: Option<PathBuf>) -> LearnerParams {
         resume_from: resume,
         observation: Default::default(),
         env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
+        q_bound: f32::INFINITY,
     }
 }
 

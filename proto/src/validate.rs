@@ -102,8 +102,24 @@ impl Rejection {
     }
 }
 
+/// The values a legitimate message can carry, per element: what the run's
+/// environment (and, for reduced states, its reducer) can produce, computed from its
+/// configuration by `roam_sim` (`NavConfig::bounds` and friends). Actions are the
+/// normalised ones that travel (`[-1, 1]` per dimension, the actor's tanh range).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValueBounds {
+    pub obs_low: Vec<f32>,
+    pub obs_high: Vec<f32>,
+    pub act_low: Vec<f32>,
+    pub act_high: Vec<f32>,
+    /// One step's reward lies in `[reward_low, reward_high]`.
+    pub reward_low: f32,
+    pub reward_high: f32,
+}
+
 /// Limits every message is checked against; negotiated once per run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
     /// Observation floats per row.
@@ -122,6 +138,10 @@ pub struct Limits {
     pub weight_floats: usize,
     /// Hard cap on floats in one Weights message.
     pub max_weight_floats: usize,
+    /// The range of every observation, action and reward (`None`: finiteness only,
+    /// for tests and benchmarks that send arbitrary values; every role sets it).
+    #[serde(default)]
+    pub bounds: Option<ValueBounds>,
 }
 
 impl Limits {
@@ -136,6 +156,7 @@ impl Limits {
             max_actors: 64,
             weight_floats: 0,
             max_weight_floats: 16 << 20,
+            bounds: None,
         }
     }
 }

@@ -76,6 +76,15 @@ pub struct ReplayConfig {
 }
 
 impl AlgoConfig {
+    /// The discount `γ` of the algorithm `kind` selects.
+    pub fn gamma(&self) -> f32 {
+        match self.kind {
+            AlgoKind::Td3 => self.td3.gamma,
+            AlgoKind::Ddpg => self.ddpg.gamma,
+            AlgoKind::Ddqn => self.ddqn.gamma,
+        }
+    }
+
     /// Copies `[network]` and `threads` into every algorithm's struct.
     pub fn propagate(&mut self, net: &NetworkConfig) {
         let (h, a, t) = (&net.hidden, net.activation, self.threads);

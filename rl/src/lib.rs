@@ -14,6 +14,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod ddpg;
 pub mod ddqn;
+pub mod divergence;
 pub mod nn;
 pub mod noise;
 pub mod ou_noise;

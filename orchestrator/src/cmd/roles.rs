@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
 use roam_proto::transport::{self, CancellationToken};
-use roam_proto::validate::{Limits, RejectCounters};
+use roam_proto::validate::{Limits, RejectCounters, ValueBounds};
 use roam_rl::build::action_grid;
 use roam_rl::ddqn::EpsilonSchedule;
 use roam_rl::reduction::{MinPool, StateReducer};
@@ -57,13 +57,34 @@ pub fn dims(cfg: &Config) -> Result<Dims> {
     Ok(Dims { raw_obs: raw, obs, act, pool })
 }
 
-/// The message limits every role checks against (actor ids < `up.actors`).
+/// The message limits every role checks against (actor ids < `up.actors`, values
+/// within [`value_bounds`]).
 pub fn limits(cfg: &Config, d: &Dims) -> Limits {
     let mut l = Limits::new(d.obs, d.act);
     l.max_actors = cfg.up.actors as u32;
     l.max_obs_rows = l.max_obs_rows.max(cfg.actor.envs);
     l.max_transitions = l.max_transitions.max(cfg.actor.push_batch + cfg.actor.envs);
+    l.bounds = Some(value_bounds(cfg, d));
     l
+}
+
+/// What a legitimate message carries, as it travels: observations in the env's
+/// range after the actor's laser reduction, actions normalised to `[-1, 1]` (the
+/// actor clamps them there), rewards in the env's range.
+pub fn value_bounds(cfg: &Config, d: &Dims) -> ValueBounds {
+    let env = cfg.env_bounds();
+    let obs = match &d.pool {
+        Some(p) => p.reduce_space(&env.obs),
+        None => env.obs,
+    };
+    ValueBounds {
+        obs_low: obs.low,
+        obs_high: obs.high,
+        act_low: vec![-1.0; d.act],
+        act_high: vec![1.0; d.act],
+        reward_low: env.reward.low,
+        reward_high: env.reward.high,
+    }
 }
 
 /// The served policy, chosen by `algo.kind`: the actor network itself (TD3/DDPG: its
@@ -196,6 +217,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
             laser_bins: d.pool.as_ref().map(|_| cfg.laser_bins()),
         },
         env: roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) },
+        q_bound: roam_rl::divergence::q_bound(cfg.env_bounds().reward.abs_max(), cfg.algo.gamma()),
     };
     let t = roam_learner::LearnerTransport { source, publisher, rejected: counters };
     let r = roam_learner::run(&params, agent, t, metrics, shutdown.clone());

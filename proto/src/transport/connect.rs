@@ -36,7 +36,7 @@ pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Resul
             cfg.timeout(),
             cfg.token.as_ref(),
         )?),
-        TransportKind::Shm => Box::new(cfg.shm_links(limits).action_client(actor_id)?),
+        TransportKind::Shm => Box::new(cfg.shm_links(limits.clone()).action_client(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("act")),
     };
     let sink: Box<dyn TransitionSink> = match cfg.kind_for(Link::Transitions) {
@@ -70,7 +70,7 @@ pub fn learner_ends(
     let grpc_ends = if tk == TransportKind::Grpc || wk == TransportKind::Grpc {
         Some(grpc::serve_learner(
             &cfg.learner_addr,
-            limits,
+            limits.clone(),
             counters.clone(),
             cfg.transitions_queue,
             shutdown.clone(),
@@ -109,8 +109,8 @@ pub struct InprocHub {
 impl InprocHub {
     /// `queue`: transition batches in flight before actors block.
     pub fn new(limits: Limits, counters: Arc<RejectCounters>, queue: usize) -> Self {
-        let (ep, actions) = inproc::inference_link(limits, counters.clone());
-        let (transitions, src) = inproc::transitions_link(queue, limits, counters.clone());
+        let (ep, actions) = inproc::inference_link(limits.clone(), counters.clone());
+        let (transitions, src) = inproc::transitions_link(queue, limits.clone(), counters.clone());
         let (wp, ws) = inproc::weights_link(limits, counters);
         InprocHub {
             obs_endpoint: Some(ep),

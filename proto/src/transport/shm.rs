@@ -155,7 +155,7 @@ impl ShmLinks {
             _service: service,
             _node: node,
             pending: PendingSlots::default(),
-            gate: Gate::new(self.limits, counters),
+            gate: Gate::new(self.limits.clone(), counters),
             spin: self.spin,
         })
     }
@@ -220,7 +220,7 @@ impl ShmLinks {
             subscriber,
             _service: service,
             _node: node,
-            gate: Gate::new(self.limits, counters),
+            gate: Gate::new(self.limits.clone(), counters),
             spin: self.spin,
             drained: std::collections::VecDeque::new(),
             drain_max: self.transitions_queue.max(1) * (self.limits.max_actors as usize).max(1),
@@ -253,7 +253,7 @@ impl ShmLinks {
             subscriber,
             _service: service,
             _node: node,
-            gate: WeightsGate::new(self.limits, counters),
+            gate: WeightsGate::new(self.limits.clone(), counters),
             spin: self.spin,
         })
     }

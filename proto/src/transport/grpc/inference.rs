@@ -65,7 +65,7 @@ impl pb::inference_server::Inference for InferenceSvc {
     async fn act(&self, req: Request<Streaming<pb::ObsBatch>>) -> Result<Response<ActStream>, Status> {
         // Room for every answer an actor may have outstanding; actors send one at a time.
         let (tx, rx) = mpsc::channel(8);
-        let gate = Gate::new(self.limits, self.counters.clone());
+        let gate = Gate::new(self.limits.clone(), self.counters.clone());
         tokio::spawn(forward_obs(req.into_inner(), tx, self.to_batcher.clone(), gate));
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
     }

@@ -77,7 +77,7 @@ impl pb::learner_server::Learner for LearnerSvc {
     ) -> Result<Response<pb::PushSummary>, Status> {
         let mut inbound = req.into_inner();
         let mut summary = pb::PushSummary::default();
-        let mut gate = Gate::new(self.limits, self.counters.clone());
+        let mut gate = Gate::new(self.limits.clone(), self.counters.clone());
         loop {
             let next = tokio::select! {
                 _ = self.stop.cancelled() => return Ok(Response::new(summary)),
