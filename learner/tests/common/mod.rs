@@ -23,8 +23,13 @@ pub struct HandFed {
 }
 
 /// A hand-fed learner's two sides for `obs_dim` / `act_dim` and actor ids 0..2.
+#[allow(dead_code)]
 pub fn hand_fed(obs_dim: usize, act_dim: usize) -> (HandFed, LearnerTransport) {
-    let limits = Limits { max_actors: 2, ..Limits::new(obs_dim, act_dim) };
+    hand_fed_with(Limits { max_actors: 2, ..Limits::new(obs_dim, act_dim) })
+}
+
+/// A hand-fed learner's two sides whose gate checks against `limits`.
+pub fn hand_fed_with(limits: Limits) -> (HandFed, LearnerTransport) {
     let counters = Arc::new(RejectCounters::default());
     let mut hub = InprocHub::new(limits, counters.clone(), 8);
     let mut registry = Registry::default();
