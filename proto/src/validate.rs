@@ -35,6 +35,10 @@ pub enum RejectReason {
     OffGrid,
     /// A gRPC call without the run's bearer token (when one is configured).
     Unauthenticated,
+    /// A finite value outside what the run's environment can produce
+    /// ([`Limits::bounds`]): an observation beyond the sensor's or the reducer's
+    /// range, an action outside `[-1, 1]`, a reward the reward constants do not allow.
+    OutOfRange,
 }
 
 impl RejectReason {
@@ -46,9 +50,10 @@ impl RejectReason {
         RejectReason::Version,
         RejectReason::OffGrid,
         RejectReason::Unauthenticated,
+        RejectReason::OutOfRange,
     ];
     /// Number of reasons.
-    pub const COUNT: usize = 7;
+    pub const COUNT: usize = 8;
 
     /// The stable label of `roam_rejected_messages_total{reason}`.
     pub fn as_str(self) -> &'static str {
@@ -60,6 +65,7 @@ impl RejectReason {
             RejectReason::Version => "version",
             RejectReason::OffGrid => "off_grid",
             RejectReason::Unauthenticated => "unauthenticated",
+            RejectReason::OutOfRange => "out_of_range",
         }
     }
 
@@ -67,7 +73,8 @@ impl RejectReason {
         self as usize
     }
 
-    /// Stable numeric code carried in iceoryx2 response headers (0 means accepted).
+    /// Stable numeric code carried in iceoryx2 response headers (0 means accepted;
+    /// new reasons are appended, so a code never changes meaning).
     pub fn code(self) -> u32 {
         self.index() as u32 + 1
     }
@@ -180,6 +187,41 @@ fn check_finite(field: &str, xs: &[f32]) -> Result<(), Rejection> {
     Err(Rejection::new(RejectReason::NonFinite, format!("{field}[{at}] = {} is not finite", xs[at])))
 }
 
+/// Checks `xs`, rows of `low.len()` floats, against `[low, high]` element by
+/// element (one branch-free pass; the position is looked up only on failure).
+fn check_rows(field: &str, xs: &[f32], low: &[f32], high: &[f32]) -> Result<(), Rejection> {
+    let d = low.len();
+    if d == 0 || xs.len() % d != 0 || high.len() != d {
+        return Err(Rejection::new(
+            RejectReason::Dimension,
+            format!("{field}: {} floats do not fit the bounds' {d} per row", xs.len()),
+        ));
+    }
+    let inside = |i: usize, x: f32| (x >= low[i % d]) & (x <= high[i % d]);
+    if xs.iter().enumerate().fold(true, |ok, (i, &x)| ok & inside(i, x)) {
+        return Ok(());
+    }
+    let at = xs.iter().enumerate().position(|(i, &x)| !inside(i, x)).unwrap_or(0);
+    Err(Rejection::new(
+        RejectReason::OutOfRange,
+        format!("{field}[{at}] = {} is outside [{}, {}]", xs[at], low[at % d], high[at % d]),
+    ))
+}
+
+impl ValueBounds {
+    fn check_obs(&self, field: &str, obs: &[f32]) -> Result<(), Rejection> {
+        check_rows(field, obs, &self.obs_low, &self.obs_high)
+    }
+
+    fn check_actions(&self, actions: &[f32]) -> Result<(), Rejection> {
+        check_rows("actions", actions, &self.act_low, &self.act_high)
+    }
+
+    fn check_rewards(&self, rewards: &[f32]) -> Result<(), Rejection> {
+        check_rows("rewards", rewards, &[self.reward_low], &[self.reward_high])
+    }
+}
+
 fn check_len(field: &str, got: usize, want: usize) -> Result<(), Rejection> {
     if got != want {
         return Err(Rejection::new(
@@ -191,7 +233,7 @@ fn check_len(field: &str, got: usize, want: usize) -> Result<(), Rejection> {
 }
 
 /// Checks one batch of observations: `dim == obs_dim`, `1 <= batch <= max_obs_rows`,
-/// `obs.len() == batch * dim`, all finite, known actor. The seq check is the caller's
+/// `obs.len() == batch * dim`, all finite and within the bounds, known actor. The seq check is the caller's
 /// ([`SeqTracker`]) since it needs per-actor state.
 pub fn check_obs(
     actor_id: u32,
@@ -214,7 +256,11 @@ pub fn check_obs(
         ));
     }
     check_len("obs", obs.len(), batch * dim)?;
-    check_finite("obs", obs)
+    check_finite("obs", obs)?;
+    match &limits.bounds {
+        Some(b) => b.check_obs("obs", obs),
+        None => Ok(()),
+    }
 }
 
 /// [`check_obs`] for the gRPC / in-process message.
@@ -222,7 +268,7 @@ pub fn check_obs_batch(m: &pb::ObsBatch, limits: &Limits) -> Result<(), Rejectio
     check_obs(m.actor_id, m.dim as usize, m.batch as usize, &m.obs, limits)
 }
 
-/// Checks a batch of actions against `act_dim` (used by clients on the answer).
+/// Checks a batch of actions against `act_dim` and the bounds (used by clients on the answer).
 pub fn check_action_batch(m: &pb::ActionBatch, limits: &Limits) -> Result<(), Rejection> {
     if m.dim as usize != limits.act_dim {
         return Err(Rejection::new(
@@ -231,11 +277,15 @@ pub fn check_action_batch(m: &pb::ActionBatch, limits: &Limits) -> Result<(), Re
         ));
     }
     check_len("actions", m.actions.len(), m.batch as usize * limits.act_dim)?;
-    check_finite("actions", &m.actions)
+    check_finite("actions", &m.actions)?;
+    match &limits.bounds {
+        Some(b) => b.check_actions(&m.actions),
+        None => Ok(()),
+    }
 }
 
-/// Checks a transition batch: dims, every column's length, all floats finite,
-/// count and episode limits, known actor.
+/// Checks a transition batch: dims, every column's length, all floats finite and
+/// within the bounds, count and episode limits, known actor.
 pub fn check_transition_batch(m: &pb::TransitionBatch, limits: &Limits) -> Result<(), Rejection> {
     check_actor(m.actor_id, limits)?;
     if m.obs_dim as usize != limits.obs_dim || m.act_dim as usize != limits.act_dim {
@@ -270,6 +320,12 @@ pub fn check_transition_batch(m: &pb::TransitionBatch, limits: &Limits) -> Resul
     check_finite("actions", &m.actions)?;
     check_finite("rewards", &m.rewards)?;
     check_finite("next_obs", &m.next_obs)?;
+    if let Some(b) = &limits.bounds {
+        b.check_obs("obs", &m.obs)?;
+        b.check_actions(&m.actions)?;
+        b.check_rewards(&m.rewards)?;
+        b.check_obs("next_obs", &m.next_obs)?;
+    }
     for (i, e) in m.episodes.iter().enumerate() {
         check_actor(e.actor_id, limits)?;
         if !e.episode_return.is_finite() {
