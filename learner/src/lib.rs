@@ -32,16 +32,19 @@
 //! [`TransitionSource`]: roam_proto::transport::TransitionSource
 
 pub mod config;
+mod guard;
 mod ingest;
 mod interval;
 mod replay_saver;
 mod role;
 
 pub use config::LearnerConfig;
+pub use guard::MAX_CONSECUTIVE_RESTORES;
 pub use ingest::check_on_grid;
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use roam_proto::transport::{CancellationToken, TransitionSource, WeightsPublisher};
 use roam_proto::validate::RejectCounters;
@@ -66,6 +69,8 @@ pub enum LearnerError {
     Transport(#[from] roam_proto::transport::TransportError),
     #[error("replay: {0}")]
     Replay(#[from] roam_rl::replay::ReplayError),
+    #[error("learning diverged: {0}")]
+    Diverged(String),
 }
 
 /// Everything the learner needs besides the agent and the transport.
@@ -88,6 +93,9 @@ pub struct LearnerParams {
     /// the environment's reward range (`roam_rl::divergence::q_bound`);
     /// `f32::INFINITY` checks finiteness only.
     pub q_bound: f32,
+    /// The flag behind the role's `/healthz`: cleared while the learner cannot
+    /// publish finite weights (`MAX_CONSECUTIVE_RESTORES` restores in a row).
+    pub health: Option<Arc<AtomicBool>>,
 }
 
 /// The learner's transport ends.

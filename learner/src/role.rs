@@ -3,7 +3,8 @@
 //! batches while the rate limiter allows; `update` trains while it allows;
 //! `publish` sends a new weight version; `checkpoint` writes one through the run
 //! directory and prunes; `run_loop` alternates ingest and update; `finish` writes
-//! the final checkpoint and replay.
+//! the final checkpoint and replay. Every update, publish and checkpoint passes the
+//! divergence guard (`crate::guard`): only finite states leave the learner.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -22,6 +23,7 @@ use roam_run::{
 };
 use roam_telemetry::{LearnerMetrics, SuccessWindow};
 
+use crate::guard::FiniteGuard;
 use crate::interval::Interval;
 use crate::replay_saver::ReplaySaver;
 use crate::{LearnerError, LearnerParams, LearnerReport};
@@ -52,6 +54,7 @@ pub(crate) struct Learner<'p> {
     last_checkpoint: Option<PathBuf>,
     pending: Option<pb::TransitionBatch>,
     started: Instant,
+    guard: FiniteGuard,
 }
 
 impl<'p> Learner<'p> {
@@ -93,6 +96,7 @@ impl<'p> Learner<'p> {
             last_checkpoint: None,
             pending: None,
             started: Instant::now(),
+            guard: FiniteGuard::new(p.q_bound, p.health.clone()),
             p,
         })
     }
@@ -155,8 +159,12 @@ impl<'p> Learner<'p> {
         Ok(true)
     }
 
-    /// Publishes the agent's served network as the next version.
+    /// Publishes the agent's served network as the next version, if the agent's
+    /// state is finite (else the guard restored the last published one: nothing new).
     pub(crate) fn publish(&mut self) -> Result<(), LearnerError> {
+        if !self.guard.verify(self.agent.as_mut(), &self.metrics)? {
+            return Ok(());
+        }
         self.version += 1;
         self.publisher.publish(self.version, self.agent.policy().params())?;
         self.metrics.policy_version.set(self.version as i64);
@@ -266,6 +274,9 @@ impl<'p> Learner<'p> {
             self.limiter.on_sample();
             self.metrics.updates.inc();
             updated = true;
+            if !self.guard.after_update(self.agent.as_mut(), &stats, &self.metrics)? {
+                continue;
+            }
             self.interval.add(&stats);
             let (u, cfg) = (self.agent.updates(), &p.learner);
             if u.is_multiple_of(cfg.publish_every) {
@@ -309,8 +320,10 @@ impl<'p> Learner<'p> {
     }
 
     /// Writes the checkpoint of the current version through the run directory
-    /// (atomically, `latest` updated) and keeps the newest `keep_checkpoints`.
+    /// (atomically, `latest` updated) and keeps the newest `keep_checkpoints`; a
+    /// state that is not finite is first replaced by the last finite snapshot.
     pub(crate) fn checkpoint(&mut self) -> Result<PathBuf, LearnerError> {
+        self.guard.verify(self.agent.as_mut(), &self.metrics)?;
         let mut meta = CheckpointMeta::for_agent(self.agent.as_ref());
         meta.observation =
             roam_run::ObservationLayout { obs_dim: self.agent.obs_dim(), ..self.p.observation.clone() };

@@ -35,6 +35,7 @@ fn params(dir: &Path, steps: u64) -> LearnerParams {
         observation: Default::default(),
         env: Default::default(),
         q_bound: roam_rl::divergence::q_bound(1.0, 0.99),
+        health: None,
     }
 }
 

@@ -98,6 +98,7 @@ fn params(dir: &Path, steps: u64, resume: Option<PathBuf>) -> LearnerParams {
         observation: Default::default(),
         env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
         q_bound: f32::INFINITY,
+        health: None,
     }
 }
 

@@ -2,6 +2,12 @@
 //! and the resume point (the newest checkpoint with its metadata). Every file is
 //! written by the atomic writer; a temp file a crash left behind is never read
 //! and is removed by [`RunDir::remove_temp_files`] when the learner starts.
+//!
+//! Only finite states are written ([`RunDir::write_checkpoint`] refuses any other),
+//! so `latest` always names a finite checkpoint and pruning, which never removes the
+//! one `latest` names, keeps the last good one. A run directory written before that
+//! rule may hold non-finite files: [`RunDir::resume_checkpoint`] skips them in
+//! favour of the newest finite one.
 
 use crate::atomic::{atomic_write, is_temp_file};
 use crate::error::{RunDirError, io_err};
@@ -18,7 +24,8 @@ impl RunDir {
     }
 
     /// Writes `agent`'s state with `meta` as `checkpoints/<version>.safetensors`
-    /// (atomically), then points `latest` at it; returns the file.
+    /// (atomically), then points `latest` at it; returns the file. A state with a
+    /// non-finite value is refused ([`RunDirError::NonFinite`]) and nothing changes.
     pub fn write_checkpoint(
         &self,
         version: u64,
@@ -27,6 +34,9 @@ impl RunDir {
     ) -> Result<PathBuf, RunDirError> {
         let path = self.checkpoint_path(version);
         let (tensors, mut keys) = agent.state();
+        if let Some(t) = tensors.iter().find(|t| !t.data.iter().fold(true, |ok, x| ok & x.is_finite())) {
+            return Err(RunDirError::NonFinite { path, tensor: t.name.clone() });
+        }
         // `Agent::load` checks this key; the schema repeats it as `algorithm`.
         keys.insert("algo".into(), agent.name().into());
         meta.insert_into(&mut keys);
@@ -79,16 +89,44 @@ impl RunDir {
         Ok(Some((version, target)))
     }
 
-    /// Deletes all but the newest `keep` checkpoints (never the one `latest` names);
-    /// returns how many were deleted.
-    pub fn prune_checkpoints(&self, keep: usize) -> Result<usize, RunDirError> {
+    /// The checkpoint a resume continues from: the one `latest` names when all its
+    /// tensors are finite, else (a run directory from before non-finite states were
+    /// refused) the newest older finite one, with a warning for each one skipped;
+    /// `None` before the first checkpoint or when none is finite.
+    pub fn resume_checkpoint(&self) -> Result<Option<(u64, PathBuf)>, RunDirError> {
+        let Some((latest, _)) = self.latest_checkpoint()? else { return Ok(None) };
+        let mut versions: Vec<u64> = self.checkpoint_versions()?.into_iter().filter(|v| *v <= latest).collect();
+        versions.sort_unstable_by(|a, b| b.cmp(a));
+        for v in versions {
+            let path = self.checkpoint_path(v);
+            match Checkpoint::load(&path) {
+                Ok(ck) => match ck.tensors.iter().find(|(_, t)| !t.1.iter().all(|x| x.is_finite())) {
+                    None => return Ok(Some((v, path))),
+                    Some((name, _)) => {
+                        tracing::warn!(path = %path.display(), tensor = %name, "checkpoint not finite: skipped")
+                    }
+                },
+                Err(e) => tracing::warn!(path = %path.display(), "checkpoint unreadable, skipped: {e}"),
+            }
+        }
+        Ok(None)
+    }
+
+    /// The versions of every `<version>.safetensors` in `checkpoints/`.
+    fn checkpoint_versions(&self) -> Result<Vec<u64>, RunDirError> {
         let dir = self.checkpoints_dir();
-        let latest = self.latest_checkpoint()?.map(|(v, _)| v);
-        let mut versions: Vec<u64> = std::fs::read_dir(&dir)
+        Ok(std::fs::read_dir(&dir)
             .map_err(io_err(&dir))?
             .filter_map(|e| e.ok())
             .filter_map(|e| e.file_name().to_str()?.strip_suffix(".safetensors")?.parse().ok())
-            .collect();
+            .collect())
+    }
+
+    /// Deletes all but the newest `keep` checkpoints (never the one `latest` names);
+    /// returns how many were deleted.
+    pub fn prune_checkpoints(&self, keep: usize) -> Result<usize, RunDirError> {
+        let latest = self.latest_checkpoint()?.map(|(v, _)| v);
+        let mut versions = self.checkpoint_versions()?;
         versions.sort_unstable_by(|a, b| b.cmp(a));
         let mut deleted = 0;
         for v in versions.into_iter().skip(keep).filter(|v| Some(*v) != latest) {

@@ -37,6 +37,10 @@ pub enum RunDirError {
     Meta { path: PathBuf, key: String, message: String },
     #[error("{path}: checkpoint written for {found}, but this run builds {expected}")]
     Mismatch { path: PathBuf, found: String, expected: String },
+    /// A state with a NaN or infinite value is never written as a checkpoint, so
+    /// `latest` only ever names a finite one.
+    #[error("{path}: not written: tensor `{tensor}` is not finite (a diverged state is never checkpointed)")]
+    NonFinite { path: PathBuf, tensor: String },
     #[error(transparent)]
     Checkpoint(#[from] roam_rl::checkpoint::CheckpointError),
 }

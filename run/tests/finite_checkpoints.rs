@@ -45,3 +45,23 @@ fn non_finite_checkpoints_are_refused_and_pruning_keeps_the_last_good_one() {
     run.load_checkpoint(&run.checkpoint_path(1), &mut back).unwrap();
     assert!(back.policy().params().iter().all(|x| x.is_finite()));
 }
+
+/// A run directory from before the rule: `latest` names a NaN checkpoint. A resume
+/// skips it in favour of the newest finite one.
+#[test]
+fn a_resume_skips_non_finite_checkpoints() {
+    let base = scratch("finite-resume");
+    let run = RunDir::create(&base, Some("r")).unwrap();
+    let good = td3();
+    run.write_checkpoint(1, &good, &CheckpointMeta::for_agent(&good)).unwrap();
+    run.write_checkpoint(2, &good, &CheckpointMeta::for_agent(&good)).unwrap();
+    let (mut tensors, meta) = good.state();
+    let nan = vec![f32::NAN; tensors[0].data.len()];
+    tensors[0].data = &nan;
+    let bytes = roam_rl::checkpoint::to_safetensors(&tensors, &meta).unwrap();
+    roam_run::atomic_write(&run.checkpoint_path(3), &bytes).unwrap();
+    run.set_latest(3).unwrap();
+    assert_eq!(run.resume_checkpoint().unwrap(), Some((2, run.checkpoint_path(2))));
+    std::fs::write(run.checkpoint_path(2), b"torn").unwrap();
+    assert_eq!(run.resume_checkpoint().unwrap(), Some((1, run.checkpoint_path(1))));
+}

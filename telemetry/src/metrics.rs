@@ -182,6 +182,9 @@ pub struct LearnerMetrics {
     /// Learner version − version that produced the latest ingested data.
     pub policy_lag: Gauge,
     pub rejected: RejectedMessages,
+    /// Updates whose losses, Q estimate or state were not finite or beyond the
+    /// divergence bound: undone (the last finite snapshot restored), never published.
+    pub diverged_updates: Counter,
 }
 
 impl LearnerMetrics {
@@ -194,7 +197,13 @@ impl LearnerMetrics {
             policy_version: Gauge::default(),
             policy_lag: Gauge::default(),
             rejected: RejectedMessages::register(registry),
+            diverged_updates: Counter::default(),
         };
+        registry.register(
+            "roam_learner_diverged_updates",
+            "Updates that diverged (non-finite, or |Q| beyond the bound) and were undone",
+            this.diverged_updates.clone(),
+        );
         registry.register("roam_learner_updates", "Gradient updates done", this.updates.clone());
         registry.register(
             "roam_learner_env_steps",

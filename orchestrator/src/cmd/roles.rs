@@ -166,7 +166,7 @@ fn resume_from(args: &RoleLearnerArgs, run_dir: &roam_run::RunDir) -> Result<Opt
     if !(args.resume || args.auto_resume) {
         return Ok(None);
     }
-    Ok(match run_dir.latest_checkpoint()? {
+    Ok(match run_dir.resume_checkpoint()? {
         Some((v, p)) => {
             tracing::info!("resuming from checkpoint version {v}: {}", p.display());
             Some(p)
@@ -178,7 +178,7 @@ fn resume_from(args: &RoleLearnerArgs, run_dir: &roam_run::RunDir) -> Result<Opt
             );
             None
         }
-        None => bail!("--resume: {} has no checkpoints/latest", args.run_dir.display()),
+        None => bail!("--resume: {} has no finite checkpoint (checkpoints/latest)", args.run_dir.display()),
     })
 }
 
@@ -218,6 +218,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         },
         env: roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) },
         q_bound: roam_rl::divergence::q_bound(cfg.env_bounds().reward.abs_max(), cfg.algo.gamma()),
+        health: Some(side.ready.clone()),
     };
     let t = roam_learner::LearnerTransport { source, publisher, rejected: counters };
     let r = roam_learner::run(&params, agent, t, metrics, shutdown.clone());
