@@ -80,7 +80,9 @@ impl InferenceTransport {
                 )?;
                 (Box::new(ep), Some(addr))
             }
-            TransportKind::Shm => (Box::new(cfg.shm_links(limits.clone()).obs_endpoint(counters.clone())?), None),
+            TransportKind::Shm => {
+                (Box::new(cfg.shm_links(limits.clone()).obs_endpoint(counters.clone())?), None)
+            }
             TransportKind::Inproc => return Err(inproc("act")),
         };
         let weights: Box<dyn WeightsSource> = match cfg.kind_for(Link::Weights) {

@@ -50,7 +50,11 @@ impl FiniteGuard {
     /// Before a publish or a checkpoint: `Ok(true)` when the whole state is finite
     /// (it becomes the snapshot), `Ok(false)` when it was not and the last finite
     /// snapshot was restored instead.
-    pub(crate) fn verify(&mut self, agent: &mut dyn Agent, metrics: &LearnerMetrics) -> Result<bool, LearnerError> {
+    pub(crate) fn verify(
+        &mut self,
+        agent: &mut dyn Agent,
+        metrics: &LearnerMetrics,
+    ) -> Result<bool, LearnerError> {
         match self.guard.snapshot(agent) {
             Ok(()) => {
                 if self.unhealthy {
@@ -63,7 +67,12 @@ impl FiniteGuard {
         }
     }
 
-    fn restore(&mut self, agent: &mut dyn Agent, d: Divergence, metrics: &LearnerMetrics) -> Result<(), LearnerError> {
+    fn restore(
+        &mut self,
+        agent: &mut dyn Agent,
+        d: Divergence,
+        metrics: &LearnerMetrics,
+    ) -> Result<(), LearnerError> {
         metrics.diverged_updates.inc();
         if !self.guard.restore(agent)? {
             return Err(LearnerError::Diverged(format!("{d} before any finite state was kept")));
@@ -96,7 +105,8 @@ mod tests {
 
     #[test]
     fn restores_in_a_row_fail_health_until_a_finite_state_is_kept() {
-        let mut agent = Td3::new(3, 1, Td3Config { batch_size: 8, hidden: vec![8, 8], ..Td3Config::default() }, 2);
+        let mut agent =
+            Td3::new(3, 1, Td3Config { batch_size: 8, hidden: vec![8, 8], ..Td3Config::default() }, 2);
         let metrics = LearnerMetrics::register(&mut roam_telemetry::Registry::default());
         let health = Arc::new(AtomicBool::new(true));
         let mut g = FiniteGuard::new(1000.0, Some(health.clone()));

@@ -25,7 +25,12 @@ const AD: usize = 2;
 
 fn params(dir: &Path, steps: u64) -> LearnerParams {
     LearnerParams {
-        learner: LearnerConfig { publish_every: 10, checkpoint_every: 50, log_every: 25, ..Default::default() },
+        learner: LearnerConfig {
+            publish_every: 10,
+            checkpoint_every: 50,
+            log_every: 25,
+            ..Default::default()
+        },
         steps,
         replay_capacity: 10_000,
         rate: RateLimiterConfig { min_size: 100, samples_per_insert: 0.5, error_buffer: 100.0 },
@@ -151,7 +156,8 @@ fn out_of_range_batches_are_rejected_and_training_goes_on() {
     let (r, fed, published) = feed_and_run(&dir, limits, (4, 40), 2000);
     assert!(r.finished && r.env_steps == 2000 && r.replay_size == 2000, "{r:?}");
     assert!(r.updates >= 500, "training went on: {r:?}");
-    let rejected: u64 = fed.counters.snapshot().iter().filter(|(l, _)| *l == "out_of_range").map(|p| p.1).sum();
+    let rejected: u64 =
+        fed.counters.snapshot().iter().filter(|(l, _)| *l == "out_of_range").map(|p| p.1).sum();
     assert_eq!(rejected, 36, "{:?}", fed.counters.snapshot());
     assert_eq!(fed.counters.total(), 36, "{:?}", fed.counters.snapshot());
     assert_eq!(fed.metrics.rejected.get("out_of_range"), 36);

@@ -42,7 +42,11 @@ pub enum Divergence {
 
 /// Checks one update's losses and Q estimate: finite, and `|Q| ≤ q_bound`.
 pub fn check_update(stats: &UpdateStats, q_bound: f32) -> Result<(), Divergence> {
-    let losses = [("critic loss", Some(stats.critic_loss)), ("actor loss", stats.actor_loss), ("mean Q", Some(stats.q_mean))];
+    let losses = [
+        ("critic loss", Some(stats.critic_loss)),
+        ("actor loss", stats.actor_loss),
+        ("mean Q", Some(stats.q_mean)),
+    ];
     for (what, v) in losses {
         if let Some(value) = v
             && !value.is_finite()

@@ -95,7 +95,8 @@ impl RunDir {
     /// `None` before the first checkpoint or when none is finite.
     pub fn resume_checkpoint(&self) -> Result<Option<(u64, PathBuf)>, RunDirError> {
         let Some((latest, _)) = self.latest_checkpoint()? else { return Ok(None) };
-        let mut versions: Vec<u64> = self.checkpoint_versions()?.into_iter().filter(|v| *v <= latest).collect();
+        let mut versions: Vec<u64> =
+            self.checkpoint_versions()?.into_iter().filter(|v| *v <= latest).collect();
         versions.sort_unstable_by(|a, b| b.cmp(a));
         for v in versions {
             let path = self.checkpoint_path(v);

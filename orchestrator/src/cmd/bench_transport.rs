@@ -305,8 +305,14 @@ fn broadcast(
             (Box::new(links.weights_publisher()?), Box::new(links.weights_source(counters.clone())?), None)
         }
         TransportKind::Grpc => {
-            let (src, p, addr) =
-                grpc::serve_learner("127.0.0.1:0", l.clone(), counters.clone(), 4, stop.clone(), token.cloned())?;
+            let (src, p, addr) = grpc::serve_learner(
+                "127.0.0.1:0",
+                l.clone(),
+                counters.clone(),
+                4,
+                stop.clone(),
+                token.cloned(),
+            )?;
             let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone(), token)?;
             (Box::new(p), Box::new(s), Some(Box::new(src)))
         }
