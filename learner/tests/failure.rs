@@ -48,6 +48,8 @@ fn params(dir: &Path, steps: u64) -> LearnerParams {
         resume_from: None,
         observation: Default::default(),
         env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
+        q_bound: f32::INFINITY,
+        health: None,
     }
 }
 

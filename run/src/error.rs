@@ -43,6 +43,10 @@ pub enum RunDirError {
         path.parent().map_or(path.display(), |p| p.display())
     )]
     Locked { path: PathBuf, holder: String },
+    /// A state with a NaN or infinite value is never written as a checkpoint, so
+    /// `latest` only ever names a finite one.
+    #[error("{path}: not written: tensor `{tensor}` is not finite (a diverged state is never checkpointed)")]
+    NonFinite { path: PathBuf, tensor: String },
     #[error(transparent)]
     Checkpoint(#[from] roam_rl::checkpoint::CheckpointError),
 }

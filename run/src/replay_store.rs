@@ -241,35 +241,30 @@ impl RunDir {
 }
 
 impl RunDir {
-    /// The checkpoint to resume: the one `latest` names, unless `with_replay` and its
-    /// replay manifest is missing (a crash between the checkpoint and its replay
-    /// save): then the newest checkpoint that has one, so that networks, counters
-    /// and replay agree. `None` before the first checkpoint.
+    /// The checkpoint to resume ([`RunDir::resume_checkpoint`]: the newest finite
+    /// one up to `latest`), and when `with_replay` the newest such that also has its
+    /// replay manifest (a crash between a checkpoint and its replay save leaves one
+    /// without), so that networks, counters and replay agree; when none has one
+    /// (an older run directory), the newest finite one. `None` before the first
+    /// checkpoint or when none is finite.
     pub fn resume_point(&self, with_replay: bool) -> Result<Option<(u64, PathBuf)>, RunDirError> {
-        let Some((latest, path)) = self.latest_checkpoint()? else { return Ok(None) };
-        if !with_replay || self.manifest_path(latest).is_file() {
-            return Ok(Some((latest, path)));
+        let newest = self.resume_checkpoint()?;
+        let Some((v, _)) = &newest else { return Ok(None) };
+        if !with_replay || self.manifest_path(*v).is_file() {
+            return Ok(newest);
         }
-        let dir = self.replay_dir();
-        let mut versions: Vec<u64> = std::fs::read_dir(&dir)
-            .map(|rd| {
-                rd.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".json")?.parse().ok()).collect()
-            })
-            .unwrap_or_default();
-        versions.sort_unstable();
-        let found = versions.into_iter().rev().find(|&v| v < latest && self.checkpoint_path(v).is_file());
-        Ok(Some(match found {
-            Some(v) => {
+        match self.resume_checkpoint_where(|v| self.manifest_path(v).is_file())? {
+            Some((older, path)) => {
                 tracing::warn!(
-                    latest,
-                    resumed = v,
-                    "checkpoint {latest} has no replay manifest (its save was cut \
-                    short): resuming checkpoint {v}, the newest with one"
+                    latest = v,
+                    resumed = older,
+                    "checkpoint {v} has no replay manifest (its save was cut \
+                    short): resuming checkpoint {older}, the newest with one"
                 );
-                (v, self.checkpoint_path(v))
+                Ok(Some((older, path)))
             }
-            None => (latest, path),
-        }))
+            None => Ok(newest),
+        }
     }
 }
 

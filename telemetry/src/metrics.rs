@@ -188,6 +188,9 @@ pub struct LearnerMetrics {
     pub rejected: RejectedMessages,
     /// Beaten by the learner's loop; served as a `/healthz` check.
     pub heartbeat: Heartbeat,
+    /// Updates whose losses, Q estimate or state were not finite or beyond the
+    /// divergence bound: undone (the last finite snapshot restored), never published.
+    pub diverged_updates: Counter,
 }
 
 impl LearnerMetrics {
@@ -201,7 +204,13 @@ impl LearnerMetrics {
             policy_lag: Gauge::default(),
             rejected: RejectedMessages::register(registry),
             heartbeat: Heartbeat::new(),
+            diverged_updates: Counter::default(),
         };
+        registry.register(
+            "roam_learner_diverged_updates",
+            "Updates that diverged (non-finite, or |Q| beyond the bound) and were undone",
+            this.diverged_updates.clone(),
+        );
         registry.register("roam_learner_updates", "Gradient updates done", this.updates.clone());
         registry.register(
             "roam_learner_env_steps",
