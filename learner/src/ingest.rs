@@ -35,6 +35,9 @@ pub fn check_on_grid(b: &pb::TransitionBatch, grid: &ActionGrid) -> Result<(), R
     Ok(())
 }
 
+/// The ingest thread; it hands its source back when it ends.
+pub(crate) type IngestThread = std::thread::JoinHandle<Box<dyn TransitionSource>>;
+
 /// Starts the ingest thread; its batches arrive on the returned receiver (at most
 /// `queue` waiting) until `stop` is cancelled. The thread hands the source back when
 /// it ends, so the learner can tell the actors how the run ended
@@ -45,7 +48,7 @@ pub(crate) fn spawn(
     stop: CancellationToken,
     grid: Option<ActionGrid>,
     rejected: Arc<RejectCounters>,
-) -> std::io::Result<(std::thread::JoinHandle<Box<dyn TransitionSource>>, Receiver<pb::TransitionBatch>)> {
+) -> std::io::Result<(IngestThread, Receiver<pb::TransitionBatch>)> {
     let (tx, rx) = sync_channel(queue);
     let thread = std::thread::Builder::new()
         .name("learner-ingest".into())

@@ -191,7 +191,7 @@ fn check_finite(field: &str, xs: &[f32]) -> Result<(), Rejection> {
 /// element (one branch-free pass; the position is looked up only on failure).
 fn check_rows(field: &str, xs: &[f32], low: &[f32], high: &[f32]) -> Result<(), Rejection> {
     let d = low.len();
-    if d == 0 || xs.len() % d != 0 || high.len() != d {
+    if d == 0 || !xs.len().is_multiple_of(d) || high.len() != d {
         return Err(Rejection::new(
             RejectReason::Dimension,
             format!("{field}: {} floats do not fit the bounds' {d} per row", xs.len()),

@@ -41,7 +41,8 @@ fn batch() -> pb::TransitionBatch {
 fn values_outside_the_bounds_are_rejected_as_out_of_range() {
     let l = limits();
     validate::check_transition_batch(&batch(), &l).unwrap();
-    let cases: [(&str, fn(&mut pb::TransitionBatch)); 5] = [
+    type Corrupt = fn(&mut pb::TransitionBatch);
+    let cases: [(&str, Corrupt); 5] = [
         ("obs[3]", |b| b.obs[3] = 1.5),
         ("next_obs[0]", |b| b.next_obs[0] = -3.0e38),
         ("actions[1]", |b| b.actions[1] = 1.01),

@@ -236,7 +236,7 @@ mod tests {
         assert!(matches!(Checkpoint::load(&dir.join("bad")), Err(CheckpointError::Format { .. })));
         assert!(matches!(Checkpoint::load(&dir.join("missing")), Err(CheckpointError::Io { .. })));
         // Only the two files written.
-        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
+        let left: Vec<_> = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).collect();
         assert_eq!(left.len(), 2);
     }
 }

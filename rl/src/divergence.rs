@@ -22,7 +22,7 @@ pub const Q_BOUND_FACTOR: f32 = 10.0;
 /// `k · R_max / (1 − γ)` with `k` = [`Q_BOUND_FACTOR`]; infinite for `γ ≥ 1` or an
 /// unbounded reward (then only finiteness is checked).
 pub fn q_bound(reward_abs_max: f32, gamma: f32) -> f32 {
-    if !(gamma < 1.0) || !reward_abs_max.is_finite() {
+    if gamma.is_nan() || gamma >= 1.0 || !reward_abs_max.is_finite() {
         return f32::INFINITY;
     }
     // At least one reward unit, so a task whose rewards are all 0 still has a bound.

@@ -78,7 +78,7 @@ mod tests {
         std::fs::write(dir.join("sub/x"), b"x").unwrap();
         assert!(atomic_write(&dir.join("sub"), b"three").is_err());
         let names: Vec<String> =
-            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         assert!(names.iter().all(|n| !is_temp_file(n)), "{names:?}");
         assert!(is_temp_file(".7.safetensors.tmp-12-0") && !is_temp_file("7.safetensors"));
     }

@@ -78,7 +78,7 @@ fn aggregate_counters_never_decrease_when_an_actor_is_killed() {
     let run_dir = tmp("counters");
     let log = run_dir.with_extension("log");
     let port = free_port();
-    let up = start_up(&run_dir, port);
+    let mut up = start_up(&run_dir, port);
     let mut reaper = Reaper(vec![up.id()]);
 
     let mut s = serde_json::Value::Null;
@@ -127,4 +127,5 @@ fn aggregate_counters_never_decrease_when_an_actor_is_killed() {
     );
     assert!(seen.readings > 10, "enough readings around the restart: {}", seen.readings);
     signal(up.id(), libc::SIGTERM);
+    assert!(wait_until(LIMIT, || up.try_wait().ok().flatten().is_some()), "up stops on SIGTERM");
 }

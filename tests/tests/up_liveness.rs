@@ -58,7 +58,7 @@ fn a_sigstopped_actor_is_reported_unresponsive_then_killed_and_restarted() {
     let log = run_dir.with_extension("log");
     let log = || std::fs::read_to_string(&log).unwrap_or_default();
     let port = free_port();
-    let up = start_up(&run_dir, port);
+    let mut up = start_up(&run_dir, port);
     let mut reaper = Reaper(vec![up.id()]);
 
     let mut s = serde_json::Value::Null;
@@ -95,4 +95,5 @@ fn a_sigstopped_actor_is_reported_unresponsive_then_killed_and_restarted() {
     assert!(wait_until(LIMIT, || !alive(victim)), "the stopped process was killed");
     assert!(log().contains("liveness probe"), "the kill is logged:\n{}", log());
     signal(up.id(), libc::SIGTERM);
+    assert!(wait_until(LIMIT, || up.try_wait().ok().flatten().is_some()), "up stops on SIGTERM");
 }

@@ -131,7 +131,7 @@ mod tests {
     async fn counts_are_integers() {
         let json = status(AggregateView::new(vec![])).json().await;
         assert!(json["restarts_total"].is_u64(), "{json}");
-        assert_eq!(json.to_string().contains("-0.0"), false, "{json}");
+        assert!(!json.to_string().contains("-0.0"), "{json}");
         assert_eq!(json["restarts_total"], 0);
         for key in ["env_steps", "updates", "episodes"] {
             assert!(json[key].is_u64(), "{key}: {json}");
