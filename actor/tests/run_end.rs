@@ -1,28 +1,42 @@
 //! How an actor's run ends, decided on the transport error's variant: the learner
 //! ending the run (`Finished`) is a clean stop; a learner that vanished
 //! (`Unavailable`) fails the actor only under `learner_may_restart`; back-pressure
-//! (`Timeout`) is retried; an inference server that stays unavailable is an error.
+//! (`Timeout`) is retried; an inference server that stays unavailable is an error,
+//! and so is one that serves actions outside the normalised action space.
 //! Fake transport ends around real Pendulum envs.
 
 use std::collections::VecDeque;
 
 use roam_actor::{ActorConfig, ActorError, ActorParams};
 use roam_proto::pb;
+use roam_proto::validate::RejectReason;
 use roam_proto::transport::{ActReply, ActionClient, CancellationToken, TransitionSink, TransportError};
 use roam_sim::Pendulum;
 use roam_telemetry::{ActorMetrics, Registry};
 
-/// Answers every request with zero actions, or fails with `fail` from its first call.
-struct Zeros {
+/// Answers every request with actions all equal to `fill`, or fails with `fail` from
+/// its first call.
+struct Served {
+    fill: f32,
     fail: Option<fn() -> TransportError>,
 }
 
-impl ActionClient for Zeros {
+impl Served {
+    fn zeros() -> Self {
+        Served { fill: 0.0, fail: None }
+    }
+
+    fn failing(fail: fn() -> TransportError) -> Self {
+        Served { fill: 0.0, fail: Some(fail) }
+    }
+}
+
+impl ActionClient for Served {
     fn act(&mut self, _obs: &[f32], _batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError> {
         if let Some(f) = self.fail {
             return Err(f());
         }
-        actions.fill(0.0);
+        actions.fill(self.fill);
         Ok(ActReply { seq: 0, policy_version: 3 })
     }
 }
@@ -63,7 +77,7 @@ fn unavailable(peer: String, detail: String) -> TransportError {
 }
 
 fn run(
-    client: Zeros,
+    client: Served,
     errors: Vec<TransportError>,
     learner_may_restart: bool,
     max_steps: u64,
@@ -88,7 +102,7 @@ fn run(
 #[test]
 fn the_learner_ending_the_run_is_a_clean_stop() {
     for may_restart in [false, true] {
-        let r = run(Zeros { fail: None }, vec![learner(finished)], may_restart, 0);
+        let r = run(Served::zeros(), vec![learner(finished)], may_restart, 0);
         let r = r.unwrap();
         assert_eq!(r.batches, 2, "{r:?}");
         assert_eq!(r.last_policy_version, 3);
@@ -97,16 +111,16 @@ fn the_learner_ending_the_run_is_a_clean_stop() {
 
 #[test]
 fn a_vanished_learner_fails_the_actor_only_when_learners_restart() {
-    let r = run(Zeros { fail: None }, vec![learner(unavailable)], true, 0);
+    let r = run(Served::zeros(), vec![learner(unavailable)], true, 0);
     assert!(matches!(r, Err(ActorError::LearnerLost(TransportError::Unavailable { .. }))), "{r:?}");
-    let r = run(Zeros { fail: None }, vec![learner(unavailable)], false, 0);
+    let r = run(Served::zeros(), vec![learner(unavailable)], false, 0);
     assert_eq!(r.unwrap().batches, 2);
 }
 
 #[test]
 fn back_pressure_is_retried_and_max_steps_ends_the_run() {
     let busy = || TransportError::Timeout { peer: "the learner".into(), after: std::time::Duration::ZERO };
-    let r = run(Zeros { fail: None }, vec![busy(), busy()], false, 40);
+    let r = run(Served::zeros(), vec![busy(), busy()], false, 40);
     let r = r.unwrap();
     assert_eq!(r.env_steps, 40);
     assert!(r.batches >= 4, "{r:?}");
@@ -115,10 +129,29 @@ fn back_pressure_is_retried_and_max_steps_ends_the_run() {
 #[test]
 fn an_inference_server_that_stays_unavailable_is_an_error() {
     let gone = || TransportError::Unavailable { peer: "the inference server".into(), detail: "test".into() };
-    let r = run(Zeros { fail: Some(gone) }, vec![], false, 0);
+    let r = run(Served::failing(gone), vec![], false, 0);
     assert!(matches!(r, Err(ActorError::Transport(TransportError::Unavailable { .. }))), "{r:?}");
     let refused =
         || TransportError::Unauthenticated { peer: "the inference server".into(), detail: "test".into() };
-    let r = run(Zeros { fail: Some(refused) }, vec![], true, 0);
+    let r = run(Served::failing(refused), vec![], true, 0);
     assert!(matches!(r, Err(ActorError::Transport(TransportError::Unauthenticated { .. }))), "{r:?}");
+}
+
+#[test]
+fn actions_served_outside_the_action_space_fail_the_actor() {
+    // Actions cross the wire normalised to [-1, 1]; a NaN or a huge one would reach
+    // the envs (and, as transitions, the learner), so the actor refuses it loudly.
+    for (fill, reason) in [(f32::NAN, RejectReason::NonFinite), (5.0, RejectReason::OutOfRange)] {
+        let r = run(Served { fill, fail: None }, vec![], false, 40);
+        match r {
+            Err(ActorError::Transport(TransportError::Rejected(rej))) => {
+                assert_eq!(rej.reason, reason, "{rej}");
+                assert!(rej.detail.contains("actions"), "{rej}");
+            }
+            other => panic!("served {fill}: {other:?}"),
+        }
+    }
+    // The edges of the space are fine.
+    let r = run(Served { fill: -1.0, fail: None }, vec![], false, 40);
+    assert_eq!(r.unwrap().env_steps, 40);
 }
