@@ -237,6 +237,9 @@ impl<E: Env> Actor<E> {
             Ok(r) => r,
             Err(e) => return self.on_link_error(Link::Act, e),
         };
+        if let Err(r) = roam_proto::validate::check_served_actions(&self.act) {
+            return self.on_link_error(Link::Act, TransportError::Rejected(r));
+        }
         self.report.last_policy_version = reply.policy_version;
         self.metrics.policy_version.set(reply.policy_version as i64);
         self.explorer.explore(&mut self.act).map_err(ActorError::Config)?;

@@ -284,6 +284,19 @@ pub fn check_action_batch(m: &pb::ActionBatch, limits: &Limits) -> Result<(), Re
     }
 }
 
+/// Largest magnitude of a served action: actions cross every transport normalised
+/// to `[-1, 1]` (the actor scales them to the robot's limits); the slack covers
+/// float rounding in a policy's `tanh` and in the Double DQN grid.
+pub const SERVED_ACTION_LIMIT: f32 = 1.0 + 1e-5;
+
+/// Checks the actions an inference server served an actor, whatever the transport:
+/// all finite and within `[-SERVED_ACTION_LIMIT, SERVED_ACTION_LIMIT]`, so a bad
+/// policy never steps an env or reaches the learner as a transition.
+pub fn check_served_actions(actions: &[f32]) -> Result<(), Rejection> {
+    check_finite("actions", actions)?;
+    check_rows("actions", actions, &[-SERVED_ACTION_LIMIT], &[SERVED_ACTION_LIMIT])
+}
+
 /// Checks a transition batch: dims, every column's length, all floats finite and
 /// within the bounds, count and episode limits, known actor.
 pub fn check_transition_batch(m: &pb::TransitionBatch, limits: &Limits) -> Result<(), Rejection> {
