@@ -9,8 +9,8 @@ use std::collections::VecDeque;
 
 use roam_actor::{ActorConfig, ActorError, ActorParams};
 use roam_proto::pb;
-use roam_proto::validate::RejectReason;
 use roam_proto::transport::{ActReply, ActionClient, CancellationToken, TransitionSink, TransportError};
+use roam_proto::validate::RejectReason;
 use roam_sim::Pendulum;
 use roam_telemetry::{ActorMetrics, Registry};
 
