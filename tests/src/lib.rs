@@ -22,7 +22,10 @@ mod python;
 mod scratch;
 
 pub use mount::{ReadOnly, Tmpfs};
-pub use net::{free_port, http_get, http_get_with, logged_addr, scrape, scrape_with, wait_until};
+pub use net::{
+    free_port, http_get, http_get_with, logged_addr, loopback_port_sets, scrape, scrape_with, status_json,
+    wait_until,
+};
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
 pub use python::{TEST_COMMAND, protoc_python, python, python_command, workspace_root};

@@ -84,3 +84,22 @@ pub fn scrape_with(url: &str, token: Option<&roam_telemetry::Token>) -> Result<S
         .map(Samples::new)
         .map_err(|e| e.to_string())
 }
+
+/// The `--set` values that put every address of an `up` run on loopback with ports
+/// chosen by `up` (port 0), except its own `/metrics` and `/status` on `metrics_port`.
+pub fn loopback_port_sets(metrics_port: u16) -> Vec<String> {
+    vec![
+        format!("metrics.addr=127.0.0.1:{metrics_port}"),
+        "metrics.learner_addr=127.0.0.1:0".into(),
+        "metrics.inference_addr=127.0.0.1:0".into(),
+        "metrics.actor_base_port=0".into(),
+        "transport.learner_addr=127.0.0.1:0".into(),
+        "transport.inference_addr=127.0.0.1:0".into(),
+    ]
+}
+
+/// `up`'s `/status` on `port` as JSON, when it answers 200.
+pub fn status_json(port: u16) -> Option<serde_json::Value> {
+    let (code, body) = http_get(&format!("http://127.0.0.1:{port}/status")).ok()?;
+    (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
+}

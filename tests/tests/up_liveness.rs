@@ -8,21 +8,16 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use roam_tests::{Reaper, alive, free_port, http_get, orchestrator_bin, scratch as tmp, signal, wait_until};
+use roam_tests::{
+    Reaper, alive, free_port, loopback_port_sets, orchestrator_bin, scratch as tmp, signal, status_json,
+    wait_until,
+};
 
 const LIMIT: Duration = Duration::from_secs(60);
 
 fn start_up(run_dir: &Path, metrics_port: u16) -> Child {
-    let sets = [
-        format!("metrics.addr=127.0.0.1:{metrics_port}"),
-        "metrics.learner_addr=127.0.0.1:0".into(),
-        "metrics.inference_addr=127.0.0.1:0".into(),
-        "metrics.actor_base_port=0".into(),
-        "transport.learner_addr=127.0.0.1:0".into(),
-        "transport.inference_addr=127.0.0.1:0".into(),
-        "up.restart_backoff_ms=50".into(),
-        "up.stop_timeout_ms=3000".into(),
-    ];
+    let mut sets = loopback_port_sets(metrics_port);
+    sets.extend(["up.restart_backoff_ms=50".into(), "up.stop_timeout_ms=3000".into()]);
     let mut cmd = Command::new(orchestrator_bin());
     cmd.env("ROAM_ROLE_EXE", env!("CARGO_BIN_EXE_roam-test-role"))
         .args(["up", "--actors", "2", "--run-dir"])
@@ -36,8 +31,7 @@ fn start_up(run_dir: &Path, metrics_port: u16) -> Child {
 }
 
 fn status(port: u16) -> Option<serde_json::Value> {
-    let (code, body) = http_get(&format!("http://127.0.0.1:{port}/status")).ok()?;
-    (code == 200).then(|| serde_json::from_str(&body).expect("/status is JSON"))
+    status_json(port)
 }
 
 fn child<'a>(s: &'a serde_json::Value, name: &str) -> Option<&'a serde_json::Value> {
