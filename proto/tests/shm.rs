@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use common::*;
 use roam_proto::shm::ShmConfig;
@@ -277,25 +277,32 @@ fn actor_waits_for_a_server_that_comes_up_late() {
 
 /// Two actors that always have a batch ready and a learner that is the bottleneck:
 /// both get through in about equal shares (iceoryx2's receive alone would always
-/// pick the first connection and starve the second).
+/// pick the first connection and starve the second: [60, 0]). Counting starts only
+/// once both actors have filled their queues, and the bound (a quarter each) leaves
+/// room for a pusher thread descheduled for a while on 2 busy cores.
 #[test]
 fn a_slow_learner_reads_every_actor_fairly() {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     let (mut links, prefix, root) = links("fair");
     links.transitions_queue = 2;
     let counters = Arc::new(RejectCounters::default());
     {
         let mut src = links.transition_source(counters.clone()).unwrap();
-        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop = Arc::new(AtomicBool::new(false));
+        let pushed: Arc<[AtomicUsize; 2]> = Arc::new([AtomicUsize::new(0), AtomicUsize::new(0)]);
         let pushers: Vec<_> = [0u32, 1]
             .into_iter()
             .map(|id| {
                 let mut sink = links.transition_sink(id).unwrap();
-                let stop = stop.clone();
+                let (stop, pushed) = (stop.clone(), pushed.clone());
                 std::thread::spawn(move || {
                     let mut seq = 1;
-                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    while !stop.load(Ordering::Relaxed) {
                         match sink.push(&transition_batch(id, seq, 4)) {
-                            Ok(()) => seq += 1,
+                            Ok(()) => {
+                                seq += 1;
+                                pushed[id as usize].fetch_add(1, Ordering::Relaxed);
+                            }
                             Err(TransportError::Timeout { .. }) => {}
                             Err(e) => panic!("actor {id}: {e}"),
                         }
@@ -303,14 +310,20 @@ fn a_slow_learner_reads_every_actor_fairly() {
                 })
             })
             .collect();
+        // Both queues full before the learner starts reading.
+        let saturated = Instant::now();
+        while pushed.iter().any(|n| n.load(Ordering::Relaxed) < 2) {
+            assert!(saturated.elapsed() < Duration::from_secs(10), "both actors push within 10 s");
+            std::thread::sleep(Duration::from_millis(1));
+        }
         let mut per_actor = [0usize; 2];
         for _ in 0..60 {
             let b = src.recv_timeout(Duration::from_secs(10)).unwrap().expect("a batch within 10 s");
             per_actor[b.actor_id as usize] += 1;
             // The learner is slower than the actors: their queues are always full.
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(5));
         }
-        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        stop.store(true, Ordering::Relaxed);
         // Let the blocked pushers see `stop`: keep reading until both have exited.
         while pushers.iter().any(|p| !p.is_finished()) {
             let _ = src.recv_timeout(Duration::from_millis(10)).unwrap();
@@ -318,7 +331,7 @@ fn a_slow_learner_reads_every_actor_fairly() {
         for p in pushers {
             p.join().unwrap();
         }
-        assert!(per_actor.iter().all(|&n| n >= 20), "both actors' batches reach the learner: {per_actor:?}");
+        assert!(per_actor.iter().all(|&n| n >= 15), "both actors' batches reach the learner: {per_actor:?}");
     }
     assert_clean(&links, &prefix, &root);
 }
