@@ -7,17 +7,17 @@
 //! in-process transport the same. A learner that reaches its budget still ends the
 //! streams as `Finished`.
 
+mod common;
+
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use roam_learner::{LearnerConfig, LearnerParams, LearnerTransport};
-use roam_proto::pb;
+use roam_learner::{LearnerParams, LearnerTransport};
 use roam_proto::transport::grpc::{GrpcTransitionSink, serve_learner};
 use roam_proto::transport::{CancellationToken, InprocHub, TransitionSink, TransportError};
 use roam_proto::validate::{Limits, RejectCounters};
 use roam_rl::agent::Agent;
-use roam_rl::rate_limiter::RateLimiterConfig;
 use roam_rl::td3::{Td3, Td3Config};
 use roam_run::RunDir;
 use roam_telemetry::{LearnerMetrics, Registry};
@@ -27,49 +27,19 @@ const OD: usize = 6;
 const AD: usize = 2;
 const LIMIT: Duration = Duration::from_secs(60);
 
+/// Checkpoints early (every 20 updates) so the read-only `checkpoints/` fails soon.
+fn params(dir: &Path, steps: u64) -> LearnerParams {
+    let mut p = common::params(dir, steps);
+    p.learner.checkpoint_every = 20;
+    p.learner.log_every = 10;
+    p.rate.min_size = 64;
+    p.seed = 1;
+    p
+}
+
 fn agent() -> Box<dyn Agent> {
     let cfg = Td3Config { batch_size: 16, hidden: vec![16, 16], ..Td3Config::default() };
     Box::new(Td3::new(OD, AD, cfg, 5))
-}
-
-fn params(dir: &Path, steps: u64) -> LearnerParams {
-    LearnerParams {
-        learner: LearnerConfig {
-            publish_every: 10,
-            checkpoint_every: 20,
-            log_every: 10,
-            ..Default::default()
-        },
-        steps,
-        replay_capacity: 10_000,
-        rate: RateLimiterConfig { min_size: 64, samples_per_insert: 0.5, error_buffer: 100.0 },
-        seed: 1,
-        run_dir: RunDir::create_or_open(dir).unwrap(),
-        resume_from: None,
-        observation: Default::default(),
-        env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
-        q_bound: f32::INFINITY,
-        health: None,
-    }
-}
-
-fn batch(n: usize, seq: u64) -> pb::TransitionBatch {
-    let x = |i: usize| ((seq as usize * 31 + i * 7) % 97) as f32 / 97.0;
-    pb::TransitionBatch {
-        actor_id: 0,
-        seq,
-        obs_dim: OD as u32,
-        act_dim: AD as u32,
-        count: n as u32,
-        policy_version: 1,
-        obs: (0..n * OD).map(x).collect(),
-        actions: (0..n * AD).map(|i| 2.0 * x(i + 3) - 1.0).collect(),
-        rewards: (0..n).map(|i| x(i + 5) - 0.5).collect(),
-        next_obs: (0..n * OD).map(|i| x(i + 1)).collect(),
-        terminated: vec![false; n],
-        truncated: vec![false; n],
-        episodes: vec![],
-    }
 }
 
 fn limits() -> Limits {
@@ -82,7 +52,7 @@ fn push_until_it_fails(sink: &mut dyn TransitionSink) -> TransportError {
     let mut seq = 0;
     loop {
         seq += 1;
-        match sink.push(&batch(16, seq)) {
+        match sink.push(&common::batch(OD, AD, 16, seq)) {
             Ok(()) => {}
             Err(TransportError::Timeout { .. }) => {}
             Err(e) => return e,

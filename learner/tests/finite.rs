@@ -10,12 +10,11 @@ mod common;
 
 use std::path::Path;
 
-use roam_learner::{LearnerConfig, LearnerParams, LearnerReport};
+use roam_learner::{LearnerParams, LearnerReport};
 use roam_proto::pb;
 use roam_proto::transport::{CancellationToken, TransitionSink, WeightsSource};
 use roam_proto::validate::{Limits, ValueBounds};
 use roam_rl::checkpoint::Checkpoint;
-use roam_rl::rate_limiter::RateLimiterConfig;
 use roam_rl::td3::{Td3, Td3Config};
 use roam_run::RunDir;
 use roam_tests::scratch;
@@ -23,45 +22,17 @@ use roam_tests::scratch;
 const OD: usize = 4;
 const AD: usize = 2;
 
+/// A small learner whose Q is bounded as for rewards in [-1, 1] (see [`bounds`]).
 fn params(dir: &Path, steps: u64) -> LearnerParams {
-    LearnerParams {
-        learner: LearnerConfig {
-            publish_every: 10,
-            checkpoint_every: 50,
-            log_every: 25,
-            ..Default::default()
-        },
-        steps,
-        replay_capacity: 10_000,
-        rate: RateLimiterConfig { min_size: 100, samples_per_insert: 0.5, error_buffer: 100.0 },
-        seed: 3,
-        run_dir: RunDir::create_or_open(dir).unwrap(),
-        resume_from: None,
-        observation: Default::default(),
-        env: Default::default(),
-        q_bound: roam_rl::divergence::q_bound(1.0, 0.99),
-        health: None,
-    }
+    let mut p = common::params(dir, steps);
+    p.env = Default::default();
+    p.q_bound = roam_rl::divergence::q_bound(1.0, 0.99);
+    p
 }
 
 /// `n` valid transitions: every value inside [`bounds`].
 fn batch(n: usize, seq: u64) -> pb::TransitionBatch {
-    let x = |i: usize| ((seq as usize * 31 + i * 7) % 97) as f32 / 97.0;
-    pb::TransitionBatch {
-        actor_id: 0,
-        seq,
-        obs_dim: OD as u32,
-        act_dim: AD as u32,
-        count: n as u32,
-        policy_version: 1,
-        obs: (0..n * OD).map(x).collect(),
-        actions: (0..n * AD).map(|i| 2.0 * x(i + 3) - 1.0).collect(),
-        rewards: (0..n).map(|i| x(i + 5) - 0.5).collect(),
-        next_obs: (0..n * OD).map(|i| x(i + 1)).collect(),
-        terminated: vec![false; n],
-        truncated: vec![false; n],
-        episodes: vec![],
-    }
+    common::batch(OD, AD, n, seq)
 }
 
 /// Huge but finite values in every float column (one column per variant).

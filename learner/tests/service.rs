@@ -12,6 +12,8 @@
 
 mod common;
 
+use common::batch;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -82,24 +84,14 @@ impl Algo {
 }
 
 fn params(dir: &Path, steps: u64, resume: Option<PathBuf>) -> LearnerParams {
-    LearnerParams {
-        learner: LearnerConfig {
-            publish_every: 20,
-            checkpoint_every: 200,
-            log_every: 50,
-            ..Default::default()
-        },
-        steps,
-        replay_capacity: 100_000,
-        rate: RateLimiterConfig { min_size: 200, samples_per_insert: 0.25, error_buffer: 100.0 },
-        seed: 3,
-        run_dir: RunDir::create_or_open(dir).unwrap(),
-        resume_from: resume,
-        observation: Default::default(),
-        env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
-        q_bound: f32::INFINITY,
-        health: None,
-    }
+    let mut p = common::params(dir, steps);
+    p.learner.publish_every = 20;
+    p.learner.checkpoint_every = 200;
+    p.learner.log_every = 50;
+    p.replay_capacity = 100_000;
+    p.rate = RateLimiterConfig { min_size: 200, samples_per_insert: 0.25, error_buffer: 100.0 };
+    p.resume_from = resume;
+    p
 }
 
 /// The served network with its buffers sized for the largest batch (no allocation while serving).
@@ -321,26 +313,6 @@ fn ddpg_roles_train_checkpoint_and_resume() {
 #[test]
 fn ddqn_roles_train_reject_off_grid_and_resume() {
     train_checkpoint_and_resume(Algo::Ddqn);
-}
-
-/// `n` plausible transitions (finite, varied), numbered from `seq`.
-fn batch(od: usize, ad: usize, n: usize, seq: u64) -> pb::TransitionBatch {
-    let x = |i: usize| ((seq as usize * 31 + i * 7) % 97) as f32 / 97.0;
-    pb::TransitionBatch {
-        actor_id: 0,
-        seq,
-        obs_dim: od as u32,
-        act_dim: ad as u32,
-        count: n as u32,
-        policy_version: 1,
-        obs: (0..n * od).map(x).collect(),
-        actions: (0..n * ad).map(|i| 2.0 * x(i + 3) - 1.0).collect(),
-        rewards: (0..n).map(|i| x(i + 5) - 0.5).collect(),
-        next_obs: (0..n * od).map(|i| x(i + 1)).collect(),
-        terminated: vec![false; n],
-        truncated: vec![false; n],
-        episodes: vec![],
-    }
 }
 
 /// `b` with every row's action set to `action`.
