@@ -283,19 +283,18 @@ fn raw_forward(policy: &str, hidden: &[usize], batch: usize, seconds: f64) -> an
 /// The two ends of a weights link, plus whatever must stay alive with them.
 type WeightsEnds = (Box<dyn WeightsPublisher>, Box<dyn WeightsSource>, Option<Box<dyn Send>>);
 
-/// Publish → received-and-validated latency of one full weight set, `reps` times.
-fn broadcast(
+/// A weights link of `kind` for `floats`-float weight sets, both ends in this process.
+fn weights_link(
     kind: TransportKind,
     floats: usize,
-    reps: usize,
+    shm: &ShmConfig,
+    stop: &CancellationToken,
     token: Option<&Token>,
-) -> anyhow::Result<Broadcast> {
+) -> anyhow::Result<WeightsEnds> {
     let counters = Arc::new(RejectCounters::default());
-    let stop = CancellationToken::new();
     let mut l = limits();
     l.weight_floats = floats;
-    let shm = shm_config("w");
-    let (mut publisher, mut source, _keep): WeightsEnds = match kind {
+    Ok(match kind {
         TransportKind::Inproc => {
             let (p, s) = inproc::weights_link(l, counters.clone());
             (Box::new(p), Box::new(s), None)
@@ -316,7 +315,19 @@ fn broadcast(
             let s = GrpcWeightsSource::connect(&addr.to_string(), l, counters.clone(), stop.clone(), token)?;
             (Box::new(p), Box::new(s), Some(Box::new(src)))
         }
-    };
+    })
+}
+
+/// Publish → received-and-validated latency of one full weight set, `reps` times.
+fn broadcast(
+    kind: TransportKind,
+    floats: usize,
+    reps: usize,
+    token: Option<&Token>,
+) -> anyhow::Result<Broadcast> {
+    let stop = CancellationToken::new();
+    let shm = shm_config("w");
+    let (mut publisher, mut source, _keep) = weights_link(kind, floats, &shm, &stop, token)?;
     let flat: Vec<f32> = (0..floats).map(|i| (i % 101) as f32 * 1e-3).collect();
     // Version 1 opens the stream (connection set-up is not broadcast latency).
     publisher.publish(1, &flat)?;
