@@ -9,7 +9,9 @@ use std::process::{Command, Output};
 
 /// The README's test command, quoted by the failure messages (`.ci/run` runs it).
 pub const TEST_COMMAND: &str = "python3 -m venv .venv && .venv/bin/pip install -q -r requirements-test.txt \
-                                && cargo test --workspace --release";
+                                && cargo test --workspace --release \
+                                && .venv/bin/maturin develop --release -m python/Cargo.toml \
+                                && .venv/bin/python -m pytest -q python/tests";
 
 /// The workspace root (this test kit lives in its `tests/` folder).
 pub fn workspace_root() -> PathBuf {
