@@ -8,7 +8,9 @@ Cases: the navigation env at its defaults (Scene 2, 60 beams min-pooled into 20
 bins), at 20 beams, and Pendulum, each as one `roam.RoamEnv` and as a 64-env
 `roam.RoamVectorEnv` (`gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`);
 beside them Gymnasium's own `Pendulum-v1` (one env, and 64 in its `SyncVectorEnv`).
-Each figure is the median of three runs of `--seconds` each.
+Each figure is the median of three runs of `--seconds` each, as steps per wall-clock
+second and per CPU-second of this process (`time.process_time`; they agree on a
+quiet core, the second is the fairer one on a busy machine).
 """
 
 import argparse
@@ -29,7 +31,7 @@ def run_single(env, seconds):
     actions = np.random.default_rng(0).uniform(low, high, (TABLE, low.size)).astype(np.float32)
     env.reset(seed=0)
     step, reset = env.step, env.reset
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     deadline = t0 + seconds
     while True:
         for k in range(1024):
@@ -38,7 +40,7 @@ def run_single(env, seconds):
                 reset()
         n += 1024
         if time.perf_counter() >= deadline:
-            return n / (time.perf_counter() - t0)
+            return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def run_vector(envs, seconds):
@@ -48,14 +50,15 @@ def run_vector(envs, seconds):
         space.low, space.high, (rows, envs.num_envs, space.shape[0])).astype(np.float32)
     envs.reset(seed=0)
     step = envs.step
-    calls, t0 = 0, time.perf_counter()
+    calls, t0, c0 = 0, time.perf_counter(), time.process_time()
     deadline = t0 + seconds
     while True:
         for k in range(64):
             step(actions[(calls + k) % rows])
         calls += 64
         if time.perf_counter() >= deadline:
-            return calls * envs.num_envs / (time.perf_counter() - t0)
+            n = calls * envs.num_envs
+            return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def cases():
@@ -79,11 +82,14 @@ def main():
     for name, n, make in cases():
         env = make()
         run = run_single if n == 1 else run_vector
-        sps = statistics.median(run(env, args.seconds) for _ in range(3))
+        runs = [run(env, args.seconds) for _ in range(3)]
+        wall = statistics.median(r[0] for r in runs)
+        cpu = statistics.median(r[1] for r in runs)
         if args.json:
-            print(json.dumps({"case": name, "envs": n, "steps_per_sec": round(sps)}), flush=True)
+            print(json.dumps({"case": name, "envs": n, "steps_per_sec": round(wall),
+                              "steps_per_cpu_sec": round(cpu)}), flush=True)
         else:
-            print(f"{name:45s} {n:3d} env(s): {sps:12,.0f} steps/s", flush=True)
+            print(f"{name:45s} {n:3d} env(s): {wall:12,.0f} steps/s, {cpu:12,.0f} per CPU-second", flush=True)
 
 
 if __name__ == "__main__":

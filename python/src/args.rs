@@ -3,10 +3,10 @@
 //! them), so `beams=20` is exactly `--set env.nav.beams=20`. Anything else is a
 //! `TypeError` naming the key.
 
+use crate::env_section::EnvKind;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
-use crate::env_section::EnvKind;
 
 /// The env kind named by `kind` (`nav`, `tracking`, `pendulum`).
 pub fn kind(kind: &str) -> PyResult<EnvKind> {
@@ -23,9 +23,12 @@ pub fn overrides(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String,
     let Some(d) = overrides else { return Ok(Vec::new()) };
     let mut out = Vec::with_capacity(d.len());
     for (k, v) in d.iter() {
-        let key: String = k.extract().map_err(|_| PyTypeError::new_err("configuration keys must be strings"))?;
+        let key: String =
+            k.extract().map_err(|_| PyTypeError::new_err("configuration keys must be strings"))?;
         let value = to_toml(&v).map_err(|what| {
-            PyTypeError::new_err(format!("`{key}` = {what}: allowed: bool, int, float, str, or lists/dicts of them"))
+            PyTypeError::new_err(format!(
+                "`{key}` = {what}: allowed: bool, int, float, str, or lists/dicts of them"
+            ))
         })?;
         out.push((key, value));
     }

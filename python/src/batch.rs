@@ -178,13 +178,15 @@ mod tests {
         let (n, od) = (5, spec.obs_dim());
         let mut reference = VecEnv::new(spec.build(n).unwrap()).unwrap();
         reference.reset(Some(3));
-        let mut batches: Vec<Batch> = [1, 2, 3].iter().map(|t| Batch::new(spec.clone(), n, *t).unwrap()).collect();
+        let mut batches: Vec<Batch> =
+            [1, 2, 3].iter().map(|t| Batch::new(spec.clone(), n, *t).unwrap()).collect();
         let mut ends = 0;
         for b in &mut batches {
             b.reset(Some(3), &mut vec![0.0; n * od]);
         }
         for step in 0..400 {
-            let actions: Vec<f32> = (0..n * 2).map(|i| ((i * 7 + step * 3) % 11) as f32 / 5.0 - 1.0).collect();
+            let actions: Vec<f32> =
+                (0..n * 2).map(|i| ((i * 7 + step * 3) % 11) as f32 / 5.0 - 1.0).collect();
             reference.step(&actions).unwrap();
             let mut want = vec![0.0; n * od];
             reduce_rows(&spec, reference.obs(), &mut want);

@@ -61,7 +61,8 @@ impl EnvSection {
                 ConfigError::new(Problem::Unreadable { message: format!("cannot read the file: {e}") })
                     .with_origin(origin.clone())
             })?;
-            let table: toml::Table = toml::from_str(&env_only(&text, &origin)?).expect("re-serialised TOML parses");
+            let table: toml::Table =
+                toml::from_str(&env_only(&text, &origin)?).expect("re-serialised TOML parses");
             layers.add(table, origin)?;
         }
         for s in sets {
@@ -138,7 +139,9 @@ mod tests {
             assert_eq!(toml::to_string(&ours).unwrap(), toml::to_string(&theirs).unwrap(), "{sets:?}");
             assert_eq!((ours.laser_bins(), ours.laser_beams()), (theirs.laser_bins(), theirs.laser_beams()));
         }
-        for bad in ["env.nav.beams=0", "env.scene=7", "env.nav.beems=3", "env.laser_bins=61", "env.nav.dt=\"x\""] {
+        for bad in
+            ["env.nav.beams=0", "env.scene=7", "env.nav.beems=3", "env.laser_bins=61", "env.nav.dt=\"x\""]
+        {
             let sets = vec![bad.to_string()];
             let ours = EnvSection::load(None, &sets).unwrap_err().to_string();
             let theirs = roam_config::Config::load(None, &sets).unwrap_err().to_string();

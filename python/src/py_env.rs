@@ -99,12 +99,17 @@ impl PyEnv {
     fn render_svg(&self, title: Option<&str>) -> PyResult<String> {
         match &self.env {
             AnyEnv::Nav(e) => Ok(e.render_svg(title, &self.trail)),
-            _ => Err(PyNotImplementedError::new_err("render_svg: SVG pictures exist for the navigation env only")),
+            _ => Err(PyNotImplementedError::new_err(
+                "render_svg: SVG pictures exist for the navigation env only",
+            )),
         }
     }
 
     /// `(low, high)` of the (reduced) observation space.
-    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+    fn observation_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
         bounds(py, &self.spec.obs_space)
     }
 

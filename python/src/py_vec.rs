@@ -73,10 +73,17 @@ impl PyVecEnv {
     /// Steps every env with its row of `actions` (`num_envs × act_dim`, finite):
     /// `(obs, rewards, terminated, truncated, ended)`, `ended` `None` when no
     /// episode ended, else [`Ended`]. Envs that ended are already reset.
-    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArrayDyn<'py, f32>) -> PyResult<StepResult<'py>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArrayDyn<'py, f32>,
+    ) -> PyResult<StepResult<'py>> {
         let (n, od, ad) = (self.batch.num_envs(), self.batch.spec().obs_dim(), self.batch.spec().act_dim());
         if actions.shape() != [n, ad] {
-            return Err(value_error(format!("actions: expected shape ({n}, {ad}), got {:?}", actions.shape())));
+            return Err(value_error(format!(
+                "actions: expected shape ({n}, {ad}), got {:?}",
+                actions.shape()
+            )));
         }
         let a = actions.as_slice().map_err(|e| value_error(format!("actions: {e}")))?;
         // SAFETY (each `as_slice_mut` below): the arrays were just created here, are
@@ -108,7 +115,10 @@ impl PyVecEnv {
         PyArray1::from_vec(py, c.rgb).reshape([c.height, c.width, 3])
     }
 
-    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+    fn observation_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
         bounds(py, &self.batch.spec().obs_space)
     }
 
@@ -138,7 +148,8 @@ impl PyVecEnv {
         let fin = PyArray2::<f32>::zeros(py, [n, od], false);
         // SAFETY: `fin` was just created here and is referenced nowhere else.
         self.batch.final_obs(unsafe { fin.as_slice_mut() }.expect("contiguous"));
-        let (mut mask, mut ret, mut len, mut outcome) = (vec![false; n], vec![0.0; n], vec![0i64; n], vec![""; n]);
+        let (mut mask, mut ret, mut len, mut outcome) =
+            (vec![false; n], vec![0.0; n], vec![0i64; n], vec![""; n]);
         for i in 0..n {
             if let Some((r, l, o)) = self.batch.finished(i) {
                 (mask[i], ret[i], len[i], outcome[i]) = (true, r, l as i64, o.as_str());

@@ -7,9 +7,9 @@
 //! (θ = 0 up). Pure computation; the Python side wraps the bytes in a numpy array.
 
 use crate::envs::AnyEnv;
+use roam_sim::Pendulum;
 use roam_sim::nav::{NavEnv, Vec2};
 use roam_sim::tracking::TrackingEnv;
-use roam_sim::Pendulum;
 
 /// Longest side of a navigation or tracking picture (pixels).
 const MAX_SIDE: f64 = 480.0;
@@ -130,7 +130,8 @@ fn nav(env: &NavEnv) -> Canvas {
 fn tracking(env: &TrackingEnv) -> Canvas {
     let traj = &env.config().trajectory;
     let horizon = env.config().episode_time;
-    let path: Vec<Vec2> = (0..=400).map(|k| traj.at(horizon * k as f64 / 400.0)).map(|p| Vec2::new(p.x, p.y)).collect();
+    let path: Vec<Vec2> =
+        (0..=400).map(|k| traj.at(horizon * k as f64 / 400.0)).map(|p| Vec2::new(p.x, p.y)).collect();
     let s = env.state();
     let robot = Vec2::new(s.x, s.y);
     let (mut lo, mut hi) = (robot, robot);
@@ -170,8 +171,8 @@ fn pendulum(env: &Pendulum) -> Canvas {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::Spec;
     use crate::env_section::EnvKind;
+    use crate::spec::Spec;
     use roam_sim::Env;
 
     fn count(c: &Canvas, colour: [u8; 3]) -> usize {
@@ -186,7 +187,12 @@ mod tests {
             env.reset(Some(1), &mut vec![0.0; spec.raw_obs_dim()]);
             let c = render(&env);
             assert_eq!(c.rgb.len(), c.width * c.height * 3);
-            assert!(c.width >= 100 && c.height >= 100 && c.width <= 500, "{kind:?}: {}×{}", c.width, c.height);
+            assert!(
+                c.width >= 100 && c.height >= 100 && c.width <= 500,
+                "{kind:?}: {}×{}",
+                c.width,
+                c.height
+            );
             if kind != EnvKind::Pendulum {
                 assert!(count(&c, ROBOT) > 20 && count(&c, GOAL) > 10, "{kind:?}");
             }

@@ -45,7 +45,11 @@ pub fn key_path(kind: EnvKind, key: &str) -> String {
 impl Spec {
     /// Loads the configuration for `kind` from `file` (if any) and `overrides`
     /// (keyword, value), validates it and checks that the env can be built.
-    pub fn resolve(kind: EnvKind, file: Option<&Path>, overrides: &[(String, toml::Value)]) -> Result<Spec, String> {
+    pub fn resolve(
+        kind: EnvKind,
+        file: Option<&Path>,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Spec, String> {
         let mut sets = vec![format!("env.kind={}", kind.as_str())];
         for (key, value) in overrides {
             if key == "kind" || key == "env.kind" {
@@ -150,7 +154,8 @@ mod tests {
 
     #[test]
     fn keywords_are_config_keys_and_errors_name_them() {
-        let s = Spec::resolve(EnvKind::Nav, None, &[("beams".into(), int(20)), ("scene".into(), int(1))]).unwrap();
+        let s = Spec::resolve(EnvKind::Nav, None, &[("beams".into(), int(20)), ("scene".into(), int(1))])
+            .unwrap();
         assert_eq!((s.config.nav.beams, s.config.nav.scene, s.obs_dim()), (20, 1, 24));
         let e = Spec::resolve(EnvKind::Nav, None, &[("beams".into(), int(0))]).unwrap_err();
         assert!(e.contains("`env.nav.beams` = 0"), "{e}");
