@@ -174,7 +174,9 @@ mod tests {
     /// for bit (same seeds, same auto-reset), reduced by the spec's pooling.
     #[test]
     fn threads_change_nothing_and_match_the_rust_vec_env() {
-        let spec = Spec::resolve(EnvKind::Nav, None, &[]).unwrap();
+        // 50-step episodes, so timeouts and collisions both end episodes often.
+        let spec =
+            Spec::resolve(EnvKind::Nav, None, &[("max_steps".into(), toml::Value::Integer(50))]).unwrap();
         let (n, od) = (5, spec.obs_dim());
         let mut reference = VecEnv::new(spec.build(n).unwrap()).unwrap();
         reference.reset(Some(3));
@@ -207,7 +209,7 @@ mod tests {
                 }
             }
         }
-        assert!(ends > 3 * 5, "episodes ended: {ends}");
+        assert!(ends >= 3 * n * 8, "episodes ended: {ends}");
         assert_eq!(batches[2].env(4).observation_space().dim(), spec.raw_obs_dim());
     }
 
