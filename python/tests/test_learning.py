@@ -1,7 +1,9 @@
 """A tiny policy trained from Python through the vector API, numpy only: the
 cross-entropy method on a linear policy ``a = tanh(W·obs + b)`` for the navigation
 env (Scene 2, the defaults), then 100 evaluation episodes against the random
-policy's 100. Margins measured over training seeds 0-4 (see the assertion)."""
+policy's 100. Measured over training seeds 0-4: trained -9.9 to -47.9 against random
+-126.5 to -133.7, a difference of 7.6 to 10.0 standard errors (of the difference);
+the test asks for 3. About 16 s on a busy 2-core machine."""
 
 import gymnasium
 import numpy as np
