@@ -8,8 +8,12 @@
 //! sliding-50 success rates; `nmf` and `pomdp` measure the state-space reductions
 //! (§3.1.1); `prm` the global planner (§3.2). Figures go through [`plot`].
 
+pub mod describe;
+pub mod eval;
+pub mod export;
 pub mod nmf;
 pub mod plot;
+pub mod policy;
 pub mod pomdp;
 pub mod prm;
 pub mod table;

@@ -191,10 +191,9 @@ pub fn train_config_run(cfg: &Config, dir: &RunDir) -> Result<(TrainSummary, Box
     };
     if cfg.run.checkpoint {
         let mut meta = CheckpointMeta::for_agent(agent.as_ref());
-        meta.observation.laser_bins = (cfg.laser_bins() > 0).then(|| cfg.laser_bins());
-        meta.observation.laser_beams = meta.observation.laser_bins.map(|_| cfg.laser_beams());
-        meta.env =
-            roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) };
+        let (observation, env) = crate::describe::describe(&cfg.env)?;
+        meta.observation = observation;
+        meta.env = env;
         dir.write_checkpoint(summary.updates, agent.as_ref(), &meta)?;
     }
     Ok((summary, agent))

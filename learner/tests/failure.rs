@@ -47,7 +47,7 @@ fn params(dir: &Path, steps: u64) -> LearnerParams {
         run_dir: RunDir::create_or_open(dir).unwrap(),
         resume_from: None,
         observation: Default::default(),
-        env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1) },
+        env: roam_run::EnvSettings { kind: Some("nav".into()), scene: Some(1), ..Default::default() },
         q_bound: f32::INFINITY,
         health: None,
     }

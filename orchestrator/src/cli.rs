@@ -37,6 +37,56 @@ pub enum Command {
     Inference(RoleArgs),
     /// Service role: one actor (K simulators, exploration, transitions to the learner).
     Actor(RoleActorArgs),
+    /// Evaluate a checkpoint deterministically: success / collision / timeout rates, path length, time to goal.
+    Eval(EvalArgs),
+    /// Export a checkpoint's policy (actor, or Double DQN's Q-network) as an ONNX model.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A checkpoint file, or a run directory (its checkpoints/latest).
+    #[arg(long)]
+    pub checkpoint: std::path::PathBuf,
+    /// Built-in navigation scene instead of the checkpoint's.
+    #[arg(long, conflicts_with = "map")]
+    pub scene: Option<u32>,
+    /// A ROS map.yaml as the world instead of the checkpoint's.
+    #[arg(long)]
+    pub map: Option<std::path::PathBuf>,
+    /// A roam config whose [env] replaces the checkpoint's (refused where the policy does not fit it).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Episode i is reset with seed S + i.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write an animated SVG of the --render-episodes into this folder (navigation).
+    #[arg(long)]
+    pub render: Option<std::path::PathBuf>,
+    /// Episodes (indices from 0) --render animates.
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub render_episodes: Vec<usize>,
+    /// Write every raw observation and the action taken as JSON (reference for other runtimes).
+    #[arg(long)]
+    pub dump_actions: Option<std::path::PathBuf>,
+    /// Steps --dump-actions records at most.
+    #[arg(long, default_value_t = 1000)]
+    pub dump_limit: usize,
+    /// Print the report as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// A checkpoint file, or a run directory (its checkpoints/latest).
+    #[arg(long)]
+    pub checkpoint: std::path::PathBuf,
+    /// The ONNX model to write.
+    #[arg(long)]
+    pub onnx: std::path::PathBuf,
 }
 
 #[derive(Debug, Args)]

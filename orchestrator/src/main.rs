@@ -22,5 +22,7 @@ fn main() -> anyhow::Result<()> {
         Command::Learner(args) => cmd::roles::learner(args),
         Command::Inference(args) => cmd::roles::inference(args),
         Command::Actor(args) => cmd::roles::actor(args),
+        Command::Eval(args) => cmd::eval::run(args),
+        Command::Export(args) => cmd::export::run(args),
     }
 }

@@ -64,6 +64,14 @@ pub struct ObservationLayout {
     pub laser_beams: Option<usize>,
     /// Min-pooled laser bins (`None`: no pooling).
     pub laser_bins: Option<usize>,
+    /// The raw observation's entries in order, e.g. `scan[60]`, `rho`, `theta`,
+    /// `v`, `omega` (`docs/checkpoints.md`); `None` in files of roam before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub order: Option<Vec<String>>,
+    /// The reduction's basis: sector `j` is the minimum of beams
+    /// `pool_bounds[j] .. pool_bounds[j + 1]` (`bins + 1` entries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool_bounds: Option<Vec<usize>>,
 }
 
 /// How the network's output becomes the env's action.
@@ -83,7 +91,36 @@ pub struct EnvSettings {
     /// `nav`, `pendulum`, `tracking`.
     pub kind: Option<String>,
     pub scene: Option<u32>,
+    /// The env's action bounds: a normalised action `a` (clipped to `[-1, 1]`)
+    /// becomes `low + (a + 1) / 2 · (high − low)` (`rl::agent::scale_action`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_low: Option<Vec<f32>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_high: Option<Vec<f32>>,
+    /// The whole resolved `[env]` section (kind, scene, reduction, `[env.nav]` with
+    /// its sensor, robot and reward settings, `[env.tracking]`), so the env can be
+    /// rebuilt exactly; `None` in files of roam before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<serde_json::Value>,
 }
+
+/// `[env.nav]` keys that change what the policy sees or what its actions do: an
+/// env that differs in one of them is not the env the policy was trained for.
+/// Scene, map, goal sampling and reward constants may differ (evaluating on another
+/// scene is the point of `orchestrator eval`).
+pub const POLICY_NAV_KEYS: [&str; 11] = [
+    "beams",
+    "fov_deg",
+    "min_range",
+    "max_range",
+    "robot_radius",
+    "dt",
+    "substeps",
+    "max_linear_velocity",
+    "max_angular_velocity",
+    "max_linear_acceleration",
+    "max_angular_acceleration",
+];
 
 /// The learner role's counters, for resuming.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -138,6 +175,23 @@ impl CheckpointMeta {
         Ok(meta)
     }
 
+    /// The metadata of a checkpoint read on its own, without an agent to fill in
+    /// what format 0 lacks (`orchestrator eval`, `export`): format 1 only; a format-0
+    /// file is refused with an error that says so, as is any other version.
+    pub fn read(ck: &Checkpoint) -> Result<Self, RunDirError> {
+        match ck.meta.get(Self::KEY) {
+            Some(json) => parse_json(&ck.path, Self::KEY, json, "checkpoint"),
+            None => Err(RunDirError::Meta {
+                path: ck.path.clone(),
+                key: Self::KEY.into(),
+                message: "missing: a format-0 checkpoint (roam before the metadata schema) does not say which \
+                          network it holds; resume its run once with this roam (`orchestrator up --resume` or \
+                          `learner --resume`) to write a format-1 checkpoint"
+                    .into(),
+            }),
+        }
+    }
+
     /// Refuses a checkpoint whose algorithm or network is not the one `agent` has.
     pub fn check_matches(&self, agent: &dyn Agent, path: &Path) -> Result<(), RunDirError> {
         let want = Self::for_agent(agent);
@@ -158,6 +212,63 @@ impl CheckpointMeta {
         }
         if self.action != want.action {
             return Err(mismatch(format!("actions {:?}", self.action), format!("actions {:?}", want.action)));
+        }
+        Ok(())
+    }
+}
+
+impl CheckpointMeta {
+    /// Refuses to run this checkpoint's policy in an env described by `obs` and
+    /// `env` when they differ in anything the policy depends on: env kind,
+    /// observation widths, reduction, action bounds, the [`POLICY_NAV_KEYS`]. The
+    /// error names the first difference with both values. A field either side
+    /// lacks (older files) is not compared.
+    pub fn check_env(
+        &self,
+        obs: &ObservationLayout,
+        env: &EnvSettings,
+        path: &Path,
+    ) -> Result<(), RunDirError> {
+        let mismatch = |what: &str, found: String, expected: String| RunDirError::Mismatch {
+            path: path.to_owned(),
+            found: format!("{what} = {found}"),
+            expected: format!("{what} = {expected}"),
+        };
+        fn differ<T: PartialEq>(a: &Option<T>, b: &Option<T>) -> bool {
+            matches!((a, b), (Some(x), Some(y)) if x != y)
+        }
+        let s = |v: &dyn std::fmt::Debug| format!("{v:?}");
+        if differ(&self.env.kind, &env.kind) {
+            return Err(mismatch("env kind", s(&self.env.kind), s(&env.kind)));
+        }
+        let nav = |e: &EnvSettings, k: &str| e.config.as_ref().and_then(|c| c.get("nav")?.get(k).cloned());
+        let is_nav = self.env.kind.as_deref() == Some("nav");
+        for key in POLICY_NAV_KEYS.iter().filter(|_| is_nav) {
+            if let (Some(a), Some(b)) = (nav(&self.env, key), nav(env, key))
+                && a != b
+            {
+                return Err(mismatch(&format!("env.nav.{key}"), a.to_string(), b.to_string()));
+            }
+        }
+        let mine = &self.observation;
+        if mine.obs_dim != obs.obs_dim {
+            return Err(mismatch("observation width", s(&mine.obs_dim), s(&obs.obs_dim)));
+        }
+        for (what, a, b) in [
+            ("raw observation width", mine.raw_obs_dim, obs.raw_obs_dim),
+            ("laser beams pooled", mine.laser_beams, obs.laser_beams),
+            ("laser bins", mine.laser_bins, obs.laser_bins),
+        ] {
+            if differ(&a, &b) {
+                return Err(mismatch(what, s(&a), s(&b)));
+            }
+        }
+        if differ(&mine.order, &obs.order) {
+            return Err(mismatch("observation order", s(&mine.order), s(&obs.order)));
+        }
+        if differ(&self.env.action_low, &env.action_low) || differ(&self.env.action_high, &env.action_high) {
+            let b = |e: &EnvSettings| format!("{:?}..{:?}", e.action_low, e.action_high);
+            return Err(mismatch("action bounds", b(&self.env), b(env)));
         }
         Ok(())
     }
@@ -253,5 +364,75 @@ fn unknown_format(path: &Path, what: &'static str, key: &str) -> RunDirError {
         supported: FORMAT_VERSION,
         roam: ROAM_VERSION,
         migrates: ", and migrates version 0",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A format-1 file of roam before the env description (no `order`,
+    /// `pool_bounds`, `action_low`/`high`, `config`).
+    const BEFORE_ENV: &str = r#"{"format_version":1,"roam_version":"0.1.0","algorithm":"td3",
+        "network":{"layers":[24,16,2],"activations":["relu","tanh"]},
+        "observation":{"obs_dim":24,"raw_obs_dim":64,"laser_beams":60,"laser_bins":20},
+        "action":{"kind":"continuous","act_dim":2},"env":{"kind":"nav","scene":1},"learner":null}"#;
+
+    fn described(beams: u32, max_range: f64) -> (ObservationLayout, EnvSettings) {
+        let obs = ObservationLayout {
+            obs_dim: 24,
+            raw_obs_dim: Some(beams as usize + 4),
+            laser_beams: Some(beams as usize),
+            laser_bins: Some(20),
+            order: Some(vec![
+                format!("scan[{beams}]"),
+                "rho".into(),
+                "theta".into(),
+                "v".into(),
+                "omega".into(),
+            ]),
+            pool_bounds: None,
+        };
+        let env = EnvSettings {
+            kind: Some("nav".into()),
+            scene: Some(1),
+            action_low: Some(vec![-1.0, -1.0]),
+            action_high: Some(vec![1.0, 1.0]),
+            config: Some(serde_json::json!({"nav": {"beams": beams, "max_range": max_range, "scene": 1}})),
+        };
+        (obs, env)
+    }
+
+    #[test]
+    fn files_before_the_env_description_read_with_none_and_are_compared_on_what_they_have() {
+        let old: CheckpointMeta = serde_json::from_str(BEFORE_ENV).unwrap();
+        assert_eq!((old.observation.order.as_ref(), old.env.config.as_ref()), (None, None));
+        let (obs, env) = described(60, 3.5);
+        old.check_env(&obs, &env, Path::new("c")).unwrap();
+        let (obs, env) = described(30, 3.5);
+        let e = old.check_env(&obs, &env, Path::new("c")).unwrap_err().to_string();
+        assert!(e.contains("raw observation width = Some(64)") && e.contains("Some(34)"), "{e}");
+    }
+
+    #[test]
+    fn a_mismatched_env_is_named_with_both_values() {
+        let (obs, env) = described(60, 3.5);
+        let mut meta: CheckpointMeta = serde_json::from_str(BEFORE_ENV).unwrap();
+        (meta.observation, meta.env) = (obs.clone(), env.clone());
+        meta.check_env(&obs, &env, Path::new("c")).unwrap();
+        let (o2, e2) = described(60, 5.0);
+        let e = meta.check_env(&o2, &e2, Path::new("ck.safetensors")).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "ck.safetensors: checkpoint written for env.nav.max_range = 3.5, but this run builds env.nav.max_range = 5.0"
+        );
+        let mut e3 = env.clone();
+        e3.action_high = Some(vec![2.0, 1.0]);
+        let e = meta.check_env(&obs, &e3, Path::new("c")).unwrap_err().to_string();
+        assert!(e.contains("action bounds"), "{e}");
+        // Scene and reward settings may differ.
+        let mut e4 = env;
+        e4.scene = Some(3);
+        meta.check_env(&obs, &e4, Path::new("c")).unwrap();
     }
 }

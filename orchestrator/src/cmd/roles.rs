@@ -223,6 +223,8 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         tracing::info!("learner gRPC on {a}");
     }
     side.ready.store(true, Ordering::SeqCst);
+    // What every checkpoint records of the env (`docs/checkpoints.md`).
+    let (observation, env) = roam_experiments::describe::describe(&cfg.env)?;
     let params = roam_learner::LearnerParams {
         learner: cfg.learner.clone(),
         steps: cfg.run.steps,
@@ -231,13 +233,8 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         seed: cfg.run.seed,
         run_dir,
         resume_from,
-        observation: roam_run::ObservationLayout {
-            obs_dim: d.obs,
-            raw_obs_dim: Some(d.raw_obs),
-            laser_beams: d.pool.as_ref().map(|_| cfg.laser_beams()),
-            laser_bins: d.pool.as_ref().map(|_| cfg.laser_bins()),
-        },
-        env: roam_run::EnvSettings { kind: Some(cfg.env.kind.as_str().into()), scene: Some(cfg.env.scene) },
+        observation,
+        env,
         q_bound: roam_rl::divergence::q_bound(cfg.env_bounds().reward.abs_max(), cfg.algo.gamma()),
         health: Some(side.ready.clone()),
     };

@@ -2,6 +2,7 @@
 //! ROS maps, the world, the lidar, the differential-drive robot, scenes, the
 //! reward of eq. 19, the [`NavEnv`] environment and an SVG renderer.
 
+pub mod animate;
 pub mod diff_drive;
 pub mod geometry;
 pub mod grid;
@@ -14,6 +15,7 @@ pub mod ros_map;
 pub mod scene;
 pub mod world;
 
+pub use animate::{AnimFrame, render_animated_svg};
 pub use diff_drive::{DiffDrive, DiffDriveConfig, RobotState};
 pub use geometry::{Shape, Vec2};
 pub use grid::{Cell, OccupancyGrid};

@@ -25,13 +25,15 @@ pub struct SvgOverlay<'a> {
 }
 
 /// Pixels per metre.
-const SCALE: f64 = 60.0;
-const MARGIN: f64 = 20.0;
+pub(crate) const SCALE: f64 = 60.0;
+pub(crate) const MARGIN: f64 = 20.0;
+/// Height of the title line (px).
+pub(crate) const TITLE_H: f64 = 24.0;
 
 /// Renders `world` (and `overlay`) as a standalone SVG document.
 pub fn render_svg(world: &World, overlay: &SvgOverlay) -> String {
     let (lo, hi) = world.extent();
-    let title_h = if overlay.title.is_some() { 24.0 } else { 0.0 };
+    let title_h = if overlay.title.is_some() { TITLE_H } else { 0.0 };
     let w = (hi.x - lo.x) * SCALE + 2.0 * MARGIN;
     let h = (hi.y - lo.y) * SCALE + 2.0 * MARGIN + title_h;
     let px = |p: Vec2| ((p.x - lo.x) * SCALE + MARGIN, (hi.y - p.y) * SCALE + MARGIN + title_h);

@@ -1,0 +1,1 @@
+"""roam for Python: the checkpoint policy (policy.py); the Gymnasium package fills this in."""

@@ -1,0 +1,142 @@
+"""A roam checkpoint's policy in numpy (docs/checkpoints.md).
+
+Reads a ``.safetensors`` checkpoint without the safetensors package (8-byte
+little-endian header length, JSON header, raw tensors), rebuilds the served
+network from the ``roam.checkpoint`` metadata (layer sizes and one activation
+per layer: relu, tanh, identity), and runs it the way roam does: min-pool the
+laser beams into sectors, forward, for Double DQN take the grid action of the
+largest Q-value, then scale the normalised action to the env's bounds.
+``orchestrator eval --dump-actions`` writes roam's own actions to compare with.
+"""
+
+import json
+import struct
+
+import numpy as np
+
+META_KEY = "roam.checkpoint"
+FORMAT_VERSION = 1
+_DTYPES = {"F32": np.float32, "F64": np.float64, "I64": np.int64, "I32": np.int32, "U8": np.uint8}
+_ACTIVATIONS = {
+    "relu": lambda x: np.maximum(x, np.float32(0.0)),
+    "tanh": np.tanh,
+    "identity": lambda x: x,
+}
+
+
+def read_safetensors(path):
+    """(tensors: name -> ndarray, metadata: dict of str) of a safetensors file."""
+    with open(path, "rb") as f:
+        data = f.read()
+    if len(data) < 8:
+        raise ValueError(f"{path}: too short for a safetensors file ({len(data)} bytes)")
+    (n,) = struct.unpack("<Q", data[:8])
+    if 8 + n > len(data):
+        raise ValueError(f"{path}: header of {n} bytes but the file has {len(data)}")
+    header = json.loads(data[8 : 8 + n].decode("utf-8"))
+    meta = header.pop("__metadata__", {}) or {}
+    body = memoryview(data)[8 + n :]
+    tensors = {}
+    for name, t in header.items():
+        if t["dtype"] not in _DTYPES:
+            raise ValueError(f"{path}: tensor {name}: dtype {t['dtype']} not supported")
+        start, end = t["data_offsets"]
+        arr = np.frombuffer(body[start:end], dtype=_DTYPES[t["dtype"]]).reshape(t["shape"])
+        tensors[name] = arr
+    return tensors, meta
+
+
+class Policy:
+    """The policy of one checkpoint: ``act(obs)`` maps raw env observations
+    (one row, or a batch ``[n, raw_obs_dim]``) to env actions."""
+
+    def __init__(self, meta, layers, path="<checkpoint>"):
+        self.meta = meta
+        self.path = path
+        self.layers = layers  # [(weight [out, in] f32, bias [out] f32, activation name)]
+        obs = meta["observation"]
+        self.obs_dim = obs["obs_dim"]
+        self.pool_bounds = obs.get("pool_bounds")
+        if obs.get("laser_bins") is not None and self.pool_bounds is None:
+            beams, bins = obs["laser_beams"], obs["laser_bins"]
+            self.pool_bounds = [j * beams // bins for j in range(bins + 1)]
+        self.raw_obs_dim = obs.get("raw_obs_dim") or self.obs_dim
+        action = meta["action"]
+        self.act_dim = action["act_dim"]
+        self.grid = None
+        if action["kind"] == "grid":
+            self.grid = grid_table(action["bins"], self.act_dim)
+        env = meta.get("env") or {}
+        self.action_low = np.asarray(env.get("action_low") or [-1.0] * self.act_dim, dtype=np.float32)
+        self.action_high = np.asarray(env.get("action_high") or [1.0] * self.act_dim, dtype=np.float32)
+
+    @classmethod
+    def load(cls, path):
+        tensors, header = read_safetensors(path)
+        if META_KEY not in header:
+            raise ValueError(
+                f"{path}: no {META_KEY} metadata (a format-0 checkpoint of roam before the schema); "
+                "resume its run once with this roam to write a format-1 checkpoint"
+            )
+        meta = json.loads(header[META_KEY])
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{path}: checkpoint format version {meta.get('format_version')}, this reader reads {FORMAT_VERSION}"
+            )
+        dims, acts = meta["network"]["layers"], meta["network"]["activations"]
+        if len(acts) != len(dims) - 1:
+            raise ValueError(f"{path}: {len(acts)} activations for layers {dims}")
+        prefix = "q" if meta["algorithm"] == "ddqn" else "actor"
+        layers = []
+        for i, act in enumerate(acts):
+            if act not in _ACTIVATIONS:
+                raise ValueError(f"{path}: layer {i}: unknown activation {act!r} (known: {sorted(_ACTIVATIONS)})")
+            w = tensors.get(f"{prefix}.{2 * i}.weight")
+            b = tensors.get(f"{prefix}.{2 * i}.bias")
+            if w is None or b is None or w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
+                raise ValueError(f"{path}: {prefix}.{2 * i}.weight/bias missing or not [{dims[i + 1]}, {dims[i]}]")
+            layers.append((w.astype(np.float32), b.astype(np.float32), act))
+        return cls(meta, layers, path)
+
+    def reduce(self, obs):
+        """Min-pools the laser part of raw observations ``[n, raw_obs_dim]``."""
+        if self.pool_bounds is None:
+            return obs
+        b = self.pool_bounds
+        pooled = [obs[:, b[j] : b[j + 1]].min(axis=1) for j in range(len(b) - 1)]
+        return np.concatenate([np.stack(pooled, axis=1), obs[:, b[-1] :]], axis=1)
+
+    def forward(self, x):
+        """The network's output (normalised action, or Q-values) for reduced inputs."""
+        h = np.asarray(x, dtype=np.float32)
+        for w, b, act in self.layers:
+            h = _ACTIVATIONS[act](h @ w.T + b).astype(np.float32)
+        return h
+
+    def act(self, obs):
+        """Env actions for raw observations (one row or a batch)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        obs = obs.reshape(-1, self.raw_obs_dim)
+        y = self.forward(self.reduce(obs))
+        a = self.grid[np.argmax(y, axis=1)] if self.grid is not None else y
+        a = np.clip(a, np.float32(-1.0), np.float32(1.0))
+        out = self.action_low + (a + np.float32(1.0)) * np.float32(0.5) * (self.action_high - self.action_low)
+        out = out.astype(np.float32)
+        return out[0] if single else out
+
+
+def grid_table(bins, act_dim):
+    """Row k: grid action k, normalised (``rl::action_grid::ActionGrid::action_of``)."""
+    table = np.zeros((bins**act_dim, act_dim), dtype=np.float32)
+    for k in range(bins**act_dim):
+        r = k
+        for d in range(act_dim):
+            table[k, d] = np.float32(-1.0) + np.float32(2.0) * np.float32(r % bins) / np.float32(bins - 1)
+            r //= bins
+    return table
+
+
+def load(path):
+    """The policy of the checkpoint at ``path``."""
+    return Policy.load(path)
