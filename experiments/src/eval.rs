@@ -54,7 +54,8 @@ impl Rate {
         let denom = 1.0 + Z * Z / n;
         let centre = (p + Z * Z / (2.0 * n)) / denom;
         let half = Z * (p * (1.0 - p) / n + Z * Z / (4.0 * n * n)).sqrt() / denom;
-        Rate { count, rate: p, ci_low: (centre - half).max(0.0), ci_high: (centre + half).min(1.0) }
+        // The interval contains p in exact arithmetic; clamp away the rounding at p = 0 or 1.
+        Rate { count, rate: p, ci_low: (centre - half).clamp(0.0, p), ci_high: (centre + half).clamp(p, 1.0) }
     }
 }
 
@@ -291,6 +292,8 @@ mod tests {
         let all = Rate::wilson(20, 20);
         assert_eq!(all.rate, 1.0);
         assert!(all.ci_high <= 1.0 && all.ci_low > 0.8 && all.ci_low < 0.9, "{all:?}");
+        let none = Rate::wilson(0, 12);
+        assert!(none.ci_low == 0.0 && none.ci_high > 0.2 && none.ci_high < 0.3, "{none:?}");
         assert_eq!(Rate::wilson(0, 0), Rate { count: 0, rate: 0.0, ci_low: 0.0, ci_high: 1.0 });
     }
 }
