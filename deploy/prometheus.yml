@@ -11,6 +11,9 @@ global:
 scrape_configs:
   - job_name: roam-local
     metrics_path: /metrics
+    # Keep the role/instance labels the aggregate endpoint puts on each child's
+    # gauges (roam_scrape_up{role="learner"}, which the alerts use).
+    honor_labels: true
     static_configs:
       - targets: ["127.0.0.1:9464"]
         labels:

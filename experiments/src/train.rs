@@ -8,6 +8,7 @@ use roam_config::{Config, EnvKind};
 use roam_rl::agent::Agent;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::trainer::{self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary};
+use roam_run::tensorboard::RunEvents;
 use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, EvalRow, LearnerRow, OpenMode, RunDir, RunDirError};
 use roam_sim::{Env, Pendulum};
 use std::path::Path;
@@ -19,6 +20,8 @@ struct RunObserver {
     episodes: CsvWriter<EpisodeRow>,
     learner: CsvWriter<LearnerRow>,
     eval: CsvWriter<EvalRow>,
+    /// The TensorBoard scalars of the episode and learner rows.
+    events: RunEvents,
     error: Option<RunDirError>,
     start: Instant,
     last_print: Instant,
@@ -34,6 +37,7 @@ impl RunObserver {
             episodes: dir.episodes_writer(OpenMode::Append)?,
             learner: dir.learner_writer(OpenMode::Append)?,
             eval: dir.eval_writer(OpenMode::Append)?,
+            events: dir.events_writer(OpenMode::Append)?,
             error: None,
             start: Instant::now(),
             last_print: Instant::now(),
@@ -51,7 +55,7 @@ impl RunObserver {
     }
 
     fn finish(mut self) -> Result<()> {
-        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush());
+        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
         self.keep(r);
         match self.error {
             Some(e) => Err(e).context("writing the run's CSV files"),
@@ -63,7 +67,7 @@ impl RunObserver {
 impl Observer for RunObserver {
     fn on_episode(&mut self, r: &EpisodeRecord) {
         self.success_rate_50 = r.success_rate_50;
-        let w = self.episodes.write(&EpisodeRow {
+        let row = EpisodeRow {
             env_step: r.env_step,
             actor: 0,
             episode: r.episode,
@@ -73,12 +77,13 @@ impl Observer for RunObserver {
             success_rate_50: r.success_rate_50,
             policy_version: r.updates,
             wall_time_s: self.start.elapsed().as_secs_f64(),
-        });
+        };
+        let w = self.episodes.write(&row).and_then(|()| self.events.episode(&row));
         self.keep(w);
     }
 
     fn on_learner(&mut self, r: &LearnerRecord) {
-        let w = self.learner.write(&LearnerRow {
+        let row = LearnerRow {
             env_step: r.env_step,
             updates: r.updates,
             critic_loss: r.critic_loss,
@@ -88,7 +93,9 @@ impl Observer for RunObserver {
             replay_size: r.replay_size,
             // The single-process trainer's policy changes with every update.
             policy_version: r.updates,
-        });
+        };
+        // The single-process trainer always acts with its newest policy: no lag.
+        let w = self.learner.write(&row).and_then(|()| self.events.learner(&row, 0.0));
         self.keep(w);
     }
 
@@ -111,7 +118,7 @@ impl Observer for RunObserver {
         }
         self.last_print = Instant::now();
         // Keep the CSV files current for whoever tails them during a long run.
-        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush());
+        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
         self.keep(r);
         let eval = self.last_eval.map_or("-".to_string(), |v| format!("{v:.1}"));
         let sr = if self.navigation {

@@ -17,6 +17,7 @@ use roam_proto::validate::RejectCounters;
 use roam_rl::agent::Agent;
 use roam_rl::rate_limiter::RateLimiter;
 use roam_rl::replay::{Batch, Replay, Transition};
+use roam_run::tensorboard::RunEvents;
 use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, LearnerCounters, LearnerRow, OpenMode, RunDirError};
 use roam_telemetry::{LearnerMetrics, SuccessWindow};
 
@@ -44,6 +45,8 @@ pub(crate) struct Learner<'p> {
     metrics: LearnerMetrics,
     episodes_csv: CsvWriter<EpisodeRow>,
     learner_csv: CsvWriter<LearnerRow>,
+    /// The TensorBoard scalars of the same rows.
+    events: RunEvents,
     window: SuccessWindow,
     interval: Interval,
     last_info: Option<Instant>,
@@ -87,6 +90,7 @@ impl<'p> Learner<'p> {
             metrics,
             episodes_csv: p.run_dir.episodes_writer(mode)?,
             learner_csv: p.run_dir.learner_writer(mode)?,
+            events: p.run_dir.events_writer(mode)?,
             window: SuccessWindow::new(50),
             last_info: None,
             replay_saver: ReplaySaver::new(&p.learner),
@@ -135,6 +139,10 @@ impl<'p> Learner<'p> {
             self.p.run_dir.truncate_to_checkpoint(self.agent.updates(), self.episodes)?;
         if learner_rows + episode_rows > 0 {
             tracing::info!(learner_rows, episode_rows, "dropped the CSV rows written after the checkpoint");
+        }
+        let events = self.p.run_dir.truncate_events_to_checkpoint(self.agent.updates(), self.env_steps)?;
+        if events > 0 {
+            tracing::info!(events, "dropped the TensorBoard events written after the checkpoint");
         }
         Ok(self.replay_saver.restore(&mut self.replay, version, &self.p.run_dir)?.is_some())
     }
@@ -229,7 +237,7 @@ impl<'p> Learner<'p> {
             self.episodes += 1;
             self.metrics.episodes.set(self.episodes as i64);
             self.window.record(outcome == "success", e.episode_return);
-            self.episodes_csv.write(&EpisodeRow {
+            let row = EpisodeRow {
                 env_step: self.env_steps,
                 actor: e.actor_id,
                 episode: self.episodes,
@@ -239,7 +247,9 @@ impl<'p> Learner<'p> {
                 success_rate_50: self.window.success_rate(),
                 policy_version: e.policy_version,
                 wall_time_s: self.started.elapsed().as_secs_f64(),
-            })?;
+            };
+            self.episodes_csv.write(&row)?;
+            self.events.episode(&row)?;
         }
         Ok(())
     }
@@ -284,6 +294,9 @@ impl<'p> Learner<'p> {
             ..self.interval.close(updates)
         };
         self.learner_csv.write(&row)?;
+        self.events.learner(&row, self.metrics.policy_lag.get() as f64)?;
+        // Events first: a row anyone sees on disk has its event there too.
+        self.events.flush()?;
         self.learner_csv.flush()?;
         self.episodes_csv.flush()?;
         if self.last_info.is_none_or(|t| t.elapsed() >= INFO_EVERY) {
@@ -319,6 +332,7 @@ impl<'p> Learner<'p> {
         // Every row up to the checkpoint on disk first: a resume keeps exactly those.
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;
+        self.events.flush()?;
         let path = self.p.run_dir.write_checkpoint(self.version, self.agent.as_ref(), &meta)?;
         self.p.run_dir.prune_checkpoints(self.p.learner.keep_checkpoints)?;
         self.last_checkpoint = Some(path.clone());
@@ -337,6 +351,7 @@ impl<'p> Learner<'p> {
         sync_rejections(&self.metrics, &self.rejected);
         self.episodes_csv.flush()?;
         self.learner_csv.flush()?;
+        self.events.flush()?;
         // A background replay save must never be cut off by an exit (its temp file
         // would stay): wait for it whether or not the final checkpoint could be written.
         if let Err(e) = self.checkpoint() {

@@ -49,4 +49,11 @@ impl RunDir {
         let episodes = truncate_rows::<EpisodeRow>(&self.episodes_csv_path(), |r| r.episode <= episodes)?;
         Ok((learner, episodes))
     }
+
+    /// Drops the TensorBoard events past the resumed checkpoint: learner events
+    /// after update `updates`, episode events after environment step `env_steps`
+    /// (`tensorboard::truncate_events`); returns how many.
+    pub fn truncate_events_to_checkpoint(&self, updates: u64, env_steps: u64) -> Result<usize, RunDirError> {
+        crate::tensorboard::truncate_events(&self.events_path(), updates, env_steps)
+    }
 }

@@ -19,6 +19,9 @@ pub enum RunDirError {
     HeaderMismatch { path: PathBuf, found: String, expected: String },
     #[error("{path}: {message}")]
     Csv { path: PathBuf, message: String },
+    /// A TensorBoard event file that is not one (a checksum or record is wrong).
+    #[error("{path}: TensorBoard event file: {message}")]
+    Events { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     BadLatest { path: PathBuf, message: String },
     /// A checkpoint, replay snapshot or config snapshot of a format this roam does

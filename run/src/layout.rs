@@ -6,6 +6,7 @@ use crate::csv_file::{CsvWriter, OpenMode};
 use crate::error::{RunDirError, io_err};
 use crate::name::{default_run_name, validate_name};
 use crate::rows::{EpisodeRow, EvalRow, LearnerRow};
+use crate::tensorboard::RunEvents;
 use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
@@ -120,6 +121,16 @@ impl RunDir {
     /// `learner.csv` with typed rows (the same columns for `train` and `up`).
     pub fn learner_writer(&self, mode: OpenMode) -> Result<CsvWriter<LearnerRow>, RunDirError> {
         CsvWriter::open(&self.learner_csv_path(), mode)
+    }
+
+    /// The TensorBoard event file (`tensorboard --logdir runs/`).
+    pub fn events_path(&self) -> PathBuf {
+        self.root.join(crate::tensorboard::EVENTS_FILE)
+    }
+
+    /// The TensorBoard scalars of the rows written to `episodes.csv` and `learner.csv`.
+    pub fn events_writer(&self, mode: OpenMode) -> Result<RunEvents, RunDirError> {
+        RunEvents::open(&self.events_path(), mode)
     }
 
     /// `eval.csv` with typed rows.

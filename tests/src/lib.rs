@@ -4,7 +4,8 @@
 //! scrapes, read-only bind mounts and small tmpfs mounts ([`ReadOnly`], [`Tmpfs`])
 //! for disk faults, checking from `/proc` that no process outlived a test, and the
 //! tests' Python ([`python`]: the `.venv` of `requirements-test.txt`, with protoc
-//! from grpcio-tools). The end-to-end tests that start whole `orchestrator up` runs
+//! from grpcio-tools, and TensorBoard's readers holding a run's event file to its
+//! CSVs: [`check_tensorboard_against_csvs`]). The end-to-end tests that start whole `orchestrator up` runs
 //! live in this package's `tests/`; the test-only stand-in roles are its binary
 //! `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
@@ -19,6 +20,7 @@ mod net;
 mod orchestrator;
 mod process;
 mod python;
+mod tensorboard;
 mod scratch;
 
 pub use mount::{ReadOnly, Tmpfs};
@@ -29,6 +31,7 @@ pub use net::{
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
 pub use python::{TEST_COMMAND, protoc_python, python, python_command, workspace_root};
+pub use tensorboard::{Scalars, check_tensorboard_against_csvs, tensorboard_scalars};
 pub use roam_telemetry::Samples;
 pub use scratch::{Scratch, scratch, tempdir};
 pub use tempfile::TempDir;

@@ -9,7 +9,8 @@
 //! - kill -9 of the learner after some checkpoints: the restarted learner rebuilds
 //!   exactly the replay of the checkpoint it resumes (as many transitions as the
 //!   checkpoint had ingested), and `learner.csv` / `episodes.csv` stay monotonic
-//!   with no duplicate rows.
+//!   with no duplicate rows, and so do the TensorBoard events (read back by
+//!   TensorBoard's own reader, the tests' Python).
 //!
 //! The runs are heavy for 2 cores, so the tests of this binary take turns (`HEAVY`).
 
@@ -220,4 +221,10 @@ fn a_learner_killed_with_sigkill_resumes_its_exact_replay_and_keeps_the_csvs_mon
     assert!(!rows.is_empty(), "episodes were recorded");
     assert_increasing("episodes.csv episode", &column(&h, &rows, "episode"), true);
     assert_increasing("episodes.csv env_step", &column(&h, &rows, "env_step"), false);
+    // The TensorBoard events were cut back with the CSVs (the killed learner had
+    // logged past its checkpoint) and read back by TensorBoard match them point for point.
+    let log = run.learner_log();
+    assert!(log.contains("dropped the TensorBoard events"), "no events cut on resume\n{log}");
+    let (episodes, learner_rows) = roam_tests::check_tensorboard_against_csvs(&run.run_dir);
+    assert!(episodes >= 6 && learner_rows >= 2, "{episodes} episodes, {learner_rows} learner rows");
 }
