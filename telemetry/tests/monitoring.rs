@@ -33,11 +33,15 @@ fn read(name: &str) -> String {
 /// `(family, sample names)` of every metric the roles register, as scraped.
 fn registered() -> Vec<(String, Vec<String>)> {
     let mut text = String::new();
+    // A labelled family shows in the exposition once it has a child, as it does in
+    // a role once something was rejected or restarted.
     let sets: [fn(&mut Registry); 4] = [
-        |r| drop(LearnerMetrics::register(r)),
-        |r| drop(InferenceMetrics::register(r)),
-        |r| drop(ActorMetrics::register(r)),
-        |r| drop(SupervisorMetrics::register(r)),
+        |r| LearnerMetrics::register(r).rejected.inc_by("dimension", 0),
+        |r| InferenceMetrics::register(r).rejected.inc_by("dimension", 0),
+        |r| {
+            ActorMetrics::register(r);
+        },
+        |r| SupervisorMetrics::register(r).record_restart("actor"),
     ];
     for register in sets {
         let mut registry = Registry::default();
@@ -158,7 +162,7 @@ fn the_checks_catch_a_wrong_name() {
 #[test]
 fn every_metric_the_dashboard_and_alerts_name_is_registered_and_every_family_has_a_panel() {
     let families = registered();
-    assert!(families.len() >= 15, "registered: {families:?}");
+    assert!(families.len() >= 16, "registered: {families:?}");
     let exprs = dashboard_exprs();
     let on_dashboard: BTreeSet<String> = exprs.iter().flat_map(|e| roam_names(e)).collect();
     let missing = unknown(&on_dashboard, &families);
