@@ -63,7 +63,8 @@ fn assert_points(tag: &str, points: &[(i64, f64, f64)], steps: &[String], values
         .filter(|(_, v)| !v.is_empty())
         .map(|(s, v)| (s.parse().unwrap(), f64::from(v.parse::<f64>().unwrap() as f32)))
         .collect();
-    let got: Vec<(i64, f64)> = points.iter().map(|p| (p.0, p.1)).collect();
+    // The event holds an f32; JSON carries it as a decimal, so compare as f32 again.
+    let got: Vec<(i64, f64)> = points.iter().map(|p| (p.0, f64::from(p.1 as f32))).collect();
     assert_eq!(got.len(), expected.len(), "{tag}: {} points, the CSV has {} rows", got.len(), expected.len());
     for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
         assert!(g.0 == e.0 && (g.1 - e.1).abs() <= tol, "{tag} point {i}: {g:?}, the CSV row says {e:?}");
