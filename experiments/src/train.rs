@@ -55,7 +55,8 @@ impl RunObserver {
     }
 
     fn finish(mut self) -> Result<()> {
-        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
+        let r =
+            self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
         self.keep(r);
         match self.error {
             Some(e) => Err(e).context("writing the run's CSV files"),
@@ -118,7 +119,8 @@ impl Observer for RunObserver {
         }
         self.last_print = Instant::now();
         // Keep the CSV files current for whoever tails them during a long run.
-        let r = self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
+        let r =
+            self.episodes.flush().and(self.learner.flush()).and(self.eval.flush()).and(self.events.flush());
         self.keep(r);
         let eval = self.last_eval.map_or("-".to_string(), |v| format!("{v:.1}"));
         let sr = if self.navigation {

@@ -90,7 +90,8 @@ fn foreign_selectors(exprs: &[String]) -> Vec<String> {
     let mut out = Vec::new();
     for e in exprs {
         for (i, _) in e.match_indices('{') {
-            let name: String = e[..i].chars().rev().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+            let name: String =
+                e[..i].chars().rev().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
             let name: String = name.chars().rev().collect();
             // `by (…)`, `without (…)` and functions use `(`; `{` follows a metric or nothing.
             if !name.is_empty() && !name.starts_with("roam_") && name != "up" {
@@ -115,10 +116,16 @@ fn dashboard_exprs() -> Vec<String> {
     assert!(panels.len() >= 10, "only {} panels", panels.len());
     let mut exprs = Vec::new();
     for p in panels {
-        let targets = p["targets"].as_array().unwrap_or_else(|| panic!("panel {} has no targets", p["title"]));
+        let targets =
+            p["targets"].as_array().unwrap_or_else(|| panic!("panel {} has no targets", p["title"]));
         for t in targets {
-            let e = t["expr"].as_str().unwrap_or_else(|| panic!("a target of panel {} has no expr", p["title"]));
-            assert!(!roam_names(e).is_empty() || e.contains("up{"), "panel {}: {e:?} uses no metric", p["title"]);
+            let e =
+                t["expr"].as_str().unwrap_or_else(|| panic!("a target of panel {} has no expr", p["title"]));
+            assert!(
+                !roam_names(e).is_empty() || e.contains("up{"),
+                "panel {}: {e:?} uses no metric",
+                p["title"]
+            );
             exprs.push(e.to_owned());
         }
     }
@@ -182,7 +189,10 @@ fn every_metric_the_dashboard_and_alerts_name_is_registered_and_every_family_has
         .filter(|(_, samples)| !samples.iter().any(|s| on_dashboard.contains(s)))
         .map(|(f, _)| f.as_str())
         .collect();
-    assert!(without_panel.is_empty(), "metrics roam exposes that no dashboard panel shows: {without_panel:?}");
+    assert!(
+        without_panel.is_empty(),
+        "metrics roam exposes that no dashboard panel shows: {without_panel:?}"
+    );
 }
 
 /// promtool, or `None` when `ROAM_SKIP_PROMTOOL=1` allows doing without it.

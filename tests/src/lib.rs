@@ -20,8 +20,8 @@ mod net;
 mod orchestrator;
 mod process;
 mod python;
-mod tensorboard;
 mod scratch;
+mod tensorboard;
 
 pub use mount::{ReadOnly, Tmpfs};
 pub use net::{
@@ -31,7 +31,7 @@ pub use net::{
 pub use orchestrator::{assert_fails_with, last_json, orchestrator, orchestrator_bin, orchestrator_command};
 pub use process::{Reaper, alive, children_of, signal, try_signal};
 pub use python::{TEST_COMMAND, protoc_python, python, python_command, workspace_root};
-pub use tensorboard::{Scalars, check_tensorboard_against_csvs, tensorboard_scalars};
 pub use roam_telemetry::Samples;
 pub use scratch::{Scratch, scratch, tempdir};
 pub use tempfile::TempDir;
+pub use tensorboard::{Scalars, check_tensorboard_against_csvs, tensorboard_scalars};

@@ -23,7 +23,13 @@ pub fn tensorboard_scalars(run_dir: &Path) -> (Scalars, BTreeMap<String, Vec<(i6
         .output()
         .unwrap_or_else(|e| panic!("starting {}: {e}", python().display()));
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{} {} failed ({}):\n{stderr}", script.display(), run_dir.display(), o.status);
+    assert!(
+        o.status.success(),
+        "{} {} failed ({}):\n{stderr}",
+        script.display(),
+        run_dir.display(),
+        o.status
+    );
     let json: serde_json::Value = serde_json::from_slice(&o.stdout)
         .unwrap_or_else(|e| panic!("read_events.py printed no JSON ({e}):\n{stderr}"));
     let num = |v: &serde_json::Value| v.as_f64().expect("a number");
@@ -82,7 +88,13 @@ pub fn check_tensorboard_against_csvs(run_dir: &Path) -> (usize, usize) {
     assert_points("episode/return", get("episode/return"), step, &ep["return"], 0.0);
     assert_points("episode/length", get("episode/length"), step, &ep["length"], 0.0);
     // success_rate_50 is written with 4 decimals.
-    assert_points("episode/success_rate_50", get("episode/success_rate_50"), step, &ep["success_rate_50"], 6e-5);
+    assert_points(
+        "episode/success_rate_50",
+        get("episode/success_rate_50"),
+        step,
+        &ep["success_rate_50"],
+        6e-5,
+    );
     let le = columns(&run_dir.join("learner.csv"));
     let step = &le["updates"];
     assert_points("learner/critic_loss", get("learner/critic_loss"), step, &le["critic_loss"], 0.0);
@@ -109,12 +121,19 @@ pub fn check_tensorboard_against_csvs(run_dir: &Path) -> (usize, usize) {
 /// `env_steps_per_s` at a learner step is Δenv steps / Δwall time since the learner
 /// point before it (absent at a process's first point).
 fn check_env_steps_per_s(env_steps: &[(i64, f64, f64)], rates: &[(i64, f64, f64)]) {
-    assert!(env_steps.len() < 2 || !rates.is_empty(), "no learner/env_steps_per_s among {} points", env_steps.len());
+    assert!(
+        env_steps.len() < 2 || !rates.is_empty(),
+        "no learner/env_steps_per_s among {} points",
+        env_steps.len()
+    );
     for r in rates {
         let i = env_steps.iter().position(|p| p.0 == r.0).expect("a rate at a learner step");
         assert!(i > 0, "a rate at the first learner point {r:?}");
         let (a, b) = (env_steps[i - 1], env_steps[i]);
         let expected = (b.1 - a.1) / (b.2 - a.2);
-        assert!((r.1 - expected).abs() <= 1e-3 * expected.abs().max(1.0), "env_steps_per_s {r:?}, expected {expected}");
+        assert!(
+            (r.1 - expected).abs() <= 1e-3 * expected.abs().max(1.0),
+            "env_steps_per_s {r:?}, expected {expected}"
+        );
     }
 }

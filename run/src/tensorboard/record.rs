@@ -49,7 +49,8 @@ pub(crate) fn scan(path: &Path) -> Result<Scan, RunDirError> {
             return Err(bad(at, "length checksum does not match (not an event file, or corrupted)".into()));
         }
         let len = u64::from_le_bytes(len_bytes);
-        let Some(end) = usize::try_from(len).ok().and_then(|l| (at + 12).checked_add(l)?.checked_add(4)) else {
+        let Some(end) = usize::try_from(len).ok().and_then(|l| (at + 12).checked_add(l)?.checked_add(4))
+        else {
             return Err(bad(at, format!("length {len} is impossible")));
         };
         if end > bytes.len() {
@@ -78,7 +79,12 @@ mod tests {
     use crate::tensorboard::Scalar;
 
     fn event(step: i64) -> Event {
-        Event { wall_time: 5.0, step, file_version: None, scalars: vec![Scalar { tag: "t".into(), value: 1.5 }] }
+        Event {
+            wall_time: 5.0,
+            step,
+            file_version: None,
+            scalars: vec![Scalar { tag: "t".into(), value: 1.5 }],
+        }
     }
 
     #[test]

@@ -43,7 +43,8 @@ mod tests {
         assert_eq!(truncate_events(&path, 10, 100).unwrap(), 0, "a missing file has nothing to drop");
         let mut w = EventWriter::open(&path, OpenMode::Replace).unwrap();
         // (kind, step): episodes stepped by env steps, learner rows by updates.
-        let written = [("episode/return", 60), ("learner/q_mean", 5), ("episode/return", 100), ("learner/q_mean", 10)];
+        let written =
+            [("episode/return", 60), ("learner/q_mean", 5), ("episode/return", 100), ("learner/q_mean", 10)];
         let after = [("episode/return", 130), ("learner/q_mean", 15), ("episode/return", 170)];
         for (tag, step) in written.iter().chain(&after) {
             w.scalars(*step, &[(tag, 1.0)]).unwrap();

@@ -33,7 +33,8 @@ impl EventWriter {
         }
         let mut w = Self { out: BufWriter::new(file), path: path.to_owned() };
         if complete == 0 {
-            let header = Event { wall_time: now(), step: 0, file_version: Some(FILE_VERSION.into()), scalars: vec![] };
+            let header =
+                Event { wall_time: now(), step: 0, file_version: Some(FILE_VERSION.into()), scalars: vec![] };
             w.write(&header)?;
         }
         Ok(w)
@@ -49,7 +50,12 @@ impl EventWriter {
     }
 
     /// Appends one event of `scalars` at `step` and `wall_time` (seconds since the epoch).
-    pub fn scalars_at(&mut self, wall_time: f64, step: u64, scalars: &[(&str, f64)]) -> Result<(), RunDirError> {
+    pub fn scalars_at(
+        &mut self,
+        wall_time: f64,
+        step: u64,
+        scalars: &[(&str, f64)],
+    ) -> Result<(), RunDirError> {
         let scalars =
             scalars.iter().map(|&(tag, v)| Scalar { tag: tag.to_owned(), value: v as f32 }).collect();
         let step = i64::try_from(step).unwrap_or(i64::MAX);
