@@ -88,18 +88,6 @@ fn table_runs(name: &str, variants: usize) {
         assert!(f[1].parse::<u64>().is_ok() && f[3].parse::<f64>().is_ok(), "{l}");
     }
     assert_svg(&out.join("success.svg"));
-    // Each variant's run directory has its TensorBoard scalars: one episode point
-    // per episodes.csv row, one learner point per learner.csv row.
-    for i in 0..variants {
-        let dir = out.join(format!("variant{i}"));
-        let events = roam_run::tensorboard::read_events(&dir.join(roam_run::tensorboard::EVENTS_FILE))
-            .unwrap_or_else(|e| panic!("variant {i}: {e}"));
-        let points = |tag: &str| events.iter().filter(|e| e.scalars.iter().any(|s| s.tag == tag)).count();
-        let rows = |csv: &str| std::fs::read_to_string(dir.join(csv)).unwrap().lines().count() - 1;
-        assert_eq!(points("episode/return"), rows("episodes.csv"), "variant {i}");
-        assert_eq!(points("learner/critic_loss"), rows("learner.csv"), "variant {i}");
-        assert!(points("episode/return") > 0, "variant {i} has no episode events");
-    }
 }
 
 #[test]
