@@ -4,7 +4,8 @@
 //! scrapes, read-only bind mounts and small tmpfs mounts ([`ReadOnly`], [`Tmpfs`])
 //! for disk faults, checking from `/proc` that no process outlived a test, and the
 //! tests' Python ([`python`]: the `.venv` of `requirements-test.txt`, with protoc
-//! from grpcio-tools). The end-to-end tests that start whole `orchestrator up` runs
+//! from grpcio-tools, and TensorBoard's readers holding a run's event file to its
+//! CSVs: [`check_tensorboard_against_csvs`]). The end-to-end tests that start whole `orchestrator up` runs
 //! live in this package's `tests/`; the test-only stand-in roles are its binary
 //! `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
@@ -20,6 +21,7 @@ mod orchestrator;
 mod process;
 mod python;
 mod scratch;
+mod tensorboard;
 
 pub use mount::{ReadOnly, Tmpfs};
 pub use net::{
@@ -32,3 +34,4 @@ pub use python::{TEST_COMMAND, protoc_python, python, python_command, workspace_
 pub use roam_telemetry::Samples;
 pub use scratch::{Scratch, scratch, tempdir};
 pub use tempfile::TempDir;
+pub use tensorboard::{Scalars, check_tensorboard_against_csvs, tensorboard_scalars};
