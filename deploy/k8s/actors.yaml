@@ -1,10 +1,13 @@
-# The actors: K simulators each, no server of their own. A StatefulSet, so that each
-# pod has a stable ordinal: it is the pod's actor id (`--id`, from the pod-index label,
-# Kubernetes >= 1.28), which the learner and the inference server check against
-# `[up] actors` of config.toml. To scale, change `replicas` here and `actors` there
-# together and `kubectl apply -k deploy/k8s` (the new config rolls the other pods).
-apiVersion: apps/v1
-kind: StatefulSet
+# The actors: K simulators each, no server of their own. An Indexed Job: each pod's
+# completion index is its actor id (`--id`, from the job-completion-index annotation),
+# which the learner and the inference server check against `[up] actors` of
+# config.toml. An actor exits 0 when the learner finished the run (its Push stream
+# ends with the learner's summary), so its index completes; when the learner vanishes
+# or is stopped before its budget it exits non-zero (`--learner-may-restart`) and is
+# restarted in place to reconnect. To scale, change `completions` and `parallelism`
+# here and `actors` there together.
+apiVersion: batch/v1
+kind: Job
 metadata:
   name: roam-actor
   namespace: roam
@@ -13,12 +16,11 @@ metadata:
     app.kubernetes.io/component: actor
     app.kubernetes.io/part-of: roam
 spec:
-  serviceName: roam-actor
-  podManagementPolicy: Parallel
-  replicas: 4
-  selector:
-    matchLabels:
-      app.kubernetes.io/name: roam-actor
+  completionMode: Indexed
+  completions: 4
+  parallelism: 4
+  # Every learner restart costs each actor one reconnect: generous.
+  backoffLimit: 100
   template:
     metadata:
       labels: *labels
@@ -27,27 +29,31 @@ spec:
         prometheus.io/port: "9464"
         prometheus.io/path: /metrics
     spec:
+      restartPolicy: OnFailure
       terminationGracePeriodSeconds: 10
+      automountServiceAccountToken: false
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        runAsGroup: 10001
+        seccompProfile: { type: RuntimeDefault }
       containers:
         - name: actor
-          image: roam:dev
+          image: roam
           args:
             - actor
-            - --config=/etc/roam/config.toml
+            - --config=/etc/roam/config/config.toml
             - --id=$(ROAM_ACTOR_ID)
-            # The learner pod restarts with --auto-resume: when it vanishes, fail (and
+            # The learner pod is restarted with --auto-resume: when it vanishes, fail (and
             # be restarted to reconnect) rather than stop as if the run were over.
             - --learner-may-restart
             - --metrics-addr=0.0.0.0:9464
           env:
             - name: ROAM_TOKEN_FILE
-              value: /var/run/roam/token
+              value: /etc/roam/token/token
             - name: ROAM_ACTOR_ID
               valueFrom:
-                fieldRef: { fieldPath: "metadata.labels['apps.kubernetes.io/pod-index']" }
+                fieldRef: { fieldPath: "metadata.annotations['batch.kubernetes.io/job-completion-index']" }
           ports:
             - { name: metrics, containerPort: 9464 }
           # Actors serve no gRPC: their health is the metrics server's /healthz,
@@ -60,22 +66,24 @@ spec:
             initialDelaySeconds: 10
             periodSeconds: 10
           resources:
-            requests: { cpu: 500m, memory: 128Mi }
+            requests: { cpu: 500m, memory: 128Mi, ephemeral-storage: 64Mi }
             limits: { memory: 512Mi }
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
+            runAsNonRoot: true
+            capabilities: { drop: ["ALL"] }
+            seccompProfile: { type: RuntimeDefault }
           volumeMounts:
-            - { name: config, mountPath: /etc/roam, readOnly: true }
-            - { name: token, mountPath: /var/run/roam, readOnly: true }
+            - { name: config, mountPath: /etc/roam/config, readOnly: true }
+            - { name: token, mountPath: /etc/roam/token, readOnly: true }
       volumes:
         - name: config
           configMap: { name: roam-config }
         - name: token
           secret: { secretName: roam-token }
 ---
-# The StatefulSet's governing Service (headless): stable DNS names per actor pod, and
-# their metrics port for scraping.
+# Headless: the actor pods' metrics port for scraping.
 apiVersion: v1
 kind: Service
 metadata:

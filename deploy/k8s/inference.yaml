@@ -1,7 +1,11 @@
 # The inference server: batches observations of all actors, runs the current policy,
-# pulls new weights from the learner.
-apiVersion: apps/v1
-kind: Deployment
+# pulls new weights from the learner. A Job, like the learner: when the learner
+# finishes its run it ends the weights stream cleanly, the server answers its actors
+# until they have stopped too (3 s without a request) and exits 0. A learner that
+# fails or is restarted ends the stream with UNAVAILABLE instead: the server keeps
+# serving and reconnects.
+apiVersion: batch/v1
+kind: Job
 metadata:
   name: roam-inference
   namespace: roam
@@ -10,10 +14,9 @@ metadata:
     app.kubernetes.io/component: inference
     app.kubernetes.io/part-of: roam
 spec:
-  replicas: 1
-  selector:
-    matchLabels:
-      app.kubernetes.io/name: roam-inference
+  completions: 1
+  parallelism: 1
+  backoffLimit: 20
   template:
     metadata:
       labels: *labels
@@ -22,41 +25,48 @@ spec:
         prometheus.io/port: "9464"
         prometheus.io/path: /metrics
     spec:
+      restartPolicy: OnFailure
       terminationGracePeriodSeconds: 15
+      automountServiceAccountToken: false
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
+        runAsGroup: 10001
+        seccompProfile: { type: RuntimeDefault }
       containers:
         - name: inference
-          image: roam:dev
+          image: roam
           args:
             - inference
-            - --config=/etc/roam/config.toml
+            - --config=/etc/roam/config/config.toml
             # Bind every interface; actors use the Service name of config.toml.
             - --set=transport.inference_addr=0.0.0.0:50052
             - --metrics-addr=0.0.0.0:9464
           env:
             - name: ROAM_TOKEN_FILE
-              value: /var/run/roam/token
+              value: /etc/roam/token/token
           ports:
             - { name: grpc, containerPort: 50052 }
             - { name: metrics, containerPort: 9464 }
           readinessProbe:
-            grpc: { port: 50052 }
+            httpGet: { path: /healthz, port: metrics }
             periodSeconds: 5
           livenessProbe:
-            grpc: { port: 50052 }
+            httpGet: { path: /healthz, port: metrics }
             initialDelaySeconds: 10
             periodSeconds: 10
           resources:
-            requests: { cpu: "1", memory: 256Mi }
+            requests: { cpu: "1", memory: 256Mi, ephemeral-storage: 64Mi }
             limits: { memory: 1Gi }
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
+            runAsNonRoot: true
+            capabilities: { drop: ["ALL"] }
+            seccompProfile: { type: RuntimeDefault }
           volumeMounts:
-            - { name: config, mountPath: /etc/roam, readOnly: true }
-            - { name: token, mountPath: /var/run/roam, readOnly: true }
+            - { name: config, mountPath: /etc/roam/config, readOnly: true }
+            - { name: token, mountPath: /etc/roam/token, readOnly: true }
       volumes:
         - name: config
           configMap: { name: roam-config }

@@ -1,4 +1,5 @@
 # kubectl apply -k deploy/k8s   (after creating the roam-token Secret, see ../README.md)
+# With TLS on every gRPC link: kubectl apply -k deploy/tls   (this base + ../tls/).
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: roam
@@ -7,6 +8,13 @@ resources:
   - learner.yaml
   - inference.yaml
   - actors.yaml
+  - networkpolicy.yaml
+  - pdb.yaml
+# Every container names the image `roam`; this entry says which one runs.
+images:
+  - name: roam
+    newName: roam
+    newTag: dev
 configMapGenerator:
   - name: roam-config
     files:

@@ -20,6 +20,10 @@ use crate::stats::InferenceStats;
 /// Actors not heard from for this long no longer hold a batch open.
 const ACTOR_TTL: Duration = Duration::from_secs(1);
 
+/// How long the server keeps answering after the learner finished the run: an actor
+/// learns of the end on its next push, and acts every step until then.
+pub const FINISHED_IDLE: Duration = Duration::from_secs(3);
+
 pub struct Batcher {
     cfg: InferenceConfig,
     obs_dim: usize,
@@ -160,7 +164,10 @@ impl Batcher {
         }
     }
 
-    /// Runs batches until `shutdown` is cancelled.
+    /// Runs batches until `shutdown` is cancelled, or until the learner has finished
+    /// its run ([`ActiveSlot::run_finished`]) and no request came for
+    /// [`FINISHED_IDLE`]: its actors, told by the learner, have stopped too, so the
+    /// server ends cleanly (a Kubernetes Job completes) instead of waiting for a signal.
     pub fn run(
         &mut self,
         ep: &mut dyn ObsEndpoint,
@@ -168,12 +175,25 @@ impl Batcher {
         stats: &InferenceStats,
         shutdown: &CancellationToken,
     ) -> Result<(), TransportError> {
+        let mut last_request = Instant::now();
+        let mut finished_seen = false;
         while !shutdown.is_cancelled() {
             match self.step(ep, slot, stats) {
-                Ok(_) => {}
+                Ok(0) => {}
+                Ok(_) => last_request = Instant::now(),
                 // The transport going away because we are stopping is a clean end.
                 Err(_) if shutdown.is_cancelled() => break,
                 Err(e) => return Err(e),
+            }
+            if slot.run_finished() {
+                if !finished_seen {
+                    // The idle time counts from when the end became known.
+                    (finished_seen, last_request) = (true, Instant::now());
+                }
+                if last_request.elapsed() >= FINISHED_IDLE {
+                    tracing::info!("the learner finished the run and no actor asked for {FINISHED_IDLE:?}: stopping");
+                    break;
+                }
             }
         }
         Ok(())

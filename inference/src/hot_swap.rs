@@ -6,7 +6,7 @@
 //! always computed by exactly one version, and no request waits for a load.
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -25,12 +25,20 @@ pub struct ActiveSlot {
     pub version: u64,
     loaded: Option<Receiver<Versioned>>,
     spent: Option<SyncSender<Box<dyn Policy>>>,
+    /// Set by the weights thread once the learner said its run finished.
+    run_finished: Arc<AtomicBool>,
 }
 
 impl ActiveSlot {
     /// A slot that never swaps (no weights source).
     pub fn fixed(policy: Box<dyn Policy>, version: u64) -> Self {
-        ActiveSlot { policy, version, loaded: None, spent: None }
+        ActiveSlot { policy, version, loaded: None, spent: None, run_finished: Arc::default() }
+    }
+
+    /// Whether the learner ended the run on purpose ([`TransportError::Finished`] on
+    /// the weights link): no new version will come, and the actors are stopping.
+    pub fn run_finished(&self) -> bool {
+        self.run_finished.load(Ordering::Relaxed)
     }
 
     /// Swaps in a newly loaded policy if one is ready; returns the new version if it swapped.
@@ -61,6 +69,7 @@ struct Loader {
     loaded: SyncSender<Versioned>,
     spent: Receiver<Box<dyn Policy>>,
     stats: Arc<InferenceStats>,
+    run_finished: Arc<AtomicBool>,
 }
 
 impl Loader {
@@ -85,9 +94,17 @@ impl Loader {
         match self.source.recv_timeout(wait) {
             Ok(Some(w)) => self.pending = Some(w),
             Ok(None) => {}
-            // The learner ended the run or is away: keep serving the current version
-            // (a restarted learner publishes again).
-            Err(e @ (TransportError::Finished { .. } | TransportError::Unavailable { .. })) => {
+            // The learner ended the run: keep serving the last version to the actors
+            // still finishing their step; the batching thread stops once they are gone.
+            Err(e @ TransportError::Finished { .. }) => {
+                if !self.run_finished.swap(true, Ordering::Relaxed) {
+                    tracing::info!("weights source: {e}");
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            // The learner is away: keep serving the current version (a restarted
+            // learner publishes again).
+            Err(e @ TransportError::Unavailable { .. }) => {
                 tracing::warn!("weights source: {e}");
                 std::thread::sleep(Duration::from_millis(50));
             }
@@ -127,8 +144,16 @@ pub fn start(
 ) -> std::io::Result<(ActiveSlot, JoinHandle<()>)> {
     let (loaded_tx, loaded_rx) = mpsc::sync_channel::<Versioned>(1);
     let (spent_tx, spent_rx) = mpsc::sync_channel::<Box<dyn Policy>>(1);
-    let mut loader =
-        Loader { spare: Some(spare), pending: None, source, loaded: loaded_tx, spent: spent_rx, stats };
+    let run_finished = Arc::new(AtomicBool::new(false));
+    let mut loader = Loader {
+        spare: Some(spare),
+        pending: None,
+        source,
+        loaded: loaded_tx,
+        spent: spent_rx,
+        stats,
+        run_finished: run_finished.clone(),
+    };
     let handle = std::thread::Builder::new().name("roam-weights".into()).spawn(move || {
         while !shutdown.is_cancelled() && loader.reclaim_spare() {
             loader.receive();
@@ -143,6 +168,7 @@ pub fn start(
             version: initial_version,
             loaded: Some(loaded_rx),
             spent: Some(spent_tx),
+            run_finished,
         },
         handle,
     ))

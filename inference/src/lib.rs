@@ -107,7 +107,8 @@ pub struct Policies {
     pub version: u64,
 }
 
-/// Serves until `shutdown` is cancelled (or the transport fails).
+/// Serves until `shutdown` is cancelled, the transport fails, or the learner has
+/// finished its run and the actors stopped asking ([`batcher::FINISHED_IDLE`]).
 pub fn run(
     config: &InferenceConfig,
     policies: Policies,

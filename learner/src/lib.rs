@@ -155,7 +155,8 @@ pub fn run(
     let report = learner.finish(result);
     if let Ok(mut source) = source {
         source.end_run(&match &report {
-            Ok(_) => RunEnd::Finished,
+            Ok(r) if r.finished => RunEnd::Finished,
+            Ok(_) => RunEnd::Stopped,
             Err(e) => RunEnd::Failed(e.to_string()),
         });
     }

@@ -2,8 +2,11 @@
 //! container's `args` parse with the real command line, the ConfigMap's
 //! `config.toml` loads with each role's overrides, the addresses the roles bind and
 //! the ones their clients dial meet on the Services' ports, every actor id the
-//! StatefulSet can give is one the learner accepts, and kustomization.yaml lists
-//! every manifest. (The manifests once passed flags the roles never had.)
+//! Indexed Job can give is one the learner accepts, kustomization.yaml lists every
+//! manifest, and the TLS overlay's (`deploy/tls/`) arguments parse too. (The
+//! manifests once passed flags the roles never had.) That the Jobs end with the run,
+//! as processes, and that the rendered objects are valid Kubernetes:
+//! `tests/tests/k8s_jobs.rs`.
 
 use clap::Parser;
 use roam_config::Config;
@@ -47,12 +50,12 @@ fn container_args(yaml: &str) -> Vec<Vec<String>> {
     lists
 }
 
-/// `replicas: N` of a manifest's first workload.
-fn replicas(yaml: &str) -> usize {
+/// `completions: N` of a manifest's first Job.
+fn completions(yaml: &str) -> usize {
     yaml.lines()
-        .find_map(|l| l.trim().strip_prefix("replicas:"))
+        .find_map(|l| l.trim().strip_prefix("completions:"))
         .map(|n| n.trim().parse().unwrap())
-        .expect("a replicas: line")
+        .expect("a completions: line")
 }
 
 /// The role's parsed command line, with `$(ROAM_ACTOR_ID)` set to `actor_id` and the
@@ -63,7 +66,7 @@ fn parse(args: &[String], actor_id: usize) -> Cli {
         .iter()
         .map(|a| {
             a.replace("$(ROAM_ACTOR_ID)", &actor_id.to_string())
-                .replace("/etc/roam/config.toml", config.to_str().unwrap())
+                .replace("/etc/roam/config/config.toml", config.to_str().unwrap())
         })
         .collect();
     Cli::try_parse_from(std::iter::once("orchestrator".to_owned()).chain(args.iter().cloned()))
@@ -115,10 +118,11 @@ fn the_manifests_run_the_binary_as_it_is() {
     assert!(client.transport.inference_addr.starts_with("roam-inference:"));
 
     let actors_yaml = read("actors.yaml");
-    assert!(actors_yaml.contains("kind: StatefulSet"), "actor ids come from stable pod ordinals");
+    assert!(actors_yaml.contains("kind: Job") && actors_yaml.contains("completionMode: Indexed"));
+    assert!(actors_yaml.contains("batch.kubernetes.io/job-completion-index"), "actor ids are completion indexes");
     let [actor_args] = container_args(&actors_yaml).try_into().expect("one actor container");
-    let n = replicas(&actors_yaml);
-    assert_eq!(n, client.up.actors, "roam-actor replicas = [up] actors of config.toml");
+    let n = completions(&actors_yaml);
+    assert_eq!(n, client.up.actors, "roam-actor completions = [up] actors of config.toml");
     for id in 0..n {
         let Command::Actor(a) = parse(&actor_args, id).command else { panic!("not actor") };
         assert_eq!(a.id as usize, id);
@@ -135,7 +139,55 @@ fn the_manifests_run_the_binary_as_it_is() {
     assert_eq!(client.auth.token_file_env, "ROAM_TOKEN_FILE");
 
     let kustomization = read("kustomization.yaml");
-    for f in ["namespace.yaml", "learner.yaml", "inference.yaml", "actors.yaml", "config.toml"] {
+    let files = ["namespace.yaml", "learner.yaml", "inference.yaml", "actors.yaml", "networkpolicy.yaml", "pdb.yaml"];
+    for f in files.iter().chain(&["config.toml"]) {
         assert!(kustomization.contains(&format!("- {f}")), "kustomization.yaml lists {f}");
+    }
+}
+
+/// The `--set=` values the TLS overlay appends to the Job named `job`'s container.
+fn tls_sets(kustomization: &str, job: &str) -> Vec<String> {
+    let block = kustomization
+        .split("- target:")
+        .find(|b| b.lines().next().is_some_and(|l| l.contains(&format!("name: {job} "))))
+        .unwrap_or_else(|| panic!("deploy/tls patches no Job {job}"));
+    block
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("value: --set="))
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The TLS overlay mounts the Secret where its keys point and its arguments parse
+/// with the real command line. Its `[tls]` keys load once the configuration knows
+/// the section; until then the loader refuses exactly them (why they live in the
+/// overlay and not in the base).
+#[test]
+fn the_tls_overlay_points_every_role_at_the_mounted_secret() {
+    let kustomization = std::fs::read_to_string(k8s().join("../tls/kustomization.yaml")).unwrap();
+    assert!(kustomization.contains("- ../k8s"), "the overlay builds on the base");
+    assert!(kustomization.contains("mountPath: /etc/roam/tls") && kustomization.contains("secretName: roam-tls"));
+    let knows_tls = Config::load(None, &["tls.enabled=false".to_owned()]).is_ok();
+    for (job, file) in [("roam-learner", "learner.yaml"), ("roam-inference", "inference.yaml"), ("roam-actor", "actors.yaml")] {
+        let sets = tls_sets(&kustomization, job);
+        for f in ["ca.pem", "cert.pem", "key.pem"] {
+            assert!(sets.iter().any(|s| s.ends_with(&format!("\"/etc/roam/tls/{f}\""))), "{job}: {f} in {sets:?}");
+        }
+        let [base] = container_args(&read(file)).try_into().unwrap();
+        let mut args = base.clone();
+        args.extend(sets.iter().map(|s| format!("--set={s}")));
+        let (config, set) = match parse(&args, 0).command {
+            Command::Learner(l) => (l.role.config, l.role.set),
+            Command::Inference(i) => (i.config, i.set),
+            Command::Actor(a) => (a.role.config, a.role.set),
+            _ => panic!("{job}: not a role"),
+        };
+        match Config::load(config.as_deref(), &set) {
+            Ok(_) => assert!(knows_tls, "{job}"),
+            Err(e) => {
+                assert!(!knows_tls, "{job}: the [tls] keys do not load: {e:#}");
+                assert!(format!("{e:#}").contains("tls"), "{job}: refused for another reason: {e:#}");
+            }
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! The three role subcommands as real processes over gRPC on 127.0.0.1: the learner
 //! ends the run by itself at `run.steps` (final checkpoint, exit 0), the actors stop
-//! when it goes away, the inference server stops on SIGTERM; then `--resume` continues
+//! when it goes away, the inference server stops by itself after them; then `--resume` continues
 //! the version and the counters from the checkpoint.
 
 use std::process::{Child, Stdio};

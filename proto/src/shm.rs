@@ -89,8 +89,10 @@ pub struct WeightsHeader {
 }
 
 /// Floats in a transitions payload of `count` rows.
+/// Saturating: a received header's fields are a peer's word, and a length that does
+/// not fit is one no payload has.
 pub fn transition_payload_len(count: usize, obs_dim: usize, act_dim: usize) -> usize {
-    count * (2 * obs_dim + act_dim + 3)
+    count.saturating_mul(obs_dim.saturating_mul(2).saturating_add(act_dim).saturating_add(3))
 }
 
 /// Writes a transition batch into a transitions payload (column blocks, see [`TransitionHeader`]).
@@ -117,15 +119,18 @@ pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionB
     let n = h.count as usize;
     let (od, ad) = (h.obs_dim as usize, h.act_dim as usize);
     let mut at = 0;
+    // Saturating, and an out-of-range column is empty: the header is the sender's
+    // word, and the caller compares the payload's length with what it implies.
     let mut take = |len: usize| {
-        let s = payload.get(at..at + len).unwrap_or(&[]).to_vec();
-        at += len;
+        let end = at.saturating_add(len);
+        let s = payload.get(at..end).unwrap_or(&[]).to_vec();
+        at = end;
         s
     };
-    let obs = take(n * od);
-    let actions = take(n * ad);
+    let obs = take(n.saturating_mul(od));
+    let actions = take(n.saturating_mul(ad));
     let rewards = take(n);
-    let next_obs = take(n * od);
+    let next_obs = take(n.saturating_mul(od));
     let terminated = take(n).iter().map(|&x| x != 0.0).collect();
     let truncated = take(n).iter().map(|&x| x != 0.0).collect();
     let k = (h.n_episodes as usize).min(MAX_EPISODES_PER_BATCH);

@@ -382,8 +382,10 @@ pub fn check_weights(
 pub fn weights_len(m: &pb::Weights, limits: &Limits) -> Result<usize, Rejection> {
     let mut n = 0usize;
     for t in &m.tensors {
-        let prod = t.shape.iter().map(|&d| d as usize).product::<usize>();
-        if !t.shape.is_empty() && prod != t.data.len() {
+        // Checked: a shape whose product overflows (a peer's lie) matches no data,
+        // where a wrapping product could have matched an empty tensor.
+        let prod = t.shape.iter().try_fold(1usize, |p, &d| p.checked_mul(d as usize));
+        if !t.shape.is_empty() && prod != Some(t.data.len()) {
             return Err(Rejection::new(
                 RejectReason::Dimension,
                 format!("tensor {} has shape {:?} but {} floats", t.name, t.shape, t.data.len()),

@@ -184,7 +184,8 @@ impl RunDir {
     /// with a non-finite value is an error naming it.
     pub fn load_replay(&self, m: &ReplayManifest, replay: &mut Replay) -> Result<usize, RunDirError> {
         let (o, a) = (m.obs_dim, m.act_dim);
-        for s in &m.segments {
+        // Only the segments holding rows of the window (`check_covers` checked those).
+        for s in m.segments.iter().filter(|s| s.to > m.start) {
             let path = self.replay_dir().join(&s.file);
             let ck = Checkpoint::load(&path)?;
             let n = (s.to - s.from) as usize;
@@ -277,9 +278,17 @@ fn remove(path: &std::path::Path) -> Result<usize, RunDirError> {
 }
 
 /// The segments must be in order, without gaps, and cover `start..end`.
+/// A bare file name: no separator, not `.` or `..` (a manifest names files of its own folder).
+fn is_plain_name(f: &str) -> bool {
+    !f.is_empty() && f != "." && f != ".." && !f.contains(['/', '\\', '\0'])
+}
+
 fn check_covers(m: &ReplayManifest) -> Result<(), String> {
     if m.start > m.end {
         return Err(format!("start {} is after end {}", m.start, m.end));
+    }
+    if let Some(s) = m.segments.iter().find(|s| !is_plain_name(&s.file)) {
+        return Err(format!("segment file {:?} is not a file name in checkpoints/replay/", s.file));
     }
     let mut at = m.start;
     for s in m.segments.iter().filter(|s| s.to > m.start) {

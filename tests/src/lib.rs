@@ -4,7 +4,8 @@
 //! scrapes, read-only bind mounts and small tmpfs mounts ([`ReadOnly`], [`Tmpfs`])
 //! for disk faults, checking from `/proc` that no process outlived a test, and the
 //! tests' Python ([`python`]: the `.venv` of `requirements-test.txt`, with protoc
-//! from grpcio-tools). The end-to-end tests that start whole `orchestrator up` runs
+//! from grpcio-tools), and every decoder of outside input fed raw bytes
+//! ([`decoders`]: the property tests' and fuzz targets' one entry point). The end-to-end tests that start whole `orchestrator up` runs
 //! live in this package's `tests/`; the test-only stand-in roles are its binary
 //! `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
@@ -14,6 +15,7 @@
 //! cycle this makes for the crates it depends on (telemetry, supervise): their
 //! integration tests link the one ordinary build of the crate.
 
+pub mod decoders;
 mod mount;
 mod net;
 mod orchestrator;

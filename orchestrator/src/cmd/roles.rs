@@ -197,6 +197,29 @@ fn resume_from(
     })
 }
 
+/// Whether the checkpoint to resume already holds the whole budget (`run.steps`
+/// transitions ingested): the run is over, and a learner started again on its run
+/// directory (a Kubernetes Job's pod rerun on the same volume) exits 0 at once,
+/// writing nothing, instead of publishing and checkpointing another version.
+fn run_finished(
+    run_dir: &roam_run::RunDir,
+    path: &std::path::Path,
+    agent: &mut dyn roam_rl::agent::Agent,
+    steps: u64,
+) -> Result<bool> {
+    let meta = run_dir.load_checkpoint(path, agent).with_context(|| format!("checkpoint {}", path.display()))?;
+    let Some(c) = meta.learner else { return Ok(false) };
+    if c.env_steps < steps {
+        return Ok(false);
+    }
+    tracing::info!(
+        "learner: the run already finished: checkpoint {} holds {} env steps of run.steps = {steps}; nothing to do",
+        path.display(),
+        c.env_steps
+    );
+    Ok(true)
+}
+
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
@@ -206,8 +229,13 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let _lock = run_dir.lock_or_join()?;
     // Before the networks and the replay are allocated.
     crate::resources::check(&cfg, d.obs, d.act, Some(run_dir.path()))?;
-    let agent = cfg.agent_spec(d.obs, d.act).build();
+    let mut agent = cfg.agent_spec(d.obs, d.act).build();
     let resume_from = resume_from(&args, &run_dir, &cfg)?;
+    if let Some(path) = &resume_from
+        && run_finished(&run_dir, path, agent.as_mut(), cfg.run.steps)?
+    {
+        return Ok(());
+    }
     let shutdown = CancellationToken::new();
     let mut registry = Registry::default();
     let metrics = roam_telemetry::LearnerMetrics::register(&mut registry);

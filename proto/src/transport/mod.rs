@@ -252,8 +252,14 @@ pub trait TransitionSink: Send {
 /// How the learner's run ended, as it tells its actors ([`TransitionSource::end_run`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum RunEnd {
-    /// On purpose: the budget reached, or told to stop. Actors see [`TransportError::Finished`].
+    /// The budget reached: the run is over. Actors see [`TransportError::Finished`]
+    /// (and exit 0), and so does the inference server on the weights link.
     Finished,
+    /// Told to stop (a signal) before the budget: the run is not over, a restarted
+    /// learner resumes it (a Kubernetes pod evicted, its Job's next pod). Actors see
+    /// [`TransportError::Unavailable`], as for a failure, so that under a supervisor
+    /// they fail and reconnect (`--learner-may-restart`) rather than finish.
+    Stopped,
     /// The learner failed (the reason): actors see [`TransportError::Unavailable`], so
     /// they exit non-zero and a supervisor restarts them with the learner.
     Failed(String),

@@ -2,13 +2,15 @@
 //! `Weights` (server streaming to the inference server), the server that carries
 //! both, and their clients.
 //!
-//! A learner that stops on purpose (its budget reached, SIGTERM) ends every Push call
-//! with its summary, so an actor can tell that ([`TransportError::Finished`]) from a
-//! learner that vanished ([`TransportError::Unavailable`]). When the learner stops,
-//! the Push handlers hold their calls until it says how its run ended
+//! A learner that finished its run (its budget reached) ends every Push call with its
+//! summary and every Weights stream cleanly, so an actor and the inference server can
+//! tell that ([`TransportError::Finished`]) from a learner that vanished
+//! ([`TransportError::Unavailable`]). When the learner stops, the Push handlers and
+//! Weights streams hold until it says how its run ended
 //! ([`TransitionSource::end_run`], after its final checkpoint): `Finished` answers
-//! with the summary, a failure (or a source dropped without saying) with
-//! `UNAVAILABLE` naming the reason, which the actor reads as a failed learner.
+//! with the summary (a clean end), a failure, a stop before the budget (SIGTERM) or a
+//! source dropped without saying with `UNAVAILABLE` naming the reason, which the
+//! other side reads as a learner that will be restarted.
 
 use std::net::SocketAddr;
 use std::pin::Pin;
@@ -58,25 +60,35 @@ impl LearnerSvc {
     /// The answer to a Push call the learner stopped reading: waits until the learner
     /// says how its run ended, then the summary (on purpose) or UNAVAILABLE (failed).
     async fn outcome(&self, summary: pb::PushSummary) -> Result<Response<pb::PushSummary>, Status> {
-        let mut ended = self.ended.clone();
-        let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
-        match end {
-            Some(RunEnd::Finished) => Ok(Response::new(summary)),
-            Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
-            None => Err(Status::unavailable("the learner stopped without ending the run")),
-        }
+        run_end(self.ended.clone()).await.map(|()| Response::new(summary))
+    }
+}
+
+/// Waits until the learner says how its run ended: `Ok` when it finished on purpose,
+/// else the `UNAVAILABLE` status that names the failure.
+async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Status> {
+    let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
+    match end {
+        Some(RunEnd::Finished) => Ok(()),
+        Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
+        Some(RunEnd::Stopped) => Err(Status::unavailable("the learner was stopped before the end of its run")),
+        None => Err(Status::unavailable("the learner stopped without ending the run")),
     }
 }
 
 type WeightsStream = Pin<Box<dyn Stream<Item = Result<pb::Weights, Status>> + Send>>;
 
 /// Sends every weights version newer than `have` down one `Weights` stream until the
-/// learner stops (which ends the stream: the inference side reads it as finished).
+/// learner stops, then ends the stream with how its run ended: a clean end when it
+/// finished on purpose (the inference side reads it as [`TransportError::Finished`]),
+/// `UNAVAILABLE` when it failed (the inference server keeps serving and reconnects
+/// to the restarted learner).
 async fn stream_weights(
     mut have: u64,
     mut rx: watch::Receiver<Option<Arc<pb::Weights>>>,
     tx: mpsc::Sender<Result<pb::Weights, Status>>,
     stop: CancellationToken,
+    ended: watch::Receiver<Option<RunEnd>>,
 ) {
     loop {
         let latest = rx.borrow_and_update().clone();
@@ -85,13 +97,16 @@ async fn stream_weights(
         {
             have = w.version;
             if tx.send(Ok((*w).clone())).await.is_err() {
-                break;
+                return; // nobody reads the stream any more
             }
         }
         tokio::select! {
             _ = stop.cancelled() => break,
             changed = rx.changed() => if changed.is_err() { break },
         }
+    }
+    if let Err(status) = run_end(ended).await {
+        let _ = tx.send(Err(status)).await;
     }
 }
 
@@ -130,7 +145,7 @@ impl pb::learner_server::Learner for LearnerSvc {
     async fn weights(&self, req: Request<pb::WeightsRequest>) -> Result<Response<WeightsStream>, Status> {
         let (tx, out) = mpsc::channel(2);
         let have = req.into_inner().have_version;
-        tokio::spawn(stream_weights(have, self.weights.clone(), tx, self.stop.clone()));
+        tokio::spawn(stream_weights(have, self.weights.clone(), tx, self.stop.clone(), self.ended.clone()));
         Ok(Response::new(Box::pin(ReceiverStream::new(out))))
     }
 }
@@ -346,7 +361,10 @@ impl TransitionSink for GrpcTransitionSink {
 /// The inference server's gRPC weights source: a `Weights` stream kept open (reconnecting
 /// with back-off) by a background task, validated on arrival.
 pub struct GrpcWeightsSource {
-    rx: std_mpsc::Receiver<pb::Weights>,
+    /// Weights as they arrive; an `Err` (the learner finished its run) is the last item.
+    rx: std_mpsc::Receiver<Result<pb::Weights, TransportError>>,
+    /// Set (peer, detail) once the learner said its run finished: every later call says so.
+    finished: Option<(String, String)>,
     gate: WeightsGate,
     stop: CancellationToken,
     _rt: Runtime,
@@ -358,33 +376,35 @@ impl Drop for GrpcWeightsSource {
     }
 }
 
-/// Follows one `Weights` stream until it ends (`Ok`: the learner stopped, or nobody
-/// reads any more) or fails; `have` tracks the newest version received.
+/// Follows one `Weights` stream until it ends (`Ok(true)`: the learner finished its
+/// run, which it says by ending the stream cleanly; `Ok(false)`: nobody reads any
+/// more) or fails (a learner that failed ends it with `UNAVAILABLE`); `have` tracks
+/// the newest version received.
 async fn follow_weights(
     peer: &str,
     addr: &str,
     auth: SendToken,
     have: &mut u64,
-    tx: &std_mpsc::Sender<pb::Weights>,
-) -> Result<(), TransportError> {
+    tx: &std_mpsc::Sender<Result<pb::Weights, TransportError>>,
+) -> Result<bool, TransportError> {
     let ch = connect_channel(peer, addr, Duration::from_secs(2), KEEPALIVE).await?;
     let mut client = LearnerClient::with_interceptor(ch, auth).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let request = pb::WeightsRequest { have_version: *have };
     let mut stream = client.weights(request).await.map_err(|s| from_status(peer, s))?.into_inner();
     while let Some(w) = stream.message().await.map_err(|s| from_status(peer, s))? {
         *have = (*have).max(w.version);
-        if tx.send(w).is_err() {
-            break;
+        if tx.send(Ok(w)).is_err() {
+            return Ok(false);
         }
     }
-    Ok(())
+    Ok(true)
 }
 
 /// Keeps a `Weights` stream open until `stop`, reconnecting with back-off.
 async fn keep_following(
     addr: String,
     auth: SendToken,
-    tx: std_mpsc::Sender<pb::Weights>,
+    tx: std_mpsc::Sender<Result<pb::Weights, TransportError>>,
     stop: CancellationToken,
 ) {
     let peer = super::peer("learner", &addr, "Weights");
@@ -404,7 +424,11 @@ async fn keep_following(
                     }
                 }
                 Err(e) => tracing::debug!("weights stream: {e}"),
-                Ok(()) => tracing::debug!("weights stream: {peer} ended it"),
+                Ok(true) => {
+                    let _ = tx.send(Err(TransportError::finished(&peer, "the learner finished its run")));
+                    break;
+                }
+                Ok(false) => break,
             },
         }
         tokio::select! {
@@ -428,14 +452,30 @@ impl GrpcWeightsSource {
         let (tx, rx) = std_mpsc::channel();
         let stop = shutdown.child_token();
         rt.spawn(keep_following(addr.to_string(), SendToken::new(token), tx, stop.clone()));
-        Ok(GrpcWeightsSource { rx, gate: WeightsGate::new(limits, counters), stop, _rt: rt })
+        Ok(GrpcWeightsSource { rx, finished: None, gate: WeightsGate::new(limits, counters), stop, _rt: rt })
+    }
+}
+
+/// The peer and detail of a `Finished` error, kept to repeat it.
+fn finished_parts(e: &TransportError) -> Option<(String, String)> {
+    match e {
+        TransportError::Finished { peer, detail } => Some((peer.clone(), detail.clone())),
+        _ => None,
     }
 }
 
 impl WeightsSource for GrpcWeightsSource {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<WeightsUpdate>, TransportError> {
+        if let Some((peer, detail)) = &self.finished {
+            std::thread::sleep(timeout);
+            return Err(TransportError::finished(peer.as_str(), detail.as_str()));
+        }
         let mut newest = match self.rx.recv_timeout(timeout) {
-            Ok(w) => w,
+            Ok(Ok(w)) => w,
+            Ok(Err(e)) => {
+                self.finished = finished_parts(&e);
+                return Err(e);
+            }
             Err(std_mpsc::RecvTimeoutError::Timeout) => return Ok(None),
             // The task stops only when this source is shut down: nothing more comes,
             // and that is no failure (a warning here was logged at every clean stop).
@@ -444,8 +484,12 @@ impl WeightsSource for GrpcWeightsSource {
                 return Err(TransportError::Local("the weights stream task stopped".into()));
             }
         };
-        while let Ok(w) = self.rx.try_recv() {
-            newest = w;
+        while let Ok(next) = self.rx.try_recv() {
+            match next {
+                Ok(w) => newest = w,
+                // Finished after this version: load it, say so on the next call.
+                Err(e) => self.finished = finished_parts(&e),
+            }
         }
         let flat = self.gate.admit_message(&newest)?;
         Ok(Some(WeightsUpdate { version: newest.version, flat }))

@@ -1,0 +1,6 @@
+//! Fuzz target: `roam_tests::decoders::ros_map_yaml` on libFuzzer's bytes (must never panic).
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    let _ = roam_tests::decoders::ros_map_yaml(data);
+});
