@@ -191,7 +191,9 @@ impl Batcher {
                     (finished_seen, last_request) = (true, Instant::now());
                 }
                 if last_request.elapsed() >= FINISHED_IDLE {
-                    tracing::info!("the learner finished the run and no actor asked for {FINISHED_IDLE:?}: stopping");
+                    tracing::info!(
+                        "the learner finished the run and no actor asked for {FINISHED_IDLE:?}: stopping"
+                    );
                     break;
                 }
             }

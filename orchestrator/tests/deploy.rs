@@ -119,7 +119,10 @@ fn the_manifests_run_the_binary_as_it_is() {
 
     let actors_yaml = read("actors.yaml");
     assert!(actors_yaml.contains("kind: Job") && actors_yaml.contains("completionMode: Indexed"));
-    assert!(actors_yaml.contains("batch.kubernetes.io/job-completion-index"), "actor ids are completion indexes");
+    assert!(
+        actors_yaml.contains("batch.kubernetes.io/job-completion-index"),
+        "actor ids are completion indexes"
+    );
     let [actor_args] = container_args(&actors_yaml).try_into().expect("one actor container");
     let n = completions(&actors_yaml);
     assert_eq!(n, client.up.actors, "roam-actor completions = [up] actors of config.toml");
@@ -139,7 +142,8 @@ fn the_manifests_run_the_binary_as_it_is() {
     assert_eq!(client.auth.token_file_env, "ROAM_TOKEN_FILE");
 
     let kustomization = read("kustomization.yaml");
-    let files = ["namespace.yaml", "learner.yaml", "inference.yaml", "actors.yaml", "networkpolicy.yaml", "pdb.yaml"];
+    let files =
+        ["namespace.yaml", "learner.yaml", "inference.yaml", "actors.yaml", "networkpolicy.yaml", "pdb.yaml"];
     for f in files.iter().chain(&["config.toml"]) {
         assert!(kustomization.contains(&format!("- {f}")), "kustomization.yaml lists {f}");
     }
@@ -151,11 +155,7 @@ fn tls_sets(kustomization: &str, job: &str) -> Vec<String> {
         .split("- target:")
         .find(|b| b.lines().next().is_some_and(|l| l.contains(&format!("name: {job} "))))
         .unwrap_or_else(|| panic!("deploy/tls patches no Job {job}"));
-    block
-        .lines()
-        .filter_map(|l| l.trim().strip_prefix("value: --set="))
-        .map(str::to_owned)
-        .collect()
+    block.lines().filter_map(|l| l.trim().strip_prefix("value: --set=")).map(str::to_owned).collect()
 }
 
 /// The TLS overlay mounts the Secret where its keys point and its arguments parse
@@ -166,12 +166,21 @@ fn tls_sets(kustomization: &str, job: &str) -> Vec<String> {
 fn the_tls_overlay_points_every_role_at_the_mounted_secret() {
     let kustomization = std::fs::read_to_string(k8s().join("../tls/kustomization.yaml")).unwrap();
     assert!(kustomization.contains("- ../k8s"), "the overlay builds on the base");
-    assert!(kustomization.contains("mountPath: /etc/roam/tls") && kustomization.contains("secretName: roam-tls"));
+    assert!(
+        kustomization.contains("mountPath: /etc/roam/tls") && kustomization.contains("secretName: roam-tls")
+    );
     let knows_tls = Config::load(None, &["tls.enabled=false".to_owned()]).is_ok();
-    for (job, file) in [("roam-learner", "learner.yaml"), ("roam-inference", "inference.yaml"), ("roam-actor", "actors.yaml")] {
+    for (job, file) in [
+        ("roam-learner", "learner.yaml"),
+        ("roam-inference", "inference.yaml"),
+        ("roam-actor", "actors.yaml"),
+    ] {
         let sets = tls_sets(&kustomization, job);
         for f in ["ca.pem", "cert.pem", "key.pem"] {
-            assert!(sets.iter().any(|s| s.ends_with(&format!("\"/etc/roam/tls/{f}\""))), "{job}: {f} in {sets:?}");
+            assert!(
+                sets.iter().any(|s| s.ends_with(&format!("\"/etc/roam/tls/{f}\""))),
+                "{job}: {f} in {sets:?}"
+            );
         }
         let [base] = container_args(&read(file)).try_into().unwrap();
         let mut args = base.clone();

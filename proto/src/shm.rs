@@ -118,7 +118,7 @@ pub fn write_transition_payload(m: &pb::TransitionBatch, out: &mut [f32]) {
 pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionBatch {
     let n = h.count as usize;
     let (od, ad) = (h.obs_dim as usize, h.act_dim as usize);
-    let mut at = 0;
+    let mut at = 0usize;
     // Saturating, and an out-of-range column is empty: the header is the sender's
     // word, and the caller compares the payload's length with what it implies.
     let mut take = |len: usize| {

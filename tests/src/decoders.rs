@@ -109,9 +109,11 @@ pub fn shm_transitions(bytes: &[u8]) -> bool {
             outcome: r.u32() as i32,
         };
     }
-    let payload: Vec<f32> = r.0.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let payload: Vec<f32> =
+        r.0.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     let m = roam_proto::shm::read_transition(&h, &payload);
-    let expect = roam_proto::shm::transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
+    let expect =
+        roam_proto::shm::transition_payload_len(m.count as usize, m.obs_dim as usize, m.act_dim as usize);
     if payload.len() != expect {
         return false;
     }

@@ -85,8 +85,7 @@ fn shm_frame(m: &pb::TransitionBatch) -> Vec<u8> {
             b.extend(x.to_le_bytes());
         }
     }
-    let mut payload =
-        vec![0f32; roam_proto::shm::transition_payload_len(m.count as usize, OBS_DIM, ACT_DIM)];
+    let mut payload = vec![0f32; roam_proto::shm::transition_payload_len(m.count as usize, OBS_DIM, ACT_DIM)];
     roam_proto::shm::write_transition_payload(m, &mut payload);
     b.extend(payload.iter().flat_map(|x| x.to_le_bytes()));
     b
@@ -186,8 +185,9 @@ proptest! {
         let t = roam_telemetry::Token::parse(&token, "test").unwrap();
         let header = t.bearer_header();
         prop_assert!(t.check_header(header.as_bytes()));
-        prop_assert!(t.check_header(format!("BEARER {token} ").as_bytes()), "the scheme is case-insensitive");
-        prop_assert!(!t.check_header(format!("Bearer {token}x").as_bytes()));
+        let (upper, longer) = (format!("BEARER {token} "), format!("Bearer {token}x"));
+        prop_assert!(t.check_header(upper.as_bytes()), "the scheme is case-insensitive");
+        prop_assert!(!t.check_header(longer.as_bytes()));
         prop_assert_eq!(t.check_header(&other), other.len() >= 7
             && other[..7].eq_ignore_ascii_case(b"bearer ") && other[7..].trim_ascii() == token.as_bytes());
     }
@@ -242,7 +242,9 @@ fn the_configuration_round_trips_through_its_toml() {
 fn the_fuzzers_crash_reproducers_no_longer_crash() {
     let root = roam_tests::workspace_root().join("fuzz/regressions");
     let mut replayed = 0;
-    for (name, decode) in DECODERS.iter().copied().chain([("token_header", decoders::token_header as fn(&[u8]) -> bool)]) {
+    for (name, decode) in
+        DECODERS.iter().copied().chain([("token_header", decoders::token_header as fn(&[u8]) -> bool)])
+    {
         let Ok(dir) = std::fs::read_dir(root.join(name)) else { continue };
         for f in dir.flatten() {
             let bytes = std::fs::read(f.path()).unwrap();

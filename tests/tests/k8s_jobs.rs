@@ -35,14 +35,18 @@ fn render(dir: &str, validate: bool) -> Vec<Value> {
     let out_dir = tempdir("k8s-render");
     let json = out_dir.path().join("rendered.json");
     let mut cmd = python_command();
-    cmd.arg(workspace_root().join("tests/python/k8s_render.py")).arg(workspace_root().join("deploy").join(dir));
+    cmd.arg(workspace_root().join("tests/python/k8s_render.py"))
+        .arg(workspace_root().join("deploy").join(dir));
     cmd.arg("--json").arg(&json);
     if validate {
         cmd.args(["--validate", KUBERNETES]);
     }
     let o = cmd.output().expect("the tests' Python starts");
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(o.status.success(), "deploy/{dir} does not render or is not valid Kubernetes {KUBERNETES}:\n{text}");
+    assert!(
+        o.status.success(),
+        "deploy/{dir} does not render or is not valid Kubernetes {KUBERNETES}:\n{text}"
+    );
     serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
 }
 
@@ -55,7 +59,10 @@ fn the_rendered_manifests_are_valid_kubernetes_objects() {
             assert!(kinds.contains(&want), "deploy/{dir} renders no {want}: {kinds:?}");
         }
         assert_eq!(kinds.iter().filter(|k| **k == "Job").count(), 3, "learner, inference, actors: {kinds:?}");
-        assert!(!kinds.contains(&"Deployment") && !kinds.contains(&"StatefulSet"), "a run is finite: {kinds:?}");
+        assert!(
+            !kinds.contains(&"Deployment") && !kinds.contains(&"StatefulSet"),
+            "a run is finite: {kinds:?}"
+        );
     }
 }
 
@@ -99,9 +106,15 @@ fn every_pod_is_restricted_and_only_roam_reaches_the_data_ports() {
         .iter()
         .find(|r| r["ports"].as_array().unwrap().iter().any(|p| p["port"] == 50051))
         .expect("a rule for the learner's port");
-    assert_eq!(data_rule["from"], serde_json::json!([{ "podSelector": { "matchLabels": { "app.kubernetes.io/part-of": "roam" } } }]));
+    assert_eq!(
+        data_rule["from"],
+        serde_json::json!([{ "podSelector": { "matchLabels": { "app.kubernetes.io/part-of": "roam" } } }])
+    );
     let learner = &object(&objs, "Job", "roam-learner")["spec"]["template"]["spec"]["containers"][0];
-    assert!(learner["startupProbe"]["failureThreshold"].as_u64().unwrap() >= 60, "minutes to restore a replay");
+    assert!(
+        learner["startupProbe"]["failureThreshold"].as_u64().unwrap() >= 60,
+        "minutes to restore a replay"
+    );
     assert!(learner["image"].as_str().unwrap().starts_with("roam:"), "the kustomization's images: entry");
 }
 
@@ -156,7 +169,9 @@ fn container(job: &Value, vols: &BTreeMap<String, PathBuf>) -> Container {
         let v = spec["volumes"].as_array().unwrap().iter().find(|v| v["name"] == name).unwrap();
         let key = ["configMap", "secret", "persistentVolumeClaim"]
             .iter()
-            .find_map(|k| v[k]["name"].as_str().or(v[k]["secretName"].as_str()).or(v[k]["claimName"].as_str()))
+            .find_map(|k| {
+                v[k]["name"].as_str().or(v[k]["secretName"].as_str()).or(v[k]["claimName"].as_str())
+            })
             .unwrap();
         key.to_owned()
     };
@@ -237,7 +252,10 @@ fn wait_exit(child: &mut Child, what: &str, log: &Path) -> std::process::ExitSta
         }
         if t.elapsed() > LIMIT {
             let _ = child.kill();
-            panic!("{what} did not exit within {LIMIT:?}:\n{}", std::fs::read_to_string(log).unwrap_or_default());
+            panic!(
+                "{what} did not exit within {LIMIT:?}:\n{}",
+                std::fs::read_to_string(log).unwrap_or_default()
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -285,15 +303,24 @@ fn the_jobs_end_with_the_run_and_a_finished_run_stays_finished() {
     reaper.0.push(i.id());
     let inference_at = logged_addr(&mut i, &log("inference"), "inference gRPC on ", LIMIT).unwrap();
     let dial = [dial_learner, format!("transport.inference_addr={inference_at}")];
-    let mut actors: Vec<Child> = (0..completions).map(|k| actor.spawn(k, &dial, &log(&format!("actor-{k}")))).collect();
+    let mut actors: Vec<Child> =
+        (0..completions).map(|k| actor.spawn(k, &dial, &log(&format!("actor-{k}")))).collect();
     reaper.0.extend(actors.iter().map(Child::id));
 
-    assert_ok(wait_exit(&mut l, "the learner", &log("learner")), "the learner at its budget", &log("learner"));
+    assert_ok(
+        wait_exit(&mut l, "the learner", &log("learner")),
+        "the learner at its budget",
+        &log("learner"),
+    );
     for (k, a) in actors.iter_mut().enumerate() {
         let lg = log(&format!("actor-{k}"));
         assert_ok(wait_exit(a, "an actor", &lg), &format!("actor index {k} once the learner finished"), &lg);
     }
-    assert_ok(wait_exit(&mut i, "inference", &log("inference")), "inference once the learner finished", &log("inference"));
+    assert_ok(
+        wait_exit(&mut i, "inference", &log("inference")),
+        "inference once the learner finished",
+        &log("inference"),
+    );
     let text = std::fs::read_to_string(log("inference")).unwrap();
     assert!(text.contains("the learner finished the run"), "inference stopped by itself:\n{text}");
 

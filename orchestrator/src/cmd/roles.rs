@@ -207,7 +207,8 @@ fn run_finished(
     agent: &mut dyn roam_rl::agent::Agent,
     steps: u64,
 ) -> Result<bool> {
-    let meta = run_dir.load_checkpoint(path, agent).with_context(|| format!("checkpoint {}", path.display()))?;
+    let meta =
+        run_dir.load_checkpoint(path, agent).with_context(|| format!("checkpoint {}", path.display()))?;
     let Some(c) = meta.learner else { return Ok(false) };
     if c.env_steps < steps {
         return Ok(false);

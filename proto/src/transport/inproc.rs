@@ -36,7 +36,9 @@ fn gone(peer: &'static str, what: &str, end: Option<&RunEnd>) -> TransportError 
     match end {
         Some(RunEnd::Finished) if peer == LEARNER => TransportError::finished(peer, detail),
         Some(RunEnd::Failed(why)) => TransportError::unavailable(peer, format!("{detail}: it failed: {why}")),
-        Some(RunEnd::Stopped) => TransportError::unavailable(peer, format!("{detail}: it was stopped before its budget")),
+        Some(RunEnd::Stopped) => {
+            TransportError::unavailable(peer, format!("{detail}: it was stopped before its budget"))
+        }
         _ if peer == LEARNER => TransportError::unavailable(peer, format!("{detail} without ending the run")),
         _ => TransportError::unavailable(peer, detail),
     }

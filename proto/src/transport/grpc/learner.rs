@@ -71,7 +71,9 @@ async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Statu
     match end {
         Some(RunEnd::Finished) => Ok(()),
         Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
-        Some(RunEnd::Stopped) => Err(Status::unavailable("the learner was stopped before the end of its run")),
+        Some(RunEnd::Stopped) => {
+            Err(Status::unavailable("the learner was stopped before the end of its run"))
+        }
         None => Err(Status::unavailable("the learner stopped without ending the run")),
     }
 }
