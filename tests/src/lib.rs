@@ -5,7 +5,9 @@
 //! for disk faults, checking from `/proc` that no process outlived a test, and the
 //! tests' Python ([`python`]: the `.venv` of `requirements-test.txt`, with protoc
 //! from grpcio-tools, and TensorBoard's readers holding a run's event file to its
-//! CSVs: [`check_tensorboard_against_csvs`]). The end-to-end tests that start whole `orchestrator up` runs
+//! CSVs: [`check_tensorboard_against_csvs`]), and every decoder of outside input fed
+//! raw bytes ([`decoders`]: the property tests' and fuzz targets' one entry point).
+//! The end-to-end tests that start whole `orchestrator up` runs
 //! live in this package's `tests/`; the test-only stand-in roles are its binary
 //! `roam-test-role`
 //! (`src/bin/roam-test-role/`), found by its own tests through
@@ -15,6 +17,7 @@
 //! cycle this makes for the crates it depends on (telemetry, supervise): their
 //! integration tests link the one ordinary build of the crate.
 
+pub mod decoders;
 mod mount;
 mod net;
 mod orchestrator;
