@@ -10,7 +10,7 @@
 //!
 //! Who owns what: `[algo]`, `[network]`, `[replay]` — `roam_rl::config`; `[env.nav]`,
 //! `[env.tracking]` — `roam_sim`; `[transport]` — `roam_proto`; `[inference]`,
-//! `[learner]`, `[actor]` — the role crates; `[run]`, `[env]`, `[metrics]`,
+//! `[tls]` — `roam_proto::transport::tls`; `[learner]`, `[actor]` — the role crates; `[run]`, `[env]`, `[metrics]`,
 //! `[auth]`, `[up]` — this crate. To add a section: a field here, the section with
 //! every key in `default.toml`, and a `Validate` impl in the owning crate.
 
@@ -54,6 +54,8 @@ pub struct Config {
     pub up: UpConfig,
     /// `[auth]`: where the run's shared bearer token comes from.
     pub auth: AuthConfig,
+    /// `[tls]`: TLS on every gRPC link and optionally the metrics server (roam-proto).
+    pub tls: roam_proto::transport::TlsConfig,
 }
 
 impl Config {
@@ -88,6 +90,7 @@ impl Config {
             metrics: l.section(&at("metrics"))?,
             up: l.section(&at("up"))?,
             auth: l.section(&at("auth"))?,
+            tls: l.section(&at("tls"))?,
         })
     }
 
@@ -114,6 +117,7 @@ impl Config {
         self.metrics.validate(&at("metrics"))?;
         self.up.validate(&at("up"))?;
         self.auth.validate(&at("auth"))?;
+        self.tls.validate(&at("tls"))?;
         let allowed =
             format!("<= run.steps = {} (the run would end before its first update)", self.run.steps);
         roam_config_core::check::ensure(

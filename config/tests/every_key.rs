@@ -24,8 +24,12 @@ const EXPLICIT: [(&str, &str); 5] = [
 
 /// Keys under a prefix that only matter with another key set (in both the
 /// default and the changed configuration): the agent is built for `algo.kind` only.
-const CONTEXT: [(&str, &str); 2] =
-    [("algo.ddpg.", "algo.kind=\"ddpg\""), ("algo.ddqn.", "algo.kind=\"ddqn\"")];
+/// `[tls]`: with `tls.generate` on, no file has to exist and each key may change alone.
+const CONTEXT: [(&str, &str); 3] = [
+    ("algo.ddpg.", "algo.kind=\"ddpg\""),
+    ("algo.ddqn.", "algo.kind=\"ddqn\""),
+    ("tls.", "tls.generate=true"),
+];
 
 /// What the roles and commands receive, by name.
 fn received(cfg: &Config) -> Vec<(&'static str, String)> {
@@ -42,6 +46,7 @@ fn received(cfg: &Config) -> Vec<(&'static str, String)> {
         ("actor: [actor]", format!("{:?}", cfg.actor)),
         ("roles / up: [metrics]", format!("{:?}", cfg.metrics)),
         ("roles / up: [auth]", format!("{:?}", cfg.auth)),
+        ("roles / up: [tls]", format!("{:?}", cfg.tls)),
         ("up: [up]", format!("{:?}", cfg.up)),
         ("train / up: the run directory name", cfg.run.name.clone()),
         ("train: the final checkpoint", cfg.run.checkpoint.to_string()),

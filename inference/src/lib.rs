@@ -71,12 +71,12 @@ impl InferenceTransport {
         };
         let (obs, addr): (Box<dyn ObsEndpoint>, _) = match cfg.kind_for(Link::Act) {
             TransportKind::Grpc => {
-                let (ep, addr) = grpc::serve_inference(
+                let (ep, addr) = grpc::serve_inference_secured(
                     &cfg.inference_addr,
                     limits.clone(),
                     counters.clone(),
                     shutdown.clone(),
-                    cfg.token.clone(),
+                    &cfg.access(),
                 )?;
                 (Box::new(ep), Some(addr))
             }
@@ -86,12 +86,12 @@ impl InferenceTransport {
             TransportKind::Inproc => return Err(inproc("act")),
         };
         let weights: Box<dyn WeightsSource> = match cfg.kind_for(Link::Weights) {
-            TransportKind::Grpc => Box::new(GrpcWeightsSource::connect(
+            TransportKind::Grpc => Box::new(GrpcWeightsSource::connect_secured(
                 &cfg.learner_addr,
                 limits.clone(),
                 counters,
                 shutdown.clone(),
-                cfg.token.as_ref(),
+                &cfg.access(),
             )?),
             TransportKind::Shm => Box::new(cfg.shm_links(limits).weights_source(counters)?),
             TransportKind::Inproc => return Err(inproc("weights")),

@@ -172,6 +172,10 @@ pub struct RoleArgs {
     /// Serve /metrics, /healthz, /status here (overrides [metrics]).
     #[arg(long, value_name = "ADDR")]
     pub metrics_addr: Option<String>,
+    /// Allow a data port on a non-loopback address without TLS and a token
+    /// (sets tls.allow_insecure_remote).
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 #[derive(Debug, Args)]
@@ -261,4 +265,8 @@ pub struct UpArgs {
     /// is used unless --config is given).
     #[arg(long)]
     pub resume: bool,
+    /// Allow a data port on a non-loopback address without TLS and a token
+    /// (sets tls.allow_insecure_remote for every child).
+    #[arg(long)]
+    pub insecure: bool,
 }

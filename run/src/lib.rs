@@ -13,6 +13,7 @@
 //!   checkpoints/replay.safetensors      the whole-replay snapshot of older runs (still read)
 //!   logs/<role>.log       each role's log (up redirects its children here)
 //!   plots/                figures drawn from the CSVs
+//!   tls/                  the run CA and certificates of `tls.generate` (0700, files 0600)
 //! ```
 //!
 //! Only this crate writes into a run directory. Files that must never be seen
@@ -36,6 +37,7 @@ mod replay;
 mod replay_store;
 mod rows;
 mod summary;
+mod tls_dir;
 
 pub use atomic::{BEFORE_RENAME, FAILPOINT_ENV, atomic_write, is_temp_file};
 pub use config_snapshot::{CONFIG_FORMAT_VERSION, config_format_version};

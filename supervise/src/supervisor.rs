@@ -329,9 +329,9 @@ fn validate(specs: &[ChildSpec]) -> Result<(), SupervisorError> {
             return Err(bad("the program is empty"));
         }
         if let HealthCheck::Http { url, .. } = &s.health
-            && !url.starts_with("http://")
+            && !(url.starts_with("http://") || url.starts_with("https://"))
         {
-            return Err(bad("the health URL must start with http://"));
+            return Err(bad("the health URL must start with http:// or https://"));
         }
     }
     Ok(())

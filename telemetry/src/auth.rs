@@ -8,7 +8,8 @@
 //! Wrap only roam's own services (`InferenceServer::with_interceptor(svc, auth)`);
 //! leave `grpc.health.v1.Health` unwrapped so kubelet `grpc` probes keep working.
 //! The token is a shared secret, not TLS: it keeps stray clients out of a cluster
-//! network, it does not encrypt traffic.
+//! network, it does not encrypt traffic ([`crate::tls`] does). A token file open to
+//! others is refused ([`AuthError::OpenPermissions`]).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -34,6 +35,30 @@ pub enum AuthError {
     Invalid { origin: String },
     #[error("reading the token file {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error(
+        "the token file {path} has mode {mode:04o}: others may read or change it (or its group change it); \
+         restrict it, e.g. chmod 600 {path} (a Kubernetes Secret: defaultMode 0400 or 0440)",
+        path = path.display()
+    )]
+    OpenPermissions { path: PathBuf, mode: u32 },
+}
+
+/// Refuses a token file that others can read or write, or its group write; warns when
+/// its group can read it (a Kubernetes Secret mounted with `fsGroup` is 0440).
+fn check_mode(path: &Path) -> Result<(), AuthError> {
+    use std::os::unix::fs::PermissionsExt;
+    let meta = std::fs::metadata(path).map_err(|source| AuthError::Io { path: path.to_owned(), source })?;
+    let mode = meta.permissions().mode() & 0o7777;
+    if mode & 0o027 != 0 {
+        return Err(AuthError::OpenPermissions { path: path.to_owned(), mode });
+    }
+    if mode & 0o040 != 0 {
+        tracing::warn!(
+            "the token file {} has mode {mode:04o}: its group can read it (chmod 600 to keep it to its owner)",
+            path.display()
+        );
+    }
+    Ok(())
 }
 
 /// A shared secret. `Debug` never prints it.
@@ -59,7 +84,9 @@ impl Token {
         Ok(Self(text.into()))
     }
 
+    /// The token in `path`, which must not be open to others ([`AuthError::OpenPermissions`]).
     pub fn from_file(path: &Path) -> Result<Self, AuthError> {
+        check_mode(path)?;
         let text = std::fs::read_to_string(path)
             .map_err(|source| AuthError::Io { path: path.to_owned(), source })?;
         Self::parse(&text, &path.display().to_string())
@@ -112,13 +139,13 @@ impl Token {
 }
 
 /// Byte equality whose running time depends only on the lengths, not on where the
-/// inputs differ (so a remote caller cannot find the token byte by byte by timing).
+/// inputs differ (so a remote caller cannot find the token byte by byte by timing):
+/// `subtle`'s `ConstantTimeEq`, whose result the optimiser cannot branch on early.
 pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    if a.len() != b.len() {
-        return false;
-    }
-    let diff = a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y));
-    std::hint::black_box(diff) == 0
+    use subtle::ConstantTimeEq;
+    // `ct_eq` of slices of different lengths is false at once; the length of a
+    // token is not the secret.
+    bool::from(a.ct_eq(b))
 }
 
 /// Server-side tonic interceptor: rejects calls without the right bearer token with
@@ -203,6 +230,7 @@ mod tests {
         let dir = tmp.path();
         let file = dir.join("token");
         std::fs::write(&file, "from-file\n").unwrap();
+        std::fs::set_permissions(&file, std::os::unix::fs::PermissionsExt::from_mode(0o600)).unwrap();
         let file_s = file.display().to_string();
         let t = Token::from_lookup(|k| (k == TOKEN_FILE_ENV).then(|| file_s.clone())).unwrap().unwrap();
         assert!(t.check_header(b"Bearer from-file"));
@@ -218,6 +246,24 @@ mod tests {
         let m = missing.display().to_string();
         let e = Token::from_lookup(|k| (k == TOKEN_FILE_ENV).then(|| m.clone())).unwrap_err();
         assert!(e.to_string().contains("missing"), "{e}");
+    }
+
+    #[test]
+    fn token_files_open_to_others_are_refused_naming_file_and_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = roam_tests::tempdir("auth-mode");
+        let file = tmp.path().join("token");
+        std::fs::write(&file, "s3cr3t\n").unwrap();
+        for mode in [0o604, 0o644, 0o620, 0o666, 0o602] {
+            std::fs::set_permissions(&file, std::fs::Permissions::from_mode(mode)).unwrap();
+            let e = Token::from_file(&file).unwrap_err().to_string();
+            assert!(e.contains(&file.display().to_string()), "{e}");
+            assert!(e.contains(&format!("{mode:04o}")) && e.contains("chmod 600"), "{e}");
+        }
+        for mode in [0o600, 0o400, 0o440, 0o640] {
+            std::fs::set_permissions(&file, std::fs::Permissions::from_mode(mode)).unwrap();
+            assert!(Token::from_file(&file).unwrap().check_header(b"Bearer s3cr3t"), "{mode:o}");
+        }
     }
 
     #[test]

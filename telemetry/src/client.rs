@@ -2,6 +2,7 @@
 //! processes: `/healthz` polls of the supervisor and `/metrics` scrapes of the
 //! orchestrator and the integration tests. One connection per request, a timeout
 //! over the whole exchange, and a cap on the body size (a child is untrusted input).
+//! `https://` URLs go over TLS with the process's context ([`crate::tls::set_http_client`]).
 
 use std::time::Duration;
 
@@ -18,7 +19,7 @@ pub const MAX_BODY_BYTES: usize = 16 << 20;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
-    #[error("{url}: not an http://host:port/path URL")]
+    #[error("{url}: not an http(s)://host:port/path URL")]
     BadUrl { url: String },
     #[error("{url}: no answer within {timeout:?}")]
     Timeout { url: String, timeout: Duration },
@@ -53,20 +54,18 @@ async fn get_inner(url: &str, token: Option<&Token>) -> Result<HttpResponse, Cli
     let bad_url = || ClientError::BadUrl { url: url.to_owned() };
     let http = |message: String| ClientError::Http { url: url.to_owned(), message };
     let uri: Uri = url.parse().map_err(|_| bad_url())?;
-    if uri.scheme_str() != Some("http") {
-        return Err(bad_url());
-    }
+    let tls = match uri.scheme_str() {
+        Some("http") => None,
+        // `https://`: the process's TLS context (the run's CA), set once by its owner.
+        Some("https") => Some(crate::tls::http_client().ok_or_else(|| {
+            http("https:// URL, but this process has no TLS context (tls.metrics_tls)".into())
+        })?),
+        _ => return Err(bad_url()),
+    };
     let host = uri.host().ok_or_else(bad_url)?.trim_start_matches('[').trim_end_matches(']');
-    let port = uri.port_u16().unwrap_or(80);
+    let port = uri.port_u16().unwrap_or(if tls.is_some() { 443 } else { 80 });
     let stream =
         tokio::net::TcpStream::connect((host, port)).await.map_err(|e| http(format!("connect: {e}")))?;
-    let (mut sender, connection) = hyper::client::conn::http1::handshake(TokioIo::new(stream))
-        .await
-        .map_err(|e| http(format!("handshake: {e}")))?;
-    // The connection task ends when the response is read and `sender` dropped.
-    tokio::spawn(async move {
-        let _ = connection.await;
-    });
     let path = uri.path_and_query().map(|p| p.as_str()).unwrap_or("/");
     let authority = uri.authority().map(|a| a.as_str()).unwrap_or(host);
     let mut request = hyper::Request::get(path).header(hyper::header::HOST, authority);
@@ -74,7 +73,15 @@ async fn get_inner(url: &str, token: Option<&Token>) -> Result<HttpResponse, Cli
         request = request.header(hyper::header::AUTHORIZATION, t.bearer_header());
     }
     let request = request.body(Empty::<Bytes>::new()).map_err(|e| http(format!("request: {e}")))?;
-    let response = sender.send_request(request).await.map_err(|e| http(format!("request: {e}")))?;
+    let response = match tls {
+        None => exchange(TokioIo::new(stream), request).await,
+        Some(ctx) => {
+            let connector = ctx.connector(crate::tls::ALPN_HTTP1);
+            let s = ctx.connect(&connector, url, host, stream).await.map_err(|e| http(e.to_string()))?;
+            exchange(TokioIo::new(s), request).await
+        }
+    }
+    .map_err(http)?;
     let status = response.status().as_u16();
     let body = Limited::new(response.into_body(), MAX_BODY_BYTES)
         .collect()
@@ -83,6 +90,23 @@ async fn get_inner(url: &str, token: Option<&Token>) -> Result<HttpResponse, Cli
         .to_bytes();
     let body = String::from_utf8(body.to_vec()).map_err(|_| http("body is not UTF-8".into()))?;
     Ok(HttpResponse { status, body })
+}
+
+/// One HTTP/1 request on `io`.
+async fn exchange<T>(
+    io: TokioIo<T>,
+    request: hyper::Request<Empty<Bytes>>,
+) -> Result<hyper::Response<hyper::body::Incoming>, String>
+where
+    T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
+    let (mut sender, connection) =
+        hyper::client::conn::http1::handshake(io).await.map_err(|e| format!("handshake: {e}"))?;
+    // The connection task ends when the response is read and `sender` dropped.
+    tokio::spawn(async move {
+        let _ = connection.await;
+    });
+    sender.send_request(request).await.map_err(|e| format!("request: {e}"))
 }
 
 /// Scrapes and parses a `/metrics` URL; a non-200 answer or a malformed exposition

@@ -10,7 +10,10 @@
 //! - [`exposition`] and [`aggregate`]: parse children's expositions and merge them
 //!   into the orchestrator's aggregate view; [`continuity`] keeps its counters
 //!   monotonic over missed scrapes and restarted children;
-//! - [`auth`]: the shared bearer token for gRPC (tonic interceptors) and `/metrics`.
+//! - [`auth`]: the shared bearer token for gRPC (tonic interceptors) and `/metrics`;
+//! - [`tls`]: rustls server and client configurations from the `[tls]` files, the
+//!   handshake failure reasons and their counter; [`tls_accept`]: handshakes on a
+//!   listening socket (gRPC servers, the metrics server).
 //!
 //! Async code here runs on tokio; nothing in it is on a training hot path.
 
@@ -23,6 +26,8 @@ pub mod health;
 pub mod metrics;
 pub mod server;
 pub mod success_rate;
+pub mod tls;
+pub mod tls_accept;
 
 pub use aggregate::{AggregateView, Source, Target, aggregate};
 pub use auth::{ClientAuth, ServerAuth, Token};
@@ -36,4 +41,5 @@ pub use metrics::{
 pub use prometheus_client::registry::Registry;
 pub use server::{Endpoints, MetricsServer, ServerConfig, ServerError};
 pub use success_rate::SuccessWindow;
+pub use tls::{FailureReason, TlsContext, TlsError, TlsFailures, TlsFiles};
 pub use tokio_util::sync::CancellationToken;

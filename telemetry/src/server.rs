@@ -28,6 +28,8 @@ use tokio_util::sync::CancellationToken;
 use crate::auth::Token;
 use crate::health::{HealthChecks, Heartbeat};
 use crate::metrics::{CONTENT_TYPE, encode_registry};
+use crate::tls::{ALPN_HTTP1, TlsContext};
+use crate::tls_accept::TlsListener;
 
 /// Where a metrics server listens unless configured otherwise (the port of the
 /// OpenTelemetry Prometheus exporter convention; loopback only).
@@ -42,17 +44,19 @@ pub struct ServerConfig {
     pub addr: SocketAddr,
     /// Bearer token required on `/metrics` and `/status`; `None` serves them openly.
     pub token: Option<Token>,
+    /// Serve over TLS with this context's certificate (`tls.metrics_tls`); `None`: plain HTTP.
+    pub tls: Option<TlsContext>,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
-        Self { addr: DEFAULT_ADDR.parse().expect("valid default address"), token: None }
+        Self { addr: DEFAULT_ADDR.parse().expect("valid default address"), token: None, tls: None }
     }
 }
 
 impl ServerConfig {
     pub fn new(addr: SocketAddr) -> Self {
-        Self { addr, token: None }
+        Self { addr, token: None, tls: None }
     }
 }
 
@@ -67,6 +71,8 @@ pub enum ServerError {
     Bind { addr: SocketAddr, source: std::io::Error },
     #[error("metrics server on {addr} failed: {source}")]
     Serve { addr: SocketAddr, source: std::io::Error },
+    #[error("metrics over TLS (tls.metrics_tls): {0}")]
+    Tls(String),
 }
 
 /// What the server answers with.
@@ -197,6 +203,7 @@ pub struct MetricsServer {
     listener: tokio::net::TcpListener,
     addr: SocketAddr,
     router: Router,
+    tls: Option<(TlsContext, tokio_rustls::TlsAcceptor)>,
 }
 
 impl MetricsServer {
@@ -210,13 +217,20 @@ impl MetricsServer {
             }
         })?;
         let addr = listener.local_addr().map_err(|source| ServerError::Bind { addr: config.addr, source })?;
+        let tls = match &config.tls {
+            Some(ctx) => {
+                let acceptor = ctx.acceptor(ALPN_HTTP1).map_err(|e| ServerError::Tls(e.to_string()))?;
+                Some((ctx.clone(), acceptor))
+            }
+            None => None,
+        };
         let state = AppState { endpoints, token: config.token.clone() };
         let router = Router::new()
             .route("/metrics", get(metrics))
             .route("/status", get(status))
             .route("/healthz", get(healthz))
             .with_state(state);
-        Ok(Self { listener, addr, router })
+        Ok(Self { listener, addr, router, tls })
     }
 
     /// The address actually bound.
@@ -227,11 +241,16 @@ impl MetricsServer {
     /// Serves until `shutdown` is cancelled, then finishes in-flight requests.
     pub async fn serve(self, shutdown: CancellationToken) -> Result<(), ServerError> {
         let addr = self.addr;
-        tracing::debug!(%addr, "metrics server listening");
-        axum::serve(self.listener, self.router)
-            .with_graceful_shutdown(shutdown.cancelled_owned())
-            .await
-            .map_err(|source| ServerError::Serve { addr, source })
+        tracing::debug!(%addr, tls = self.tls.is_some(), "metrics server listening");
+        let done = shutdown.clone().cancelled_owned();
+        let r = match self.tls {
+            Some((ctx, acceptor)) => {
+                let l = TlsListener::new(self.listener, ctx, acceptor, shutdown);
+                axum::serve(l, self.router).with_graceful_shutdown(done).await
+            }
+            None => axum::serve(self.listener, self.router).with_graceful_shutdown(done).await,
+        };
+        r.map_err(|source| ServerError::Serve { addr, source })
     }
 
     /// [`Self::serve`] on a tokio task.

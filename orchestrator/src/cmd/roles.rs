@@ -108,12 +108,30 @@ fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     }
 }
 
-/// The role's config with the run's token (`[auth]`) in `transport.token`, where the
-/// gRPC links and the metrics side both take it.
+/// What `--insecure` sets.
+pub const INSECURE_SET: &str = "tls.allow_insecure_remote=true";
+
+/// The role's config with the run's token (`[auth]`) and TLS context (`[tls]`, its
+/// files read once) in `transport`, where the gRPC links and the metrics side take them.
 fn load(args: &RoleArgs) -> Result<Config> {
-    let mut cfg = Config::load(args.config.as_deref(), &args.set)?;
+    let mut sets = args.set.clone();
+    if args.insecure {
+        sets.push(INSECURE_SET.into());
+    }
+    let mut cfg = Config::load(args.config.as_deref(), &sets)?;
     cfg.transport.token = cfg.auth.token()?;
+    let failures = roam_telemetry::TlsFailures::default();
+    cfg.transport.tls = cfg.tls.context(failures)?.map(|c| transport::tls::TlsHandle(Arc::new(c)));
+    cfg.transport.allow_insecure_remote = cfg.tls.allow_insecure_remote;
     Ok(cfg)
+}
+
+/// The metrics server's TLS (`tls.metrics_tls`), with the role's handshake counter
+/// registered whenever TLS is on.
+fn metrics_tls(cfg: &Config, registry: &mut Registry) -> Option<roam_telemetry::TlsContext> {
+    let ctx = cfg.transport.tls.as_ref()?;
+    ctx.0.failures().register(registry);
+    cfg.tls.metrics_tls.then(|| (*ctx.0).clone())
 }
 
 /// The role's metrics side: a runtime with the server and the signal handler.
@@ -129,7 +147,7 @@ struct Side {
 fn side(
     cfg: &Config,
     addr: &str,
-    registry: Registry,
+    mut registry: Registry,
     heartbeat: roam_telemetry::Heartbeat,
     shutdown: &CancellationToken,
 ) -> Result<Side> {
@@ -144,6 +162,8 @@ fn side(
     let ready = Arc::new(AtomicBool::new(false));
     let mut sc = ServerConfig::new(addr);
     sc.token = token;
+    sc.tls = metrics_tls(cfg, &mut registry);
+    let scheme = if sc.tls.is_some() { "https" } else { "http" };
     let limit = std::time::Duration::from_millis(cfg.metrics.heartbeat_timeout_ms);
     let endpoints =
         Endpoints::registry(Arc::new(registry)).with_ready(ready.clone()).with_heartbeat(heartbeat, limit);
@@ -157,7 +177,7 @@ fn side(
         roam_supervise::signals::cancel_on_signals(shutdown.clone()).context("installing signal handlers")?;
         server.spawn(stop.clone())
     };
-    tracing::info!("metrics on http://{addr}/metrics");
+    tracing::info!("metrics on {scheme}://{addr}/metrics");
     Ok(Side { rt, stop, server: Some(handle), ready })
 }
 

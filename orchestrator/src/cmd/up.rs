@@ -40,6 +40,7 @@
 mod ports;
 mod shm_files;
 mod status;
+mod tls;
 mod watchdog;
 
 use std::ffi::OsString;
@@ -96,6 +97,8 @@ struct Up {
     run_path: PathBuf,
     ports: AssignedPorts,
     metrics_addr: SocketAddr,
+    /// What `up` itself uses of `[tls]` (generated certificates, its server's TLS).
+    tls: tls::UpTls,
     /// What the children run: this binary or `ROAM_ROLE_EXE`.
     exe: PathBuf,
     started: Instant,
@@ -121,6 +124,7 @@ impl Up {
         name_shm(&mut cfg);
         let ports = assign_ports(&mut cfg)?;
         let metrics_addr = parse_addr("metrics.addr", &cfg.metrics.addr)?;
+        let tls = tls::prepare(&mut cfg, &run_dir, token.as_ref())?;
         run_dir.write_config(&cfg.to_toml()?)?;
         let up = Up {
             args,
@@ -131,6 +135,7 @@ impl Up {
             run_path,
             ports,
             metrics_addr,
+            tls,
             exe,
             started: Instant::now(),
         };
@@ -217,6 +222,7 @@ impl Up {
         if self.actors_reconnect() {
             args.push("--learner-may-restart".into());
         }
+        args.extend(self.tls.actor_sets.iter().cloned());
         let policy = RestartPolicy::on_failure().with_backoff(self.backoff());
         let (spec, target) =
             self.child(format!("actor-{i}"), "actor", &addr, args, policy, hold.into_iter().collect());
@@ -240,14 +246,15 @@ impl Up {
         hold: Vec<TcpSocket>,
     ) -> (ChildSpec, Target) {
         let config = self.run_dir.config_path().display().to_string();
-        let target = Target::new(role, name.clone(), format!("http://{metrics}/metrics"));
+        let scheme = tls::scheme(&self.cfg);
+        let target = Target::new(role, name.clone(), format!("{scheme}://{metrics}/metrics"));
         let log = self.run_dir.logs_dir().join(format!("{name}.log"));
         let spec = ChildSpec::new(name, role, &self.exe)
             .args([role.to_owned(), "--config".into(), config])
             .args(role_args)
             .args(["--metrics-addr".to_owned(), metrics.to_owned()])
             .health(HealthCheck::Http {
-                url: format!("http://{metrics}/healthz"),
+                url: format!("{scheme}://{metrics}/healthz"),
                 timeout: Duration::from_millis(self.cfg.up.health_timeout_ms),
             })
             .liveness(self.liveness())
@@ -259,11 +266,13 @@ impl Up {
 
     fn announce(&self) {
         tracing::info!(
-            "up: run {} | {} actors over {} | shm run {} | metrics and status on http://{}",
+            "up: run {} | {} actors over {}{} | shm run {} | metrics and status on {}://{}",
             self.run_path.display(),
             self.cfg.up.actors,
             transport_name(self.cfg.transport.kind),
+            if self.cfg.tls.on() { " with TLS" } else { "" },
             self.cfg.transport.shm.run,
+            if self.tls.server.is_some() { "https" } else { "http" },
             self.metrics_addr,
         );
     }
@@ -345,6 +354,7 @@ impl Up {
         });
         let mut server_config = ServerConfig::new(self.metrics_addr);
         server_config.token = self.token.clone();
+        server_config.tls = self.tls.server.clone();
         let addr = self.metrics_addr;
         MetricsServer::bind(&server_config, endpoints)
             .await
@@ -400,6 +410,9 @@ fn resolve_config(args: &UpArgs) -> Result<Config> {
     }
     if let Some(kind) = args.transport {
         sets.push(format!("transport.kind=\"{}\"", transport_name(kind)));
+    }
+    if args.insecure {
+        sets.push(super::roles::INSECURE_SET.into());
     }
     let resumed_config = match (&args.run_dir, args.resume, &args.config) {
         (Some(dir), true, None) => {

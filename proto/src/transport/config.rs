@@ -65,6 +65,13 @@ pub struct TransportConfig {
     /// (a secret): the roles set it from the environment (`[auth]`).
     #[serde(skip)]
     pub token: Option<roam_telemetry::Token>,
+    /// The process's TLS context when `[tls]` is on, set by the roles from that
+    /// section (files read once); not a key of this section.
+    #[serde(skip)]
+    pub tls: Option<super::tls::TlsHandle>,
+    /// `tls.allow_insecure_remote`, set by the roles with `tls`.
+    #[serde(skip)]
+    pub allow_insecure_remote: bool,
 }
 
 impl Default for TransportConfig {
@@ -82,6 +89,8 @@ impl Default for TransportConfig {
             sleep_us: 50,
             transitions_queue: 16,
             token: None,
+            tls: None,
+            allow_insecure_remote: false,
         }
     }
 }
@@ -102,6 +111,15 @@ impl TransportConfig {
 
     pub fn spin(&self) -> Spin {
         Spin { spin: Duration::from_micros(self.spin_us), sleep: Duration::from_micros(self.sleep_us) }
+    }
+
+    /// What guards this configuration's gRPC links: its token, TLS, the bind rule.
+    pub fn access(&self) -> super::tls::Access {
+        super::tls::Access {
+            token: self.token.clone(),
+            tls: self.tls.as_ref().map(|h| h.0.clone()),
+            allow_insecure_remote: self.allow_insecure_remote,
+        }
     }
 
     /// The shared-memory links of this configuration.

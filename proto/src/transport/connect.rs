@@ -29,19 +29,17 @@ fn needs_hub(link: &str) -> TransportError {
 /// An actor's two ends: its inference client and its transition sink.
 pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
     cfg.validate(&KeyPath::new("transport")).map_err(|e| TransportError::Config(e.to_string()))?;
+    let access = cfg.access();
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
-        TransportKind::Grpc => Box::new(GrpcActionClient::connect(
-            &cfg.inference_addr,
-            actor_id,
-            cfg.timeout(),
-            cfg.token.as_ref(),
-        )?),
+        TransportKind::Grpc => {
+            Box::new(GrpcActionClient::connect_secured(&cfg.inference_addr, actor_id, cfg.timeout(), &access)?)
+        }
         TransportKind::Shm => Box::new(cfg.shm_links(limits.clone()).action_client(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("act")),
     };
     let sink: Box<dyn TransitionSink> = match cfg.kind_for(Link::Transitions) {
         TransportKind::Grpc => {
-            Box::new(GrpcTransitionSink::connect(&cfg.learner_addr, cfg.timeout(), cfg.token.as_ref())?)
+            Box::new(GrpcTransitionSink::connect_secured(&cfg.learner_addr, cfg.timeout(), &access)?)
         }
         TransportKind::Shm => Box::new(cfg.shm_links(limits).transition_sink(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("transitions")),
@@ -68,13 +66,13 @@ pub fn learner_ends(
     }
     // One gRPC server carries both learner services when either link is gRPC.
     let grpc_ends = if tk == TransportKind::Grpc || wk == TransportKind::Grpc {
-        Some(grpc::serve_learner(
+        Some(grpc::serve_learner_secured(
             &cfg.learner_addr,
             limits.clone(),
             counters.clone(),
             cfg.transitions_queue,
             shutdown.clone(),
-            cfg.token.clone(),
+            &cfg.access(),
         )?)
     } else {
         None

@@ -33,11 +33,14 @@ pub mod connect;
 pub mod grpc;
 pub mod inproc;
 pub mod shm;
+pub mod tls;
+pub mod tls_generate;
 
 use std::time::{Duration, Instant};
 
 pub use config::{Link, TransportConfig};
 pub use connect::{InprocHub, actor_ends, learner_ends};
+pub use tls::{Access, TlsConfig};
 pub use tokio_util::sync::CancellationToken;
 
 use crate::pb;
@@ -101,8 +104,10 @@ pub enum TransportError {
     /// broken, a peer silent past the HTTP/2 keepalive, a shared-memory server gone.
     #[error("{peer} is unavailable: {detail}")]
     Unavailable { peer: String, detail: String },
-    /// The peer refused this side's credentials (a missing or wrong bearer token).
-    #[error("{peer} refused the call: {detail} (set the run's token: [auth])")]
+    /// Credentials were refused: the peer refused this side's (a missing or wrong
+    /// bearer token, a client certificate), or this side the peer's TLS certificate
+    /// (wrong name, expired, unknown CA). `detail` says which and what to change.
+    #[error("{peer}: credentials refused: {detail}")]
     Unauthenticated { peer: String, detail: String },
     /// A message was rejected by its receiver: the peer rejected ours, or we theirs.
     #[error(transparent)]

@@ -16,7 +16,7 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
-use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, incoming, runtime};
+use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, runtime};
 use crate::pb::{self, inference_client::InferenceClient, inference_server::InferenceServer};
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
@@ -89,6 +89,20 @@ pub fn serve_inference(
     shutdown: CancellationToken,
     token: Option<Token>,
 ) -> Result<(GrpcObsEndpoint, SocketAddr), TransportError> {
+    serve_inference_secured(addr, limits, counters, shutdown, &Access::token(token))
+}
+
+/// [`serve_inference`] guarded by `access` (token, TLS, the non-loopback rule).
+pub fn serve_inference_secured(
+    addr: &str,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    shutdown: CancellationToken,
+    access: &Access,
+) -> Result<(GrpcObsEndpoint, SocketAddr), TransportError> {
+    access.check_bind("transport.inference_addr", addr)?;
+    let tls = super::secure::server_tls(access.tls.as_ref())?;
+    let token = access.token.clone();
     let rt = runtime(1, "roam-grpc-inference")?;
     let (listener, local) = bind(&rt, addr)?;
     let (tx, rx) = std_mpsc::channel();
@@ -104,12 +118,11 @@ pub fn serve_inference(
         let (reporter, health) = tonic_health::server::health_reporter();
         reporter.set_serving::<InferenceServer<InferenceSvc>>().await;
         reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
-        let res = super::server_builder(KEEPALIVE)
+        let router = super::server_builder(KEEPALIVE)
             .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
             .add_service(health)
-            .add_service(svc)
-            .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
-            .await;
+            .add_service(svc);
+        let res = super::secure::serve(router, listener, tls, stop2).await;
         if let Err(e) = res {
             tracing::error!("inference gRPC server failed: {e}");
         }
@@ -196,6 +209,7 @@ pub struct GrpcActionClient {
     seq: u64,
     timeout: Duration,
     auth: SendToken,
+    tls: Option<Arc<roam_telemetry::TlsContext>>,
 }
 
 impl GrpcActionClient {
@@ -207,10 +221,22 @@ impl GrpcActionClient {
         timeout: Duration,
         token: Option<&Token>,
     ) -> Result<Self, TransportError> {
+        Self::connect_secured(addr, actor_id, timeout, &Access::token(token.cloned()))
+    }
+
+    /// [`GrpcActionClient::connect`] guarded by `access` (its token, over TLS if set).
+    pub fn connect_secured(
+        addr: &str,
+        actor_id: u32,
+        timeout: Duration,
+        access: &Access,
+    ) -> Result<Self, TransportError> {
         let rt = runtime(0, "roam-grpc-act")?;
-        let auth = SendToken::new(token);
+        let auth = SendToken::new(access.token.as_ref());
+        let tls = access.tls.clone();
         let peer = super::peer("inference server", addr, "Act");
-        let (tx, inbound) = rt.block_on(open_act_stream(&peer, addr, timeout, auth.clone(), KEEPALIVE))?;
+        let open = open_act_stream(&peer, addr, timeout, auth.clone(), tls.as_ref(), KEEPALIVE);
+        let (tx, inbound) = rt.block_on(open)?;
         Ok(GrpcActionClient {
             rt,
             tx,
@@ -221,6 +247,7 @@ impl GrpcActionClient {
             seq: 0,
             timeout,
             auth,
+            tls,
         })
     }
 
@@ -246,7 +273,8 @@ impl GrpcActionClient {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let wait = left.max(Duration::from_millis(100));
-            let open = open_act_stream(&self.peer, &self.addr, wait, self.auth.clone(), KEEPALIVE);
+            let open =
+                open_act_stream(&self.peer, &self.addr, wait, self.auth.clone(), self.tls.as_ref(), KEEPALIVE);
             match self.rt.block_on(open) {
                 Ok((tx, inbound)) => {
                     (self.tx, self.inbound) = (tx, inbound);
@@ -266,10 +294,11 @@ async fn open_act_stream(
     addr: &str,
     timeout: Duration,
     auth: SendToken,
+    tls: Option<&Arc<roam_telemetry::TlsContext>>,
     keepalive: KeepAlive,
 ) -> Result<(mpsc::Sender<pb::ObsBatch>, Streaming<pb::ActionBatch>), TransportError> {
     let (tx, rx) = mpsc::channel(2);
-    let ch = connect_channel(peer, addr, timeout, keepalive).await?;
+    let ch = connect_channel(peer, addr, timeout, keepalive, tls).await?;
     let mut client = InferenceClient::with_interceptor(ch, auth)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);

@@ -25,7 +25,7 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
-use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, incoming, runtime};
+use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, runtime};
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
@@ -145,19 +145,34 @@ pub fn serve_learner(
     shutdown: CancellationToken,
     token: Option<Token>,
 ) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
-    serve_learner_with(addr, limits, counters, queue, shutdown, token, KEEPALIVE)
+    serve_learner_with(addr, limits, counters, queue, shutdown, &Access::token(token), KEEPALIVE)
 }
 
-/// [`serve_learner`] with a given keepalive (tests use a short one).
+/// [`serve_learner`] guarded by `access` (token, TLS, the non-loopback rule).
+pub fn serve_learner_secured(
+    addr: &str,
+    limits: Limits,
+    counters: Arc<RejectCounters>,
+    queue: usize,
+    shutdown: CancellationToken,
+    access: &Access,
+) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
+    serve_learner_with(addr, limits, counters, queue, shutdown, access, KEEPALIVE)
+}
+
+/// [`serve_learner_secured`] with a given keepalive (tests use a short one).
 pub(super) fn serve_learner_with(
     addr: &str,
     limits: Limits,
     counters: Arc<RejectCounters>,
     queue: usize,
     shutdown: CancellationToken,
-    token: Option<Token>,
+    access: &Access,
     keepalive: KeepAlive,
 ) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
+    access.check_bind("transport.learner_addr", addr)?;
+    let tls = super::secure::server_tls(access.tls.as_ref())?;
+    let token = access.token.clone();
     let rt = Arc::new(runtime(1, "roam-grpc-learner")?);
     let (listener, local) = bind(&rt, addr)?;
     let (to_learner, from_actors) = mpsc::channel(queue.max(1));
@@ -186,14 +201,13 @@ pub(super) fn serve_learner_with(
         // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
         // transitions per actor, which let the lag grow without bound; 128 KiB keeps
         // a few push batches in flight, and flow control stops the actor beyond that.
-        let res = super::server_builder(keepalive)
+        let router = super::server_builder(keepalive)
             .initial_stream_window_size(LEARNER_STREAM_WINDOW)
             .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
             .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
             .add_service(health)
-            .add_service(svc)
-            .serve_with_incoming_shutdown(incoming(listener), stop2.cancelled())
-            .await;
+            .add_service(svc);
+        let res = super::secure::serve(router, listener, tls, stop2).await;
         if let Err(e) = res {
             tracing::error!("learner gRPC server failed: {e}");
         }
@@ -279,21 +293,26 @@ pub struct GrpcTransitionSink {
 
 impl GrpcTransitionSink {
     pub fn connect(addr: &str, timeout: Duration, token: Option<&Token>) -> Result<Self, TransportError> {
-        Self::connect_with(addr, timeout, token, KEEPALIVE)
+        Self::connect_with(addr, timeout, &Access::token(token.cloned()), KEEPALIVE)
     }
 
-    /// [`GrpcTransitionSink::connect`] with a given keepalive (tests use a short one).
+    /// [`GrpcTransitionSink::connect`] guarded by `access` (its token, over TLS if set).
+    pub fn connect_secured(addr: &str, timeout: Duration, access: &Access) -> Result<Self, TransportError> {
+        Self::connect_with(addr, timeout, access, KEEPALIVE)
+    }
+
+    /// [`GrpcTransitionSink::connect_secured`] with a given keepalive (tests use a short one).
     pub(super) fn connect_with(
         addr: &str,
         timeout: Duration,
-        token: Option<&Token>,
+        access: &Access,
         keepalive: KeepAlive,
     ) -> Result<Self, TransportError> {
         let rt = runtime(1, "roam-grpc-push")?;
         let peer = super::peer("learner", addr, "Push");
-        let ch = rt.block_on(connect_channel(&peer, addr, timeout, keepalive))?;
+        let ch = rt.block_on(connect_channel(&peer, addr, timeout, keepalive, access.tls.as_ref()))?;
         let (tx, rx) = mpsc::channel(2);
-        let auth = SendToken::new(token);
+        let auth = SendToken::new(access.token.as_ref());
         let call = rt.spawn(async move {
             let mut client = LearnerClient::with_interceptor(ch, auth)
                 .max_decoding_message_size(MAX_MESSAGE_BYTES)
@@ -364,10 +383,11 @@ async fn follow_weights(
     peer: &str,
     addr: &str,
     auth: SendToken,
+    tls: Option<&Arc<roam_telemetry::TlsContext>>,
     have: &mut u64,
     tx: &std_mpsc::Sender<pb::Weights>,
 ) -> Result<(), TransportError> {
-    let ch = connect_channel(peer, addr, Duration::from_secs(2), KEEPALIVE).await?;
+    let ch = connect_channel(peer, addr, Duration::from_secs(2), KEEPALIVE, tls).await?;
     let mut client = LearnerClient::with_interceptor(ch, auth).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let request = pb::WeightsRequest { have_version: *have };
     let mut stream = client.weights(request).await.map_err(|s| from_status(peer, s))?.into_inner();
@@ -384,6 +404,7 @@ async fn follow_weights(
 async fn keep_following(
     addr: String,
     auth: SendToken,
+    tls: Option<Arc<roam_telemetry::TlsContext>>,
     tx: std_mpsc::Sender<pb::Weights>,
     stop: CancellationToken,
 ) {
@@ -394,8 +415,8 @@ async fn keep_following(
     while !stop.is_cancelled() {
         tokio::select! {
             _ = stop.cancelled() => break,
-            r = follow_weights(&peer, &addr, auth.clone(), &mut have, &tx) => match r {
-                // A refused token does not heal by retrying: say so (every 30 s),
+            r = follow_weights(&peer, &addr, auth.clone(), tls.as_ref(), &mut have, &tx) => match r {
+                // Refused credentials (token, certificate) do not heal by retrying: say so (every 30 s),
                 // or the server would serve its initial weights in silence.
                 Err(e @ TransportError::Unauthenticated { .. }) => {
                     if last_refusal.is_none_or(|t| t.elapsed() >= Duration::from_secs(30)) {
@@ -424,10 +445,22 @@ impl GrpcWeightsSource {
         shutdown: CancellationToken,
         token: Option<&Token>,
     ) -> Result<Self, TransportError> {
+        Self::connect_secured(addr, limits, counters, shutdown, &Access::token(token.cloned()))
+    }
+
+    /// [`GrpcWeightsSource::connect`] guarded by `access` (its token, over TLS if set).
+    pub fn connect_secured(
+        addr: &str,
+        limits: Limits,
+        counters: Arc<RejectCounters>,
+        shutdown: CancellationToken,
+        access: &Access,
+    ) -> Result<Self, TransportError> {
         let rt = runtime(1, "roam-grpc-weights")?;
         let (tx, rx) = std_mpsc::channel();
         let stop = shutdown.child_token();
-        rt.spawn(keep_following(addr.to_string(), SendToken::new(token), tx, stop.clone()));
+        let auth = SendToken::new(access.token.as_ref());
+        rt.spawn(keep_following(addr.to_string(), auth, access.tls.clone(), tx, stop.clone()));
         Ok(GrpcWeightsSource { rx, gate: WeightsGate::new(limits, counters), stop, _rt: rt })
     }
 }

@@ -31,15 +31,23 @@
 //! ([`caps`]); an oversize message is refused before its body is read and counted
 //! as `too_large`.
 //!
+//! TLS: with a [`TlsContext`](roam_telemetry::TlsContext) in the [`Access`] the
+//! servers handshake every connection and the clients dial through a TLS connector
+//! ([`secure`]); a refused certificate is counted
+//! (`roam_tls_handshake_failures_total{reason}`) and a client's error names the reason.
+//! A server refuses to listen beyond loopback without TLS and a token
+//! ([`Access::check_bind`]) unless `tls.allow_insecure_remote`.
+//!
 //! Files: this module (runtime, binding, channels, keepalive, error mapping),
 //! [`caps`] (message and stream limits), [`inference`] (the Act link), [`learner`]
-//! (the Push and Weights links).
+//! (the Push and Weights links), [`secure`] (TLS on both sides).
 
 pub mod caps;
 mod inference;
 #[cfg(test)]
 mod keepalive_tests;
 mod learner;
+mod secure;
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -48,11 +56,13 @@ use tokio::runtime::Runtime;
 use tonic::{Code, Status};
 
 use super::TransportError;
+pub use super::tls::Access;
 use crate::validate::{RejectReason, Rejection};
 
-pub use inference::{GrpcActionClient, GrpcObsEndpoint, serve_inference};
+pub use inference::{GrpcActionClient, GrpcObsEndpoint, serve_inference, serve_inference_secured};
 pub use learner::{
     GrpcTransitionSink, GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, serve_learner,
+    serve_learner_secured,
 };
 
 /// Largest gRPC message a roam *client* sends or accepts (its own data, or its
@@ -104,9 +114,10 @@ pub(crate) fn from_status(peer: &str, s: Status) -> TransportError {
                 None => TransportError::protocol(peer, detail),
             }
         }
-        Code::Unauthenticated | Code::PermissionDenied => {
-            TransportError::Unauthenticated { peer: peer.into(), detail: s.message().into() }
-        }
+        Code::Unauthenticated | Code::PermissionDenied => TransportError::Unauthenticated {
+            peer: peer.into(),
+            detail: format!("{} (set the run's token: [auth])", s.message()),
+        },
         Code::Unavailable
         | Code::Cancelled
         | Code::Aborted
@@ -167,21 +178,22 @@ pub(crate) fn server_builder(keepalive: KeepAlive) -> tonic::transport::Server {
         .http2_keepalive_timeout(Some(keepalive.timeout))
 }
 
+/// The URI tonic dials: `http://` also under TLS, which roam's own connector does
+/// (tonic would refuse `https://` without its TLS config).
 fn endpoint_url(addr: &str) -> String {
-    if addr.starts_with("http://") || addr.starts_with("https://") {
-        addr.to_string()
-    } else {
-        format!("http://{addr}")
-    }
+    let bare = addr.strip_prefix("https://").or_else(|| addr.strip_prefix("http://")).unwrap_or(addr);
+    format!("http://{bare}")
 }
 
 /// Connects a channel to `peer` at `addr` with client-side keepalive (PINGs also while
-/// no call is open, so a silent server is noticed before the next call hangs).
+/// no call is open, so a silent server is noticed before the next call hangs), over
+/// TLS when `tls` is set.
 pub(crate) async fn connect_channel(
     peer: &str,
     addr: &str,
     timeout: Duration,
     keepalive: KeepAlive,
+    tls: Option<&std::sync::Arc<roam_telemetry::TlsContext>>,
 ) -> Result<tonic::transport::Channel, TransportError> {
     let ep = tonic::transport::Endpoint::from_shared(endpoint_url(addr))
         .map_err(|e| TransportError::Config(format!("{addr:?} is not a gRPC address: {e}")))?
@@ -190,5 +202,5 @@ pub(crate) async fn connect_channel(
         .http2_keep_alive_interval(keepalive.interval)
         .keep_alive_timeout(keepalive.timeout)
         .keep_alive_while_idle(true);
-    ep.connect().await.map_err(|e| connect_error(peer, e))
+    secure::connect(ep, peer, tls).await
 }
