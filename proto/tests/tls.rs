@@ -14,8 +14,8 @@ use common::*;
 use roam_proto::transport::grpc::{self, GrpcActionClient, GrpcTransitionSink, GrpcWeightsSource};
 use roam_proto::transport::tls_generate::{LeafSpec, TestCa};
 use roam_proto::transport::{
-    Access, ActionClient, CancellationToken, TransitionSink, TransitionSource, TransportError, WeightsPublisher,
-    WeightsSource,
+    Access, ActionClient, CancellationToken, TransitionSink, TransitionSource, TransportError,
+    WeightsPublisher, WeightsSource,
 };
 use roam_proto::validate::RejectCounters;
 use roam_telemetry::{FailureReason, TlsContext, TlsFailures, TlsFiles, Token};
@@ -133,9 +133,14 @@ fn learner_and_actor_clients_over_tls_with_the_token() {
 
     publisher.publish(3, &[0.5; 100]).unwrap();
     let counters = Arc::new(RejectCounters::default());
-    let mut ws =
-        GrpcWeightsSource::connect_secured(&laddr, limits(), counters.clone(), stop.clone(), &access(&client, Some(token())))
-            .unwrap();
+    let mut ws = GrpcWeightsSource::connect_secured(
+        &laddr,
+        limits(),
+        counters.clone(),
+        stop.clone(),
+        &access(&client, Some(token())),
+    )
+    .unwrap();
     assert_eq!(ws.recv_timeout(T).unwrap().expect("weights over TLS").version, 3);
 
     // The token is still required over TLS.
@@ -144,14 +149,20 @@ fn learner_and_actor_clients_over_tls_with_the_token() {
     assert!(matches!(e, TransportError::Unauthenticated { .. }), "{e}");
 
     // Act over TLS.
-    let (mut ep, iaddr) =
-        grpc::serve_inference_secured("127.0.0.1:0", limits(), counters, stop.clone(), &access(&server, Some(token())))
-            .unwrap();
+    let (mut ep, iaddr) = grpc::serve_inference_secured(
+        "127.0.0.1:0",
+        limits(),
+        counters,
+        stop.clone(),
+        &access(&server, Some(token())),
+    )
+    .unwrap();
     let echo_thread = std::thread::spawn(move || {
         echo(&mut ep, 1);
         ep
     });
-    let mut act = GrpcActionClient::connect_secured(&iaddr.to_string(), 0, T, &access(&client, Some(token()))).unwrap();
+    let mut act =
+        GrpcActionClient::connect_secured(&iaddr.to_string(), 0, T, &access(&client, Some(token()))).unwrap();
     let obs = obs_rows(2, 1.0);
     let mut a = vec![0.0; 2 * ACT_DIM];
     act.act(&obs, 2, &mut a).unwrap();
@@ -170,7 +181,8 @@ fn mtls_admits_a_client_certificate_and_refuses_none() {
     let (mut src, _p, laddr) = learner(&server, Some(token()), &stop);
 
     let (with_cert, _) = pki.context(pki.files("ca.pem", "client"));
-    let mut sink = GrpcTransitionSink::connect_secured(&laddr, T, &access(&with_cert, Some(token()))).unwrap();
+    let mut sink =
+        GrpcTransitionSink::connect_secured(&laddr, T, &access(&with_cert, Some(token()))).unwrap();
     sink.push(&transition_batch(0, 1, 3)).unwrap();
     assert_eq!(src.recv_timeout(T).unwrap().expect("a batch over mTLS").seq, 1);
 
@@ -185,7 +197,12 @@ fn mtls_admits_a_client_certificate_and_refuses_none() {
 
 /// A client refusing the server's certificate: its error names `reason` (and what to
 /// change), both sides count it (the server under the alert the client sent).
-fn refused(server_files: TlsFiles, client_files: TlsFiles, reason: FailureReason, server_reason: FailureReason) {
+fn refused(
+    server_files: TlsFiles,
+    client_files: TlsFiles,
+    reason: FailureReason,
+    server_reason: FailureReason,
+) {
     let (server, server_failures) = {
         let f = TlsFailures::default();
         (Arc::new(TlsContext::load(&server_files, f.clone()).unwrap()), f)
@@ -217,7 +234,12 @@ fn wrong_server_name_is_refused_and_counted() {
 #[test]
 fn expired_certificate_is_refused_and_counted() {
     let pki = Pki::new();
-    refused(pki.files("ca.pem", "expired"), pki.files("ca.pem", ""), FailureReason::Expired, FailureReason::Expired);
+    refused(
+        pki.files("ca.pem", "expired"),
+        pki.files("ca.pem", ""),
+        FailureReason::Expired,
+        FailureReason::Expired,
+    );
 }
 
 #[test]
@@ -249,12 +271,14 @@ fn a_non_loopback_data_port_needs_tls_and_a_token_or_insecure() {
     let (server, _) = pki.context(pki.files("ca.pem", "server"));
     let counters = Arc::new(RejectCounters::default());
     let stop = CancellationToken::new();
-    let serve = |a: &Access| grpc::serve_learner_secured("0.0.0.0:0", limits(), counters.clone(), 4, stop.clone(), a);
+    let serve =
+        |a: &Access| grpc::serve_learner_secured("0.0.0.0:0", limits(), counters.clone(), 4, stop.clone(), a);
     for a in [Access::default(), Access::token(Some(token())), access(&server, None)] {
         let e = serve(&a).err().expect("a non-loopback bind without TLS and a token");
         let text = e.to_string();
         assert!(matches!(e, TransportError::Config(_)), "{text}");
-        for want in ["transport.learner_addr", "0.0.0.0:0", "tls.enabled = true", "ROAM_TOKEN", "--insecure"] {
+        for want in ["transport.learner_addr", "0.0.0.0:0", "tls.enabled = true", "ROAM_TOKEN", "--insecure"]
+        {
             assert!(text.contains(want), "{want:?} missing in: {text}");
         }
     }

@@ -102,11 +102,15 @@ impl FailureReason {
                 "the server's certificate does not name the address dialled: set tls.server_name to a name in it, or reissue it for this host"
             }
             Self::Expired => "a certificate is expired or not yet valid: renew it (and check the clocks)",
-            Self::UnknownCa => "the certificate is not signed by a CA in tls.ca_file: use the run's CA on both sides",
+            Self::UnknownCa => {
+                "the certificate is not signed by a CA in tls.ca_file: use the run's CA on both sides"
+            }
             Self::NoClientCert => {
                 "the server requires a client certificate (tls.require_client_cert): set tls.cert_file and tls.key_file"
             }
-            Self::BadCertificate => "the peer's certificate was refused: check it was issued by the run's CA for this use",
+            Self::BadCertificate => {
+                "the peer's certificate was refused: check it was issued by the run's CA for this use"
+            }
             Self::NotTls => "the peer does not speak TLS: set tls.enabled the same on both sides",
             Self::Timeout => "the peer did not finish the handshake in time",
             Self::Other => "check that both sides run roam with the same [tls] settings",
@@ -120,9 +124,9 @@ impl FailureReason {
             E::InvalidCertificate(c) => Self::of_certificate(c),
             E::NoCertificatesPresented => Self::NoClientCert,
             E::AlertReceived(a) => Self::of_alert(*a),
-            E::InvalidMessage(_) | E::InappropriateMessage { .. } | E::InappropriateHandshakeMessage { .. } => {
-                Self::NotTls
-            }
+            E::InvalidMessage(_)
+            | E::InappropriateMessage { .. }
+            | E::InappropriateHandshakeMessage { .. } => Self::NotTls,
             _ => Self::Other,
         }
     }
@@ -270,7 +274,10 @@ fn identity(files: &TlsFiles) -> Result<Option<Identity>, TlsError> {
     }
 }
 
-fn server_config(files: &TlsFiles, roots: &Arc<RootCertStore>) -> Result<Option<rustls::ServerConfig>, TlsError> {
+fn server_config(
+    files: &TlsFiles,
+    roots: &Arc<RootCertStore>,
+) -> Result<Option<rustls::ServerConfig>, TlsError> {
     let Some((certs, key)) = identity(files)? else { return Ok(None) };
     let b = rustls::ServerConfig::builder_with_provider(provider())
         .with_safe_default_protocol_versions()
@@ -347,7 +354,9 @@ impl TlsContext {
     /// The acceptor of a server speaking `alpn`; an error when no certificate is set.
     pub fn acceptor(&self, alpn: &[u8]) -> Result<TlsAcceptor, TlsError> {
         let cfg = self.server.as_ref().ok_or_else(|| {
-            TlsError::Setup("tls.cert_file and tls.key_file are empty: a TLS server needs its certificate".into())
+            TlsError::Setup(
+                "tls.cert_file and tls.key_file are empty: a TLS server needs its certificate".into(),
+            )
         })?;
         Ok(TlsAcceptor::from(with_alpn(cfg, |c| c.alpn_protocols = vec![alpn.to_vec()])))
     }

@@ -66,7 +66,12 @@ pub struct TlsListener {
 }
 
 impl TlsListener {
-    pub fn new(listener: TcpListener, ctx: TlsContext, acceptor: TlsAcceptor, stop: CancellationToken) -> Self {
+    pub fn new(
+        listener: TcpListener,
+        ctx: TlsContext,
+        acceptor: TlsAcceptor,
+        stop: CancellationToken,
+    ) -> Self {
         let local = listener.local_addr().unwrap_or_else(|_| SocketAddr::from(([0, 0, 0, 0], 0)));
         TlsListener { rx: tls_incoming(listener, ctx, acceptor, false, stop), local }
     }

@@ -47,7 +47,8 @@ fn up_generates_a_run_ca_and_trains_over_mtls_with_the_token() {
 
     // A plaintext client at the learner's TLS port is refused and counted.
     let learner_log = run_dir.join("logs").join("learner.log");
-    let addr = logged_addr(&mut up, &learner_log, "learner gRPC on ", LIMIT).unwrap_or_else(|e| panic!("{e}"));
+    let addr =
+        logged_addr(&mut up, &learner_log, "learner gRPC on ", LIMIT).unwrap_or_else(|e| panic!("{e}"));
     let token = roam_telemetry::Token::parse(TOKEN, "test").unwrap();
     let plain = GrpcTransitionSink::connect(&addr.to_string(), Duration::from_secs(3), Some(&token))
         .and_then(|mut s| s.push(&Default::default()).and_then(|_| s.finish().map(|_| ())));
@@ -61,7 +62,14 @@ fn up_generates_a_run_ca_and_trains_over_mtls_with_the_token() {
     assert!(wait_until(LIMIT, || not_tls() >= 1.0), "not_tls never counted\n{}", text(&log));
 
     let mut status = None;
-    assert!(wait_until(LIMIT, || { status = up.try_wait().unwrap(); status.is_some() }), "up did not end\n{}", text(&log));
+    assert!(
+        wait_until(LIMIT, || {
+            status = up.try_wait().unwrap();
+            status.is_some()
+        }),
+        "up did not end\n{}",
+        text(&log)
+    );
     assert!(status.unwrap().success(), "up failed\n{}", text(&log));
 
     let dir = run_dir.join("tls");

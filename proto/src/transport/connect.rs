@@ -31,9 +31,12 @@ pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Resul
     cfg.validate(&KeyPath::new("transport")).map_err(|e| TransportError::Config(e.to_string()))?;
     let access = cfg.access();
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
-        TransportKind::Grpc => {
-            Box::new(GrpcActionClient::connect_secured(&cfg.inference_addr, actor_id, cfg.timeout(), &access)?)
-        }
+        TransportKind::Grpc => Box::new(GrpcActionClient::connect_secured(
+            &cfg.inference_addr,
+            actor_id,
+            cfg.timeout(),
+            &access,
+        )?),
         TransportKind::Shm => Box::new(cfg.shm_links(limits.clone()).action_client(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("act")),
     };

@@ -62,11 +62,19 @@ impl Validate for TlsConfig {
             format!("{:?} (cert_file = {:?})", self.key_file, self.cert_file),
             "set together with tls.cert_file (both or neither)",
         )?;
-        for (key, set) in [("require_client_cert", self.require_client_cert), ("metrics_tls", self.metrics_tls)] {
+        for (key, set) in
+            [("require_client_cert", self.require_client_cert), ("metrics_tls", self.metrics_tls)]
+        {
             ensure(!set || on, at, key, "true", "only with tls.enabled = true (or tls.generate = true)")?;
         }
         let name_ok = self.server_name.is_empty() || rustls_name_ok(&self.server_name);
-        ensure(name_ok, at, "server_name", format!("{:?}", self.server_name), "\"\" or a DNS name or IP address")
+        ensure(
+            name_ok,
+            at,
+            "server_name",
+            format!("{:?}", self.server_name),
+            "\"\" or a DNS name or IP address",
+        )
     }
 }
 
@@ -185,7 +193,8 @@ mod tests {
         assert!(c.validate(&at).unwrap_err().to_string().contains("tls.ca_file"));
         let c = TlsConfig { generate: true, ..TlsConfig::default() };
         c.validate(&at).unwrap();
-        let c = TlsConfig { enabled: true, ca_file: "ca".into(), cert_file: "c".into(), ..TlsConfig::default() };
+        let c =
+            TlsConfig { enabled: true, ca_file: "ca".into(), cert_file: "c".into(), ..TlsConfig::default() };
         assert!(c.validate(&at).unwrap_err().to_string().contains("tls.key_file"));
         let c = TlsConfig { metrics_tls: true, ..TlsConfig::default() };
         assert!(c.validate(&at).unwrap_err().to_string().contains("tls.metrics_tls"));

@@ -8,7 +8,6 @@
 use std::net::IpAddr;
 use std::sync::Arc;
 
-
 use anyhow::{Context, Result};
 use roam_config::Config;
 use roam_proto::transport::tls_generate::run_certificates;
@@ -35,8 +34,10 @@ fn dialled_host(addr: &str) -> Option<String> {
 
 /// Creates `<run>/tls/` and sets the file keys of `cfg.tls` to it.
 fn generate(cfg: &mut Config, run_dir: &RunDir) -> Result<()> {
-    let hosts: Vec<String> =
-        [&cfg.transport.learner_addr, &cfg.transport.inference_addr].into_iter().filter_map(|a| dialled_host(a)).collect();
+    let hosts: Vec<String> = [&cfg.transport.learner_addr, &cfg.transport.inference_addr]
+        .into_iter()
+        .filter_map(|a| dialled_host(a))
+        .collect();
     let run = run_dir.path().file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let c = run_certificates(&run, &hosts).map_err(anyhow::Error::msg).context("tls.generate")?;
     let files = [
@@ -70,7 +71,9 @@ fn check_binds(cfg: &Config, token: Option<&Token>) -> Result<()> {
         allow_insecure_remote: cfg.tls.allow_insecure_remote,
     };
     let t = &cfg.transport;
-    if t.kind_for(Link::Transitions) == TransportKind::Grpc || t.kind_for(Link::Weights) == TransportKind::Grpc {
+    if t.kind_for(Link::Transitions) == TransportKind::Grpc
+        || t.kind_for(Link::Weights) == TransportKind::Grpc
+    {
         access.check_bind("transport.learner_addr", &t.learner_addr)?;
     }
     if t.kind_for(Link::Act) == TransportKind::Grpc {
@@ -110,4 +113,3 @@ pub(super) fn prepare(cfg: &mut Config, run_dir: &RunDir, token: Option<&Token>)
 pub(super) fn scheme(cfg: &Config) -> &'static str {
     if cfg.tls.on() && cfg.tls.metrics_tls { "https" } else { "http" }
 }
-

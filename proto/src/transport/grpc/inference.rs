@@ -273,8 +273,14 @@ impl GrpcActionClient {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let wait = left.max(Duration::from_millis(100));
-            let open =
-                open_act_stream(&self.peer, &self.addr, wait, self.auth.clone(), self.tls.as_ref(), KEEPALIVE);
+            let open = open_act_stream(
+                &self.peer,
+                &self.addr,
+                wait,
+                self.auth.clone(),
+                self.tls.as_ref(),
+                KEEPALIVE,
+            );
             match self.rt.block_on(open) {
                 Ok((tx, inbound)) => {
                     (self.tx, self.inbound) = (tx, inbound);

@@ -91,10 +91,20 @@ fn a_silent_peer_is_noticed_within_the_keepalive() {
     let bound = ka.interval + ka.timeout + Duration::from_secs(4);
     let stop = CancellationToken::new();
     let counters = Arc::new(RejectCounters::default());
-    let (mut src, _publisher, addr) =
-        serve_learner_with("127.0.0.1:0", Limits::new(2, 1), counters, 64, stop.clone(), &Default::default(), ka).unwrap();
+    let (mut src, _publisher, addr) = serve_learner_with(
+        "127.0.0.1:0",
+        Limits::new(2, 1),
+        counters,
+        64,
+        stop.clone(),
+        &Default::default(),
+        ka,
+    )
+    .unwrap();
     let proxy = Proxy::start(addr);
-    let mut sink = GrpcTransitionSink::connect_with(&proxy.addr, Duration::from_secs(60), &Default::default(), ka).unwrap();
+    let mut sink =
+        GrpcTransitionSink::connect_with(&proxy.addr, Duration::from_secs(60), &Default::default(), ka)
+            .unwrap();
     sink.push(&batch(1)).unwrap();
     assert_eq!(src.recv_timeout(Duration::from_secs(10)).unwrap().expect("the batch arrives").seq, 1);
 
