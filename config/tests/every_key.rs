@@ -13,13 +13,15 @@
 use roam_config::{Config, DEFAULT_TOML};
 
 /// Keys whose mechanical change would be invalid: the value to use instead.
-const EXPLICIT: [(&str, &str); 5] = [
+const EXPLICIT: [(&str, &str); 6] = [
     ("env.kind", "\"pendulum\""),
     // 1 beam could not hold the 20 bins; 60 is what 0 already means for 60 lidar beams.
     ("env.laser_beams", "40"),
     ("algo.kind", "\"ddpg\""),
     ("network.activation", "\"tanh\""),
     ("transport.kind", "\"shm\""),
+    // Its context (below) already turns it on.
+    ("tls.generate", "false"),
 ];
 
 /// Keys under a prefix that only matter with another key set (in both the
