@@ -14,6 +14,7 @@
 //!   logs/<role>.log       each role's log (up redirects its children here)
 //!   plots/                figures drawn from the CSVs
 //!   events.out.tfevents.roam  TensorBoard scalars of the same rows (`tensorboard`)
+//!   tls/                  the run CA and certificates of `tls.generate` (0700, files 0600)
 //! ```
 //!
 //! Only this crate writes into a run directory. Files that must never be seen
@@ -38,6 +39,7 @@ mod replay_store;
 mod rows;
 mod summary;
 pub mod tensorboard;
+mod tls_dir;
 
 pub use atomic::{BEFORE_RENAME, FAILPOINT_ENV, atomic_write, is_temp_file};
 pub use config_snapshot::{CONFIG_FORMAT_VERSION, config_format_version};
