@@ -5,8 +5,10 @@
 //! itself. What a transport error means for the actor is decided in one place,
 //! [`Actor::on_link_error`], on the error's variant.
 
+use std::ops::Range;
+
 use roam_proto::pb;
-use roam_proto::transport::{ActionClient, CancellationToken, Link, TransitionSink, TransportError};
+use roam_proto::transport::{ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError};
 use roam_rl::agent::scale_action;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_sim::{Env, Outcome, VecEnv};
@@ -63,6 +65,8 @@ pub struct ActorReport {
     pub env_steps: u64,
     pub episodes: u64,
     pub batches: u64,
+    /// Transitions in those batches (what the learner's link accepted).
+    pub transitions: u64,
     pub last_policy_version: u64,
     /// ε at the end (Double DQN), `None` with Gaussian noise.
     pub epsilon: Option<f32>,
@@ -96,6 +100,16 @@ pub struct Actor<E: Env> {
     /// The transitions collected since the last push.
     out: pb::TransitionBatch,
     report: ActorReport,
+    /// The env groups of pipelined inference (`actor.inflight_groups`, contiguous),
+    /// and the seq of each group's request in flight.
+    groups: Vec<Range<usize>>,
+    pending: Vec<Option<u64>>,
+}
+
+/// `k` envs split into `g` contiguous groups whose sizes differ by at most one.
+pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
+    let g = g.clamp(1, k.max(1));
+    (0..g).map(|i| (i * k / g)..((i + 1) * k / g)).collect()
 }
 
 /// The observation as it leaves the actor: reduced when a reducer is given.
@@ -165,8 +179,18 @@ impl<E: Env> Actor<E> {
         let mut obs = vec![0.0f32; k * od];
         reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
         let report =
-            ActorReport { env_steps: 0, episodes: 0, batches: 0, last_policy_version: 0, epsilon: None };
+            ActorReport {
+            env_steps: 0,
+            episodes: 0,
+            batches: 0,
+            transitions: 0,
+            last_policy_version: 0,
+            epsilon: None,
+        };
+        let groups = env_groups(k, params.actor.inflight_groups);
         let mut actor = Actor {
+            pending: vec![None; groups.len()],
+            groups,
             out: pb::TransitionBatch::default(),
             next: vec![0.0; k * od],
             act: vec![0.0; k * ad],
@@ -192,12 +216,17 @@ impl<E: Env> Actor<E> {
     /// `Ok`); a failed or vanished peer is an error (see [`Actor::on_link_error`]).
     pub fn run(mut self) -> Result<ActorReport, ActorError> {
         self.log_start();
+        if self.groups.len() > 1 && self.client.pipelined().is_some() {
+            self.run_groups()?;
+            return self.finish();
+        }
+        let all = 0..self.envs.num_envs();
         while !self.shutdown.is_cancelled() && !self.reached_max_steps() {
             self.metrics.heartbeat.beat();
             if self.act()? == Flow::Stop {
                 break;
             }
-            self.step()?;
+            self.step(all.clone())?;
             if self.batch_full() && self.send()? == Flow::Stop {
                 break;
             }
@@ -206,6 +235,88 @@ impl<E: Env> Actor<E> {
             reduce_rows(self.reducer.as_ref(), self.envs.obs(), self.dims.0, &mut self.obs);
         }
         self.finish()
+    }
+
+    /// The loop with pipelined inference: the groups take turns; a group takes its
+    /// answered actions, steps, and sends its next request, which is on its way while
+    /// the other groups step. Each env's transitions still go out in its step order.
+    fn run_groups(&mut self) -> Result<(), ActorError> {
+        loop {
+            for g in 0..self.groups.len() {
+                if self.shutdown.is_cancelled() || self.reached_max_steps() {
+                    return Ok(());
+                }
+                self.metrics.heartbeat.beat();
+                if self.act_group(g)? == Flow::Stop {
+                    return Ok(());
+                }
+                self.step(self.groups[g].clone())?;
+                if self.batch_full() && self.send()? == Flow::Stop {
+                    return Ok(());
+                }
+                let rows = self.groups[g].clone();
+                let (raw, od) = (self.dims.0, self.dims.1);
+                let raw_rows = &self.envs.obs()[rows.start * raw..rows.end * raw];
+                reduce_rows(self.reducer.as_ref(), raw_rows, raw, &mut self.obs[rows.start * od..rows.end * od]);
+                if !self.explorer.warming_up(self.report.env_steps)
+                    && self.submit_group(g)? == Flow::Stop
+                {
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    /// Sends group `g`'s observations without waiting for the answer.
+    fn submit_group(&mut self, g: usize) -> Result<Flow, ActorError> {
+        let rows = self.groups[g].clone();
+        let od = self.dims.1;
+        let Some(p) = self.client.pipelined() else {
+            return Err(ActorError::Config("pipelined inference on a transport without it".into()));
+        };
+        match p.submit(&self.obs[rows.start * od..rows.end * od], rows.len()) {
+            Ok(seq) => self.pending[g] = Some(seq),
+            Err(e) => return self.on_link_error(Link::Act, e),
+        }
+        Ok(Flow::Go)
+    }
+
+    /// Group `g`'s actions: random during the warm-up, else the answer to its request
+    /// (sent now if none is in flight), checked and with this actor's exploration.
+    fn act_group(&mut self, g: usize) -> Result<Flow, ActorError> {
+        let rows = self.groups[g].clone();
+        let ad = self.dims.2;
+        let act = rows.start * ad..rows.end * ad;
+        if self.pending[g].is_none() {
+            if self.explorer.warming_up(self.report.env_steps) {
+                self.explorer.random(&mut self.act[act]);
+                return Ok(Flow::Go);
+            }
+            if self.submit_group(g)? == Flow::Stop {
+                return Ok(Flow::Stop);
+            }
+        }
+        let seq = self.pending[g].take().unwrap_or_default();
+        let Some(p) = self.client.pipelined() else {
+            return Err(ActorError::Config("pipelined inference on a transport without it".into()));
+        };
+        let reply = match p.receive(seq, &mut self.act[act.clone()]) {
+            Ok(r) => r,
+            Err(e) => return self.on_link_error(Link::Act, e),
+        };
+        self.served(reply, act)
+    }
+
+    /// Checks served actions (the rows `act`), takes the reply's policy version and
+    /// adds this actor's exploration.
+    fn served(&mut self, reply: ActReply, act: Range<usize>) -> Result<Flow, ActorError> {
+        if let Err(r) = roam_proto::validate::check_served_actions(&self.act[act.clone()]) {
+            return self.on_link_error(Link::Act, TransportError::Rejected(r));
+        }
+        self.report.last_policy_version = reply.policy_version;
+        self.metrics.policy_version.set(reply.policy_version as i64);
+        self.explorer.explore(&mut self.act[act]).map_err(ActorError::Config)?;
+        Ok(Flow::Go)
     }
 
     fn log_start(&self) {
@@ -237,46 +348,43 @@ impl<E: Env> Actor<E> {
             Ok(r) => r,
             Err(e) => return self.on_link_error(Link::Act, e),
         };
-        if let Err(r) = roam_proto::validate::check_served_actions(&self.act) {
-            return self.on_link_error(Link::Act, TransportError::Rejected(r));
-        }
-        self.report.last_policy_version = reply.policy_version;
-        self.metrics.policy_version.set(reply.policy_version as i64);
-        self.explorer.explore(&mut self.act).map_err(ActorError::Config)?;
-        Ok(Flow::Go)
+        self.served(reply, 0..self.act.len())
     }
 
-    /// Steps every env with the chosen actions (scaled to the robot's limits) and adds
-    /// the transitions `(s, a, r, s', terminated, truncated)` and finished episodes to
-    /// the outgoing batch; truncated steps bootstrap at the learner.
-    fn step(&mut self) -> Result<(), ActorError> {
-        let (raw_dim, _, ad) = self.dims;
-        let k = self.envs.num_envs();
-        for i in 0..k {
+    /// Steps the envs `envs` (all of them, or one group) with the chosen actions
+    /// (scaled to the robot's limits) and adds the transitions `(s, a, r, s',
+    /// terminated, truncated)` and finished episodes to the outgoing batch; truncated
+    /// steps bootstrap at the learner.
+    fn step(&mut self, envs: Range<usize>) -> Result<(), ActorError> {
+        let (raw_dim, od, ad) = self.dims;
+        let (a, o) = (envs.start * ad..envs.end * ad, envs.start * od..envs.end * od);
+        for i in envs.clone() {
             let rows = i * ad..(i + 1) * ad;
             scale_action(&self.act[rows.clone()], &self.limits.0, &self.limits.1, &mut self.scaled[rows]);
         }
         // `next_obs` holds s' (the final observation where an episode ended).
-        self.envs.step(&self.scaled)?;
-        reduce_rows(self.reducer.as_ref(), self.envs.next_obs(), raw_dim, &mut self.next);
-        self.report.env_steps += k as u64;
-        self.metrics.env_steps.inc_by(k as u64);
+        self.envs.step_range(envs.clone(), &self.scaled[a.clone()])?;
+        let raw_next = &self.envs.next_obs()[envs.start * raw_dim..envs.end * raw_dim];
+        reduce_rows(self.reducer.as_ref(), raw_next, raw_dim, &mut self.next[o.clone()]);
+        let n = envs.len();
+        self.report.env_steps += n as u64;
+        self.metrics.env_steps.inc_by(n as u64);
         let out = &mut self.out;
-        out.obs.extend_from_slice(&self.obs);
-        out.actions.extend_from_slice(&self.act);
-        out.rewards.extend_from_slice(self.envs.rewards());
-        out.next_obs.extend_from_slice(&self.next);
-        out.terminated.extend_from_slice(self.envs.terminated());
-        out.truncated.extend_from_slice(self.envs.truncated());
-        out.count += k as u32;
+        out.obs.extend_from_slice(&self.obs[o.clone()]);
+        out.actions.extend_from_slice(&self.act[a]);
+        out.rewards.extend_from_slice(&self.envs.rewards()[envs.clone()]);
+        out.next_obs.extend_from_slice(&self.next[o]);
+        out.terminated.extend_from_slice(&self.envs.terminated()[envs.clone()]);
+        out.truncated.extend_from_slice(&self.envs.truncated()[envs.clone()]);
+        out.count += n as u32;
         out.policy_version = self.report.last_policy_version;
-        self.record_episodes();
+        self.record_episodes(envs);
         Ok(())
     }
 
-    /// Reports every episode that ended in this step (metrics, ε, the outgoing batch).
-    fn record_episodes(&mut self) {
-        for i in 0..self.envs.num_envs() {
+    /// Reports every episode of `envs` that ended in this step (metrics, ε, the outgoing batch).
+    fn record_episodes(&mut self, envs: Range<usize>) {
+        for i in envs {
             let Some((ret, len)) = self.envs.finished_episode(i) else { continue };
             let (o, label) = outcome_pb(self.envs.outcomes()[i]);
             self.metrics.record_episode(label, ret);
@@ -316,6 +424,8 @@ impl<E: Env> Actor<E> {
             return self.on_link_error(Link::Transitions, e);
         }
         self.report.batches += 1;
+        self.report.transitions += self.out.count as u64;
+        self.metrics.transitions_pushed.inc_by(self.out.count as u64);
         self.out = self.empty_batch(self.out.seq + 1);
         Ok(Flow::Go)
     }

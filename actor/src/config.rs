@@ -18,11 +18,15 @@ pub struct ActorConfig {
     pub noise_spread: f32,
     /// Transitions per `TransitionBatch` pushed to the learner (1..=65536).
     pub push_batch: usize,
+    /// Inference requests kept in flight on the Act stream (gRPC; 1..=8, at most
+    /// `envs`): the envs are split into this many groups, and each group's request is
+    /// on its way while the others step. 1 = one blocking round trip per step of all envs.
+    pub inflight_groups: usize,
 }
 
 impl Default for ActorConfig {
     fn default() -> Self {
-        ActorConfig { envs: 4, noise_sigma: 0.2, noise_spread: 0.25, push_batch: 64 }
+        ActorConfig { envs: 4, noise_sigma: 0.2, noise_spread: 0.25, push_batch: 64, inflight_groups: 1 }
     }
 }
 
@@ -32,7 +36,9 @@ impl Validate for ActorConfig {
         in_range(at, "envs", self.envs, 1, 1024)?;
         within(at, "noise_sigma", self.noise_sigma, 0.0, 10.0)?;
         within(at, "noise_spread", self.noise_spread, 0.0, 1.0)?;
-        in_range(at, "push_batch", self.push_batch, 1, 65536)
+        in_range(at, "push_batch", self.push_batch, 1, 65536)?;
+        let most = roam_proto::transport::MAX_IN_FLIGHT.min(self.envs);
+        in_range(at, "inflight_groups", self.inflight_groups, 1, most)
     }
 }
 
@@ -63,5 +69,15 @@ mod tests {
         let e =
             ActorConfig { noise_spread: 2.0, ..Default::default() }.validate(&at).unwrap_err().to_string();
         assert_eq!(e, "`actor.noise_spread` = 2; allowed: [0, 1]");
+        let e = ActorConfig { envs: 4, inflight_groups: 5, ..Default::default() }
+            .validate(&at)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "`actor.inflight_groups` = 5; allowed: 1..=4");
+        let e = ActorConfig { envs: 64, inflight_groups: 9, ..Default::default() }
+            .validate(&at)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "`actor.inflight_groups` = 9; allowed: 1..=8");
     }
 }

@@ -100,18 +100,28 @@ impl<E: Env> VecEnv<E> {
     /// Steps every env with its row of `actions` (`K × act_dim`), auto-resetting
     /// the envs whose episode ended.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), SimError> {
+        self.step_range(0..self.envs.len(), actions)
+    }
+
+    /// Steps only the envs in `envs` (a group of an actor that pipelines its inference
+    /// requests) with their rows of `actions` (`envs.len() × act_dim`); the rows of the
+    /// other envs (observations, rewards, flags) keep what their last step left.
+    pub fn step_range(&mut self, envs: std::ops::Range<usize>, actions: &[f32]) -> Result<(), SimError> {
         let k = self.envs.len();
-        if actions.len() != k * self.act_dim {
+        if envs.start > envs.end || envs.end > k {
+            return Err(SimError::Shape { what: format!("env range {envs:?}"), expected: k, got: envs.end });
+        }
+        if actions.len() != envs.len() * self.act_dim {
             return Err(SimError::Shape {
                 what: "actions".into(),
-                expected: k * self.act_dim,
+                expected: envs.len() * self.act_dim,
                 got: actions.len(),
             });
         }
         let (od, ad) = (self.obs_dim, self.act_dim);
-        for i in 0..k {
+        for (j, i) in envs.clone().enumerate() {
             let o = &mut self.obs[i * od..(i + 1) * od];
-            let st = self.envs[i].step(&actions[i * ad..(i + 1) * ad], o);
+            let st = self.envs[i].step(&actions[j * ad..(j + 1) * ad], o);
             self.next_obs[i * od..(i + 1) * od].copy_from_slice(o);
             self.rewards[i] = st.reward;
             self.terminated[i] = st.terminated;

@@ -99,6 +99,9 @@ impl RejectedMessages {
 #[derive(Clone, Debug)]
 pub struct ActorMetrics {
     pub env_steps: Counter,
+    /// Transitions the learner's link accepted (`roam_actor_transitions_pushed_total`):
+    /// with the learner's `roam_learner_env_steps` it counts what a broken link lost.
+    pub transitions_pushed: Counter,
     episodes: Family<OutcomeLabel, Counter>,
     /// Pre-resolved counters for the three outcomes, so recording allocates nothing.
     success: Counter,
@@ -119,6 +122,7 @@ impl ActorMetrics {
         let outcome = |o: &str| episodes.get_or_create_owned(&OutcomeLabel { outcome: o.to_owned() });
         let this = Self {
             env_steps: Counter::default(),
+            transitions_pushed: Counter::default(),
             success: outcome("success"),
             collision: outcome("collision"),
             timeout: outcome("timeout"),
@@ -130,6 +134,11 @@ impl ActorMetrics {
             heartbeat: Heartbeat::new(),
         };
         registry.register("roam_env_steps", "Environment steps taken", this.env_steps.clone());
+        registry.register(
+            "roam_actor_transitions_pushed",
+            "Transitions handed to the learner's link",
+            this.transitions_pushed.clone(),
+        );
         registry.register("roam_episodes", "Finished episodes, by outcome", this.episodes.clone());
         registry.register(
             "roam_success_rate",

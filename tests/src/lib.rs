@@ -14,7 +14,10 @@
 //! cycle this makes for the crates it depends on (telemetry, supervise): their
 //! integration tests link the one ordinary build of the crate.
 
+pub mod fault_proxy;
 mod mount;
+pub mod multihost;
+pub mod netns;
 mod net;
 mod orchestrator;
 mod process;

@@ -343,7 +343,8 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
     side.close();
     if let Some(r) = r {
         let r = r.context("actor")?;
-        tracing::info!("actor {} done: {} env steps, {} episodes", args.id, r.env_steps, r.episodes);
+        let (steps, episodes, pushed) = (r.env_steps, r.episodes, r.transitions);
+        tracing::info!("actor {} done: {steps} env steps, {episodes} episodes, {pushed} transitions pushed", args.id);
     }
     let _ = d.raw_obs;
     Ok(())

@@ -174,6 +174,31 @@ pub trait ActionClient: Send {
     /// Sends `batch` rows of observations (`obs.len() == batch * obs_dim`), blocks until
     /// their actions arrive, writes them to `actions` (`batch * act_dim`).
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError>;
+
+    /// The same client keeping several requests in flight on its one stream, where the
+    /// transport can (gRPC); `None` where every call is one round trip (shm, inproc).
+    fn pipelined(&mut self) -> Option<&mut dyn PipelinedActions> {
+        None
+    }
+}
+
+/// The most requests one actor keeps in flight on its Act stream (`actor.inflight_groups`);
+/// the gRPC server keeps room for this many answers per stream.
+pub const MAX_IN_FLIGHT: usize = 8;
+
+/// Pipelined inference requests of one actor: [`PipelinedActions::submit`] sends
+/// without waiting, [`PipelinedActions::receive`] blocks for the oldest request's
+/// answer. Over a link with delay an actor thus steps some envs while the actions of
+/// others are on their way, instead of one round trip per step of all its envs.
+pub trait PipelinedActions {
+    /// Sends `batch` rows of observations; returns the request's seq.
+    fn submit(&mut self, obs: &[f32], batch: usize) -> Result<u64, TransportError>;
+    /// Waits for the answer to the submitted request `seq` (answers arriving for other
+    /// outstanding requests meanwhile are kept for them), writes its actions
+    /// (`batch * act_dim`).
+    fn receive(&mut self, seq: u64, actions: &mut [f32]) -> Result<ActReply, TransportError>;
+    /// Requests submitted and not yet received.
+    fn in_flight(&self) -> usize;
 }
 
 /// A request taken off an [`ObsEndpoint`], to be answered with [`ObsEndpoint::respond`].

@@ -2,6 +2,7 @@
 //! actor's client (one bidirectional stream, reopened when it breaks).
 
 use std::net::SocketAddr;
+use std::collections::VecDeque;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::sync::mpsc as std_mpsc;
@@ -20,7 +21,8 @@ use super::{KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from
 use crate::pb::{self, inference_client::InferenceClient, inference_server::InferenceServer};
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
-    ActReply, ActionClient, CancellationToken, ObsEndpoint, PendingSlots, Ticket, TransportError,
+    ActReply, ActionClient, CancellationToken, ObsEndpoint, PendingSlots, PipelinedActions, Ticket,
+    TransportError,
 };
 use crate::validate::{Gate, Limits, RejectCounters};
 
@@ -73,8 +75,9 @@ impl pb::inference_server::Inference for InferenceSvc {
     type ActStream = ActStream;
 
     async fn act(&self, req: Request<Streaming<pb::ObsBatch>>) -> Result<Response<ActStream>, Status> {
-        // Room for every answer an actor may have outstanding; actors send one at a time.
-        let (tx, rx) = mpsc::channel(8);
+        // Room for every answer an actor may have outstanding: one per env group
+        // (`actor.inflight_groups` <= MAX_IN_FLIGHT).
+        let (tx, rx) = mpsc::channel(crate::transport::MAX_IN_FLIGHT);
         let gate = Gate::new(self.limits.clone(), self.counters.clone());
         tokio::spawn(forward_obs(req.into_inner(), tx, self.to_batcher.clone(), gate, self.counters.clone()));
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
@@ -196,6 +199,11 @@ pub struct GrpcActionClient {
     seq: u64,
     timeout: Duration,
     auth: SendToken,
+    /// Requests sent and not yet answered, oldest first (pipelined use), kept to be
+    /// sent again on a reopened stream.
+    outstanding: VecDeque<pb::ObsBatch>,
+    /// Answers that arrived before an older request's.
+    early: Vec<pb::ActionBatch>,
 }
 
 impl GrpcActionClient {
@@ -221,6 +229,8 @@ impl GrpcActionClient {
             seq: 0,
             timeout,
             auth,
+            outstanding: VecDeque::new(),
+            early: Vec::new(),
         })
     }
 
@@ -303,5 +313,100 @@ impl ActionClient for GrpcActionClient {
         super::super::check_answer_len(&self.peer, reply.actions.len(), actions.len())?;
         actions.copy_from_slice(&reply.actions);
         Ok(ActReply { seq: reply.seq, policy_version: reply.policy_version })
+    }
+
+    fn pipelined(&mut self) -> Option<&mut dyn PipelinedActions> {
+        Some(self)
+    }
+}
+
+impl GrpcActionClient {
+    /// Sends one request on the current stream without waiting for its answer.
+    fn send_request(&mut self, msg: pb::ObsBatch) -> Result<(), TransportError> {
+        let (tx, timeout, peer) = (&self.tx, self.timeout, &self.peer);
+        match self.rt.block_on(tokio::time::timeout(timeout, tx.send(msg))) {
+            Err(_) => Err(TransportError::timeout(peer, timeout)),
+            Ok(Err(_)) => Err(TransportError::unavailable(peer, "the Act stream closed")),
+            Ok(Ok(())) => Ok(()),
+        }
+    }
+
+    /// The next answer on the current stream.
+    fn next_answer(&mut self) -> Result<pb::ActionBatch, TransportError> {
+        let (inbound, timeout, peer) = (&mut self.inbound, self.timeout, &self.peer);
+        self.rt.block_on(async {
+            match tokio::time::timeout(timeout, inbound.message()).await {
+                Err(_) => Err(TransportError::timeout(peer, timeout)),
+                Ok(Err(s)) => Err(from_status(peer, s)),
+                Ok(Ok(None)) => Err(TransportError::unavailable(peer, "the server ended the Act stream")),
+                Ok(Ok(Some(m))) => Ok(m),
+            }
+        })
+    }
+
+    /// Reopens a broken stream and sends every unanswered request again, in order
+    /// (inference is stateless, so a resend cannot double-count anything).
+    fn reopen_and_resend(&mut self, e: TransportError) -> Result<(), TransportError> {
+        tracing::warn!(actor = self.actor_id, in_flight = self.outstanding.len(), "{e}; reconnecting");
+        self.reconnect()?;
+        self.early.clear();
+        for msg in self.outstanding.clone() {
+            self.send_request(msg)?;
+        }
+        Ok(())
+    }
+
+    /// The answer to request `seq`: stashed early, or read off the stream.
+    fn answer_to(&mut self, seq: u64) -> Result<pb::ActionBatch, TransportError> {
+        loop {
+            if let Some(i) = self.early.iter().position(|a| a.seq == seq) {
+                return Ok(self.early.swap_remove(i));
+            }
+            match self.next_answer() {
+                Ok(a) if a.seq == seq => return Ok(a),
+                Ok(a) if self.outstanding.iter().any(|m| m.seq == a.seq) => self.early.push(a),
+                Ok(a) => {
+                    let why = format!("answer to request {} that is not outstanding", a.seq);
+                    return Err(TransportError::protocol(&self.peer, why));
+                }
+                Err(e @ TransportError::Unavailable { .. }) => self.reopen_and_resend(e)?,
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+impl PipelinedActions for GrpcActionClient {
+    fn submit(&mut self, obs: &[f32], batch: usize) -> Result<u64, TransportError> {
+        self.seq += 1;
+        let msg = pb::ObsBatch {
+            actor_id: self.actor_id,
+            seq: self.seq,
+            dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
+            batch: batch as u32,
+            obs: obs.to_vec(),
+        };
+        self.outstanding.push_back(msg.clone());
+        match self.send_request(msg) {
+            // The stream broke: reopen it, which sends this request again with the others.
+            Err(e @ TransportError::Unavailable { .. }) => self.reopen_and_resend(e)?,
+            other => other?,
+        }
+        Ok(self.seq)
+    }
+
+    fn receive(&mut self, seq: u64, actions: &mut [f32]) -> Result<ActReply, TransportError> {
+        let Some(at) = self.outstanding.iter().position(|m| m.seq == seq) else {
+            return Err(TransportError::Local(format!("receive of request {seq}, which is not outstanding")));
+        };
+        let reply = self.answer_to(seq)?;
+        self.outstanding.remove(at);
+        super::super::check_answer_len(&self.peer, reply.actions.len(), actions.len())?;
+        actions.copy_from_slice(&reply.actions);
+        Ok(ActReply { seq: reply.seq, policy_version: reply.policy_version })
+    }
+
+    fn in_flight(&self) -> usize {
+        self.outstanding.len()
     }
 }

@@ -94,7 +94,10 @@ fn a_silent_peer_is_noticed_within_the_keepalive() {
     let (mut src, _publisher, addr) =
         serve_learner_with("127.0.0.1:0", Limits::new(2, 1), counters, 64, stop.clone(), None, ka).unwrap();
     let proxy = Proxy::start(addr);
-    let mut sink = GrpcTransitionSink::connect_with(&proxy.addr, Duration::from_secs(60), None, ka).unwrap();
+    // The sink reopens a broken Push call for up to its timeout, so the error comes that
+    // much after the keepalive noticed the silence.
+    let reopen = Duration::from_secs(2);
+    let mut sink = GrpcTransitionSink::connect_with(&proxy.addr, reopen, None, ka).unwrap();
     sink.push(&batch(1)).unwrap();
     assert_eq!(src.recv_timeout(Duration::from_secs(10)).unwrap().expect("the batch arrives").seq, 1);
 
@@ -106,13 +109,14 @@ fn a_silent_peer_is_noticed_within_the_keepalive() {
             Ok(()) => seq += 1,
             Err(e) => break e,
         }
-        assert!(frozen_at.elapsed() < 2 * bound, "the client never noticed the silent learner");
+        assert!(frozen_at.elapsed() < 2 * (bound + reopen), "the client never noticed the silent learner");
         std::thread::sleep(Duration::from_millis(20));
     };
     let noticed = frozen_at.elapsed();
-    assert!(matches!(err, TransportError::Unavailable { .. }), "{err}");
+    assert!(sink.broken_links >= 1, "the keepalive broke the call: {err}");
+    assert!(matches!(err, TransportError::Unavailable { .. } | TransportError::Timeout { .. }), "{err}");
     assert!(err.to_string().contains(&proxy.addr), "the error names the peer: {err}");
-    assert!(noticed < bound, "the client noticed after {noticed:?}");
+    assert!(noticed < bound + reopen, "the client noticed after {noticed:?}");
 
     // And the server dropped the silent client's connection by itself.
     let deadline = frozen_at + 2 * bound;

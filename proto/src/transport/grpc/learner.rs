@@ -267,7 +267,12 @@ impl WeightsPublisher for GrpcWeightsPublisher {
 
 // ---------------------------------------------------------------- Push client
 
-/// An actor's gRPC transition sink: one client-streaming `Push` call.
+/// An actor's gRPC transition sink: one client-streaming `Push` call, opened again
+/// when the link under it broke (a partition noticed by the keepalive, a reset): the
+/// batch being pushed then goes on the new call, and the batches the old call had
+/// taken but not delivered are lost (at most the few in flight; counted by the learner
+/// falling behind the actor's `roam_actor_transitions_pushed_total`). A call the
+/// learner ended itself, with its summary or a status, is never reopened.
 pub struct GrpcTransitionSink {
     rt: Runtime,
     tx: Option<mpsc::Sender<pb::TransitionBatch>>,
@@ -275,6 +280,39 @@ pub struct GrpcTransitionSink {
     timeout: Duration,
     /// `the learner at <addr> (Push)`, for errors.
     peer: String,
+    addr: String,
+    auth: SendToken,
+    keepalive: KeepAlive,
+    /// Calls that ended because the link under them broke (each one reopened).
+    pub(super) broken_links: u64,
+}
+
+type PushCall = (mpsc::Sender<pb::TransitionBatch>, tokio::task::JoinHandle<Result<pb::PushSummary, Status>>);
+
+/// Connects to the learner and starts one `Push` call fed by the returned sender.
+fn open_push(
+    rt: &Runtime,
+    peer: &str,
+    addr: &str,
+    timeout: Duration,
+    auth: SendToken,
+    keepalive: KeepAlive,
+) -> Result<PushCall, TransportError> {
+    let ch = rt.block_on(connect_channel(peer, addr, timeout, keepalive))?;
+    let (tx, rx) = mpsc::channel(2);
+    let call = rt.spawn(async move {
+        let mut client = LearnerClient::with_interceptor(ch, auth)
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+        client.push(ReceiverStream::new(rx)).await.map(Response::into_inner)
+    });
+    Ok((tx, call))
+}
+
+/// Whether a call ended because the connection under it broke (the status comes from
+/// a transport error: keepalive timeout, reset, EOF) rather than from the learner.
+fn link_broke(s: &Status) -> bool {
+    std::error::Error::source(s).is_some()
 }
 
 impl GrpcTransitionSink {
@@ -291,48 +329,96 @@ impl GrpcTransitionSink {
     ) -> Result<Self, TransportError> {
         let rt = runtime(1, "roam-grpc-push")?;
         let peer = super::peer("learner", addr, "Push");
-        let ch = rt.block_on(connect_channel(&peer, addr, timeout, keepalive))?;
-        let (tx, rx) = mpsc::channel(2);
         let auth = SendToken::new(token);
-        let call = rt.spawn(async move {
-            let mut client = LearnerClient::with_interceptor(ch, auth)
-                .max_decoding_message_size(MAX_MESSAGE_BYTES)
-                .max_encoding_message_size(MAX_MESSAGE_BYTES);
-            client.push(ReceiverStream::new(rx)).await.map(Response::into_inner)
-        });
-        Ok(GrpcTransitionSink { rt, tx: Some(tx), call: Some(call), timeout, peer })
+        let (tx, call) = open_push(&rt, &peer, addr, timeout, auth.clone(), keepalive)?;
+        Ok(GrpcTransitionSink {
+            rt,
+            tx: Some(tx),
+            call: Some(call),
+            timeout,
+            peer,
+            addr: addr.to_string(),
+            auth,
+            keepalive,
+            broken_links: 0,
+        })
+    }
+
+    /// How the call ended, once it has: the learner's summary or the status.
+    fn call_result(&mut self) -> Result<Result<pb::PushSummary, Status>, TransportError> {
+        let call =
+            self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
+        self.rt.block_on(call).map_err(|e| TransportError::Local(format!("the Push task: {e}")))
     }
 
     /// How the call ended, once it has: a summary while we still push means the
     /// learner ended the run; a status says why it failed.
     fn call_outcome(&mut self) -> Result<pb::PushSummary, TransportError> {
-        let call =
-            self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
-        match self.rt.block_on(call) {
-            Ok(r) => r.map_err(|s| from_status(&self.peer, s)),
-            Err(e) => Err(TransportError::Local(format!("the Push task: {e}"))),
+        self.call_result()?.map_err(|s| from_status(&self.peer, s))
+    }
+
+    /// Opens a new call, retrying with back-off for up to `timeout` (a partition may
+    /// still be healing).
+    fn reopen(&mut self) -> Result<(), TransportError> {
+        let deadline = Instant::now() + self.timeout;
+        let mut backoff = Duration::from_millis(50);
+        loop {
+            let wait = deadline.saturating_duration_since(Instant::now()).max(Duration::from_millis(100));
+            match open_push(&self.rt, &self.peer, &self.addr, wait, self.auth.clone(), self.keepalive) {
+                Ok((tx, call)) => {
+                    (self.tx, self.call) = (Some(tx), Some(call));
+                    tracing::info!(addr = %self.addr, "Push stream reopened");
+                    return Ok(());
+                }
+                Err(e) if Instant::now() >= deadline => return Err(e),
+                Err(_) => std::thread::sleep(backoff),
+            }
+            backoff = (backoff * 2).min(Duration::from_millis(1000));
         }
     }
-}
 
-impl TransitionSink for GrpcTransitionSink {
-    fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
+    /// One push on the current call; `Ok(false)` when the call had ended under a
+    /// broken link (the caller reopens it and pushes again).
+    fn push_once(&mut self, batch: &pb::TransitionBatch) -> Result<bool, TransportError> {
         let Some(tx) = self.tx.clone() else {
             return Err(TransportError::Local("push after the Push call ended".into()));
         };
         let timeout = self.timeout;
         let sent = self.rt.block_on(async { tokio::time::timeout(timeout, tx.send(batch.clone())).await });
         match sent {
-            Ok(Ok(())) => Ok(()),
+            Ok(Ok(())) => Ok(true),
             Ok(Err(_)) => {
-                // The call ended: its outcome says why (the run over, a rejection, the learner gone).
+                // The call ended: its outcome says why (the run over, a rejection, the
+                // learner gone, or the link under it broken).
                 self.tx = None;
-                let summary = self.call_outcome()?;
-                let why = format!("it closed the Push stream after {} batches", summary.batches);
-                Err(TransportError::finished(&self.peer, why))
+                match self.call_result()? {
+                    Ok(summary) => {
+                        let why = format!("it closed the Push stream after {} batches", summary.batches);
+                        Err(TransportError::finished(&self.peer, why))
+                    }
+                    Err(s) if link_broke(&s) => {
+                        tracing::warn!("{}: the link broke ({s}); reconnecting", self.peer);
+                        self.broken_links += 1;
+                        Ok(false)
+                    }
+                    Err(s) => Err(from_status(&self.peer, s)),
+                }
             }
             Err(_) => Err(TransportError::timeout(&self.peer, timeout)),
         }
+    }
+}
+
+impl TransitionSink for GrpcTransitionSink {
+    fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
+        if self.push_once(batch)? {
+            return Ok(());
+        }
+        self.reopen()?;
+        if self.push_once(batch)? {
+            return Ok(());
+        }
+        Err(TransportError::unavailable(&self.peer, "the reopened Push stream broke at once"))
     }
 
     fn finish(&mut self) -> Result<pb::PushSummary, TransportError> {

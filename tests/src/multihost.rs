@@ -1,0 +1,246 @@
+//! A roam service spread over test hosts ([`crate::netns`]): the learner, the
+//! inference server and each actor in its own network namespace, started as the real
+//! roles (`orchestrator learner | inference | actor` through `ip netns exec`) with real
+//! addresses on the bridge, and every link through a [`FaultProxy`] that the test's
+//! namespace runs on the bridge's address:
+//!
+//! ```text
+//!  actor-i ──Act──► proxy act[i] ──► inference ──Weights──► proxy weights ──► learner
+//!  actor-i ──Push─► proxy push[i] ─────────────────────────────────────────► learner
+//! ```
+//!
+//! The test is the roles' monitor: it scrapes each role's `/metrics` (with the run's
+//! bearer token) and restarts an actor that exited when asked ([`Cluster::restart_actor`]).
+//! Every role gets the same [`EVERY_ROLE_SETS`] overrides (the one place where a
+//! link-wide setting such as TLS is switched on) and the caller's.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::{Child, Stdio};
+use std::time::Duration;
+
+use crate::fault_proxy::{FaultProxy, Faults};
+use crate::netns::Net;
+use crate::{Samples, orchestrator_bin, scrape_with, wait_until};
+
+/// `--set` overrides every role of a multi-host run gets, before the caller's: the
+/// one place to switch on what every link needs (TLS once the roles have it).
+pub const EVERY_ROLE_SETS: &[&str] = &[];
+
+/// The run's bearer token: every gRPC link and `/metrics` require it.
+pub const TOKEN: &str = "multihost-test-token_13";
+
+const GRPC_PORT: u16 = 50070;
+const METRICS_PORT: u16 = 9100;
+
+/// The settings a small, fast, endless run on 2 cores needs (the test ends it).
+pub fn quick_sets(seed: u64) -> Vec<String> {
+    [
+        "env.scene=1",
+        "run.steps=100000000",
+        "replay.capacity=50000",
+        "replay.min_size=500",
+        "learner.save_replay=false",
+        "learner.checkpoint_every=0",
+        // Long enough for a 15 s partition plus the keepalive that notices it.
+        "transport.timeout_ms=40000",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("run.seed={seed}")])
+    .collect()
+}
+
+/// One started role: its process and where it serves `/metrics`.
+pub struct Role {
+    pub name: String,
+    pub child: Child,
+    pub metrics: String,
+}
+
+/// A running multi-host service (see the module docs); stopped and removed on drop.
+pub struct Cluster {
+    pub actors: usize,
+    sets: Vec<String>,
+    pub run_dir: PathBuf,
+    pub roles: Vec<Role>,
+    /// inference → learner.
+    pub weights: FaultProxy,
+    /// actor i → inference.
+    pub act: Vec<FaultProxy>,
+    /// actor i → learner.
+    pub push: Vec<FaultProxy>,
+    token: roam_telemetry::Token,
+    // Dropped last: the roles and proxies go before their namespaces and runtime.
+    pub net: Net,
+    _rt: tokio::runtime::Runtime,
+}
+
+impl Cluster {
+    /// Creates the hosts and proxies (every link with `faults`) and starts every role
+    /// with [`EVERY_ROLE_SETS`] and `sets`; waits until every role serves `/metrics`.
+    pub fn start(tag: &str, actors: usize, faults: Faults, sets: &[String]) -> Cluster {
+        let names: Vec<String> =
+            ["learner".to_string(), "inference".to_string()].into_iter().chain((0..actors).map(|i| format!("actor{i}"))).collect();
+        let net = Net::new(&names.iter().map(String::as_str).collect::<Vec<_>>()).expect("test hosts");
+        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+        let gw = SocketAddr::from((net.gateway, 0));
+        let grpc = |host: &str| SocketAddr::from((net.host(host).ip, GRPC_PORT));
+        let proxy = |to: SocketAddr, seed: u64| {
+            FaultProxy::start(rt.handle(), gw, to, Faults { seed, ..faults }).expect("fault proxy")
+        };
+        let weights = proxy(grpc("learner"), 1);
+        let act = (0..actors).map(|i| proxy(grpc("inference"), 10 + i as u64)).collect();
+        let push = (0..actors).map(|i| proxy(grpc("learner"), 20 + i as u64)).collect();
+        let run_dir = crate::scratch(tag).to_path_buf();
+        let token = roam_telemetry::Token::parse(TOKEN, "test").unwrap();
+        let mut c = Cluster {
+            actors,
+            sets: EVERY_ROLE_SETS.iter().map(|s| s.to_string()).chain(sets.iter().cloned()).collect(),
+            run_dir,
+            roles: Vec::new(),
+            weights,
+            act,
+            push,
+            token,
+            net,
+            _rt: rt,
+        };
+        std::fs::create_dir_all(c.run_dir.join("logs")).unwrap();
+        for name in names {
+            let role = c.spawn(&name);
+            c.roles.push(role);
+        }
+        for i in 0..c.roles.len() {
+            let up = wait_until(Duration::from_secs(60), || c.scrape_role(i).is_ok());
+            assert!(up, "{} serves /metrics\n{}", c.roles[i].name, c.logs());
+        }
+        c
+    }
+
+    /// The role's own arguments (addresses: its own, or the proxies it connects through).
+    fn role_args(&self, name: &str) -> Vec<String> {
+        let ip = self.net.host(name).ip;
+        let own = SocketAddr::from((ip, GRPC_PORT));
+        let mut a: Vec<String> = match name {
+            "learner" => vec![
+                "learner".into(),
+                "--run-dir".into(),
+                self.run_dir.join("run").display().to_string(),
+                "--set".into(),
+                format!("transport.learner_addr={own}"),
+            ],
+            "inference" => vec![
+                "inference".into(),
+                "--set".into(),
+                format!("transport.inference_addr={own}"),
+                "--set".into(),
+                format!("transport.learner_addr={}", self.weights.addr()),
+            ],
+            actor => {
+                let i: usize = actor.trim_start_matches("actor").parse().unwrap();
+                vec![
+                    "actor".into(),
+                    "--id".into(),
+                    i.to_string(),
+                    "--set".into(),
+                    format!("transport.inference_addr={}", self.act[i].addr()),
+                    "--set".into(),
+                    format!("transport.learner_addr={}", self.push[i].addr()),
+                ]
+            }
+        };
+        a.extend(["--metrics-addr".into(), format!("{ip}:{METRICS_PORT}")]);
+        a.extend(["--set".into(), format!("up.actors={}", self.actors)]);
+        for s in &self.sets {
+            a.extend(["--set".into(), s.clone()]);
+        }
+        a
+    }
+
+    fn spawn(&self, name: &str) -> Role {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.run_dir.join("logs").join(format!("{name}.log")))
+            .unwrap();
+        let child = self
+            .net
+            .command(name, &orchestrator_bin())
+            .args(self.role_args(name))
+            .env("ROAM_TOKEN", TOKEN)
+            .env_remove("RUST_BACKTRACE")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .expect("ip netns exec orchestrator starts");
+        let metrics = format!("http://{}:{METRICS_PORT}/metrics", self.net.host(name).ip);
+        Role { name: name.to_string(), child, metrics }
+    }
+
+    fn index(&self, name: &str) -> usize {
+        self.roles.iter().position(|r| r.name == name).unwrap_or_else(|| panic!("no role {name}"))
+    }
+
+    fn scrape_role(&self, i: usize) -> Result<Samples, String> {
+        scrape_with(&self.roles[i].metrics, Some(&self.token))
+    }
+
+    /// One role's `/metrics`.
+    pub fn scrape(&self, name: &str) -> Result<Samples, String> {
+        self.scrape_role(self.index(name))
+    }
+
+    /// Whether the role's process has exited (reaping it), with its status.
+    pub fn exited(&mut self, name: &str) -> Option<std::process::ExitStatus> {
+        let i = self.index(name);
+        self.roles[i].child.try_wait().ok().flatten()
+    }
+
+    /// Starts actor `i` again after it exited (as a supervisor would).
+    pub fn restart_actor(&mut self, i: usize) {
+        let name = format!("actor{i}");
+        let idx = self.index(&name);
+        let _ = self.roles[idx].child.kill();
+        let _ = self.roles[idx].child.wait();
+        self.roles[idx] = self.spawn(&name);
+    }
+
+    /// Every role's log, for failure messages (the last 3000 bytes of each).
+    pub fn logs(&self) -> String {
+        let mut out = String::new();
+        for r in &self.roles {
+            let text = std::fs::read_to_string(self.run_dir.join("logs").join(format!("{}.log", r.name)))
+                .unwrap_or_default();
+            let mut start = text.len().saturating_sub(3000);
+            while !text.is_char_boundary(start) {
+                start += 1;
+            }
+            let tail = &text[start..];
+            out.push_str(&format!("---- {}\n{tail}\n", r.name));
+        }
+        out
+    }
+
+    /// SIGTERMs every role (actors first, the learner last) and waits for them.
+    pub fn stop(&mut self) {
+        for r in self.roles.iter_mut().rev() {
+            let _ = crate::try_signal(r.child.id(), libc::SIGTERM);
+            let done = wait_until(Duration::from_secs(15), || r.child.try_wait().ok().flatten().is_some());
+            if !done {
+                let _ = r.child.kill();
+                let _ = r.child.wait();
+            }
+        }
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        for r in &mut self.roles {
+            let _ = r.child.kill();
+            let _ = r.child.wait();
+        }
+    }
+}
