@@ -174,11 +174,12 @@ impl Drop for FaultProxy {
     }
 }
 
-/// Sets SO_LINGER to 0: when the socket's last descriptor closes, the kernel sends a
-/// RST instead of a FIN.
+/// Aborts the connection now: SO_LINGER 0, then `connect(AF_UNSPEC)`, which makes
+/// Linux send a RST and drop the connection's state at once (closing the tasks'
+/// halves would send a FIN first).
 fn abortive_close(fd: &OwnedFd) {
     let linger = libc::linger { l_onoff: 1, l_linger: 0 };
-    // SAFETY: `fd` is an open socket descriptor we own; the option is a plain struct.
+    // SAFETY: `fd` is an open socket descriptor we own; both arguments are plain structs.
     unsafe {
         libc::setsockopt(
             fd.as_raw_fd(),
@@ -187,6 +188,9 @@ fn abortive_close(fd: &OwnedFd) {
             (&linger as *const libc::linger).cast(),
             std::mem::size_of::<libc::linger>() as libc::socklen_t,
         );
+        let mut unspec: libc::sockaddr = std::mem::zeroed();
+        unspec.sa_family = libc::AF_UNSPEC as libc::sa_family_t;
+        libc::connect(fd.as_raw_fd(), &unspec, std::mem::size_of::<libc::sockaddr>() as libc::socklen_t);
     }
 }
 

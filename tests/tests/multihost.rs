@@ -1,0 +1,175 @@
+//! The service across test hosts with real network faults (`roam_tests::multihost`):
+//! the learner, the inference server and two actors each in its own network
+//! namespace, started as the real roles with real addresses on a bridge, every link
+//! through a fault-injecting proxy (the kernels here have no netem), and `ip link` /
+//! `tc tbf` on the hosts' links. Needs root, as CI has; it never skips.
+//!
+//! - 5 ms ± 2 ms round trip with 1 % of chunks stalled for a retransmission timeout:
+//!   env steps and updates both grow in every 10 s window.
+//! - A 15 s hard partition of one actor (its link down), then healed: the same actor
+//!   process reconnects by itself, the learner never stops, the other actor is not
+//!   slowed, and the transitions lost are at most the batches in flight (counted from
+//!   the actors' pushed totals and the learner's received total, and printed).
+//! - A 100 Mbit/s cap on the learner's link: the policy lag stays within twice its
+//!   value on an uncapped link (both printed).
+//!
+//! One scenario at a time (two cores): each test takes the `TURN` lock.
+
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use roam_tests::fault_proxy::Faults;
+use roam_tests::multihost::{Cluster, quick_sets};
+use roam_tests::wait_until;
+
+static TURN: Mutex<()> = Mutex::new(());
+
+const START: Duration = Duration::from_secs(120);
+
+/// (Σ actors' env steps, the learner's updates), from their `/metrics`.
+fn totals(c: &Cluster) -> (f64, f64) {
+    let steps = (0..c.actors)
+        .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_env_steps_total", &[])).unwrap_or(0.0))
+        .sum();
+    let updates = c.scrape("learner").map(|m| m.sum("roam_learner_updates_total", &[])).unwrap_or(0.0);
+    (steps, updates)
+}
+
+fn actor_steps(c: &Cluster, i: usize) -> Option<f64> {
+    c.scrape(&format!("actor{i}")).ok().map(|m| m.sum("roam_env_steps_total", &[]))
+}
+
+/// Waits for the first updates (the warm-up and `replay.min_size` are behind).
+fn wait_training(c: &Cluster) {
+    let ok = wait_until(START, || totals(c).1 > 0.0);
+    assert!(ok, "the learner updates\n{}", c.logs());
+}
+
+#[test]
+fn with_delay_and_stalls_steps_and_updates_grow_in_every_10_s_window() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    // 2.5 ± 1 ms each way: a 5 ± 2 ms round trip; 1 % of chunks stalled ~200 ms.
+    let faults = Faults::delayed(Duration::from_micros(2500), Duration::from_micros(1000), 0.01, 13);
+    let mut c = Cluster::start("mh-delay", 2, faults, &quick_sets(1));
+    wait_training(&c);
+    let mut last = totals(&c);
+    for w in 0..3 {
+        std::thread::sleep(Duration::from_secs(10));
+        let now = totals(&c);
+        assert!(now.0 > last.0 && now.1 > last.1, "window {w}: {last:?} -> {now:?}\n{}", c.logs());
+        last = now;
+    }
+    let stalled: u64 = c.act.iter().chain(&c.push).map(|p| p.stats().stalled.load(std::sync::atomic::Ordering::Relaxed)).sum();
+    assert!(stalled > 0, "the proxies stalled some chunks");
+    eprintln!("delay scenario: {last:?} (env steps, updates); {stalled} chunks stalled");
+    c.stop();
+}
+
+/// Env steps per second of actor `i` over `d` (it must answer /metrics throughout).
+fn rate(c: &Cluster, i: usize, d: Duration) -> f64 {
+    let a = actor_steps(c, i).expect("actor answers /metrics");
+    std::thread::sleep(d);
+    let b = actor_steps(c, i).expect("actor answers /metrics");
+    (b - a) / d.as_secs_f64()
+}
+
+#[test]
+fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_flight() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let mut c = Cluster::start("mh-part", 2, Faults::none(), &quick_sets(2));
+    wait_training(&c);
+    let before = rate(&c, 1, Duration::from_secs(8));
+    let pid0 = c.roles.iter().find(|r| r.name == "actor0").unwrap().child.id();
+    let steps0 = actor_steps(&c, 0).unwrap();
+
+    c.net.link_down("actor0").unwrap();
+    let cut = Instant::now();
+    let a1 = actor_steps(&c, 1).unwrap();
+    let mut updates = totals(&c).1;
+    // The learner never stops: its updates grow in each 5 s of the 15 s partition.
+    for w in 0..3 {
+        std::thread::sleep(Duration::from_secs(5));
+        let now = totals(&c).1;
+        assert!(now > updates, "partition window {w}: updates {updates} -> {now}\n{}", c.logs());
+        updates = now;
+    }
+    let during = (actor_steps(&c, 1).unwrap() - a1) / cut.elapsed().as_secs_f64();
+    c.net.link_up("actor0").unwrap();
+
+    // The other actor is not slowed (generous: half its rate before, on 2 busy cores).
+    assert!(during >= 0.5 * before, "actor1: {before:.0} steps/s before, {during:.0} during\n{}", c.logs());
+    // The partitioned actor's own process takes up stepping again.
+    let back = wait_until(Duration::from_secs(90), || actor_steps(&c, 0).is_some_and(|s| s > steps0 + 400.0));
+    assert!(back, "actor0 steps again after the partition healed\n{}", c.logs());
+    assert!(c.exited("actor0").is_none(), "actor0 reconnected without exiting\n{}", c.logs());
+    assert_eq!(c.roles.iter().find(|r| r.name == "actor0").unwrap().child.id(), pid0);
+    let healed_after = cut.elapsed();
+
+    let (lost, pushed) = transitions_lost(&mut c);
+    // In flight on a broken Push call: the batch on the wire and the two queued
+    // behind it (the client's channel), 64 transitions each.
+    let bound = 3 * 64;
+    eprintln!(
+        "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; actor0 stepping again \
+         {healed_after:?} after the cut; {pushed} transitions pushed, {lost} lost (bound {bound})"
+    );
+    assert!(lost <= bound, "{lost} of {pushed} transitions lost, more than the {bound} in flight\n{}", c.logs());
+}
+
+/// Stops the actors and waits for the learner to take in everything that arrived:
+/// (pushed by the actors − received by the learner, pushed).
+fn transitions_lost(c: &mut Cluster) -> (u64, u64) {
+    let mut pushed = 0;
+    for i in 0..c.actors {
+        let name = format!("actor{i}");
+        let r = c.roles.iter().find(|r| r.name == name).unwrap();
+        roam_tests::signal(r.child.id(), libc::SIGTERM);
+        assert!(wait_until(Duration::from_secs(20), || c.exited(&name).is_some()), "{name} stops");
+        let log = std::fs::read_to_string(c.run_dir.join("logs").join(format!("{name}.log"))).unwrap();
+        let line = log.lines().rev().find(|l| l.contains("transitions pushed")).expect("the actor's summary");
+        let n = line.split(" episodes, ").nth(1).and_then(|t| t.split(' ').next()).and_then(|t| t.parse::<u64>().ok());
+        pushed += n.unwrap_or_else(|| panic!("a count in {line:?}"));
+    }
+    let received = || c.scrape("learner").ok().and_then(|m| m.max("roam_learner_env_steps", &[])).unwrap_or(0.0) as u64;
+    let mut last = received();
+    // Settled: the learner's count stays put for 3 s.
+    let settled = wait_until(Duration::from_secs(60), || {
+        std::thread::sleep(Duration::from_secs(3));
+        let now = received();
+        std::mem::replace(&mut last, now) == now
+    });
+    assert!(settled, "the learner took in what arrived\n{}", c.logs());
+    (pushed.saturating_sub(last), pushed)
+}
+
+/// The learner's policy lag (max over 10 samples 1 s apart, once training).
+fn policy_lag(c: &Cluster) -> f64 {
+    let mut lag: f64 = 0.0;
+    for _ in 0..10 {
+        std::thread::sleep(Duration::from_secs(1));
+        let m = c.scrape("learner").expect("learner /metrics");
+        lag = lag.max(m.max("roam_policy_lag", &[]).unwrap_or(0.0));
+    }
+    lag
+}
+
+#[test]
+fn a_100_mbit_cap_on_the_learners_link_keeps_the_policy_lag_within_twice_its_uncapped_value() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let measure = |tag: &str, cap: bool| {
+        let mut c = Cluster::start(tag, 2, Faults::none(), &quick_sets(3));
+        if cap {
+            c.net.cap("learner", 100).unwrap();
+        }
+        wait_training(&c);
+        std::thread::sleep(Duration::from_secs(5));
+        let lag = policy_lag(&c);
+        c.stop();
+        lag
+    };
+    let open = measure("mh-lag-open", false);
+    let capped = measure("mh-lag-cap", true);
+    eprintln!("bandwidth scenario: policy lag {open} versions uncapped, {capped} at 100 Mbit/s");
+    // A lag of 0 or 1 version is within noise of either: allow the next whole version.
+    assert!(capped <= (2.0 * open).max(open + 1.0), "policy lag {capped} capped vs {open} uncapped");
+}
