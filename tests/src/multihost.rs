@@ -107,13 +107,13 @@ impl Cluster {
             _rt: rt,
         };
         std::fs::create_dir_all(c.run_dir.join("logs")).unwrap();
+        // In order, each once ready (as `up` does): a role connects to the one before.
         for name in names {
             let role = c.spawn(&name);
             c.roles.push(role);
-        }
-        for i in 0..c.roles.len() {
-            let up = wait_until(Duration::from_secs(60), || c.scrape_role(i).is_ok());
-            assert!(up, "{} serves /metrics\n{}", c.roles[i].name, c.logs());
+            let i = c.roles.len() - 1;
+            let ready = wait_until(Duration::from_secs(60), || c.ready(i));
+            assert!(ready, "{} is ready (/healthz 200, /metrics)\n{}", c.roles[i].name, c.logs());
         }
         c
     }
@@ -181,6 +181,12 @@ impl Cluster {
 
     fn index(&self, name: &str) -> usize {
         self.roles.iter().position(|r| r.name == name).unwrap_or_else(|| panic!("no role {name}"))
+    }
+
+    /// Whether role `i` answers `/healthz` with 200 (its links are up) and `/metrics`.
+    fn ready(&self, i: usize) -> bool {
+        let health = self.roles[i].metrics.replace("/metrics", "/healthz");
+        crate::http_get(&health).is_ok_and(|(code, _)| code == 200) && self.scrape_role(i).is_ok()
     }
 
     fn scrape_role(&self, i: usize) -> Result<Samples, String> {
