@@ -9,7 +9,8 @@
 //! - A 15 s hard partition of one actor (its link down), then healed: the same actor
 //!   process reconnects by itself, the learner never stops, the other actor is not
 //!   slowed, and the transitions lost are at most the batches in flight (counted from
-//!   the actors' pushed totals and the learner's received total, and printed).
+//!   the actors' `roam_actor_transitions_pushed_total` and the learner's
+//!   `roam_learner_env_steps` once both actors are frozen, and printed).
 //! - A 100 Mbit/s cap on the learner's link: the policy lag stays within twice its
 //!   value on an uncapped link (both printed).
 //!
@@ -106,9 +107,11 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_fli
     let healed_after = cut.elapsed();
 
     let (lost, pushed) = transitions_lost(&mut c);
-    // In flight on a broken Push call: the batch on the wire and the two queued
-    // behind it (the client's channel), 64 transitions each.
-    let bound = 3 * 64;
+    c.stop();
+    // In flight on a broken Push call: what the learner's HTTP/2 stream window holds
+    // (128 KiB: ~10 batches of 64 transitions of 24-float observations, 12.8 kB
+    // each), the client's channel (2 batches) and the batch being written.
+    let bound = 13 * 64;
     eprintln!(
         "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; actor0 stepping again \
          {healed_after:?} after the cut; {pushed} transitions pushed, {lost} lost (bound {bound})"
@@ -116,30 +119,31 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_fli
     assert!(lost <= bound, "{lost} of {pushed} transitions lost, more than the {bound} in flight\n{}", c.logs());
 }
 
-/// Stops the actors and waits for the learner to take in everything that arrived:
+/// Freezes the actors (their Act links blackholed, so they stop stepping and
+/// pushing), waits for the learner to take in everything that arrived, and counts:
 /// (pushed by the actors − received by the learner, pushed).
 fn transitions_lost(c: &mut Cluster) -> (u64, u64) {
-    let mut pushed = 0;
-    for i in 0..c.actors {
-        let name = format!("actor{i}");
-        let r = c.roles.iter().find(|r| r.name == name).unwrap();
-        roam_tests::signal(r.child.id(), libc::SIGTERM);
-        assert!(wait_until(Duration::from_secs(20), || c.exited(&name).is_some()), "{name} stops");
-        let log = std::fs::read_to_string(c.run_dir.join("logs").join(format!("{name}.log"))).unwrap();
-        let line = log.lines().rev().find(|l| l.contains("transitions pushed")).expect("the actor's summary");
-        let n = line.split(" episodes, ").nth(1).and_then(|t| t.split(' ').next()).and_then(|t| t.parse::<u64>().ok());
-        pushed += n.unwrap_or_else(|| panic!("a count in {line:?}"));
+    for p in &c.act {
+        p.set_blackhole(true);
     }
-    let received = || c.scrape("learner").ok().and_then(|m| m.max("roam_learner_env_steps", &[])).unwrap_or(0.0) as u64;
-    let mut last = received();
-    // Settled: the learner's count stays put for 3 s.
+    let received = || c.scrape("learner").ok().and_then(|m| m.max("roam_learner_env_steps", &[])).unwrap_or(0.0);
+    let pushed = || -> f64 {
+        (0..c.actors)
+            .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_actor_transitions_pushed_total", &[])))
+            .sum::<Result<f64, String>>()
+            .expect("every actor answers /metrics")
+    };
+    let mut last = (received(), pushed());
+    // Settled: both counts stay put for 3 s.
     let settled = wait_until(Duration::from_secs(60), || {
         std::thread::sleep(Duration::from_secs(3));
-        let now = received();
+        let now = (received(), pushed());
         std::mem::replace(&mut last, now) == now
     });
-    assert!(settled, "the learner took in what arrived\n{}", c.logs());
-    (pushed.saturating_sub(last), pushed)
+    assert!(settled, "the learner took in what arrived: {last:?}\n{}", c.logs());
+    let (received, pushed) = (last.0 as u64, last.1 as u64);
+    assert!(pushed > 0, "the actors pushed");
+    (pushed.saturating_sub(received), pushed)
 }
 
 /// The learner's policy lag (max over 10 samples 1 s apart, once training).

@@ -255,7 +255,9 @@ impl GrpcActionClient {
         let mut backoff = Duration::from_millis(20);
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            let wait = left.max(Duration::from_millis(100));
+            // Each attempt at most 5 s: one made while a partition lasts would otherwise wait
+            // out its SYN retries long after the link healed.
+            let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
             let open = open_act_stream(&self.peer, &self.addr, wait, self.auth.clone(), KEEPALIVE);
             match self.rt.block_on(open) {
                 Ok((tx, inbound)) => {

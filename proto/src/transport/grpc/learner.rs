@@ -363,7 +363,9 @@ impl GrpcTransitionSink {
         let deadline = Instant::now() + self.timeout;
         let mut backoff = Duration::from_millis(50);
         loop {
-            let wait = deadline.saturating_duration_since(Instant::now()).max(Duration::from_millis(100));
+            // Each attempt at most 5 s (see the Act client's reconnect).
+            let left = deadline.saturating_duration_since(Instant::now());
+            let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
             match open_push(&self.rt, &self.peer, &self.addr, wait, self.auth.clone(), self.keepalive) {
                 Ok((tx, call)) => {
                     (self.tx, self.call) = (Some(tx), Some(call));
