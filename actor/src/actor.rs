@@ -8,7 +8,9 @@
 use std::ops::Range;
 
 use roam_proto::pb;
-use roam_proto::transport::{ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError};
+use roam_proto::transport::{
+    ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError,
+};
 use roam_rl::agent::scale_action;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_sim::{Env, Outcome, VecEnv};
@@ -178,8 +180,7 @@ impl<E: Env> Actor<E> {
         envs.reset(Some(params.seed.wrapping_add(1000 * params.id as u64)));
         let mut obs = vec![0.0f32; k * od];
         reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
-        let report =
-            ActorReport {
+        let report = ActorReport {
             env_steps: 0,
             episodes: 0,
             batches: 0,
@@ -257,10 +258,13 @@ impl<E: Env> Actor<E> {
                 let rows = self.groups[g].clone();
                 let (raw, od) = (self.dims.0, self.dims.1);
                 let raw_rows = &self.envs.obs()[rows.start * raw..rows.end * raw];
-                reduce_rows(self.reducer.as_ref(), raw_rows, raw, &mut self.obs[rows.start * od..rows.end * od]);
-                if !self.explorer.warming_up(self.report.env_steps)
-                    && self.submit_group(g)? == Flow::Stop
-                {
+                reduce_rows(
+                    self.reducer.as_ref(),
+                    raw_rows,
+                    raw,
+                    &mut self.obs[rows.start * od..rows.end * od],
+                );
+                if !self.explorer.warming_up(self.report.env_steps) && self.submit_group(g)? == Flow::Stop {
                     return Ok(());
                 }
             }

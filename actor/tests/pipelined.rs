@@ -140,7 +140,8 @@ fn grouped_inference_gives_each_env_the_same_transitions_in_the_same_order() {
     for groups in [2, 3] {
         let rec = Recorder::default();
         let most = Arc::new(Mutex::new(0));
-        let r = run(groups, Fake { most_in_flight: most.clone(), ..Default::default() }, rec.clone()).unwrap();
+        let r =
+            run(groups, Fake { most_in_flight: most.clone(), ..Default::default() }, rec.clone()).unwrap();
         assert_eq!(r.env_steps, 600);
         assert_eq!(*most.lock().unwrap(), groups, "every group's request was in flight at once");
         let got = per_env(&rec.0.lock().unwrap(), &roam_actor::actor::env_groups(ENVS, groups));

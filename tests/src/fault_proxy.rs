@@ -52,7 +52,13 @@ pub struct Faults {
 impl Faults {
     /// A link that forwards at once.
     pub fn none() -> Self {
-        Faults { delay: Duration::ZERO, jitter: Duration::ZERO, stall_fraction: 0.0, rto: Duration::from_millis(200), seed: 0 }
+        Faults {
+            delay: Duration::ZERO,
+            jitter: Duration::ZERO,
+            stall_fraction: 0.0,
+            rto: Duration::from_millis(200),
+            seed: 0,
+        }
     }
 
     /// `delay ± jitter` one way, `stall_fraction` of chunks stalled for 200 ms.
@@ -194,7 +200,12 @@ fn abortive_close(fd: &OwnedFd) {
     }
 }
 
-async fn accept_loop(listener: TcpListener, upstream: SocketAddr, shared: Arc<Shared>, mut stop: watch::Receiver<bool>) {
+async fn accept_loop(
+    listener: TcpListener,
+    upstream: SocketAddr,
+    shared: Arc<Shared>,
+    mut stop: watch::Receiver<bool>,
+) {
     loop {
         let accepted = tokio::select! {
             a = listener.accept() => a,

@@ -17,8 +17,8 @@
 pub mod fault_proxy;
 mod mount;
 pub mod multihost;
-pub mod netns;
 mod net;
+pub mod netns;
 mod orchestrator;
 mod process;
 mod python;

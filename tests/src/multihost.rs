@@ -80,8 +80,10 @@ impl Cluster {
     /// Creates the hosts and proxies (every link with `faults`) and starts every role
     /// with [`EVERY_ROLE_SETS`] and `sets`; waits until every role serves `/metrics`.
     pub fn start(tag: &str, actors: usize, faults: Faults, sets: &[String]) -> Cluster {
-        let names: Vec<String> =
-            ["learner".to_string(), "inference".to_string()].into_iter().chain((0..actors).map(|i| format!("actor{i}"))).collect();
+        let names: Vec<String> = ["learner".to_string(), "inference".to_string()]
+            .into_iter()
+            .chain((0..actors).map(|i| format!("actor{i}")))
+            .collect();
         let net = Net::new(&names.iter().map(String::as_str).collect::<Vec<_>>()).expect("test hosts");
         let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
         let gw = SocketAddr::from((net.gateway, 0));

@@ -48,7 +48,11 @@ pub fn sh(prog: &str, args: &[&str]) -> Result<String, String> {
         .output()
         .map_err(|e| format!("{prog} {}: {e}", args.join(" ")))?;
     if !out.status.success() {
-        return Err(format!("{prog} {} failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()));
+        return Err(format!(
+            "{prog} {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }

@@ -60,7 +60,12 @@ fn with_delay_and_stalls_steps_and_updates_grow_in_every_10_s_window() {
         assert!(now.0 > last.0 && now.1 > last.1, "window {w}: {last:?} -> {now:?}\n{}", c.logs());
         last = now;
     }
-    let stalled: u64 = c.act.iter().chain(&c.push).map(|p| p.stats().stalled.load(std::sync::atomic::Ordering::Relaxed)).sum();
+    let stalled: u64 = c
+        .act
+        .iter()
+        .chain(&c.push)
+        .map(|p| p.stats().stalled.load(std::sync::atomic::Ordering::Relaxed))
+        .sum();
     assert!(stalled > 0, "the proxies stalled some chunks");
     eprintln!("delay scenario: {last:?} (env steps, updates); {stalled} chunks stalled");
     c.stop();
@@ -116,7 +121,11 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_fli
         "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; actor0 stepping again \
          {healed_after:?} after the cut; {pushed} transitions pushed, {lost} lost (bound {bound})"
     );
-    assert!(lost <= bound, "{lost} of {pushed} transitions lost, more than the {bound} in flight\n{}", c.logs());
+    assert!(
+        lost <= bound,
+        "{lost} of {pushed} transitions lost, more than the {bound} in flight\n{}",
+        c.logs()
+    );
 }
 
 /// Freezes the actors (their Act links blackholed, so they stop stepping and
@@ -126,10 +135,13 @@ fn transitions_lost(c: &mut Cluster) -> (u64, u64) {
     for p in &c.act {
         p.set_blackhole(true);
     }
-    let received = || c.scrape("learner").ok().and_then(|m| m.max("roam_learner_env_steps", &[])).unwrap_or(0.0);
+    let received =
+        || c.scrape("learner").ok().and_then(|m| m.max("roam_learner_env_steps", &[])).unwrap_or(0.0);
     let pushed = || -> f64 {
         (0..c.actors)
-            .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_actor_transitions_pushed_total", &[])))
+            .map(|i| {
+                c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_actor_transitions_pushed_total", &[]))
+            })
             .sum::<Result<f64, String>>()
             .expect("every actor answers /metrics")
     };

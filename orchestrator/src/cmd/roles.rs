@@ -344,7 +344,10 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
     if let Some(r) = r {
         let r = r.context("actor")?;
         let (steps, episodes, pushed) = (r.env_steps, r.episodes, r.transitions);
-        tracing::info!("actor {} done: {steps} env steps, {episodes} episodes, {pushed} transitions pushed", args.id);
+        tracing::info!(
+            "actor {} done: {steps} env steps, {episodes} episodes, {pushed} transitions pushed",
+            args.id
+        );
     }
     let _ = d.raw_obs;
     Ok(())

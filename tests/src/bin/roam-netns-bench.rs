@@ -71,7 +71,8 @@ fn main() {
         // SAFETY: set before any thread starts.
         unsafe { std::env::set_var("ROAM_ORCHESTRATOR_BIN", exe.with_file_name("orchestrator")) };
     }
-    let delayed = Faults::delayed(Duration::from_micros(a.delay_us), Duration::from_micros(a.jitter_us), 0.0, 1);
+    let delayed =
+        Faults::delayed(Duration::from_micros(a.delay_us), Duration::from_micros(a.jitter_us), 0.0, 1);
     for &g in &a.groups {
         let open = measure(&a, g, Faults::none());
         let slow = measure(&a, g, delayed);

@@ -1,8 +1,8 @@
 //! The Act link over gRPC: the inference server's `Act` handler and endpoint, and the
 //! actor's client (one bidirectional stream, reopened when it breaks).
 
-use std::net::SocketAddr;
 use std::collections::VecDeque;
+use std::net::SocketAddr;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::sync::mpsc as std_mpsc;
