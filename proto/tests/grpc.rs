@@ -308,3 +308,40 @@ fn with_a_token_calls_without_it_are_refused_and_counted() {
     assert!(counters.get(RejectReason::Unauthenticated) >= 4, "{:?}", counters.snapshot());
     stop.cancel();
 }
+
+/// Pipelined Act requests (`PipelinedActions`): several in flight on one stream, each
+/// answer taken by its seq (here received newest first), every one right.
+#[test]
+fn pipelined_requests_are_answered_by_seq() {
+    let counters = Arc::new(RejectCounters::default());
+    let stop = CancellationToken::new();
+    let (mut ep, addr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters.clone(), stop.clone(), None).unwrap();
+    let server = std::thread::spawn(move || {
+        echo(&mut ep, 3 * 4);
+        ep
+    });
+    let mut c = GrpcActionClient::connect(&addr.to_string(), 0, T, None).unwrap();
+    let p = c.pipelined().expect("gRPC pipelines");
+    for round in 0..4 {
+        let sent: Vec<(u64, Vec<f32>)> = (0..3)
+            .map(|g| {
+                let obs = obs_rows(2, (round * 10 + g) as f32);
+                (p.submit(&obs, 2).unwrap(), obs)
+            })
+            .collect();
+        assert_eq!(p.in_flight(), 3);
+        for (seq, obs) in sent.iter().rev() {
+            let mut a = vec![0.0; 2 * ACT_DIM];
+            let r = p.receive(*seq, &mut a).unwrap();
+            assert_eq!(r.seq, *seq);
+            assert_eq!(a, expected_actions(obs, 2));
+        }
+        assert_eq!(p.in_flight(), 0);
+    }
+    assert!(matches!(p.receive(99, &mut [0.0; 2]), Err(TransportError::Local(_))));
+    let ep = server.join().unwrap();
+    drop(ep);
+    stop.cancel();
+    assert_eq!(counters.total(), 0);
+}

@@ -326,7 +326,8 @@ impl GrpcActionClient {
     /// Sends one request on the current stream without waiting for its answer.
     fn send_request(&mut self, msg: pb::ObsBatch) -> Result<(), TransportError> {
         let (tx, timeout, peer) = (&self.tx, self.timeout, &self.peer);
-        match self.rt.block_on(tokio::time::timeout(timeout, tx.send(msg))) {
+        // The timer must be made inside the runtime: hence the async block.
+        match self.rt.block_on(async { tokio::time::timeout(timeout, tx.send(msg)).await }) {
             Err(_) => Err(TransportError::timeout(peer, timeout)),
             Ok(Err(_)) => Err(TransportError::unavailable(peer, "the Act stream closed")),
             Ok(Ok(())) => Ok(()),
