@@ -34,10 +34,21 @@ struct Args {
     actors: usize,
 }
 
+/// Σ actors' env steps; a failed scrape is retried (a zero would spoil the window).
 fn steps(c: &Cluster) -> f64 {
-    (0..c.actors)
-        .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_env_steps_total", &[])).unwrap_or(0.0))
-        .sum()
+    let once = || -> Result<f64, String> {
+        (0..c.actors)
+            .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_env_steps_total", &[])))
+            .sum()
+    };
+    (0..20)
+        .find_map(|_| {
+            once().ok().or_else(|| {
+                std::thread::sleep(Duration::from_millis(200));
+                None
+            })
+        })
+        .unwrap_or(f64::NAN)
 }
 
 /// Env steps per second of all actors with `groups` and `faults` on every link.
