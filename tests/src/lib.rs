@@ -18,8 +18,11 @@
 //! integration tests link the one ordinary build of the crate.
 
 pub mod decoders;
+pub mod fault_proxy;
 mod mount;
+pub mod multihost;
 mod net;
+pub mod netns;
 mod orchestrator;
 mod process;
 mod python;
