@@ -11,8 +11,11 @@
 //!
 //! The test is the roles' monitor: it scrapes each role's `/metrics` (with the run's
 //! bearer token) and restarts an actor that exited when asked ([`Cluster::restart_actor`]).
-//! Every role gets the same [`EVERY_ROLE_SETS`] overrides (the one place where a
-//! link-wide setting such as TLS is switched on) and the caller's.
+//! Every link is mutual TLS with the bearer token on top: the test makes a throwaway
+//! run CA and certificates naming the hosts and the bridge (`tls_generate`, as `up
+//! --set tls.generate=true` does), the learner and inference present the server
+//! certificate, actors the client one ([`Cluster::tls_sets`]), and every role gets
+//! [`EVERY_ROLE_SETS`] and the caller's overrides besides.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -23,9 +26,9 @@ use crate::fault_proxy::{FaultProxy, Faults};
 use crate::netns::Net;
 use crate::{Samples, orchestrator_bin, scrape_with, wait_until};
 
-/// `--set` overrides every role of a multi-host run gets, before the caller's: the
-/// one place to switch on what every link needs (TLS once the roles have it).
-pub const EVERY_ROLE_SETS: &[&str] = &[];
+/// `--set` overrides every role of a multi-host run gets, before the caller's (TLS
+/// comes on top of these, from [`Cluster::tls_sets`]).
+pub const EVERY_ROLE_SETS: &[&str] = &["tls.enabled=true", "tls.require_client_cert=true"];
 
 /// The run's bearer token: every gRPC link and `/metrics` require it.
 pub const TOKEN: &str = "multihost-test-token_13";
@@ -109,6 +112,7 @@ impl Cluster {
             _rt: rt,
         };
         std::fs::create_dir_all(c.run_dir.join("logs")).unwrap();
+        c.write_certificates();
         // In order, each once ready (as `up` does): a role connects to the one before.
         for name in names {
             let role = c.spawn(&name);
@@ -118,6 +122,46 @@ impl Cluster {
             assert!(ready, "{} is ready (/healthz 200, /metrics)\n{}", c.roles[i].name, c.logs());
         }
         c
+    }
+
+    /// The run CA and the leaves, naming every host and the bridge (clients dial the
+    /// proxies there), in `<run_dir>/tls/`.
+    fn write_certificates(&self) {
+        let hosts: Vec<String> = std::iter::once(self.net.gateway.to_string())
+            .chain(self.roles_names().map(|n| self.net.host(&n).ip.to_string()))
+            .collect();
+        let c =
+            roam_proto::transport::tls_generate::run_certificates("multihost", &hosts).expect("certificates");
+        let dir = self.run_dir.join("tls");
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, pem) in [
+            ("ca.pem", &c.ca_pem),
+            ("server.pem", &c.server_pem),
+            ("server-key.pem", &c.server_key_pem),
+            ("client.pem", &c.client_pem),
+            ("client-key.pem", &c.client_key_pem),
+        ] {
+            std::fs::write(dir.join(name), pem).unwrap();
+        }
+    }
+
+    fn roles_names(&self) -> impl Iterator<Item = String> + use<> {
+        ["learner".to_string(), "inference".to_string()]
+            .into_iter()
+            .chain((0..self.actors).map(|i| format!("actor{i}")))
+    }
+
+    /// The certificate files of role `name`: servers (learner, inference) present the
+    /// server leaf, actors the client leaf; all trust the run CA.
+    fn tls_sets(&self, name: &str) -> Vec<String> {
+        let dir = self.run_dir.join("tls");
+        let leaf = if name.starts_with("actor") { "client" } else { "server" };
+        let file = |f: String| format!("{:?}", dir.join(f).display().to_string());
+        vec![
+            format!("tls.ca_file={}", file("ca.pem".into())),
+            format!("tls.cert_file={}", file(format!("{leaf}.pem"))),
+            format!("tls.key_file={}", file(format!("{leaf}-key.pem"))),
+        ]
     }
 
     /// The role's own arguments (addresses: its own, or the proxies it connects through).
@@ -154,7 +198,7 @@ impl Cluster {
         };
         a.extend(["--metrics-addr".into(), format!("{ip}:{METRICS_PORT}")]);
         a.extend(["--set".into(), format!("up.actors={}", self.actors)]);
-        for s in &self.sets {
+        for s in self.tls_sets(name).iter().chain(&self.sets) {
             a.extend(["--set".into(), s.clone()]);
         }
         a

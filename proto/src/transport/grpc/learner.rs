@@ -406,7 +406,15 @@ impl GrpcTransitionSink {
             // Each attempt at most 5 s (see the Act client's reconnect).
             let left = deadline.saturating_duration_since(Instant::now());
             let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
-            match open_push(&self.rt, &self.peer, &self.addr, wait, self.auth.clone(), self.keepalive, self.tls.as_ref()) {
+            match open_push(
+                &self.rt,
+                &self.peer,
+                &self.addr,
+                wait,
+                self.auth.clone(),
+                self.keepalive,
+                self.tls.as_ref(),
+            ) {
                 Ok((tx, call)) => {
                     (self.tx, self.call) = (Some(tx), Some(call));
                     tracing::info!(addr = %self.addr, "Push stream reopened");
