@@ -281,7 +281,7 @@ impl<E: Env> Actor<E> {
             let (o, label) = outcome_pb(self.envs.outcomes()[i]);
             self.metrics.record_episode(label, ret);
             self.report.episodes += 1;
-            self.explorer.end_episode();
+            self.explorer.end_episode(i);
             self.out.episodes.push(pb::EpisodeReport {
                 actor_id: self.params.id,
                 env_index: i as u32,

@@ -1,6 +1,8 @@
 //! How an actor explores around the served action: Gaussian noise σ_i for the
-//! continuous algorithms (TD3, DDPG), ε-greedy over the discrete action grid for
-//! Double DQN.
+//! continuous algorithms (TD3, DDPG), with `algo.exploration = "epsilon"` also the
+//! paper's ε-greedy per env (a uniformly random action with probability ε, ε of each
+//! env decaying after each of its episodes), and ε-greedy over the discrete action
+//! grid for Double DQN.
 //!
 //! Double DQN (the paper's §5 schedule, `roam_rl::ddqn::EpsilonSchedule`): each row
 //! (env) takes, with probability ε, a uniformly random discrete action, else the
@@ -25,6 +27,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
+use roam_rl::epsilon::{ContinuousEpsilon, EpsilonConfig};
 
 /// The actor's exploration, chosen from `algo.kind` by whoever builds the params.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -32,6 +35,10 @@ pub enum Exploration {
     /// TD3 / DDPG: Gaussian noise σ_i (`actor.noise_sigma`, `actor.noise_spread`).
     #[default]
     Gaussian,
+    /// TD3 / DDPG with `algo.exploration = "epsilon"`: per env, with probability ε a
+    /// uniformly random action, else the served action plus the Gaussian noise σ_i;
+    /// ε of each env decays after each of its episodes (`roam_rl::epsilon`).
+    GaussianEpsilon { schedule: EpsilonConfig },
     /// Double DQN: ε-greedy over `grid`, ε following `schedule`.
     EpsilonGreedy { grid: ActionGrid, schedule: EpsilonSchedule },
 }
@@ -112,6 +119,10 @@ pub struct Explorer {
     noise: Normal<f32>,
     sigma: f32,
     eps_greedy: Option<EpsilonGreedy>,
+    /// `GaussianEpsilon`: the schedule, the episodes to continue from, and the
+    /// per-env state (made at the first step, when the number of envs is known).
+    cont_eps: Option<(EpsilonConfig, u64, Option<ContinuousEpsilon>)>,
+    act_dim: usize,
     rng: ChaCha8Rng,
     random_steps: u64,
 }
@@ -127,8 +138,12 @@ impl Explorer {
         start_episodes: u64,
         act_dim: usize,
     ) -> Result<Self, String> {
+        let cont_eps = match kind {
+            Exploration::GaussianEpsilon { schedule } => Some((schedule, start_episodes, None)),
+            _ => None,
+        };
         let eps_greedy = match kind {
-            Exploration::Gaussian => None,
+            Exploration::Gaussian | Exploration::GaussianEpsilon { .. } => None,
             Exploration::EpsilonGreedy { grid, schedule } => {
                 if grid.act_dim() != act_dim {
                     return Err(format!(
@@ -142,7 +157,7 @@ impl Explorer {
         let noise = Normal::new(0.0f32, sigma.max(f32::MIN_POSITIVE))
             .map_err(|e| format!("exploration noise sigma {sigma}: {e}"))?;
         let rng = ChaCha8Rng::seed_from_u64(seed);
-        Ok(Explorer { noise, sigma, eps_greedy, rng, random_steps })
+        Ok(Explorer { noise, sigma, eps_greedy, cont_eps, act_dim, rng, random_steps })
     }
 
     /// Whether the step after `env_steps` steps still takes random actions.
@@ -165,22 +180,39 @@ impl Explorer {
                 for a in act.iter_mut() {
                     *a = (*a + self.noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
                 }
+                if let Some((cfg, done, state)) = &mut self.cont_eps {
+                    let rows = act.len() / self.act_dim.max(1);
+                    let e = state.get_or_insert_with(|| continuing(*cfg, rows, *done));
+                    for (i, row) in act.chunks_exact_mut(self.act_dim.max(1)).enumerate() {
+                        e.apply(i, &mut self.rng, row);
+                    }
+                }
                 Ok(())
             }
             Some(e) => e.explore(&mut self.rng, act),
         }
     }
 
-    /// One of the actor's episodes ended (ε decays).
-    pub fn end_episode(&mut self) {
+    /// The episode of env `env` ended (ε decays: Double DQN's per actor, the
+    /// continuous ε-greedy's per env).
+    pub fn end_episode(&mut self, env: usize) {
         if let Some(e) = &mut self.eps_greedy {
             e.end_episode();
         }
+        if let Some((_, _, Some(e))) = &mut self.cont_eps {
+            if env < e.envs() {
+                e.end_episode(env);
+            }
+        }
     }
 
-    /// ε now (Double DQN), `None` with Gaussian noise.
+    /// ε now (Double DQN; the continuous ε-greedy: env 0's), `None` with Gaussian noise.
     pub fn epsilon(&self) -> Option<f32> {
-        self.eps_greedy.as_ref().map(EpsilonGreedy::epsilon)
+        match (&self.eps_greedy, &self.cont_eps) {
+            (Some(e), _) => Some(e.epsilon()),
+            (None, Some((cfg, _, state))) => Some(state.as_ref().map_or(cfg.start, |e| e.epsilon(0))),
+            (None, None) => None,
+        }
     }
 
     pub fn sigma(&self) -> f32 {
@@ -190,6 +222,19 @@ impl Explorer {
     pub fn random_steps(&self) -> u64 {
         self.random_steps
     }
+}
+
+/// The continuous ε-greedy of `envs` envs after `episodes` of the actor's episodes
+/// (a restarted actor: spread evenly over its envs).
+fn continuing(cfg: EpsilonConfig, envs: usize, episodes: u64) -> ContinuousEpsilon {
+    let mut e = ContinuousEpsilon::new(cfg, envs);
+    let per_env = (episodes / envs.max(1) as u64).min(10_000);
+    for i in 0..envs {
+        for _ in 0..per_env {
+            e.end_episode(i);
+        }
+    }
+    e
 }
 
 #[cfg(test)]
@@ -259,6 +304,25 @@ mod tests {
             seen[g.exact_index(a).unwrap()] += 1;
         }
         assert!(seen.iter().all(|&c| (60..=140).contains(&c)), "{seen:?}");
+    }
+
+    #[test]
+    fn continuous_epsilon_is_per_env() {
+        let schedule = EpsilonConfig { start: 1.0, decay: 0.0, min: 0.0 };
+        let mut x = Explorer::new(Exploration::GaussianEpsilon { schedule }, 1e-6, 3, 0, 0, 2).unwrap();
+        let mut act = [0.25f32; 4]; // two envs
+        x.explore(&mut act).unwrap();
+        assert!(act.iter().all(|a| (a - 0.25).abs() > 1e-3), "ε = 1: both rows random: {act:?}");
+        x.end_episode(0); // env 0's ε drops to 0, env 1's stays 1
+        for _ in 0..20 {
+            let mut act = [0.25f32; 4];
+            x.explore(&mut act).unwrap();
+            assert!((act[0] - 0.25).abs() < 1e-3 && (act[1] - 0.25).abs() < 1e-3, "{act:?}");
+            assert!((act[2] - 0.25).abs() > 1e-3, "{act:?}");
+        }
+        assert_eq!(x.epsilon(), Some(0.0));
+        let r = continuing(EpsilonConfig::default(), 4, 8);
+        assert!((r.epsilon(3) - 0.96f32.powi(2)).abs() < 1e-6);
     }
 
     #[test]

@@ -23,6 +23,10 @@ impl Config {
             replay_capacity: self.replay.capacity,
             rate: self.replay.rate_limiter(),
             learner_log_every: self.run.learner_log_every,
+            epsilon: match self.algo.exploration {
+                roam_rl::epsilon::ExplorationKind::Epsilon => Some(self.algo.epsilon),
+                roam_rl::epsilon::ExplorationKind::Noise => None,
+            },
         }
     }
 

@@ -13,7 +13,9 @@
 use roam_config::{Config, DEFAULT_TOML};
 
 /// Keys whose mechanical change would be invalid: the value to use instead.
-const EXPLICIT: [(&str, &str); 5] = [
+const EXPLICIT: [(&str, &str); 7] = [
+    ("env.nav.timeout", "\"fail\""),
+    ("algo.exploration", "\"epsilon\""),
     ("env.kind", "\"pendulum\""),
     // 1 beam could not hold the 20 bins; 60 is what 0 already means for 60 lidar beams.
     ("env.laser_beams", "40"),
@@ -24,8 +26,11 @@ const EXPLICIT: [(&str, &str); 5] = [
 
 /// Keys under a prefix that only matter with another key set (in both the
 /// default and the changed configuration): the agent is built for `algo.kind` only.
-const CONTEXT: [(&str, &str); 2] =
-    [("algo.ddpg.", "algo.kind=\"ddpg\""), ("algo.ddqn.", "algo.kind=\"ddqn\"")];
+const CONTEXT: [(&str, &str); 3] = [
+    ("algo.ddpg.", "algo.kind=\"ddpg\""),
+    ("algo.ddqn.", "algo.kind=\"ddqn\""),
+    ("algo.epsilon.", "algo.exploration=\"epsilon\""),
+];
 
 /// What the roles and commands receive, by name.
 fn received(cfg: &Config) -> Vec<(&'static str, String)> {

@@ -8,10 +8,12 @@
 //! sliding-50 success rates; `nmf` and `pomdp` measure the state-space reductions
 //! (§3.1.1); `prm` the global planner (§3.2). Figures go through [`plot`].
 
+pub mod curves;
 pub mod nmf;
 pub mod plot;
 pub mod pomdp;
 pub mod prm;
+pub mod seeds;
 pub mod table;
 pub mod tracking;
 pub mod train;
@@ -128,9 +130,13 @@ pub struct TableOptions {
     /// Episodes per variant (overrides the spec's budgets).
     pub episodes: Option<u64>,
     pub seed: Option<u64>,
+    /// Run once per seed (side by side) and aggregate (`seeds`); empty: one run.
+    pub seeds: Vec<u64>,
+    /// Seeds trained at once with `seeds` (0: the available cores).
+    pub jobs: usize,
     /// Override any train key of every variant: --set section.key=value (repeatable).
     pub set: Vec<String>,
-    /// Output directory (default runs/<name>-seed<S>).
+    /// Output directory (default runs/<name>-seed<S>, with seeds runs/<name>-seeds-<S1>-<S2>…).
     pub out: Option<PathBuf>,
     pub json: bool,
 }
@@ -268,6 +274,23 @@ fn run_tracking(a: TrackingOptions) -> Result<()> {
 fn run_table(name: &str, a: TableOptions) -> Result<()> {
     let path = table::spec_path(name, a.config.as_deref());
     let spec = table::TableSpec::load(&path)?;
+    if !a.seeds.is_empty() {
+        if a.seed.is_some() {
+            anyhow::bail!("--seed and --seeds together: give one of them");
+        }
+        let names: Vec<String> = a.seeds.iter().map(u64::to_string).collect();
+        let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/{name}-seeds-{}", names.join("-"))));
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let jobs = if a.jobs == 0 { cores } else { a.jobs };
+        let ov = table::TableOverrides { episodes: a.episodes, seed: None, set: a.set };
+        let report = seeds::run(&path, &spec, &ov, &a.seeds, jobs, &out)?;
+        return print_summary(a.json, &report, |r| {
+            for s in &r.per_seed {
+                print!("{}", table::format_table(s));
+            }
+            print!("{}", seeds::format_table(r));
+        });
+    }
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/{name}-seed{}", a.seed.unwrap_or(0))));
     let ov = table::TableOverrides { episodes: a.episodes, seed: a.seed, set: a.set };
     let report = table::run(&path, &spec, &ov, &out)?;

@@ -4,9 +4,13 @@
 //! (`orchestrator/config/experiments/<name>.toml`) names a train config and a list
 //! of variants (each a few `--set` overrides and an episode budget); every variant
 //! is trained with the `train` machinery into its own run directory, and the
-//! experiment writes `curves.csv` (sliding-50 success per episode), `success.svg`
-//! and `summary.json` (first episode reaching each threshold, final success rate).
+//! experiment writes the paper's three curves (`crate::curves`: sliding-50 score,
+//! success rate, steps per episode, and ε where it explores ε-greedily) as
+//! `curves.csv` and `score.svg`, `success.svg`, `steps.svg` (`epsilon.svg`), and
+//! `summary.json` (first episode reaching each threshold, the share of later
+//! episodes staying at or above it, final success rate, the peak of the steps curve).
 
+use crate::curves;
 use crate::plot::{PlotOptions, Series, line_plot};
 use anyhow::{Context, Result, bail};
 use roam_config::Config;
@@ -78,6 +82,13 @@ pub struct VariantResult {
     pub max_success_rate_50: f64,
     /// Per threshold: `(threshold, first episode reaching it, its env step)`.
     pub first_reached: Vec<(f64, Option<u64>, Option<u64>)>,
+    /// Per threshold: the share of the episodes after the first one reaching it
+    /// whose sliding rate stays at or above it (`None`: never reached).
+    pub share_staying: Vec<(f64, Option<f64>)>,
+    pub final_score_50: f64,
+    pub final_steps_50: f64,
+    /// `(episode, sliding-50 steps)` where the steps curve peaks.
+    pub steps_peak: Option<(u64, f64)>,
     pub run_dir: String,
 }
 
@@ -106,8 +117,8 @@ pub fn first_reaching(curve: &[(u64, u64, f64)], threshold: f64) -> Option<(u64,
 pub fn run(spec_path: &Path, spec: &TableSpec, ov: &TableOverrides, out: &Path) -> Result<TableReport> {
     let base = spec_path.parent().unwrap_or(Path::new(".")).join(&spec.base);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut curves = String::from("variant,episode,env_step,success_rate_50\n");
-    let mut series = Vec::new();
+    let mut csv = curves::COLUMNS.join(",") + "\n";
+    let mut plots = CurvePlots::default();
     let mut results = Vec::new();
     let mut seed = 0;
     for (i, v) in spec.variant.iter().enumerate() {
@@ -125,39 +136,93 @@ pub fn run(spec_path: &Path, spec: &TableSpec, ov: &TableOverrides, out: &Path) 
         dir.write_config(&cfg.to_toml()?)?;
         tracing::info!("variant {i} `{}`: {} for {episodes} episodes", v.label, cfg.algo.kind.as_str());
         let (summary, _agent) = crate::train::train_config_run(&cfg, &dir)?;
-        let curve = read_success_curve(&dir.episodes_csv_path())?;
-        for (ep, st, r) in &curve {
-            curves += &format!("{},{ep},{st},{r}\n", v.label.replace(',', ";"));
-        }
-        series.push(Series::new(v.label.clone(), curve.iter().map(|(e, _, r)| (*e as f64, *r)).collect()));
-        let first_reached = spec
-            .thresholds
-            .iter()
-            .map(|t| {
-                let f = first_reaching(&curve, *t);
-                (*t, f.map(|x| x.0), f.map(|x| x.1))
-            })
-            .collect();
-        results.push(VariantResult {
-            label: v.label.clone(),
-            episodes: summary.episodes,
-            env_steps: summary.env_steps,
-            wall_seconds: summary.wall_seconds,
-            final_success_rate_50: curve.last().map_or(0.0, |c| c.2),
-            max_success_rate_50: curve.iter().filter(|c| c.0 >= 50).map(|c| c.2).fold(0.0, f64::max),
-            first_reached,
-            run_dir: dir.path().display().to_string(),
-        });
+        let rows: Vec<roam_run::EpisodeRow> = roam_run::read_rows(&dir.episodes_csv_path())?;
+        let points = curves::curves(&rows, cfg.trainer_config().epsilon.as_ref());
+        csv += &curves::csv_rows(&v.label, &points);
+        plots.add(&v.label, &points);
+        results.push(variant_result(&v.label, &spec.thresholds, &summary, &points, &dir));
     }
     let write = |name: &str, text: &str| super::write_file(&out.join(name), text);
-    write("curves.csv", &curves)?;
-    let mut o = PlotOptions::new(&spec.title, "episode", "success rate (sliding 50 episodes)");
-    o.y_range = Some((0.0, 1.0));
-    write("success.svg", &line_plot(&series, &o))?;
+    write("curves.csv", &csv)?;
+    for (name, svg) in plots.render(&spec.title) {
+        write(name, &svg)?;
+    }
     let report =
         TableReport { title: spec.title.clone(), seed, variants: results, out: out.display().to_string() };
     write("summary.json", &serde_json::to_string_pretty(&report)?)?;
     Ok(report)
+}
+
+/// The summary of one trained variant from its curves.
+fn variant_result(
+    label: &str,
+    thresholds: &[f64],
+    summary: &roam_rl::trainer::TrainSummary,
+    points: &[curves::CurvePoint],
+    dir: &RunDir,
+) -> VariantResult {
+    let first_reached = thresholds
+        .iter()
+        .map(|t| {
+            let f = curves::first_reaching(points, *t);
+            (*t, f.map(|p| p.episode), f.map(|p| p.env_step))
+        })
+        .collect();
+    VariantResult {
+        label: label.to_string(),
+        episodes: summary.episodes,
+        env_steps: summary.env_steps,
+        wall_seconds: summary.wall_seconds,
+        final_success_rate_50: points.last().map_or(0.0, |p| p.success_rate_50),
+        max_success_rate_50: points.iter().skip(curves::WINDOW - 1).map(|p| p.success_rate_50).fold(0.0, f64::max),
+        first_reached,
+        share_staying: thresholds.iter().map(|t| (*t, curves::share_staying(points, *t))).collect(),
+        final_score_50: points.last().map_or(0.0, |p| p.score_50),
+        final_steps_50: points.last().map_or(0.0, |p| p.steps_50),
+        steps_peak: curves::steps_peak(points),
+        run_dir: dir.path().display().to_string(),
+    }
+}
+
+/// The series of every curve, one per variant, and their SVGs.
+#[derive(Default)]
+struct CurvePlots {
+    score: Vec<Series>,
+    success: Vec<Series>,
+    steps: Vec<Series>,
+    epsilon: Vec<Series>,
+}
+
+impl CurvePlots {
+    fn add(&mut self, label: &str, points: &[curves::CurvePoint]) {
+        let series = |f: &dyn Fn(&curves::CurvePoint) -> f64| {
+            Series::new(label, points.iter().map(|p| (p.episode as f64, f(p))).collect())
+        };
+        self.score.push(series(&|p| p.score_50));
+        self.success.push(series(&|p| p.success_rate_50));
+        self.steps.push(series(&|p| p.steps_50));
+        if points.iter().any(|p| p.epsilon.is_some()) {
+            self.epsilon.push(series(&|p| p.epsilon.unwrap_or(0.0)));
+        }
+    }
+
+    /// `(file name, SVG)` of each curve (ε only when a variant explores ε-greedily).
+    fn render(&self, title: &str) -> Vec<(&'static str, String)> {
+        let plot = |series: &[Series], y: &str, range: Option<(f64, f64)>| {
+            let mut o = PlotOptions::new(title, "episode", y);
+            o.y_range = range;
+            line_plot(series, &o)
+        };
+        let mut out = vec![
+            ("score.svg", plot(&self.score, "average score per episode (sliding 50)", None)),
+            ("success.svg", plot(&self.success, "success rate (sliding 50 episodes)", Some((0.0, 1.0)))),
+            ("steps.svg", plot(&self.steps, "average steps per episode (sliding 50)", None)),
+        ];
+        if !self.epsilon.is_empty() {
+            out.push(("epsilon.svg", plot(&self.epsilon, "epsilon", Some((0.0, 1.0)))));
+        }
+        out
+    }
 }
 
 pub fn format_table(r: &TableReport) -> String {
@@ -172,11 +237,17 @@ pub fn format_table(r: &TableReport) -> String {
             100.0 * v.max_success_rate_50,
             v.wall_seconds
         );
-        for (t, ep, st) in &v.first_reached {
+        for ((t, ep, st), (_, share)) in v.first_reached.iter().zip(&v.share_staying) {
             match (ep, st) {
                 (Some(e), Some(st)) => s += &format!("  {:.0}% at episode {e} (step {st})", 100.0 * t),
                 _ => s += &format!("  {:.0}% not reached", 100.0 * t),
             }
+            if let Some(sh) = share {
+                s += &format!(", then >= {:.0}% for {:.1}% of the rest", 100.0 * t, 100.0 * sh);
+            }
+        }
+        if let Some((e, n)) = v.steps_peak {
+            s += &format!("  steps peak {n:.0} at episode {e}");
         }
         s.push('\n');
     }

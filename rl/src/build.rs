@@ -138,6 +138,8 @@ mod tests {
         let algo = AlgoConfig {
             kind: AlgoKind::Td3,
             threads: 1,
+            exploration: crate::epsilon::ExplorationKind::Noise,
+            epsilon: crate::epsilon::EpsilonConfig::default(),
             td3: Td3Config { batch_size: 2, ..Td3Config::default() },
             ddpg: DdpgConfig::default(),
             ddqn: DdqnConfig::default(),
@@ -162,6 +164,8 @@ mod tests {
             let algo = AlgoConfig {
                 kind,
                 threads: 1,
+                exploration: crate::epsilon::ExplorationKind::Noise,
+                epsilon: crate::epsilon::EpsilonConfig::default(),
                 td3: Td3Config::default(),
                 ddpg: DdpgConfig::default(),
                 ddqn: DdqnConfig { bins: 3, ..DdqnConfig::default() },

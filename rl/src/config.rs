@@ -10,6 +10,7 @@
 
 use crate::ddpg::DdpgConfig;
 use crate::ddqn::DdqnConfig;
+use crate::epsilon::{EpsilonConfig, ExplorationKind};
 use crate::nn::Activation;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::td3::Td3Config;
@@ -49,6 +50,10 @@ pub struct AlgoConfig {
     pub kind: AlgoKind,
     /// Threads one update may use (1..=64).
     pub threads: usize,
+    /// TD3 / DDPG: their own noise only, or the paper's ε-greedy on top (`crate::epsilon`).
+    pub exploration: ExplorationKind,
+    /// The ε schedule of `exploration = "epsilon"`.
+    pub epsilon: EpsilonConfig,
     pub td3: Td3Config,
     pub ddpg: DdpgConfig,
     pub ddqn: DdqnConfig,
@@ -108,6 +113,17 @@ impl ReplayConfig {
 impl Validate for AlgoConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         in_range(at, "threads", self.threads, 1, 64)?;
+        let eps = at.join("epsilon");
+        unit(&eps, "start", self.epsilon.start, false)?;
+        unit(&eps, "decay", self.epsilon.decay, false)?;
+        unit(&eps, "min", self.epsilon.min, false)?;
+        if self.exploration == ExplorationKind::Epsilon && self.kind == AlgoKind::Ddqn {
+            return Err(ConfigError::invalid(
+                at.join("exploration"),
+                "epsilon",
+                "\"noise\" with algo.kind = ddqn (Double DQN explores ε-greedily by [algo.ddqn] epsilon_*)",
+            ));
+        }
         td3(&self.td3, &at.join("td3"))?;
         ddpg(&self.ddpg, &at.join("ddpg"))?;
         ddqn(&self.ddqn, &at.join("ddqn"))
@@ -189,6 +205,8 @@ mod tests {
         AlgoConfig {
             kind: AlgoKind::Td3,
             threads: 1,
+            exploration: ExplorationKind::Noise,
+            epsilon: EpsilonConfig::default(),
             td3: Td3Config::default(),
             ddpg: DdpgConfig::default(),
             ddqn: DdqnConfig::default(),

@@ -15,6 +15,7 @@ pub mod config;
 pub mod ddpg;
 pub mod ddqn;
 pub mod divergence;
+pub mod epsilon;
 pub mod nn;
 pub mod noise;
 pub mod ou_noise;

@@ -9,8 +9,11 @@
 //! (a timeout is stored as not terminated, so it bootstraps), then run updates while
 //! the rate limiter allows — `samples_per_insert` updates per step on average once
 //! `min_size` transitions are in. At episode end the agent is told (OU reset, ε decay).
+//! With `epsilon` set, a policy step is replaced by a uniform random action with
+//! probability ε (`crate::epsilon`), ε decaying per episode, warm-up steps included.
 
 use crate::agent::{Agent, UpdateStats, scale_action};
+use crate::epsilon::{ContinuousEpsilon, EpsilonConfig};
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::reduction::StateReducer;
 use crate::replay::{Batch, Replay, ReplayError, Transition};
@@ -44,6 +47,9 @@ pub struct TrainerConfig {
     pub rate: RateLimiterConfig,
     /// One learner record per this many updates.
     pub learner_log_every: u64,
+    /// The paper's ε-greedy on top of the agent's own exploration (TD3 / DDPG,
+    /// `algo.exploration = "epsilon"`); `None`: the agent's noise only.
+    pub epsilon: Option<EpsilonConfig>,
 }
 
 impl Default for TrainerConfig {
@@ -59,6 +65,7 @@ impl Default for TrainerConfig {
             replay_capacity: 1_000_000,
             rate: RateLimiterConfig::default(),
             learner_log_every: 250,
+            epsilon: None,
         }
     }
 }
@@ -212,6 +219,7 @@ pub fn train<E: Env>(
     let mut limiter = RateLimiter::new(cfg.rate)?;
     let mut batch = Batch::new(agent.batch_size(), obs_dim, act_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xac7_0001);
+    let mut eps = cfg.epsilon.map(|c| (ContinuousEpsilon::new(c, 1), ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe95_0001)));
 
     let mut raw = vec![0.0; raw_dim];
     let mut obs = vec![0.0; obs_dim];
@@ -248,6 +256,9 @@ pub fn train<E: Env>(
             a.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0));
         } else {
             agent.act(&obs, true, &mut a);
+            if let Some((e, erng)) = &mut eps {
+                e.apply(0, erng, &mut a);
+            }
         }
         scale_action(&a, &low, &high, &mut a_env);
         let s = env.step(&a_env, &mut raw);
@@ -308,6 +319,9 @@ pub fn train<E: Env>(
                 success_rate_50: window.iter().filter(|w| **w).count() as f64 / window.len() as f64,
             });
             agent.end_episode();
+            if let Some((e, _)) = &mut eps {
+                e.end_episode(0);
+            }
             ep_ret = 0.0;
             ep_len = 0;
             env.reset(None, &mut raw);

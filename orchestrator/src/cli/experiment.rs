@@ -152,10 +152,17 @@ pub struct TableArgs {
     pub episodes: Option<u64>,
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Run once per seed, side by side, and write each seed's figures and their
+    /// median / min / max (seeds.json): --seeds 0,1,2.
+    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
+    pub seeds: Vec<u64>,
+    /// Seeds trained at once with --seeds (0: the available cores).
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
     /// Override any train key of every variant: --set section.key=value (repeatable).
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
-    /// Output directory (default runs/<name>-seed<S>).
+    /// Output directory (default runs/<name>-seed<S>; with --seeds runs/<name>-seeds-<S1>-<S2>…).
     #[arg(long)]
     pub out: Option<PathBuf>,
     #[arg(long)]
@@ -207,8 +214,8 @@ impl From<TrackingArgs> for TrackingOptions {
 
 impl From<TableArgs> for TableOptions {
     fn from(a: TableArgs) -> Self {
-        let TableArgs { config, episodes, seed, set, out, json } = a;
-        TableOptions { config, episodes, seed, set, out, json }
+        let TableArgs { config, episodes, seed, seeds, jobs, set, out, json } = a;
+        TableOptions { config, episodes, seed, seeds, jobs, set, out, json }
     }
 }
 
@@ -252,5 +259,9 @@ mod tests {
             panic!("pomdp")
         };
         assert_eq!((p.ranks, p.plan_depth), (vec![2, 8], 4));
+        let Experiment::Baseline(b) = parse(&["baseline", "--seeds", "0,1,2", "--jobs", "2"]) else {
+            panic!("baseline")
+        };
+        assert_eq!((b.seeds, b.jobs, b.seed), (vec![0, 1, 2], 2, None));
     }
 }

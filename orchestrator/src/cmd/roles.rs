@@ -17,6 +17,7 @@ use roam_proto::transport::{self, CancellationToken};
 use roam_proto::validate::{Limits, RejectCounters, ValueBounds};
 use roam_rl::build::action_grid;
 use roam_rl::ddqn::EpsilonSchedule;
+use roam_rl::epsilon::ExplorationKind;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_sim::Env;
 use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
@@ -100,7 +101,10 @@ fn serving_policy(cfg: &Config, d: &Dims, net: roam_rl::nn::Mlp) -> Result<Box<d
 /// The actors' exploration, chosen by `algo.kind`.
 fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     match cfg.algo.kind {
-        AlgoKind::Td3 | AlgoKind::Ddpg => roam_actor::Exploration::Gaussian,
+        AlgoKind::Td3 | AlgoKind::Ddpg => match cfg.algo.exploration {
+            ExplorationKind::Noise => roam_actor::Exploration::Gaussian,
+            ExplorationKind::Epsilon => roam_actor::Exploration::GaussianEpsilon { schedule: cfg.algo.epsilon },
+        },
         AlgoKind::Ddqn => roam_actor::Exploration::EpsilonGreedy {
             grid: action_grid(&cfg.algo, d.act),
             schedule: EpsilonSchedule::new(&cfg.algo.ddqn),

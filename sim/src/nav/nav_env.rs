@@ -7,7 +7,8 @@
 //!   `[min_goal_distance, max_goal_distance]`. The episode ends with *success*
 //!   when the robot centre is within `goal_radius` of the goal, with *failure*
 //!   when the robot disc touches an obstacle (checked first: touching an obstacle
-//!   on the goal is a failure), and is *truncated* after `max_steps` steps.
+//!   on the goal is a failure), and ends with a *timeout* after `max_steps` steps:
+//!   truncated (bootstraps) or, with `timeout = "fail"`, a terminal failure (`R_f`).
 //! * **Action** `[a₀, a₁] ∈ [−1, 1]²` (clipped; NaN counts as 0): the targets
 //!   `v_l' = a₀·max_linear_velocity` (negative = backwards) and
 //!   `v_a' = a₁·max_angular_velocity` (positive = counter-clockwise), reached
@@ -29,7 +30,7 @@ use super::diff_drive::{DiffDrive, DiffDriveConfig, RobotState};
 use super::geometry::{Vec2, atan2, wrap_angle};
 use super::lidar::{Lidar, LidarConfig};
 use super::render::{SvgOverlay, render_svg};
-use super::reward::{RewardConfig, StepEvent, reward};
+use super::reward::{RewardConfig, StepEvent, TimeoutMode, reward};
 use super::scene::Scene;
 use super::world::World;
 use crate::env::{BoxSpace, Env, Outcome, Step, reseed, unit_action};
@@ -95,8 +96,12 @@ pub struct NavConfig {
     pub min_goal_distance: f64,
     /// Largest sampled start–goal distance (m). Default: `6.0`.
     pub max_goal_distance: f64,
-    /// Steps before the episode is truncated (timeout). Default: `300`.
+    /// Steps before the episode ends with a timeout. Default: `300`.
     pub max_steps: u32,
+    /// What a timeout is: `"truncate"` (not terminal, the value bootstraps from the
+    /// last state; the step is an ordinary move) or `"fail"` (the paper's finite
+    /// horizon, eq. 26: a failed navigation, terminal, rewarded `R_f`). Default: `"truncate"`.
+    pub timeout: TimeoutMode,
     /// `R_s` of eq. 19. Default: `100.0`.
     pub reward_success: f64,
     /// `R_m` of eq. 19 (per metre of remaining distance, every move; negative). Default: `-0.1`.
@@ -131,6 +136,7 @@ impl Default for NavConfig {
             min_goal_distance: 1.5,
             max_goal_distance: 6.0,
             max_steps: 300,
+            timeout: TimeoutMode::Truncate,
             reward_success: 100.0,
             reward_move: -0.1,
             reward_failure: -100.0,
@@ -495,7 +501,7 @@ impl Env for NavEnv {
         } else if dist <= self.cfg.goal_radius {
             (StepEvent::Success, Outcome::Success)
         } else if self.steps >= self.cfg.max_steps {
-            (StepEvent::Move, Outcome::Timeout)
+            (self.cfg.timeout.event(), Outcome::Timeout)
         } else {
             (StepEvent::Move, Outcome::Running)
         };
@@ -504,8 +510,12 @@ impl Env for NavEnv {
         self.observe(obs);
         Step {
             reward: r as f32,
-            terminated: matches!(outcome, Outcome::Success | Outcome::Collision),
-            truncated: outcome == Outcome::Timeout,
+            terminated: match outcome {
+                Outcome::Success | Outcome::Collision => true,
+                Outcome::Timeout => self.cfg.timeout == TimeoutMode::Fail,
+                _ => false,
+            },
+            truncated: outcome == Outcome::Timeout && self.cfg.timeout == TimeoutMode::Truncate,
             outcome,
         }
     }

@@ -7,8 +7,11 @@
 //!          R_f                         on failure (collision)
 //! ```
 //!
-//! A timeout step is an ordinary move (the episode is truncated, not failed). The
-//! optional `progress_weight · (d_prev − d_now)` term is roam's only shaping
+//! A timeout step is, by [`TimeoutMode`], either an ordinary move (the episode is
+//! truncated and bootstraps: roam's alternative) or a failure rewarded `R_f` (the
+//! paper's finite horizon: "regardless of success or failure, the task ends in a
+//! determined amount of time", and `R_f` is "the penalty after the robot fails to
+//! navigate"). The optional `progress_weight · (d_prev − d_now)` term is roam's only shaping
 //! addition; it is 0 by default, so the default reward is exactly the paper's.
 
 /// Constants of eq. 19 (see `NavConfig` for the defaults and why).
@@ -24,10 +27,39 @@ pub struct RewardConfig {
     pub progress_weight: f64,
 }
 
+/// What the step that hits `max_steps` is (`env.nav.timeout`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimeoutMode {
+    /// Not terminal: the transition bootstraps from `s'`; rewarded as a move.
+    #[default]
+    Truncate,
+    /// Terminal: a failed navigation, rewarded `R_f`.
+    Fail,
+}
+
+impl TimeoutMode {
+    /// The reward case of the timeout step.
+    pub fn event(self) -> StepEvent {
+        match self {
+            TimeoutMode::Truncate => StepEvent::Move,
+            TimeoutMode::Fail => StepEvent::Collision,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimeoutMode::Truncate => "truncate",
+            TimeoutMode::Fail => "fail",
+        }
+    }
+}
+
 /// What happened in the step being rewarded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepEvent {
     Success,
+    /// A collision, or a timeout read as a failure (`TimeoutMode::Fail`): `R_f`.
     Collision,
     /// Any other move, including the one that hits the step limit.
     Move,
