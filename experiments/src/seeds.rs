@@ -73,7 +73,8 @@ pub fn run(
         return Err(anyhow!("--seeds is empty: name at least one seed"));
     }
     let next = Mutex::new(0usize);
-    let results: Mutex<Vec<Option<Result<TableReport>>>> = Mutex::new((0..seeds.len()).map(|_| None).collect());
+    let results: Mutex<Vec<Option<Result<TableReport>>>> =
+        Mutex::new((0..seeds.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
         for _ in 0..jobs.clamp(1, seeds.len()) {
             scope.spawn(|| {
@@ -97,8 +98,13 @@ pub fn run(
         per_seed.push(r.map_err(|e| e.context(format!("seed {seed}")))?);
     }
     let aggregate = aggregate(&per_seed);
-    let report =
-        SeedsReport { title: spec.title.clone(), seeds: seeds.to_vec(), per_seed, aggregate, out: out.display().to_string() };
+    let report = SeedsReport {
+        title: spec.title.clone(),
+        seeds: seeds.to_vec(),
+        per_seed,
+        aggregate,
+        out: out.display().to_string(),
+    };
     crate::write_file(&out.join("seeds.json"), &serde_json::to_string_pretty(&report)?)?;
     Ok(report)
 }
@@ -115,7 +121,9 @@ pub fn aggregate(per_seed: &[TableReport]) -> Vec<VariantAggregate> {
             let mut figures = Vec::new();
             for (k, (t, _, _)) in first.variants[i].first_reached.iter().enumerate() {
                 let pct = 100.0 * t;
-                figures.push(fig(format!("first episode >= {pct:.0}%"), &|v| v.first_reached[k].1.map(|e| e as f64)));
+                figures.push(fig(format!("first episode >= {pct:.0}%"), &|v| {
+                    v.first_reached[k].1.map(|e| e as f64)
+                }));
                 figures.push(fig(format!("share of later episodes >= {pct:.0}%"), &|v| v.share_staying[k].1));
             }
             figures.push(fig("final success(50)".into(), &|v| Some(v.final_success_rate_50)));
@@ -135,7 +143,9 @@ pub fn aggregate(per_seed: &[TableReport]) -> Vec<VariantAggregate> {
 pub fn format_table(r: &SeedsReport) -> String {
     let seeds: Vec<String> = r.seeds.iter().map(|s| format!("seed {s}")).collect();
     let mut s = format!("{} over seeds {:?}\n", r.title, r.seeds);
-    let cell = |v: Option<f64>| v.map_or("—".to_string(), |x| if x.abs() < 1.0 { format!("{x:.3}") } else { format!("{x:.1}") });
+    let cell = |v: Option<f64>| {
+        v.map_or("—".to_string(), |x| if x.abs() < 1.0 { format!("{x:.3}") } else { format!("{x:.1}") })
+    };
     for v in &r.aggregate {
         s += &format!("{}\n  {:<36}", v.label, "figure");
         for h in seeds.iter().map(String::as_str).chain(["median", "min", "max", "reached"]) {

@@ -174,7 +174,11 @@ fn variant_result(
         env_steps: summary.env_steps,
         wall_seconds: summary.wall_seconds,
         final_success_rate_50: points.last().map_or(0.0, |p| p.success_rate_50),
-        max_success_rate_50: points.iter().skip(curves::WINDOW - 1).map(|p| p.success_rate_50).fold(0.0, f64::max),
+        max_success_rate_50: points
+            .iter()
+            .skip(curves::WINDOW - 1)
+            .map(|p| p.success_rate_50)
+            .fold(0.0, f64::max),
         first_reached,
         share_staying: thresholds.iter().map(|t| (*t, curves::share_staying(points, *t))).collect(),
         final_score_50: points.last().map_or(0.0, |p| p.score_50),

@@ -219,7 +219,8 @@ pub fn train<E: Env>(
     let mut limiter = RateLimiter::new(cfg.rate)?;
     let mut batch = Batch::new(agent.batch_size(), obs_dim, act_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xac7_0001);
-    let mut eps = cfg.epsilon.map(|c| (ContinuousEpsilon::new(c, 1), ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe95_0001)));
+    let mut eps =
+        cfg.epsilon.map(|c| (ContinuousEpsilon::new(c, 1), ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe95_0001)));
 
     let mut raw = vec![0.0; raw_dim];
     let mut obs = vec![0.0; obs_dim];

@@ -103,7 +103,9 @@ fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     match cfg.algo.kind {
         AlgoKind::Td3 | AlgoKind::Ddpg => match cfg.algo.exploration {
             ExplorationKind::Noise => roam_actor::Exploration::Gaussian,
-            ExplorationKind::Epsilon => roam_actor::Exploration::GaussianEpsilon { schedule: cfg.algo.epsilon },
+            ExplorationKind::Epsilon => {
+                roam_actor::Exploration::GaussianEpsilon { schedule: cfg.algo.epsilon }
+            }
         },
         AlgoKind::Ddqn => roam_actor::Exploration::EpsilonGreedy {
             grid: action_grid(&cfg.algo, d.act),
