@@ -34,6 +34,7 @@ fn spec(dir: &Path) -> std::path::PathBuf {
         base.display().to_string(),
         quoted.join(", ")
     );
+    std::fs::create_dir_all(dir).unwrap();
     let path = dir.join("eq19.toml");
     std::fs::write(&path, text).unwrap();
     path
