@@ -13,7 +13,9 @@
 use roam_config::{Config, DEFAULT_TOML};
 
 /// Keys whose mechanical change would be invalid: the value to use instead.
-const EXPLICIT: [(&str, &str); 6] = [
+const EXPLICIT: [(&str, &str); 8] = [
+    ("env.nav.timeout", "\"fail\""),
+    ("algo.exploration", "\"epsilon\""),
     ("env.kind", "\"pendulum\""),
     // 1 beam could not hold the 20 bins; 60 is what 0 already means for 60 lidar beams.
     ("env.laser_beams", "40"),
@@ -27,9 +29,10 @@ const EXPLICIT: [(&str, &str); 6] = [
 /// Keys under a prefix that only matter with another key set (in both the
 /// default and the changed configuration): the agent is built for `algo.kind` only.
 /// `[tls]`: with `tls.generate` on, no file has to exist and each key may change alone.
-const CONTEXT: [(&str, &str); 3] = [
+const CONTEXT: [(&str, &str); 4] = [
     ("algo.ddpg.", "algo.kind=\"ddpg\""),
     ("algo.ddqn.", "algo.kind=\"ddqn\""),
+    ("algo.epsilon.", "algo.exploration=\"epsilon\""),
     ("tls.", "tls.generate=true"),
 ];
 
