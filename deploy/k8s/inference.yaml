@@ -67,11 +67,15 @@ spec:
           volumeMounts:
             - { name: config, mountPath: /etc/roam/config, readOnly: true }
             - { name: token, mountPath: /etc/roam/token, readOnly: true }
+            - { name: tls, mountPath: /etc/roam/tls, readOnly: true }
       volumes:
         - name: config
           configMap: { name: roam-config }
         - name: token
-          secret: { secretName: roam-token }
+          # Owner and group read only: roam refuses a token file others can read.
+          secret: { secretName: roam-token, defaultMode: 0440 }
+        - name: tls
+          secret: { secretName: roam-tls, defaultMode: 0440 }
 ---
 apiVersion: v1
 kind: Service

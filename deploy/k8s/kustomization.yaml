@@ -1,5 +1,5 @@
-# kubectl apply -k deploy/k8s   (after creating the roam-token Secret, see ../README.md)
-# With TLS on every gRPC link: kubectl apply -k deploy/tls   (this base + ../tls/).
+# kubectl apply -k deploy/k8s   (after creating the roam-token and roam-tls Secrets,
+# see ../README.md)
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: roam

@@ -96,12 +96,16 @@ spec:
           volumeMounts:
             - { name: config, mountPath: /etc/roam/config, readOnly: true }
             - { name: token, mountPath: /etc/roam/token, readOnly: true }
+            - { name: tls, mountPath: /etc/roam/tls, readOnly: true }
             - { name: runs, mountPath: /var/lib/roam/runs }
       volumes:
         - name: config
           configMap: { name: roam-config }
         - name: token
-          secret: { secretName: roam-token }
+          # Owner and group read only: roam refuses a token file others can read.
+          secret: { secretName: roam-token, defaultMode: 0440 }
+        - name: tls
+          secret: { secretName: roam-tls, defaultMode: 0440 }
         - name: runs
           persistentVolumeClaim: { claimName: roam-runs }
 ---

@@ -3,7 +3,7 @@
 //! `config.toml` loads with each role's overrides, the addresses the roles bind and
 //! the ones their clients dial meet on the Services' ports, every actor id the
 //! Indexed Job can give is one the learner accepts, kustomization.yaml lists every
-//! manifest, and the TLS overlay's (`deploy/tls/`) arguments parse too. (The
+//! manifest, and every role mounts the TLS Secret its configuration names. (The
 //! manifests once passed flags the roles never had.) That the Jobs end with the run,
 //! as processes, and that the rendered objects are valid Kubernetes:
 //! `tests/tests/k8s_jobs.rs`.
@@ -149,54 +149,24 @@ fn the_manifests_run_the_binary_as_it_is() {
     }
 }
 
-/// The `--set=` values the TLS overlay appends to the Job named `job`'s container.
-fn tls_sets(kustomization: &str, job: &str) -> Vec<String> {
-    let block = kustomization
-        .split("- target:")
-        .find(|b| b.lines().next().is_some_and(|l| l.contains(&format!("name: {job} "))))
-        .unwrap_or_else(|| panic!("deploy/tls patches no Job {job}"));
-    block.lines().filter_map(|l| l.trim().strip_prefix("value: --set=")).map(str::to_owned).collect()
-}
-
-/// The TLS overlay mounts the Secret where its keys point and its arguments parse
-/// with the real command line. Its `[tls]` keys load once the configuration knows
-/// the section; until then the loader refuses exactly them (why they live in the
-/// overlay and not in the base).
+/// Every gRPC link is mutual TLS: `config.toml`'s `[tls]` points at the mounted
+/// `roam-tls` Secret, every role mounts it there, and with the roles' own overrides
+/// the configuration passes the bind rule (TLS and a token beyond loopback).
 #[test]
-fn the_tls_overlay_points_every_role_at_the_mounted_secret() {
-    let kustomization = std::fs::read_to_string(k8s().join("../tls/kustomization.yaml")).unwrap();
-    assert!(kustomization.contains("- ../k8s"), "the overlay builds on the base");
-    assert!(
-        kustomization.contains("mountPath: /etc/roam/tls") && kustomization.contains("secretName: roam-tls")
-    );
-    let knows_tls = Config::load(None, &["tls.enabled=false".to_owned()]).is_ok();
-    for (job, file) in [
-        ("roam-learner", "learner.yaml"),
-        ("roam-inference", "inference.yaml"),
-        ("roam-actor", "actors.yaml"),
-    ] {
-        let sets = tls_sets(&kustomization, job);
-        for f in ["ca.pem", "cert.pem", "key.pem"] {
-            assert!(
-                sets.iter().any(|s| s.ends_with(&format!("\"/etc/roam/tls/{f}\""))),
-                "{job}: {f} in {sets:?}"
-            );
-        }
-        let [base] = container_args(&read(file)).try_into().unwrap();
-        let mut args = base.clone();
-        args.extend(sets.iter().map(|s| format!("--set={s}")));
-        let (config, set) = match parse(&args, 0).command {
-            Command::Learner(l) => (l.role.config, l.role.set),
-            Command::Inference(i) => (i.config, i.set),
-            Command::Actor(a) => (a.role.config, a.role.set),
-            _ => panic!("{job}: not a role"),
-        };
-        match Config::load(config.as_deref(), &set) {
-            Ok(_) => assert!(knows_tls, "{job}"),
-            Err(e) => {
-                assert!(!knows_tls, "{job}: the [tls] keys do not load: {e:#}");
-                assert!(format!("{e:#}").contains("tls"), "{job}: refused for another reason: {e:#}");
-            }
-        }
+fn every_role_mounts_the_tls_secret_its_configuration_names() {
+    let client = loaded(&Some(k8s().join("config.toml")), &[]);
+    assert!(client.tls.enabled && client.tls.require_client_cert, "mutual TLS on: {:?}", client.tls);
+    for f in [&client.tls.cert_file, &client.tls.key_file, &client.tls.ca_file] {
+        assert!(f.starts_with("/etc/roam/tls/"), "{f} is in the mounted Secret");
     }
+    for file in ["learner.yaml", "inference.yaml", "actors.yaml"] {
+        let yaml = read(file);
+        assert!(yaml.contains("mountPath: /etc/roam/tls"), "{file} mounts the TLS Secret");
+        assert!(yaml.contains("secretName: roam-tls"), "{file} mounts roam-tls");
+        assert!(
+            yaml.contains("secretName: roam-token, defaultMode: 0440"),
+            "{file}: the token is readable by owner and group only (roam refuses more)"
+        );
+    }
+    assert!(!client.tls.allow_insecure_remote, "the manifests never allow plaintext beyond loopback");
 }

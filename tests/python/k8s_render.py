@@ -1,4 +1,4 @@
-"""Renders roam's kustomizations (deploy/k8s, deploy/tls) without a kustomize binary
+"""Renders roam's kustomizations (deploy/k8s) without a kustomize binary
 and validates every rendered object against the Kubernetes API schemas.
 
 CI has no kustomize or kubectl, so this applies what roam's kustomization.yaml files

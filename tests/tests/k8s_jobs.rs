@@ -1,14 +1,14 @@
 //! roam's Kubernetes manifests as a cluster would run them, without a cluster.
 //!
-//! - The rendered kustomizations (`deploy/k8s`, and `deploy/tls` on top of it) are
-//!   valid objects of the Kubernetes API, checked by `kubernetes-validate` in strict
+//! - The rendered kustomization (`deploy/k8s`) is made of valid objects of the Kubernetes API, checked by `kubernetes-validate` in strict
 //!   mode (an unknown field is an error). There is no kustomize binary in CI, so
 //!   `tests/python/k8s_render.py` applies the kustomizations' resources, namespace,
 //!   images, generated ConfigMap and patches itself (it refuses any other field).
 //! - Job semantics: each Job's container runs as a process with exactly the
 //!   manifest's args and env, with only what a pod would supply replaced: the
 //!   mounted volumes by temporary directories (the ConfigMap's rendered data, the
-//!   token Secret, the learner's volume), `0.0.0.0:<port>` binds by loopback port 0,
+//!   token Secret, the TLS Secret with a throwaway CA and a certificate for
+//!   localhost, the learner's volume), `0.0.0.0:<port>` binds by loopback port 0,
 //!   the Services' names by the bound loopback addresses (appended `--set`s) and
 //!   `$(VAR)` by the container's env (the Indexed Job's completion index), plus a
 //!   small budget (appended `--set`s). The learner exits 0 at its budget, every
@@ -52,7 +52,7 @@ fn render(dir: &str, validate: bool) -> Vec<Value> {
 
 #[test]
 fn the_rendered_manifests_are_valid_kubernetes_objects() {
-    for dir in ["k8s", "tls"] {
+    for dir in ["k8s"] {
         let objs = render(dir, true);
         let kinds: Vec<&str> = objs.iter().filter_map(|o| o["kind"].as_str()).collect();
         for want in ["Namespace", "Job", "Service", "NetworkPolicy", "PodDisruptionBudget", "ConfigMap"] {
@@ -136,7 +136,7 @@ impl Pod {
 }
 
 /// What each volume of the learner, inference and actor pods holds: the generated
-/// ConfigMap's files, the token Secret, the runs volume (kept across the two runs).
+/// ConfigMap's files, the token and TLS Secrets, the runs volume (kept across the two runs).
 fn volumes(objs: &[Value], root: &Path) -> BTreeMap<String, PathBuf> {
     let cm = objs.iter().find(|o| o["kind"] == "ConfigMap").expect("the generated ConfigMap");
     let config = root.join("config");
@@ -149,10 +149,25 @@ fn volumes(objs: &[Value], root: &Path) -> BTreeMap<String, PathBuf> {
     std::fs::write(token.join("token"), TOKEN).unwrap();
     let owner_only = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o600);
     std::fs::set_permissions(token.join("token"), owner_only).unwrap();
+    let tls = root.join("tls");
+    std::fs::create_dir_all(&tls).unwrap();
+    let c = roam_proto::transport::tls_generate::run_certificates("k8s-jobs", &[]).unwrap();
+    for (file, pem) in [("ca.pem", &c.ca_pem), ("cert.pem", &c.server_pem), ("key.pem", &c.server_key_pem)] {
+        std::fs::write(tls.join(file), pem).unwrap();
+    }
+    // The configuration names the Secret's mount path: here, its stand-in.
+    let toml = config.join("config.toml");
+    let text = std::fs::read_to_string(&toml).unwrap();
+    std::fs::write(&toml, text.replace("/etc/roam/tls", &tls.display().to_string())).unwrap();
     let runs = root.join("runs");
     std::fs::create_dir_all(&runs).unwrap();
     let name = cm["metadata"]["name"].as_str().unwrap().to_owned();
-    BTreeMap::from([(name, config), ("roam-token".into(), token), ("roam-runs".into(), runs)])
+    BTreeMap::from([
+        (name, config),
+        ("roam-token".into(), token),
+        ("roam-tls".into(), tls),
+        ("roam-runs".into(), runs),
+    ])
 }
 
 /// One container of a Job, runnable as a process.
