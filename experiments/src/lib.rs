@@ -8,10 +8,10 @@
 //! sliding-50 success rates; `nmf` and `pomdp` measure the state-space reductions
 //! (§3.1.1); `prm` the global planner (§3.2). Figures go through [`plot`].
 
+pub mod curves;
 pub mod describe;
 pub mod eval;
 pub mod export;
-pub mod curves;
 pub mod nmf;
 pub mod plot;
 pub mod policy;

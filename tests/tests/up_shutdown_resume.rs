@@ -226,5 +226,10 @@ fn a_learner_killed_with_sigkill_resumes_its_exact_replay_and_keeps_the_csvs_mon
     let log = run.learner_log();
     assert!(log.contains("dropped the TensorBoard events"), "no events cut on resume\n{log}");
     let (episodes, learner_rows) = roam_tests::check_tensorboard_against_csvs(&run.run_dir);
-    assert!(episodes >= 6 && learner_rows >= 2, "{episodes} episodes, {learner_rows} learner rows");
+    // At least the episodes waited for above (how many more the run reached varies).
+    assert!(
+        episodes >= after.1 + 3 && learner_rows >= 2,
+        "{episodes} episodes (waited for {}), {learner_rows} learner rows",
+        after.1 + 3
+    );
 }
