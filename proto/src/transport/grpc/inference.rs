@@ -327,16 +327,23 @@ async fn open_act_stream(
     Ok((tx, resp.into_inner()))
 }
 
-impl ActionClient for GrpcActionClient {
-    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError> {
+impl GrpcActionClient {
+    /// The next request of this actor: `batch` rows of `obs`, numbered in order.
+    fn next_request(&mut self, obs: &[f32], batch: usize) -> pb::ObsBatch {
         self.seq += 1;
-        let msg = pb::ObsBatch {
+        pb::ObsBatch {
             actor_id: self.actor_id,
             seq: self.seq,
             dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
             batch: batch as u32,
             obs: obs.to_vec(),
-        };
+        }
+    }
+}
+
+impl ActionClient for GrpcActionClient {
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) -> Result<ActReply, TransportError> {
+        let msg = self.next_request(obs, batch);
         // A broken stream (inference server restarted) is reopened once and the batch
         // resent: inference is stateless, so a resend cannot double-count anything.
         let reply = match self.round_trip(msg.clone()) {
@@ -416,14 +423,7 @@ impl GrpcActionClient {
 
 impl PipelinedActions for GrpcActionClient {
     fn submit(&mut self, obs: &[f32], batch: usize) -> Result<u64, TransportError> {
-        self.seq += 1;
-        let msg = pb::ObsBatch {
-            actor_id: self.actor_id,
-            seq: self.seq,
-            dim: obs.len().checked_div(batch).unwrap_or(0) as u32,
-            batch: batch as u32,
-            obs: obs.to_vec(),
-        };
+        let msg = self.next_request(obs, batch);
         self.outstanding.push_back(msg.clone());
         match self.send_request(msg) {
             // The stream broke: reopen it, which sends this request again with the others.
