@@ -113,6 +113,10 @@ pub const SCRAPE_UP: &str = "roam_scrape_up";
 
 /// The orchestrator's aggregate `/metrics`: scrapes every [`Target`] concurrently,
 /// adds registries of its own process (the supervisor's metrics), and merges them.
+/// Scrapes of one view never overlap (its callers — `/metrics`, `/status`, the
+/// progress line — take turns): two overlapping scrapes can reach a child in the
+/// opposite order of their start, and the older values applied last would read as
+/// a counter drop, i.e. a restart that never happened.
 /// A target that does not answer (restarting, not started yet) shows as
 /// `roam_scrape_up{role,instance} 0` and keeps contributing its last counters; a
 /// restarted target's counters continue from its predecessor's
@@ -126,6 +130,9 @@ pub struct AggregateView {
     continuity: Arc<Mutex<Continuity>>,
     /// Numbers the scrapes in the order they start (see [`Continuity::observe`]).
     scrapes: Arc<AtomicU64>,
+    /// Held for a whole scrape, so the values reach [`Continuity`] in the order the
+    /// children served them.
+    one_at_a_time: Arc<tokio::sync::Mutex<()>>,
 }
 
 impl AggregateView {
@@ -137,6 +144,7 @@ impl AggregateView {
             timeout: Duration::from_secs(2),
             continuity: Arc::default(),
             scrapes: Arc::default(),
+            one_at_a_time: Arc::default(),
         }
     }
 
@@ -160,6 +168,7 @@ impl AggregateView {
 
     /// Scrapes and merges once.
     pub async fn collect(&self) -> Vec<Sample> {
+        let _turn = self.one_at_a_time.lock().await;
         let seq = self.scrapes.fetch_add(1, Ordering::Relaxed);
         let mut set = tokio::task::JoinSet::new();
         for (i, t) in self.targets.iter().enumerate() {

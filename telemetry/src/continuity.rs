@@ -19,9 +19,10 @@
 //!   the restored part twice.
 //!
 //! Gauges pass through untouched and only while their source answers: a gauge of a
-//! process that is gone is not a fact any more. Scrapes run concurrently (the
-//! `/metrics`, `/status` and progress callers each scrape); every scrape carries the
-//! sequence number of its start, and one older than what a source has already seen
+//! process that is gone is not a fact any more. A drop is only a restart if the
+//! scrapes arrive in the order the source served them: [`crate::AggregateView`]
+//! therefore never overlaps two scrapes, and every scrape still carries the
+//! sequence number of its start, so one older than what a source has already seen
 //! is not applied (it would look like a drop and add a spurious offset).
 
 use std::collections::HashMap;
