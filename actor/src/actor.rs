@@ -62,7 +62,7 @@ pub struct ActorParams {
 }
 
 /// What the actor did.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ActorReport {
     pub env_steps: u64,
     pub episodes: u64,
@@ -112,6 +112,18 @@ pub struct Actor<E: Env> {
 pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
     let g = g.clamp(1, k.max(1));
     (0..g).map(|i| (i * k / g)..((i + 1) * k / g)).collect()
+}
+
+/// Floats per observation as it leaves the actor; the reducer must take the env's.
+fn reduced_dim(reducer: Option<&MinPool>, raw_dim: usize) -> Result<usize, ActorError> {
+    match reducer {
+        None => Ok(raw_dim),
+        Some(r) if r.in_dim() == raw_dim => Ok(r.out_dim()),
+        Some(r) => Err(ActorError::Config(format!(
+            "the laser reduction expects {}-dim observations, the env gives {raw_dim}",
+            r.in_dim()
+        ))),
+    }
 }
 
 /// The observation as it leaves the actor: reduced when a reducer is given.
@@ -167,27 +179,11 @@ impl<E: Env> Actor<E> {
         };
         let mut envs = VecEnv::new(envs)?;
         let (k, raw_dim, ad) = (envs.num_envs(), envs.obs_dim(), envs.act_dim());
-        if let Some(r) = &reducer
-            && r.in_dim() != raw_dim
-        {
-            return Err(ActorError::Config(format!(
-                "the laser reduction expects {}-dim observations, the env gives {raw_dim}",
-                r.in_dim()
-            )));
-        }
-        let od = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
+        let od = reduced_dim(reducer.as_ref(), raw_dim)?;
         let explorer = explorer_for(&params, ad).map_err(ActorError::Config)?;
         envs.reset(Some(params.seed.wrapping_add(1000 * params.id as u64)));
         let mut obs = vec![0.0f32; k * od];
         reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
-        let report = ActorReport {
-            env_steps: 0,
-            episodes: 0,
-            batches: 0,
-            transitions: 0,
-            last_policy_version: 0,
-            epsilon: None,
-        };
         let groups = env_groups(k, params.actor.inflight_groups);
         let mut actor = Actor {
             pending: vec![None; groups.len()],
@@ -207,7 +203,7 @@ impl<E: Env> Actor<E> {
             sink,
             metrics,
             shutdown,
-            report,
+            report: ActorReport::default(),
         };
         actor.out = actor.empty_batch(0);
         Ok(actor)

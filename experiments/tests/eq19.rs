@@ -1,5 +1,6 @@
 //! The curves a navigation experiment writes (`curves.csv`, the SVGs) have the
-//! paper's columns and agree with the run's episodes, on a short run of eq. 19 with
+//! paper's columns and agree with the run's episodes (and its TensorBoard events
+//! with its CSV files, read back by TensorBoard's own reader), on a short run of eq. 19 with
 //! the baseline's constants (orchestrator/config/experiments/baseline.toml, variant 0:
 //! R_s = 200, R_m = −0.3, R_f = −100, 200 steps, a timeout a failure) on Scene 1.
 //!
@@ -10,7 +11,7 @@
 
 use roam_experiments::curves::COLUMNS;
 use roam_experiments::table::{self, TableOverrides, TableSpec};
-use roam_tests::scratch as tmp;
+use roam_tests::{check_tensorboard_against_csvs, scratch as tmp};
 use std::path::Path;
 
 const STEPS: u64 = 1500;
@@ -68,4 +69,8 @@ fn curves_of_eq19_on_scene1_have_the_papers_columns() {
     let mean_len = tail.iter().map(|e| e.length as f64).sum::<f64>() / tail.len() as f64;
     assert!((last[2] - mean_len).abs() < 0.01, "steps_50 {} vs episodes.csv {mean_len}", last[2]);
     assert!(eps.iter().all(|e| e.length <= 200), "the 200-step limit holds");
+    // The experiment's run directory has TensorBoard's view of the same rows.
+    let (episodes, learner_rows) = check_tensorboard_against_csvs(Path::new(&v.run_dir));
+    assert_eq!(episodes, eps.len(), "one point per episodes.csv row");
+    assert!(learner_rows > 0, "learner.csv rows as TensorBoard scalars");
 }

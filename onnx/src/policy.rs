@@ -162,46 +162,9 @@ fn scale_to_bounds(g: &mut Graph, spec: &PolicySpec, a: &str) {
 
 fn check(spec: &PolicySpec) -> Result<(), SpecError> {
     let shape = |m: String| Err(SpecError::Shape(m));
-    if spec.layers.is_empty() {
-        return shape("no layers".into());
-    }
-    for (i, l) in spec.layers.iter().enumerate() {
-        if l.weight.len() != l.in_dim * l.out_dim || l.bias.len() != l.out_dim {
-            let what = format!(
-                "weight {} / bias {} values for {}→{}",
-                l.weight.len(),
-                l.bias.len(),
-                l.in_dim,
-                l.out_dim
-            );
-            return Err(SpecError::Layer { layer: i, what });
-        }
-        if i > 0 && spec.layers[i - 1].out_dim != l.in_dim {
-            return Err(SpecError::Layer {
-                layer: i,
-                what: format!("input {} after output {}", l.in_dim, spec.layers[i - 1].out_dim),
-            });
-        }
-    }
+    check_layers(&spec.layers)?;
     let features = match &spec.scan {
-        Some(s) => {
-            let pooled = match &s.pool_bounds {
-                Some(b)
-                    if b.len() < 2
-                        || b[0] != 0
-                        || b[b.len() - 1] != s.beams
-                        || b.windows(2).any(|w| w[1] <= w[0]) =>
-                {
-                    return shape(format!("pool bounds {b:?} do not split {} beams into sectors", s.beams));
-                }
-                Some(b) => b.len() - 1,
-                None => s.beams,
-            };
-            if !(s.max_range > 0.0 && s.min_range >= 0.0 && s.min_range < s.max_range) {
-                return shape(format!("ranges {}..{} m", s.min_range, s.max_range));
-            }
-            pooled + spec.state_dim
-        }
+        Some(s) => scan_features(s)? + spec.state_dim,
         None => spec.state_dim,
     };
     if features != spec.layers[0].in_dim {
@@ -223,6 +186,55 @@ fn check(spec: &PolicySpec) -> Result<(), SpecError> {
         return shape(format!("network output {out}, {n} action dimensions, {expected} expected outputs"));
     }
     Ok(())
+}
+
+/// At least one layer; each layer's arrays match its sizes and its input the
+/// previous layer's output.
+fn check_layers(layers: &[Dense]) -> Result<(), SpecError> {
+    if layers.is_empty() {
+        return Err(SpecError::Shape("no layers".into()));
+    }
+    for (i, l) in layers.iter().enumerate() {
+        if l.weight.len() != l.in_dim * l.out_dim || l.bias.len() != l.out_dim {
+            let what = format!(
+                "weight {} / bias {} values for {}→{}",
+                l.weight.len(),
+                l.bias.len(),
+                l.in_dim,
+                l.out_dim
+            );
+            return Err(SpecError::Layer { layer: i, what });
+        }
+        if i > 0 && layers[i - 1].out_dim != l.in_dim {
+            return Err(SpecError::Layer {
+                layer: i,
+                what: format!("input {} after output {}", l.in_dim, layers[i - 1].out_dim),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Features the scan contributes (its sectors when pooled, else its beams), after
+/// checking the pooling bounds and the range.
+fn scan_features(s: &ScanInput) -> Result<usize, SpecError> {
+    let shape = |m: String| Err(SpecError::Shape(m));
+    let pooled = match &s.pool_bounds {
+        Some(b)
+            if b.len() < 2
+                || b[0] != 0
+                || b[b.len() - 1] != s.beams
+                || b.windows(2).any(|w| w[1] <= w[0]) =>
+        {
+            return shape(format!("pool bounds {b:?} do not split {} beams into sectors", s.beams));
+        }
+        Some(b) => b.len() - 1,
+        None => s.beams,
+    };
+    if !(s.max_range > 0.0 && s.min_range >= 0.0 && s.min_range < s.max_range) {
+        return shape(format!("ranges {}..{} m", s.min_range, s.max_range));
+    }
+    Ok(pooled)
 }
 
 #[cfg(test)]

@@ -117,7 +117,10 @@ async fn overlapping_scrapes_answered_out_of_order_invent_no_restart() {
     let (a, b) = (a.await.unwrap(), b.await.unwrap());
     for (name, merged) in [("A", &a), ("B", &b)] {
         let steps = Samples::new(merged.clone()).get("roam_env_steps_total", &[]);
-        assert!(matches!(steps, Some(v) if v <= 200.0), "scrape {name}: {steps:?} is above any value X served");
+        assert!(
+            matches!(steps, Some(v) if v <= 200.0),
+            "scrape {name}: {steps:?} is above any value X served"
+        );
     }
 
     // A third scrape, alone: X serves 300 and that is all it ever counted.

@@ -247,6 +247,31 @@ fn run_finished(
     Ok(true)
 }
 
+/// The learner's parameters from the configuration; `ready` is the health flag a
+/// learner that cannot publish finite weights clears.
+fn learner_params(
+    cfg: &Config,
+    run_dir: roam_run::RunDir,
+    resume_from: Option<std::path::PathBuf>,
+    ready: Arc<AtomicBool>,
+) -> Result<roam_learner::LearnerParams> {
+    // What every checkpoint records of the env (`docs/checkpoints.md`).
+    let (observation, env) = roam_experiments::describe::describe(&cfg.env)?;
+    Ok(roam_learner::LearnerParams {
+        learner: cfg.learner.clone(),
+        steps: cfg.run.steps,
+        replay_capacity: cfg.replay.capacity,
+        rate: cfg.rate_limiter(),
+        seed: cfg.run.seed,
+        run_dir,
+        resume_from,
+        observation,
+        env,
+        q_bound: roam_rl::divergence::q_bound(cfg.env_bounds().reward.abs_max(), cfg.algo.gamma()),
+        health: Some(ready),
+    })
+}
+
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
@@ -278,21 +303,7 @@ pub fn learner(args: RoleLearnerArgs) -> Result<()> {
         tracing::info!("learner gRPC on {a}");
     }
     side.ready.store(true, Ordering::SeqCst);
-    // What every checkpoint records of the env (`docs/checkpoints.md`).
-    let (observation, env) = roam_experiments::describe::describe(&cfg.env)?;
-    let params = roam_learner::LearnerParams {
-        learner: cfg.learner.clone(),
-        steps: cfg.run.steps,
-        replay_capacity: cfg.replay.capacity,
-        rate: cfg.rate_limiter(),
-        seed: cfg.run.seed,
-        run_dir,
-        resume_from,
-        observation,
-        env,
-        q_bound: roam_rl::divergence::q_bound(cfg.env_bounds().reward.abs_max(), cfg.algo.gamma()),
-        health: Some(side.ready.clone()),
-    };
+    let params = learner_params(&cfg, run_dir, resume_from, side.ready.clone())?;
     let t = roam_learner::LearnerTransport { source, publisher, rejected: counters };
     let r = roam_learner::run(&params, agent, t, metrics, shutdown.clone());
     shutdown.cancel();
@@ -369,27 +380,8 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         start_episodes: args.start_episodes,
         learner_may_restart: args.learner_may_restart,
     };
-    let k = cfg.actor.envs;
-    let (cfg, shutdown2, pool) = (cfg.clone(), shutdown.clone(), d.pool.clone());
-    let (done_tx, done_rx) = std::sync::mpsc::channel();
-    let work = move || match cfg.env.kind {
-        EnvKind::Nav => {
-            let envs = (0..k)
-                .map(|_| roam_sim::NavEnv::new(cfg.env.nav.clone()))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
-            Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown2)?)
-        }
-        EnvKind::Pendulum => {
-            let envs = (0..k).map(|_| roam_sim::Pendulum::new(Default::default())).collect();
-            Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown2)?)
-        }
-        EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
-    };
-    std::thread::Builder::new().name("actor".into()).spawn(move || {
-        let r: Result<roam_actor::ActorReport> = work();
-        let _ = done_tx.send(r);
-    })?;
+    let ends = ActorLinks { client, sink, metrics, shutdown: shutdown.clone() };
+    let done_rx = spawn_actor(&cfg, params, d.pool.clone(), ends)?;
     let r = wait_for_actor(&done_rx, &shutdown, args.id)?;
     shutdown.cancel();
     side.close();
@@ -403,6 +395,48 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
     }
     let _ = d.raw_obs;
     Ok(())
+}
+
+/// What the actor thread takes besides its params and envs.
+struct ActorLinks {
+    client: Box<dyn roam_proto::transport::ActionClient>,
+    sink: Box<dyn roam_proto::transport::TransitionSink>,
+    metrics: roam_telemetry::ActorMetrics,
+    shutdown: CancellationToken,
+}
+
+/// Makes the `actor.envs` envs of `env.kind` and runs the actor on a thread of its
+/// own; its result arrives on the returned channel.
+fn spawn_actor(
+    cfg: &Config,
+    params: roam_actor::ActorParams,
+    pool: Option<MinPool>,
+    ends: ActorLinks,
+) -> Result<std::sync::mpsc::Receiver<Result<roam_actor::ActorReport>>> {
+    let (k, env) = (cfg.actor.envs, cfg.env.clone());
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let work = move || {
+        let ActorLinks { client, sink, metrics, shutdown } = ends;
+        match env.kind {
+            EnvKind::Nav => {
+                let envs = (0..k)
+                    .map(|_| roam_sim::NavEnv::new(env.nav.clone()))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| anyhow::anyhow!("[env.nav] {e}"))?;
+                Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown)?)
+            }
+            EnvKind::Pendulum => {
+                let envs = (0..k).map(|_| roam_sim::Pendulum::new(Default::default())).collect();
+                Ok(roam_actor::run(&params, envs, pool, client, sink, metrics, shutdown)?)
+            }
+            EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
+        }
+    };
+    std::thread::Builder::new().name("actor".into()).spawn(move || {
+        let r: Result<roam_actor::ActorReport> = work();
+        let _ = done_tx.send(r);
+    })?;
+    Ok(done_rx)
 }
 
 /// Waits for the actor thread's result. An actor holds no state worth saving: after
