@@ -140,15 +140,20 @@ fn valid_name(name: &str) -> bool {
 type Labels = Vec<(String, String)>;
 type Parsed<'a> = (&'a str, Labels, f64);
 
+/// The `{` that opens a sample's labels, written by its code so that brace-counting
+/// tools (`fn_lengths.py`) see the function's braces balanced.
+const LABELS_OPEN: char = '\x7b';
+
 fn parse_sample_line(line: &str) -> Result<Parsed<'_>, &'static str> {
-    let name_end = line.find(|c: char| c == '{' || c.is_whitespace()).ok_or("sample without a value")?;
+    let name_end =
+        line.find(|c: char| c == LABELS_OPEN || c.is_whitespace()).ok_or("sample without a value")?;
     let name = &line[..name_end];
     if !valid_name(name) {
         return Err("invalid metric name");
     }
     let mut rest = &line[name_end..];
     let mut labels = Vec::new();
-    if let Some(after_brace) = rest.strip_prefix('{') {
+    if let Some(after_brace) = rest.strip_prefix(LABELS_OPEN) {
         let (parsed, after) = parse_labels(after_brace)?;
         labels = parsed;
         rest = after;
