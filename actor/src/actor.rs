@@ -102,6 +102,8 @@ pub struct Actor<E: Env> {
     /// The transitions collected since the last push.
     out: pb::TransitionBatch,
     report: ActorReport,
+    /// Whether the unacknowledged transitions were counted as dropped (once).
+    dropped_counted: bool,
     /// The env groups of pipelined inference (`actor.inflight_groups`, contiguous),
     /// and the seq of each group's request in flight.
     groups: Vec<Range<usize>>,
@@ -208,6 +210,7 @@ impl<E: Env> Actor<E> {
             metrics,
             shutdown,
             report,
+            dropped_counted: false,
         };
         actor.out = actor.empty_batch(0);
         Ok(actor)
@@ -440,8 +443,11 @@ impl<E: Env> Actor<E> {
     /// learners (`learner_may_restart`, so this actor is restarted and reconnects) and
     /// otherwise takes the run with it (stop); everything else, an inference server
     /// still unavailable after the client's reconnect attempts included, is an error.
-    fn on_link_error(&self, link: Link, e: TransportError) -> Result<Flow, ActorError> {
+    fn on_link_error(&mut self, link: Link, e: TransportError) -> Result<Flow, ActorError> {
         let id = self.params.id;
+        if link == Link::Transitions {
+            self.count_unacknowledged(true);
+        }
         match e {
             _ if self.shutdown.is_cancelled() => {}
             TransportError::Finished { .. } => {}
@@ -466,8 +472,21 @@ impl<E: Env> Actor<E> {
             let id = self.params.id;
             tracing::info!(batches = s.batches, transitions = s.transitions, "actor {id} finished");
         }
+        self.count_unacknowledged(false);
         self.report.epsilon = self.explorer.epsilon();
         Ok(self.report)
+    }
+
+    /// Counts what the sink holds unacknowledged as lost (`link_lost`, else `stopped`): the actor
+    /// ends with it (an error or a stop follows). Once per actor: a link error that
+    /// stops the actor is not counted again by [`Actor::finish`].
+    fn count_unacknowledged(&mut self, link_lost: bool) {
+        let n = self.sink.unacknowledged();
+        if !std::mem::replace(&mut self.dropped_counted, true) && n > 0 {
+            tracing::warn!(actor = self.params.id, transitions = n, "pushed transitions the learner never acknowledged");
+            let dropped = &self.metrics.transitions_dropped;
+            if link_lost { dropped.link_lost.inc_by(n) } else { dropped.stopped.inc_by(n) };
+        }
     }
 
     /// An empty outgoing batch numbered `seq`, with room for `push_batch` transitions.
@@ -488,6 +507,7 @@ impl<E: Env> Actor<E> {
             terminated: Vec::with_capacity(cap),
             truncated: Vec::with_capacity(cap),
             episodes: Vec::new(),
+            incarnation: 0, // the sink stamps its own
         }
     }
 }

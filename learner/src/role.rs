@@ -382,12 +382,17 @@ fn outcome_str(o: i32) -> &'static str {
     }
 }
 
-/// Copies the endpoints' rejection counters into `roam_rejected_messages_total{reason}`.
+/// Copies the endpoints' rejection counters into `roam_rejected_messages_total{reason}`
+/// and their duplicate count into `roam_learner_duplicate_batches_total`.
 pub(crate) fn sync_rejections(metrics: &LearnerMetrics, rejected: &RejectCounters) {
     for (reason, n) in rejected.snapshot() {
         let have = metrics.rejected.get(reason);
         if n > have {
             metrics.rejected.inc_by(reason, n - have);
         }
+    }
+    let (dups, have) = (rejected.duplicates(), metrics.duplicate_batches.get());
+    if dups > have {
+        metrics.duplicate_batches.inc_by(dups - have);
     }
 }

@@ -159,6 +159,7 @@ pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionB
         terminated,
         truncated,
         episodes,
+        incarnation: 0, // shm delivers in order on one host: no duplicate check
     }
 }
 

@@ -434,13 +434,26 @@ impl SeqTracker {
     }
 }
 
-/// Rejected-message counters by reason, readable by any metrics exporter.
+/// Rejected-message counters by reason, readable by any metrics exporter, and the
+/// duplicate transition batches dropped on arrival (a valid batch sent again on a
+/// reopened `PushAcked` stream: no rejection, exported as
+/// `roam_learner_duplicate_batches_total`).
 #[derive(Debug, Default)]
 pub struct RejectCounters {
     counts: [AtomicU64; RejectReason::COUNT],
+    duplicates: AtomicU64,
 }
 
 impl RejectCounters {
+    /// Counts one duplicate batch dropped before the replay.
+    pub fn count_duplicate(&self) {
+        self.duplicates.fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub fn duplicates(&self) -> u64 {
+        self.duplicates.load(Ordering::Relaxed)
+    }
+
     pub fn count(&self, reason: RejectReason) {
         self.counts[reason.index()].fetch_add(1, Ordering::Relaxed);
     }

@@ -34,6 +34,7 @@ fn batch() -> pb::TransitionBatch {
         terminated: vec![false; 2],
         truncated: vec![false; 2],
         episodes: vec![],
+        incarnation: 0,
     }
 }
 

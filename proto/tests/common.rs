@@ -66,6 +66,7 @@ pub fn transition_batch(actor_id: u32, seq: u64, count: usize) -> roam_proto::pb
             outcome: roam_proto::pb::EpisodeOutcome::Success as i32,
             policy_version: 3,
         }],
+        incarnation: 0,
     }
 }
 

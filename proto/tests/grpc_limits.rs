@@ -36,6 +36,7 @@ fn oversized_batch() -> pb::TransitionBatch {
         terminated: vec![false],
         truncated: vec![false],
         episodes: vec![],
+        incarnation: 0,
     }
 }
 

@@ -35,7 +35,8 @@ pub use client::{http_get, scrape};
 pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_exposition};
 pub use health::{HealthChecks, Heartbeat};
 pub use metrics::{
-    ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, encode_registry,
+    ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, TransitionsDropped,
+    encode_registry,
     names,
 };
 pub use prometheus_client::registry::Registry;

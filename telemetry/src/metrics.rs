@@ -94,6 +94,28 @@ impl RejectedMessages {
     }
 }
 
+/// `roam_actor_transitions_dropped_total{reason}`: what an actor pushed that the
+/// learner never acknowledged, by why (its two reasons exist from the start, at 0).
+#[derive(Clone, Debug)]
+pub struct TransitionsDropped {
+    pub link_lost: Counter,
+    pub stopped: Counter,
+}
+
+impl TransitionsDropped {
+    fn register(registry: &mut Registry) -> Self {
+        let family = Family::<ReasonLabel, Counter>::default();
+        let reason = |r: &str| family.get_or_create_owned(&ReasonLabel { reason: r.to_owned() });
+        let this = Self { link_lost: reason("link_lost"), stopped: reason("stopped") };
+        registry.register(
+            "roam_actor_transitions_dropped",
+            "Transitions pushed that the learner never acknowledged, by reason",
+            family,
+        );
+        this
+    }
+}
+
 /// Metrics of an actor process: env steps, finished episodes and their statistics
 /// over the paper's 50-episode window, and the policy version it acts with.
 #[derive(Clone, Debug)]
@@ -102,6 +124,10 @@ pub struct ActorMetrics {
     /// Transitions the learner's link accepted (`roam_actor_transitions_pushed_total`):
     /// with the learner's `roam_learner_env_steps` it counts what a broken link lost.
     pub transitions_pushed: Counter,
+    /// Transitions pushed and never acknowledged by the learner
+    /// (`roam_actor_transitions_dropped_total{reason}`): `link_lost` when the actor
+    /// gave up reconnecting, `stopped` when it stopped while holding some.
+    pub transitions_dropped: TransitionsDropped,
     episodes: Family<OutcomeLabel, Counter>,
     /// Pre-resolved counters for the three outcomes, so recording allocates nothing.
     success: Counter,
@@ -123,6 +149,7 @@ impl ActorMetrics {
         let this = Self {
             env_steps: Counter::default(),
             transitions_pushed: Counter::default(),
+            transitions_dropped: TransitionsDropped::register(registry),
             success: outcome("success"),
             collision: outcome("collision"),
             timeout: outcome("timeout"),
@@ -200,6 +227,9 @@ pub struct LearnerMetrics {
     /// Updates whose losses, Q estimate or state were not finite or beyond the
     /// divergence bound: undone (the last finite snapshot restored), never published.
     pub diverged_updates: Counter,
+    /// Transition batches an actor sent again on a reopened link that the learner
+    /// had taken already: dropped before the replay.
+    pub duplicate_batches: Counter,
 }
 
 impl LearnerMetrics {
@@ -214,7 +244,13 @@ impl LearnerMetrics {
             rejected: RejectedMessages::register(registry),
             heartbeat: Heartbeat::new(),
             diverged_updates: Counter::default(),
+            duplicate_batches: Counter::default(),
         };
+        registry.register(
+            "roam_learner_duplicate_batches",
+            "Transition batches sent again after a broken link and dropped as already taken",
+            this.duplicate_batches.clone(),
+        );
         registry.register(
             "roam_learner_diverged_updates",
             "Updates that diverged (non-finite, or |Q| beyond the bound) and were undone",

@@ -93,6 +93,8 @@ pub struct ProxyStats {
 struct Shared {
     faults: watch::Sender<Faults>,
     blackhole: watch::Sender<bool>,
+    /// Holds the server-to-client direction only (answers, acknowledgements).
+    hold_answers: watch::Sender<bool>,
     stats: ProxyStats,
     /// Duplicates of the open client-side and upstream sockets, by connection id: a
     /// reset sets SO_LINGER 0 on them, so closing the connection sends a RST.
@@ -125,6 +127,7 @@ impl FaultProxy {
         let shared = Arc::new(Shared {
             faults: watch::Sender::new(faults),
             blackhole: watch::Sender::new(false),
+            hold_answers: watch::Sender::new(false),
             stats: ProxyStats::default(),
             open: Mutex::new(HashMap::new()),
             resets: watch::Sender::new(0),
@@ -153,6 +156,13 @@ impl FaultProxy {
     /// Partition (`true`): nothing is forwarded until healed (`false`).
     pub fn set_blackhole(&self, on: bool) {
         self.shared.blackhole.send_replace(on);
+    }
+
+    /// Holds (`true`) what the server sends, forwarding what the client sends: the
+    /// server takes requests whose answers (a learner's acknowledgements) do not
+    /// arrive. Held data is forwarded when released, or lost with a reset.
+    pub fn set_hold_answers(&self, on: bool) {
+        self.shared.hold_answers.send_replace(on);
     }
 
     /// Aborts every open connection with a TCP RST on both sides.
@@ -236,8 +246,9 @@ async fn connection(client: TcpStream, server: TcpStream, shared: Arc<Shared>) {
     let (cr, cw) = client.into_split();
     let (sr, sw) = server.into_split();
     let seed = shared.faults.borrow().seed ^ id.wrapping_mul(0x2545_F491_4F6C_DD1D);
-    let up = direction(cr, sw, shared.clone(), Rng(seed));
-    let down = direction(sr, cw, shared.clone(), Rng(seed ^ 0xD1B5_4A32_D192_ED03));
+    let up = direction(cr, sw, shared.clone(), Rng(seed), None);
+    let held = Some(shared.hold_answers.subscribe());
+    let down = direction(sr, cw, shared.clone(), Rng(seed ^ 0xD1B5_4A32_D192_ED03), held);
     // Either direction ending, or a reset, ends the connection (gRPC never half-closes).
     tokio::select! {
         _ = up => {}
@@ -248,8 +259,15 @@ async fn connection(client: TcpStream, server: TcpStream, shared: Arc<Shared>) {
     shared.open.lock().unwrap().remove(&id);
 }
 
-/// One direction: a reader stamps each chunk with when it may leave, a writer sends it then.
-async fn direction(mut from: OwnedReadHalf, mut to: OwnedWriteHalf, shared: Arc<Shared>, mut rng: Rng) {
+/// One direction: a reader stamps each chunk with when it may leave, a writer sends it
+/// then (and not while `held` says so).
+async fn direction(
+    mut from: OwnedReadHalf,
+    mut to: OwnedWriteHalf,
+    shared: Arc<Shared>,
+    mut rng: Rng,
+    mut held: Option<watch::Receiver<bool>>,
+) {
     let (tx, mut rx) = mpsc::channel::<(Instant, Vec<u8>)>(QUEUE_CHUNKS);
     let reader_shared = shared.clone();
     let reader = async move {
@@ -277,6 +295,11 @@ async fn direction(mut from: OwnedReadHalf, mut to: OwnedWriteHalf, shared: Arc<
             tokio::time::sleep_until(due).await;
             // A partition holds the chunk until it heals (TCP would retransmit it).
             if blackhole.wait_for(|on| !on).await.is_err() {
+                return;
+            }
+            if let Some(h) = held.as_mut()
+                && h.wait_for(|on| !on).await.is_err()
+            {
                 return;
             }
             if to.write_all(&buf).await.is_err() {

@@ -65,6 +65,7 @@ fn transition_batch() -> impl Strategy<Value = pb::TransitionBatch> {
             outcome: 1,
             policy_version: 3,
         }],
+        incarnation: 0,
     })
 }
 

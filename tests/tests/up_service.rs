@@ -505,6 +505,7 @@ fn good_batch(obs_dim: usize, count: usize) -> pb::TransitionBatch {
         terminated: vec![false; count],
         truncated: vec![false; count],
         episodes: vec![],
+        incarnation: 0,
     }
 }
 

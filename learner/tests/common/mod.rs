@@ -94,5 +94,6 @@ pub fn batch(od: usize, ad: usize, n: usize, seq: u64) -> pb::TransitionBatch {
         terminated: vec![false; n],
         truncated: vec![false; n],
         episodes: vec![],
+        incarnation: 0,
     }
 }

@@ -27,6 +27,7 @@
 //! or whose source was dropped without [`TransitionSource::end_run`], reads as
 //! `Unavailable`, so its actors fail loudly and are restarted with it.
 
+pub mod acks;
 pub mod auth;
 pub mod config;
 pub mod connect;
@@ -277,6 +278,12 @@ pub trait TransitionSink: Send {
     fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError>;
     /// Ends the stream and returns what the learner (or the local side) counted.
     fn finish(&mut self) -> Result<pb::PushSummary, TransportError>;
+    /// Transitions pushed and not yet acknowledged by the learner: what ending the
+    /// process now loses. Only gRPC acknowledges (`Learner.PushAcked`); shm and
+    /// in-process hand a batch over in `push` itself and hold none.
+    fn unacknowledged(&self) -> u64 {
+        0
+    }
 }
 
 /// How the learner's run ended, as it tells its actors ([`TransitionSource::end_run`]).

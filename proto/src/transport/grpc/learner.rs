@@ -1,6 +1,7 @@
-//! The learner's two gRPC links: `Push` (actors' transitions, client streaming) and
-//! `Weights` (server streaming to the inference server), the server that carries
-//! both, and their clients.
+//! The learner's gRPC links: `Push` (actors' transitions, client streaming, kept for
+//! older actors), `PushAcked` (the same, acknowledged per batch: [`super::push`],
+//! where roam's actor client lives) and `Weights` (server streaming to the inference
+//! server), the server that carries them, and the Weights client.
 //!
 //! A learner that finished its run (its budget reached) ends every Push call with its
 //! summary and every Weights stream cleanly, so an actor and the inference server can
@@ -14,7 +15,7 @@
 
 use std::net::SocketAddr;
 use std::pin::Pin;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::sync::mpsc as std_mpsc;
 use std::time::{Duration, Instant};
 
@@ -27,11 +28,13 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
+use super::push::{AckStream, AckedIngest, serve_push_acked};
 use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, runtime};
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
+use crate::transport::acks::AckTable;
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
-    CancellationToken, RunEnd, TransitionSink, TransitionSource, TransportError, WeightsPublisher,
+    CancellationToken, RunEnd, TransitionSource, TransportError, WeightsPublisher,
     WeightsSource, WeightsUpdate, tally, weights_message,
 };
 use crate::validate::{Gate, Limits, RejectCounters, WeightsGate};
@@ -54,6 +57,8 @@ struct LearnerSvc {
     /// How the run ended, set by [`TransitionSource::end_run`]; the sender dropped
     /// without a value means the learner failed.
     ended: watch::Receiver<Option<RunEnd>>,
+    /// The highest seq taken per actor incarnation, shared by all `PushAcked` calls.
+    table: Arc<Mutex<AckTable>>,
 }
 
 impl LearnerSvc {
@@ -66,7 +71,7 @@ impl LearnerSvc {
 
 /// Waits until the learner says how its run ended: `Ok` when it finished on purpose,
 /// else the `UNAVAILABLE` status that names the failure.
-async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Status> {
+pub(super) async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Status> {
     let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
     match end {
         Some(RunEnd::Finished) => Ok(()),
@@ -142,6 +147,23 @@ impl pb::learner_server::Learner for LearnerSvc {
         self.outcome(summary).await
     }
 
+    type PushAckedStream = AckStream;
+
+    async fn push_acked(
+        &self,
+        req: Request<Streaming<pb::TransitionBatch>>,
+    ) -> Result<Response<AckStream>, Status> {
+        let ctx = AckedIngest {
+            to_learner: self.to_learner.clone(),
+            limits: self.limits.clone(),
+            counters: self.counters.clone(),
+            stop: self.stop.clone(),
+            ended: self.ended.clone(),
+            table: self.table.clone(),
+        };
+        Ok(Response::new(serve_push_acked(ctx, req.into_inner())))
+    }
+
     type WeightsStream = WeightsStream;
 
     async fn weights(&self, req: Request<pb::WeightsRequest>) -> Result<Response<WeightsStream>, Status> {
@@ -205,6 +227,7 @@ pub(super) fn serve_learner_with(
         counters,
         stop: stop.clone(),
         ended,
+        table: Arc::default(),
     })
     .max_decoding_message_size(caps.transitions)
     .max_encoding_message_size(caps.weights);
@@ -293,187 +316,6 @@ impl WeightsPublisher for GrpcWeightsPublisher {
     fn publish(&mut self, version: u64, flat: &[f32]) -> Result<(), TransportError> {
         self.tx.send_replace(Some(Arc::new(weights_message(version, flat))));
         Ok(())
-    }
-}
-
-// ---------------------------------------------------------------- Push client
-
-/// An actor's gRPC transition sink: one client-streaming `Push` call, opened again
-/// when the link under it broke (a partition noticed by the keepalive, a reset): the
-/// batch being pushed then goes on the new call, and the batches the old call had
-/// taken but not delivered are lost (at most the few in flight; counted by the learner
-/// falling behind the actor's `roam_actor_transitions_pushed_total`). A call the
-/// learner ended itself, with its summary or a status, is never reopened.
-pub struct GrpcTransitionSink {
-    rt: Runtime,
-    tx: Option<mpsc::Sender<pb::TransitionBatch>>,
-    call: Option<tokio::task::JoinHandle<Result<pb::PushSummary, Status>>>,
-    timeout: Duration,
-    /// `the learner at <addr> (Push)`, for errors.
-    peer: String,
-    addr: String,
-    auth: SendToken,
-    keepalive: KeepAlive,
-    tls: Option<Arc<roam_telemetry::TlsContext>>,
-    /// Calls that ended because the link under them broke (each one reopened).
-    pub(super) broken_links: u64,
-}
-
-type PushCall = (mpsc::Sender<pb::TransitionBatch>, tokio::task::JoinHandle<Result<pb::PushSummary, Status>>);
-
-/// Connects to the learner and starts one `Push` call fed by the returned sender.
-fn open_push(
-    rt: &Runtime,
-    peer: &str,
-    addr: &str,
-    timeout: Duration,
-    auth: SendToken,
-    keepalive: KeepAlive,
-    tls: Option<&Arc<roam_telemetry::TlsContext>>,
-) -> Result<PushCall, TransportError> {
-    let ch = rt.block_on(connect_channel(peer, addr, timeout, keepalive, tls))?;
-    let (tx, rx) = mpsc::channel(2);
-    let call = rt.spawn(async move {
-        let mut client = LearnerClient::with_interceptor(ch, auth)
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES);
-        client.push(ReceiverStream::new(rx)).await.map(Response::into_inner)
-    });
-    Ok((tx, call))
-}
-
-/// Whether a call ended because the connection under it broke (the status comes from
-/// a transport error: keepalive timeout, reset, EOF) rather than from the learner.
-fn link_broke(s: &Status) -> bool {
-    std::error::Error::source(s).is_some()
-}
-
-impl GrpcTransitionSink {
-    pub fn connect(addr: &str, timeout: Duration, token: Option<&Token>) -> Result<Self, TransportError> {
-        Self::connect_with(addr, timeout, &Access::token(token.cloned()), KEEPALIVE)
-    }
-
-    /// [`GrpcTransitionSink::connect`] guarded by `access` (its token, over TLS if set).
-    pub fn connect_secured(addr: &str, timeout: Duration, access: &Access) -> Result<Self, TransportError> {
-        Self::connect_with(addr, timeout, access, KEEPALIVE)
-    }
-
-    /// [`GrpcTransitionSink::connect_secured`] with a given keepalive (tests use a short one).
-    pub(super) fn connect_with(
-        addr: &str,
-        timeout: Duration,
-        access: &Access,
-        keepalive: KeepAlive,
-    ) -> Result<Self, TransportError> {
-        let rt = runtime(1, "roam-grpc-push")?;
-        let peer = super::peer("learner", addr, "Push");
-        let auth = SendToken::new(access.token.as_ref());
-        let tls = access.tls.clone();
-        let (tx, call) = open_push(&rt, &peer, addr, timeout, auth.clone(), keepalive, tls.as_ref())?;
-        Ok(GrpcTransitionSink {
-            rt,
-            tx: Some(tx),
-            call: Some(call),
-            timeout,
-            peer,
-            addr: addr.to_string(),
-            auth,
-            keepalive,
-            tls,
-            broken_links: 0,
-        })
-    }
-
-    /// How the call ended, once it has: the learner's summary or the status.
-    fn call_result(&mut self) -> Result<Result<pb::PushSummary, Status>, TransportError> {
-        let call =
-            self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
-        self.rt.block_on(call).map_err(|e| TransportError::Local(format!("the Push task: {e}")))
-    }
-
-    /// How the call ended, once it has: a summary while we still push means the
-    /// learner ended the run; a status says why it failed.
-    fn call_outcome(&mut self) -> Result<pb::PushSummary, TransportError> {
-        self.call_result()?.map_err(|s| from_status(&self.peer, s))
-    }
-
-    /// Opens a new call, retrying with back-off for up to `timeout` (a partition may
-    /// still be healing).
-    fn reopen(&mut self) -> Result<(), TransportError> {
-        let deadline = Instant::now() + self.timeout;
-        let mut backoff = Duration::from_millis(50);
-        loop {
-            // Each attempt at most 5 s (see the Act client's reconnect).
-            let left = deadline.saturating_duration_since(Instant::now());
-            let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
-            match open_push(
-                &self.rt,
-                &self.peer,
-                &self.addr,
-                wait,
-                self.auth.clone(),
-                self.keepalive,
-                self.tls.as_ref(),
-            ) {
-                Ok((tx, call)) => {
-                    (self.tx, self.call) = (Some(tx), Some(call));
-                    tracing::info!(addr = %self.addr, "Push stream reopened");
-                    return Ok(());
-                }
-                Err(e) if Instant::now() >= deadline => return Err(e),
-                Err(_) => std::thread::sleep(backoff),
-            }
-            backoff = (backoff * 2).min(Duration::from_millis(1000));
-        }
-    }
-
-    /// One push on the current call; `Ok(false)` when the call had ended under a
-    /// broken link (the caller reopens it and pushes again).
-    fn push_once(&mut self, batch: &pb::TransitionBatch) -> Result<bool, TransportError> {
-        let Some(tx) = self.tx.clone() else {
-            return Err(TransportError::Local("push after the Push call ended".into()));
-        };
-        let timeout = self.timeout;
-        let sent = self.rt.block_on(async { tokio::time::timeout(timeout, tx.send(batch.clone())).await });
-        match sent {
-            Ok(Ok(())) => Ok(true),
-            Ok(Err(_)) => {
-                // The call ended: its outcome says why (the run over, a rejection, the
-                // learner gone, or the link under it broken).
-                self.tx = None;
-                match self.call_result()? {
-                    Ok(summary) => {
-                        let why = format!("it closed the Push stream after {} batches", summary.batches);
-                        Err(TransportError::finished(&self.peer, why))
-                    }
-                    Err(s) if link_broke(&s) => {
-                        tracing::warn!("{}: the link broke ({s}); reconnecting", self.peer);
-                        self.broken_links += 1;
-                        Ok(false)
-                    }
-                    Err(s) => Err(from_status(&self.peer, s)),
-                }
-            }
-            Err(_) => Err(TransportError::timeout(&self.peer, timeout)),
-        }
-    }
-}
-
-impl TransitionSink for GrpcTransitionSink {
-    fn push(&mut self, batch: &pb::TransitionBatch) -> Result<(), TransportError> {
-        if self.push_once(batch)? {
-            return Ok(());
-        }
-        self.reopen()?;
-        if self.push_once(batch)? {
-            return Ok(());
-        }
-        Err(TransportError::unavailable(&self.peer, "the reopened Push stream broke at once"))
-    }
-
-    fn finish(&mut self) -> Result<pb::PushSummary, TransportError> {
-        self.tx = None;
-        self.call_outcome()
     }
 }
 

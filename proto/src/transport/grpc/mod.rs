@@ -40,13 +40,15 @@
 //!
 //! Files: this module (runtime, binding, channels, keepalive, error mapping),
 //! [`caps`] (message and stream limits), [`inference`] (the Act link), [`learner`]
-//! (the Push and Weights links), [`secure`] (TLS on both sides).
+//! (the learner's server and the Weights link), [`push`] (the acknowledged
+//! transitions link, `PushAcked`, both ends), [`secure`] (TLS on both sides).
 
 pub mod caps;
 mod inference;
 #[cfg(test)]
 mod keepalive_tests;
 mod learner;
+mod push;
 mod secure;
 
 use std::net::SocketAddr;
@@ -61,9 +63,9 @@ use crate::validate::{RejectReason, Rejection};
 
 pub use inference::{GrpcActionClient, GrpcObsEndpoint, serve_inference, serve_inference_secured};
 pub use learner::{
-    GrpcTransitionSink, GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, serve_learner,
-    serve_learner_secured,
+    GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, serve_learner, serve_learner_secured,
 };
+pub use push::GrpcTransitionSink;
 
 /// Largest gRPC message a roam *client* sends or accepts (its own data, or its
 /// server's answers); servers cap what they accept by the configured dimensions
