@@ -259,6 +259,12 @@ impl Cluster {
         self.roles[idx] = self.spawn(&name);
     }
 
+    /// The lines of role `name`'s log that contain any of `words` (a scenario's timeline).
+    pub fn log_lines(&self, name: &str, words: &[&str]) -> Vec<String> {
+        let text = std::fs::read_to_string(self.run_dir.join("logs").join(format!("{name}.log"))).unwrap_or_default();
+        text.lines().filter(|l| words.iter().any(|w| l.contains(w))).map(str::to_owned).collect()
+    }
+
     /// Every role's log, for failure messages (the last 3000 bytes of each).
     pub fn logs(&self) -> String {
         let mut out = String::new();

@@ -7,10 +7,12 @@
 //! - 5 ms ± 2 ms round trip with 1 % of chunks stalled for a retransmission timeout:
 //!   env steps and updates both grow in every 10 s window.
 //! - A 15 s hard partition of one actor (its link down), then healed: the same actor
-//!   process reconnects by itself, the learner never stops, the other actor is not
-//!   slowed, and the transitions lost are at most the batches in flight (counted from
-//!   the actors' `roam_actor_transitions_pushed_total` and the learner's
-//!   `roam_learner_env_steps` once both actors are frozen, and printed).
+//!   process reconnects by itself and steps again within 10 s of the heal, the
+//!   learner never stops, the other actor is not slowed, and at most the one batch
+//!   in flight is lost and none reaches the replay twice (Push is acknowledged per
+//!   batch; counted from the actors' `roam_actor_transitions_pushed_total` and the
+//!   learner's `roam_learner_env_steps` once both actors are frozen; printed with
+//!   the duplicates the learner dropped and the actor's reconnect log lines).
 //! - A 100 Mbit/s cap on the learner's link: the policy lag stays within twice its
 //!   value on an uncapped link (both printed).
 //!
@@ -34,6 +36,12 @@ fn totals(c: &Cluster) -> (f64, f64) {
         .sum();
     let updates = c.scrape("learner").map(|m| m.sum("roam_learner_updates_total", &[])).unwrap_or(0.0);
     (steps, updates)
+}
+
+/// The learner's updates alone (no actor is scraped: a partitioned one would hold the
+/// caller up for its scrape timeout, which made an earlier "15 s" partition last 35 s).
+fn updates(c: &Cluster) -> f64 {
+    c.scrape("learner").map(|m| m.sum("roam_learner_updates_total", &[])).unwrap_or(0.0)
 }
 
 fn actor_steps(c: &Cluster, i: usize) -> Option<f64> {
@@ -79,8 +87,15 @@ fn rate(c: &Cluster, i: usize, d: Duration) -> f64 {
     (b - a) / d.as_secs_f64()
 }
 
+/// The time of day in UTC (`hh:mm:ss.mmm`), as the roles' log lines carry it.
+fn utc_now() -> String {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let (s, ms) = (t.as_secs() % 86_400, t.subsec_millis());
+    format!("{:02}:{:02}:{:02}.{ms:03}", s / 3600, s / 60 % 60, s % 60)
+}
+
 #[test]
-fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_flight() {
+fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batch_in_flight() {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let mut c = Cluster::start("mh-part", 2, Faults::none(), &quick_sets(2));
     wait_training(&c);
@@ -90,48 +105,60 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batches_in_fli
 
     c.net.link_down("actor0").unwrap();
     let cut = Instant::now();
+    let cut_at = utc_now();
     let a1 = actor_steps(&c, 1).unwrap();
-    let mut updates = totals(&c).1;
+    let mut done = updates(&c);
     // The learner never stops: its updates grow in each 5 s of the 15 s partition.
     for w in 0..3 {
         std::thread::sleep(Duration::from_secs(5));
-        let now = totals(&c).1;
-        assert!(now > updates, "partition window {w}: updates {updates} -> {now}\n{}", c.logs());
-        updates = now;
+        let now = updates(&c);
+        assert!(now > done, "partition window {w}: updates {done} -> {now}\n{}", c.logs());
+        done = now;
     }
-    let during = (actor_steps(&c, 1).unwrap() - a1) / cut.elapsed().as_secs_f64();
     c.net.link_up("actor0").unwrap();
+    let (healed, healed_at) = (Instant::now(), utc_now());
+    let during = (actor_steps(&c, 1).unwrap() - a1) / healed.duration_since(cut).as_secs_f64();
 
     // The other actor is not slowed (generous: half its rate before, on 2 busy cores).
     assert!(during >= 0.5 * before, "actor1: {before:.0} steps/s before, {during:.0} during\n{}", c.logs());
-    // The partitioned actor's own process takes up stepping again.
-    let back = wait_until(Duration::from_secs(90), || actor_steps(&c, 0).is_some_and(|s| s > steps0 + 400.0));
+    // The partitioned actor's own process takes up stepping again, within seconds
+    // of the heal (100 env steps: more than it can take between the scrape and the
+    // cut, a third of a second at its rate).
+    let back = wait_until(Duration::from_secs(90), || actor_steps(&c, 0).is_some_and(|s| s > steps0 + 100.0));
+    let stepping_after = healed.elapsed();
     assert!(back, "actor0 steps again after the partition healed\n{}", c.logs());
     assert!(c.exited("actor0").is_none(), "actor0 reconnected without exiting\n{}", c.logs());
     assert_eq!(c.roles.iter().find(|r| r.name == "actor0").unwrap().child.id(), pid0);
-    let healed_after = cut.elapsed();
-
-    let (lost, pushed) = transitions_lost(&mut c);
-    c.stop();
-    // In flight on a broken Push call: what the learner's HTTP/2 stream window holds
-    // (128 KiB: ~10 batches of 64 transitions of 24-float observations, 12.8 kB
-    // each), the client's channel (2 batches) and the batch being written.
-    let bound = 13 * 64;
-    eprintln!(
-        "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; actor0 stepping again \
-         {healed_after:?} after the cut; {pushed} transitions pushed, {lost} lost (bound {bound})"
-    );
+    let timeline = c.log_lines("actor0", &["reconnect", "reopen", "broke", "unpolled"]);
+    // Generous (the keepalive and the reconnect need a few seconds; 2 busy cores).
     assert!(
-        lost <= bound,
-        "{lost} of {pushed} transitions lost, more than the {bound} in flight\n{}",
+        stepping_after < Duration::from_secs(10),
+        "actor0 stepped again {stepping_after:?} after the heal (cut {cut_at}, healed {healed_at}):\n{}\n{}",
+        timeline.join("\n"),
         c.logs()
     );
+    // Everything the actors pushed, also what the partition caught in flight, is
+    // sent again on the reopened Push stream: nothing is lost and nothing twice.
+    let (pushed, received) = transitions_counted(&mut c);
+    let duplicates = c.scrape("learner").map(|m| m.sum("roam_learner_duplicate_batches_total", &[])).unwrap_or(-1.0);
+    let dropped = c.scrape("actor0").map(|m| m.sum("roam_actor_transitions_dropped_total", &[])).unwrap_or(-1.0);
+    c.stop();
+    eprintln!(
+        "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; link cut {cut_at}, healed \
+         {healed_at}, actor0 stepping again {stepping_after:?} after the heal; {pushed} transitions pushed, \
+         {received} taken by the learner, {duplicates} duplicate batches dropped, {dropped} dropped by actor0\n{}",
+        timeline.join("\n")
+    );
+    // At most the one batch being pushed (64 transitions) may go; none may come twice.
+    assert!(received <= pushed, "{received} taken of {pushed} pushed: some reached the replay twice");
+    assert!(pushed - received <= 64, "{} of {pushed} transitions lost, more than one batch", pushed - received);
+    assert_eq!(dropped, 0.0, "actor0 dropped nothing");
 }
 
 /// Freezes the actors (their Act links blackholed, so they stop stepping and
 /// pushing), waits for the learner to take in everything that arrived, and counts:
-/// (pushed by the actors − received by the learner, pushed).
-fn transitions_lost(c: &mut Cluster) -> (u64, u64) {
+/// (pushed by the actors, taken by the learner).
+fn transitions_counted(c: &mut Cluster) -> (u64, u64) {
     for p in &c.act {
         p.set_blackhole(true);
     }
@@ -155,7 +182,7 @@ fn transitions_lost(c: &mut Cluster) -> (u64, u64) {
     assert!(settled, "the learner took in what arrived: {last:?}\n{}", c.logs());
     let (received, pushed) = (last.0 as u64, last.1 as u64);
     assert!(pushed > 0, "the actors pushed");
-    (pushed.saturating_sub(received), pushed)
+    (pushed, received)
 }
 
 /// The learner's policy lag (max over 10 samples 1 s apart, once training).
