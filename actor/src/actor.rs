@@ -483,9 +483,17 @@ impl<E: Env> Actor<E> {
     fn count_unacknowledged(&mut self, link_lost: bool) {
         let n = self.sink.unacknowledged();
         if !std::mem::replace(&mut self.dropped_counted, true) && n > 0 {
-            tracing::warn!(actor = self.params.id, transitions = n, "pushed transitions the learner never acknowledged");
+            tracing::warn!(
+                actor = self.params.id,
+                transitions = n,
+                "pushed transitions the learner never acknowledged"
+            );
             let dropped = &self.metrics.transitions_dropped;
-            if link_lost { dropped.link_lost.inc_by(n) } else { dropped.stopped.inc_by(n) };
+            if link_lost {
+                dropped.link_lost.inc_by(n)
+            } else {
+                dropped.stopped.inc_by(n)
+            };
         }
     }
 

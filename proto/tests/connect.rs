@@ -34,7 +34,10 @@ fn roundtrip_transitions(kind: TransportKind, transitions: Option<TransportKind>
     let (_act, mut sink) = actor_ends(&cfg, 2, limits()).unwrap();
     sink.push(&transition_batch(2, 1, 3)).unwrap();
     let b = src.recv_timeout(Duration::from_secs(10)).unwrap().expect("a batch");
-    assert_eq!(b, transition_batch(2, 1, 3));
+    // gRPC's sink stamps its incarnation (for the learner's duplicate check); the rest arrives as pushed.
+    let grpc = transitions.unwrap_or(kind) == TransportKind::Grpc;
+    assert_eq!(b.incarnation != 0, grpc, "only gRPC stamps an incarnation");
+    assert_eq!(roam_proto::pb::TransitionBatch { incarnation: 0, ..b }, transition_batch(2, 1, 3));
     drop((sink, _act, src, wpub));
     stop.cancel();
     roam_proto::shm::release_domain(&cfg.shm).unwrap();

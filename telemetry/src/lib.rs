@@ -36,8 +36,7 @@ pub use exposition::{MetricKind, Sample, Samples, encode_samples, parse_expositi
 pub use health::{HealthChecks, Heartbeat};
 pub use metrics::{
     ActorMetrics, InferenceMetrics, LearnerMetrics, RejectedMessages, SupervisorMetrics, TransitionsDropped,
-    encode_registry,
-    names,
+    encode_registry, names,
 };
 pub use prometheus_client::registry::Registry;
 pub use server::{Endpoints, MetricsServer, ServerConfig, ServerError};

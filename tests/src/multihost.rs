@@ -261,7 +261,8 @@ impl Cluster {
 
     /// The lines of role `name`'s log that contain any of `words` (a scenario's timeline).
     pub fn log_lines(&self, name: &str, words: &[&str]) -> Vec<String> {
-        let text = std::fs::read_to_string(self.run_dir.join("logs").join(format!("{name}.log"))).unwrap_or_default();
+        let text = std::fs::read_to_string(self.run_dir.join("logs").join(format!("{name}.log")))
+            .unwrap_or_default();
         text.lines().filter(|l| words.iter().any(|w| l.contains(w))).map(str::to_owned).collect()
     }
 

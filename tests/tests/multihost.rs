@@ -140,8 +140,10 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batch_in_fligh
     // Everything the actors pushed, also what the partition caught in flight, is
     // sent again on the reopened Push stream: nothing is lost and nothing twice.
     let (pushed, received) = transitions_counted(&mut c);
-    let duplicates = c.scrape("learner").map(|m| m.sum("roam_learner_duplicate_batches_total", &[])).unwrap_or(-1.0);
-    let dropped = c.scrape("actor0").map(|m| m.sum("roam_actor_transitions_dropped_total", &[])).unwrap_or(-1.0);
+    let duplicates =
+        c.scrape("learner").map(|m| m.sum("roam_learner_duplicate_batches_total", &[])).unwrap_or(-1.0);
+    let dropped =
+        c.scrape("actor0").map(|m| m.sum("roam_actor_transitions_dropped_total", &[])).unwrap_or(-1.0);
     c.stop();
     eprintln!(
         "partition scenario: actor1 {before:.0} steps/s before, {during:.0} during; link cut {cut_at}, healed \
@@ -151,7 +153,11 @@ fn a_partitioned_actor_reconnects_by_itself_and_loses_at_most_its_batch_in_fligh
     );
     // At most the one batch being pushed (64 transitions) may go; none may come twice.
     assert!(received <= pushed, "{received} taken of {pushed} pushed: some reached the replay twice");
-    assert!(pushed - received <= 64, "{} of {pushed} transitions lost, more than one batch", pushed - received);
+    assert!(
+        pushed - received <= 64,
+        "{} of {pushed} transitions lost, more than one batch",
+        pushed - received
+    );
     assert_eq!(dropped, 0.0, "actor0 dropped nothing");
 }
 

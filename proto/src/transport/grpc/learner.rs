@@ -15,8 +15,8 @@
 
 use std::net::SocketAddr;
 use std::pin::Pin;
-use std::sync::{Arc, Mutex};
 use std::sync::mpsc as std_mpsc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use futures::Stream;
@@ -34,8 +34,8 @@ use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServ
 use crate::transport::acks::AckTable;
 use crate::transport::auth::{RequireToken, SendToken};
 use crate::transport::{
-    CancellationToken, RunEnd, TransitionSource, TransportError, WeightsPublisher,
-    WeightsSource, WeightsUpdate, tally, weights_message,
+    CancellationToken, RunEnd, TransitionSource, TransportError, WeightsPublisher, WeightsSource,
+    WeightsUpdate, tally, weights_message,
 };
 use crate::validate::{Gate, Limits, RejectCounters, WeightsGate};
 

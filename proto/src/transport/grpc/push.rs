@@ -250,9 +250,13 @@ impl GrpcTransitionSink {
     /// unacknowledged batch to be sent again); else why it ended (the run finished,
     /// a rejection, the learner gone).
     fn call_ended(&mut self) -> Result<(), TransportError> {
-        let call = self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
+        let call =
+            self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
         self.buffer.ack(*call.acks.borrow());
-        let ended = self.rt.block_on(call.reader).map_err(|e| TransportError::Local(format!("the Push task: {e}")))?;
+        let ended = self
+            .rt
+            .block_on(call.reader)
+            .map_err(|e| TransportError::Local(format!("the Push task: {e}")))?;
         match ended {
             Ok(Some(summary)) => {
                 let why = format!("it closed the Push stream after {} batches", summary.batches);
@@ -320,7 +324,10 @@ impl GrpcTransitionSink {
                     reopened += 1;
                 }
                 Waited::Ended => {
-                    return Err(TransportError::unavailable(&self.peer, "the reopened Push stream broke at once"));
+                    return Err(TransportError::unavailable(
+                        &self.peer,
+                        "the reopened Push stream broke at once",
+                    ));
                 }
             }
         }
@@ -335,7 +342,8 @@ impl GrpcTransitionSink {
             let Some(oldest) = self.buffer.oldest().filter(|_| self.buffer.is_full()) else { return Ok(()) };
             let left = deadline.saturating_duration_since(Instant::now());
             let mut acks = self.call()?.acks.clone();
-            let waited = self.rt.block_on(async { tokio::time::timeout(left, acks.wait_for(|&v| v > oldest)).await });
+            let waited =
+                self.rt.block_on(async { tokio::time::timeout(left, acks.wait_for(|&v| v > oldest)).await });
             match waited {
                 Ok(Ok(_)) => {}
                 Ok(Err(_)) => {
@@ -364,13 +372,24 @@ impl TransitionSink for GrpcTransitionSink {
     /// broke meanwhile is reopened (and the unacknowledged batches sent again) once.
     fn finish(&mut self) -> Result<pb::PushSummary, TransportError> {
         for _ in 0..2 {
-            let call = self.call.take().ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
+            let call = self
+                .call
+                .take()
+                .ok_or_else(|| TransportError::Local("the Push call already ended".into()))?;
             drop(call.tx);
-            let ended = self.rt.block_on(call.reader).map_err(|e| TransportError::Local(format!("the Push task: {e}")))?;
+            let ended = self
+                .rt
+                .block_on(call.reader)
+                .map_err(|e| TransportError::Local(format!("the Push task: {e}")))?;
             self.buffer.ack(*call.acks.borrow());
             match ended {
                 Ok(Some(summary)) => return Ok(summary),
-                Ok(None) => return Err(TransportError::protocol(&self.peer, "the Push stream ended without a summary")),
+                Ok(None) => {
+                    return Err(TransportError::protocol(
+                        &self.peer,
+                        "the Push stream ended without a summary",
+                    ));
+                }
                 Err(s) if link_broke(&s) && !self.buffer.is_empty() => {
                     self.broken_links += 1;
                     self.reopen()?;
