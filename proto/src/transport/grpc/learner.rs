@@ -232,26 +232,7 @@ pub(super) fn serve_learner_with(
     .max_decoding_message_size(caps.transitions)
     .max_encoding_message_size(caps.weights);
     let svc = InterceptedService::new(svc, auth);
-    let stop2 = stop.clone();
-    let server = rt.spawn(async move {
-        let (reporter, health) = tonic_health::server::health_reporter();
-        reporter.set_serving::<LearnerServer<LearnerSvc>>().await;
-        reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
-        // Small HTTP/2 receive windows: every transition buffered between an actor and
-        // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
-        // transitions per actor, which let the lag grow without bound; 128 KiB keeps
-        // a few push batches in flight, and flow control stops the actor beyond that.
-        let router = super::server_builder(keepalive)
-            .initial_stream_window_size(LEARNER_STREAM_WINDOW)
-            .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
-            .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
-            .add_service(health)
-            .add_service(svc);
-        let res = super::secure::serve(router, listener, tls, stop2).await;
-        if let Err(e) = res {
-            tracing::error!("learner gRPC server failed: {e}");
-        }
-    });
+    let server = rt.spawn(serve_learner_service(svc, listener, tls, keepalive, stop.clone()));
     tracing::info!(%local, "learner gRPC server listening");
     let guard = Arc::new(StopOnDrop(stop));
     let source = GrpcTransitionSource {
@@ -262,6 +243,32 @@ pub(super) fn serve_learner_with(
         guard: guard.clone(),
     };
     Ok((source, GrpcWeightsPublisher { tx: wtx, _rt: rt, _guard: guard }, local))
+}
+
+/// The learner's gRPC server with grpc.health until `stop`.
+async fn serve_learner_service(
+    svc: InterceptedService<LearnerServer<LearnerSvc>, RequireToken>,
+    listener: tokio::net::TcpListener,
+    tls: super::secure::ServerTls,
+    keepalive: KeepAlive,
+    stop: CancellationToken,
+) {
+    let (reporter, health) = tonic_health::server::health_reporter();
+    reporter.set_serving::<LearnerServer<LearnerSvc>>().await;
+    reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
+    // Small HTTP/2 receive windows: every transition buffered between an actor and
+    // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
+    // transitions per actor, which let the lag grow without bound; 128 KiB keeps
+    // a few push batches in flight, and flow control stops the actor beyond that.
+    let router = super::server_builder(keepalive)
+        .initial_stream_window_size(LEARNER_STREAM_WINDOW)
+        .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
+        .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
+        .add_service(health)
+        .add_service(svc);
+    if let Err(e) = super::secure::serve(router, listener, tls, stop).await {
+        tracing::error!("learner gRPC server failed: {e}");
+    }
 }
 
 struct StopOnDrop(CancellationToken);
