@@ -7,7 +7,9 @@ first, and the observation the episode ended in is ``info["final_obs"][i]``
 (mask ``info["_final_obs"]``), with ``info["final_info"]["outcome"]`` and
 ``info["episode"]`` (``r`` return, ``l`` length). Each ``step`` returns new numpy
 arrays (one allocation per field), so arrays from earlier steps stay valid; the
-GIL is released while Rust steps, on ``num_threads`` threads.
+GIL is released while Rust steps, on ``num_threads`` threads. ``reset(seed=...)``
+takes one int (env i gets ``seed + i``) or Gymnasium's list of ``num_envs`` ints or
+Nones.
 """
 
 import numpy as np
@@ -43,33 +45,16 @@ class RoamVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self._batch.dt))}
 
     def reset(self, *, seed=None, options=None):
-        if seed is not None and not isinstance(seed, (int, np.integer)):
-            raise TypeError(f"seed={seed!r}: RoamVectorEnv takes one int (env i gets seed + i) or None")
-        super().reset(seed=seed)
-        return self._batch.reset(seed), {}
+        """``seed``: None, one int (env i gets ``seed + i``), or a list of
+        ``num_envs`` ints or Nones (env i gets ``seed[i]``; None: its stream goes on)."""
+        obs = self._batch.reset(seed)  # checks the seeds, with errors that name the problem
+        if isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+        return obs, {}
 
     def step(self, actions):
-        obs, rewards, terminated, truncated, ended = self._batch.step(
-            np.ascontiguousarray(actions, dtype=np.float32))
-        if ended is None:
-            return obs, rewards, terminated, truncated, {}
-        return obs, rewards, terminated, truncated, self._ended_info(*ended)
-
-    def _ended_info(self, final, mask, returns, lengths, outcomes) -> dict:
-        final_obs = np.full(self.num_envs, None, dtype=object)
-        outcome = np.full(self.num_envs, None, dtype=object)
-        for i in np.flatnonzero(mask):
-            final_obs[i] = final[i]
-            outcome[i] = outcomes[i]
-        episode = {"r": returns, "l": lengths, "_r": mask, "_l": mask}
-        return {
-            "final_obs": final_obs,
-            "_final_obs": mask,
-            "final_info": {"outcome": outcome, "_outcome": mask},
-            "_final_info": mask,
-            "episode": episode,
-            "_episode": mask,
-        }
+        # Everything, the info of ended episodes included, is built natively.
+        return self._batch.step(actions)
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -97,6 +97,28 @@ impl Batch {
         }
     }
 
+    /// Resets env `i` with `seeds[i]` (`None`: its stream continues), Gymnasium's
+    /// per-env seed list, and writes the first observations into `obs`. The error
+    /// names a list of the wrong length.
+    pub fn reset_each(&mut self, seeds: &[Option<u64>], obs: &mut [f32]) -> Result<(), String> {
+        if seeds.len() != self.n {
+            return Err(format!(
+                "seed: a list of {} seeds for {} envs; give one int (env i gets seed + i), None, or a list \
+                 of num_envs = {} ints or Nones",
+                seeds.len(),
+                self.n,
+                self.n
+            ));
+        }
+        let od = self.spec.obs_dim();
+        let shards = self.shards.iter_mut().zip(seeds.chunks(self.chunk)).zip(obs.chunks_mut(self.chunk * od));
+        for ((shard, s), out) in shards {
+            shard.reset_each(s).map_err(|e| e.to_string())?;
+            reduce_rows(&self.spec, shard.obs(), out);
+        }
+        Ok(())
+    }
+
     /// Steps every env with its row of `actions` (`N × act_dim`, checked: shape
     /// and finiteness), auto-resetting finished episodes; returns how many ended.
     pub fn step(&mut self, actions: &[f32], out: StepOut<'_>) -> Result<usize, String> {

@@ -146,5 +146,27 @@ def test_vector_pictures_and_seeds():
     a, _ = envs.reset(seed=9)
     b, _ = envs.reset(seed=9)
     assert np.array_equal(a, b)
-    with pytest.raises(TypeError, match="one int"):
+
+
+def test_reset_takes_one_seed_or_gymnasiums_list_of_seeds():
+    """seed=s seeds env i with s + i; a list of num_envs entries seeds env i with
+    seed[i] (None: its stream goes on); a wrong list is refused, naming the problem."""
+    envs = make_vec("roam/Nav-v0", 3)
+    base, _ = envs.reset(seed=7)
+    for seeds in ([7, 8, 9], (7, 8, 9), np.array([7, 8, 9])):
+        assert np.array_equal(envs.reset(seed=seeds)[0], base)
+    assert np.array_equal(envs.reset(seed=np.int64(7))[0], base)
+    listed, _ = envs.reset(seed=[7, 8, 9])
+    mixed, _ = envs.reset(seed=[9, None, 7])
+    assert np.array_equal(mixed[0], base[2]) and np.array_equal(mixed[2], base[0])
+    assert not np.array_equal(mixed[1], listed[1])  # env 1 went on with its stream
+    with pytest.raises(ValueError, match="a list of 2 seeds for 3 envs"):
         envs.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="list of 4 seeds for 3 envs"):
+        envs.reset(seed=[1, 2, 3, 4])
+    with pytest.raises(ValueError, match=r"seed\[1\] = -1"):
+        envs.reset(seed=[1, -1, 2])
+    with pytest.raises(ValueError, match="seed = -3"):
+        envs.reset(seed=-3)
+    with pytest.raises(TypeError, match="one int"):
+        envs.reset(seed="7")

@@ -85,8 +85,22 @@ impl<E: Env> VecEnv<E> {
 
     /// Resets every env; with `Some(seed)` env `i` is seeded with `seed + i`.
     pub fn reset(&mut self, seed: Option<u64>) {
+        self.reset_with(|i| seed.map(|s| s.wrapping_add(i as u64)));
+    }
+
+    /// Resets every env, env `i` with `seeds[i]` (`None`: its stream continues),
+    /// Gymnasium's per-env seed list. `seeds` holds one entry per env.
+    pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<(), SimError> {
+        if seeds.len() != self.envs.len() {
+            return Err(SimError::Shape { what: "seeds".into(), expected: self.envs.len(), got: seeds.len() });
+        }
+        self.reset_with(|i| seeds[i]);
+        Ok(())
+    }
+
+    fn reset_with(&mut self, seed_of: impl Fn(usize) -> Option<u64>) {
         for (i, (e, o)) in self.envs.iter_mut().zip(self.obs.chunks_exact_mut(self.obs_dim)).enumerate() {
-            e.reset(seed.map(|s| s.wrapping_add(i as u64)), o);
+            e.reset(seed_of(i), o);
         }
         self.next_obs.copy_from_slice(&self.obs);
         self.rewards.fill(0.0);

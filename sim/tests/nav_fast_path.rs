@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use roam_sim::nav::geometry::Vec2;
 use roam_sim::nav::lidar::{Lidar, LidarConfig};
 use roam_sim::nav::{NavConfig, NavEnv, Scene, World};
-use roam_sim::{Env, VecEnv};
+use roam_sim::VecEnv;
 use std::f64::consts::PI;
 use std::path::PathBuf;
 

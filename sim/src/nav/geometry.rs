@@ -105,23 +105,20 @@ pub const FAST_ATAN2_MAX_ERR: f64 = 2e-5;
 /// exact.
 #[inline]
 pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    // Written as selects rather than early returns, so it compiles without
+    // branches: the quadrant of an obstacle seen from a turning robot is
+    // unpredictable, and a mispredicted branch costs more than the arithmetic.
     let ax = x.abs();
     let ay = y.abs();
     let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
-    if mx == 0.0 {
-        return 0.0;
-    }
     let z = mn / mx;
+    let z = if mx > 0.0 { z } else { 0.0 };
     let z2 = z * z;
     // Minimax polynomial for atan on [0, 1] (max error ≈ 1e-5 rad).
-    let mut r =
+    let r =
         z * (0.999_866_0 + z2 * (-0.330_299_5 + z2 * (0.180_141_0 + z2 * (-0.085_133_0 + z2 * 0.020_835_1))));
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
+    let r = if ay > ax { FRAC_PI_2 - r } else { r };
+    let r = if x < 0.0 { PI - r } else { r };
     if y < 0.0 { -r } else { r }
 }
 

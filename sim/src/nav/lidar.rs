@@ -8,27 +8,31 @@
 //! layout is mirror-symmetric about the heading, and an odd `N` has a beam straight
 //! ahead.
 //!
-//! Speed (one scan per env step, so it dominates the simulator's cost): instead of
-//! testing every beam against every shape, the scan goes *obstacle by obstacle*.
-//! Each obstacle's bounding circle, seen from the robot, covers an angular sector
-//! `φ ± asin(R/d)`; only the beams inside it are tested, exactly, against the
-//! shape. Obstacles beyond `max_range + R` are skipped outright. Each arena wall
-//! touches only the beams between the bearings of its two corners (from inside a
-//! box every beam meets exactly one wall first) and within `acos(dist /
-//! max_range)` of its normal. Sector bounds use [`fast_atan2`] with a margin
-//! larger than its error bound, so culling never drops a beam that hits.
-//! Everything is intersected in the robot frame, where the beam directions are
-//! precomputed constants: circles directly, rectangles and polygons through their
-//! front-facing edges only (their outlines transformed once per scan, not per
-//! beam). The inner loops are branch-free. Grid worlds trace each beam with the
-//! exact Amanatides–Woo traversal (see `grid`), stopping at the nearest shape hit
-//! so far. Nothing is allocated per scan.
+//! Speed (one scan per env step, so it dominates the simulator's cost). The arena
+//! walls go beam by beam: from inside a box a beam faces exactly two walls (one
+//! per axis), so one branch-free loop over the beams, which the compiler
+//! vectorises, tests both and initialises the ranges with no sector bounds to
+//! compute. The obstacles go *obstacle by obstacle*: each obstacle's bounding
+//! circle, seen from the robot, covers an angular sector `φ ± α`; only the beams
+//! inside it are tested, exactly, against the shape. Obstacles beyond
+//! `max_range + R` are skipped outright. `φ` comes from [`fast_atan2`] with a
+//! margin larger than its error bound and `α` from the upper bound `tan α`, so
+//! culling never drops a beam that hits. Everything is intersected in the robot
+//! frame, where the beam directions are precomputed constants: circles directly,
+//! rectangles and polygons through their front-facing edges only (their outlines
+//! transformed once per scan, not per beam), one edge at a time over the sector's
+//! beams (again a plain loop that vectorises). Every reading is the same
+//! quotient whichever order the tests run in, and the minimum is exact, so the
+//! culling changes which tests run, never a range. Grid worlds trace each beam
+//! with the exact Amanatides–Woo traversal (see `grid`), stopping at the nearest
+//! shape hit so far. Nothing is allocated per scan.
 
 use super::geometry::{FAST_ATAN2_MAX_ERR, Shape, Vec2, ceil_i64, fast_atan2, floor_i64, sin_cos};
-use super::world::World;
+use super::grid::OccupancyGrid;
+use super::world::{Arena, World};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::ops::Range;
 
 /// Lidar parameters.
@@ -142,138 +146,20 @@ impl Lidar {
     /// Scans `world` from position `p` with heading of cosine `c` and sine `s`.
     /// Returns the ranges (also kept in [`Lidar::ranges`]).
     pub fn scan(&mut self, world: &World, p: Vec2, c: f64, s: f64) -> &[f64] {
-        let rmax = self.cfg.max_range;
-        // Split the borrows: the beam iterator reads `self`, the closures write
-        // `ranges` (taken out for the scan and put back after).
+        // The passes write `ranges` while reading `self`: take the buffers out for
+        // the scan and put them back after.
         let mut ranges = std::mem::take(&mut self.ranges);
         let mut edge_buf = std::mem::take(&mut self.edge_buf);
-        ranges.fill(rmax);
-        let (dx, dy) = (&self.dir_x, &self.dir_y);
-        // World vector → robot frame.
-        let to_robot = |v: Vec2| Vec2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
-
-        // Arena walls. From inside a box every beam first meets exactly one wall:
-        // the one between the bearings of its two corners. A wall at distance
-        // `dist` along its outward normal n is also only reachable within
-        // acos(dist / rmax) of n. Each wall thus updates only its own beams.
-        if let Some(a) = world.arena() {
-            // (distance, outward normal, corner offsets along +tangent / −tangent),
-            // the tangent being n turned 90° counter-clockwise.
-            let walls = [
-                (a.max.x - p.x, Vec2::new(1.0, 0.0), a.max.y - p.y, p.y - a.min.y),
-                (p.x - a.min.x, Vec2::new(-1.0, 0.0), p.y - a.min.y, a.max.y - p.y),
-                (a.max.y - p.y, Vec2::new(0.0, 1.0), p.x - a.min.x, a.max.x - p.x),
-                (p.y - a.min.y, Vec2::new(0.0, -1.0), a.max.x - p.x, p.x - a.min.x),
-            ];
-            for (dist, n, h_plus, h_minus) in walls {
-                if dist >= rmax {
-                    continue;
-                }
-                let dist = dist.max(0.0);
-                let nl = to_robot(n);
-                let phi = fast_atan2(nl.y, nl.x);
-                let x = dist / rmax;
-                let beta = fast_atan2((1.0 - x * x).max(0.0).sqrt(), x); // acos x
-                let up = fast_atan2(h_plus.max(0.0), dist).min(beta) + SECTOR_MARGIN;
-                let down = fast_atan2(h_minus.max(0.0), dist).min(beta) + SECTOR_MARGIN;
-                self.for_beams_in(phi - down, phi + up, |run| {
-                    for ((r, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
-                        let proj = x * nl.x + y * nl.y;
-                        let t = if proj > 0.0 { dist / proj } else { f64::INFINITY };
-                        *r = if t < *r { t } else { *r };
-                    }
-                });
-            }
+        match world.arena() {
+            Some(a) => self.arena_pass(a, p, c, s, &mut ranges),
+            None => ranges.fill(self.cfg.max_range),
         }
-
-        // Obstacles, culled by bounding-circle sectors.
-        for (j, (shape, b)) in world.shapes().iter().zip(world.bounds()).enumerate() {
-            let rel = b.center - p;
-            let d2 = rel.norm2();
-            let r = b.radius;
-            let reach = rmax + r;
-            if d2 >= reach * reach {
-                continue;
-            }
-            let c2 = d2 - r * r;
-            if let Shape::Circle { .. } = shape {
-                if c2 <= 0.0 {
-                    // Inside the disc (a collision): every beam reads 0.
-                    ranges.fill(0.0);
-                    continue;
-                }
-                let rl = to_robot(rel);
-                let phi = fast_atan2(rl.y, rl.x);
-                let alpha = fast_atan2(r, c2.sqrt()) + SECTOR_MARGIN;
-                // Ray from the origin along (dx, dy) against the circle at rl.
-                self.for_beams_in(phi - alpha, phi + alpha, |run| {
-                    for ((rg, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
-                        let proj = rl.x * x + rl.y * y;
-                        let disc = proj * proj - c2;
-                        let t = proj - disc.max(0.0).sqrt();
-                        let t = if proj > 0.0 && disc >= 0.0 { t } else { f64::INFINITY };
-                        *rg = if t < *rg { t } else { *rg };
-                    }
-                });
-                continue;
-            }
-            if c2 <= 0.0 && shape.distance(p) == 0.0 {
-                // Inside a filled shape or on a wall segment: every beam reads 0.
-                ranges.fill(0.0);
-                continue;
-            }
-            // The shape's boundary edges in the robot frame, back faces dropped
-            // (a ray entering a solid crosses a front-facing edge), then every
-            // beam of the bounding sector against them.
-            let (edges, closed) = world.edges_of(j);
-            edge_buf.clear();
-            for &(a, bb) in edges {
-                let al = to_robot(a - p);
-                let e = to_robot(bb - a);
-                // Closed CCW outline: outward normal (e.y, −e.x) faces away iff a·n ≥ 0.
-                if closed && al.x * e.y - al.y * e.x >= 0.0 {
-                    continue;
-                }
-                edge_buf.push([al.x, al.y, e.x, e.y, al.cross(e)]);
-            }
-            let rl = to_robot(rel);
-            let (lo, hi) = if c2 <= 0.0 {
-                (-3.0 * PI, 3.0 * PI)
-            } else {
-                let phi = fast_atan2(rl.y, rl.x);
-                let alpha = fast_atan2(r, c2.sqrt()) + SECTOR_MARGIN;
-                (phi - alpha, phi + alpha)
-            };
-            let eb = &edge_buf;
-            self.for_beams_in(lo, hi, |run| {
-                for ((rg, x), y) in ranges[run.clone()].iter_mut().zip(&dx[run.clone()]).zip(&dy[run]) {
-                    let mut best = *rg;
-                    for &[ax, ay, ex, ey, a_cross_e] in eb {
-                        // o = 0: t·d = a + u·e  ⇒  t = (a×e)/(d×e), u = (a×d)/(d×e).
-                        // A parallel edge gives u = ±∞ or NaN: rejected by the test.
-                        let inv = 1.0 / (x * ey - y * ex);
-                        let t = a_cross_e * inv;
-                        let u = (ax * y - ay * x) * inv;
-                        let hit = t >= 0.0 && (0.0..=1.0).contains(&u);
-                        best = if hit && t < best { t } else { best };
-                    }
-                    *rg = best;
-                }
-            });
+        for j in 0..world.shapes().len() {
+            self.shape_pass(world, j, p, c, s, &mut ranges, &mut edge_buf);
         }
-
-        // Occupancy grid: exact traversal per beam, bounded by the hits so far.
         if let Some(g) = world.grid() {
-            let (_, yaw) = g.origin();
-            let (sy, cy) = sin_cos(yaw);
-            // Beam direction in the grid frame = rotation by (heading − yaw).
-            let (cg, sg) = (c * cy + s * sy, s * cy - c * sy);
-            for i in 0..ranges.len() {
-                let dg = Vec2::new(cg * dx[i] - sg * dy[i], sg * dx[i] + cg * dy[i]);
-                ranges[i] = g.ray_cast_grid_dir(p, dg, ranges[i]);
-            }
+            self.grid_pass(g, p, c, s, &mut ranges);
         }
-
         let rmin = self.cfg.min_range;
         for r in ranges.iter_mut() {
             *r = if *r < rmin { rmin } else { *r };
@@ -283,15 +169,147 @@ impl Lidar {
         &self.ranges
     }
 
+    /// Initialises every beam with the nearest arena wall (or `max_range`).
+    ///
+    /// From inside a box a beam faces exactly two walls, one per axis. Which of
+    /// them it meets first needs no division: `hx/ax < hy/ay ⟺ hx·ay < hy·ax`, and
+    /// division rounds monotonically, so the quotient of the pair whose products
+    /// say "nearer" is the minimum of the two rounded quotients, bit for bit. Only
+    /// a beam within rounding of a corner (or parallel to a wall while touching
+    /// it) leaves the products undecided; then the whole scan takes the exact
+    /// two-division path ([`Lidar::arena_pass_exact`]). One division per beam, in
+    /// a branch-free loop the compiler vectorises.
+    fn arena_pass(&self, a: Arena, p: Vec2, c: f64, s: f64, ranges: &mut [f64]) {
+        /// Relative gap that the products' rounding (a few ulps) cannot bridge.
+        const TIE: f64 = 1e-12;
+        let rmax = self.cfg.max_range;
+        let (xp, xm, yp, ym) = wall_distances(a, p, rmax);
+        let mut undecided = false;
+        for ((r, x), y) in ranges.iter_mut().zip(&self.dir_x).zip(&self.dir_y) {
+            let (wx, wy) = (x * c - y * s, x * s + y * c);
+            let (hx, ax) = (if wx > 0.0 { xp } else { xm }, wx.abs());
+            let (hy, ay) = (if wy > 0.0 { yp } else { ym }, wy.abs());
+            let (px, py) = (hx * ay, hy * ax);
+            let (h, w) = if px < py { (hx, ax) } else { (hy, ay) };
+            let t = h / w;
+            let tie = !(px < py * (1.0 - TIE) || py < px * (1.0 - TIE));
+            // A tie matters only if the range could end up below max_range (a NaN
+            // quotient, 0/0, counts as undecided too).
+            undecided |= tie && !(t >= rmax * (1.0 + TIE));
+            *r = if t < rmax { t } else { rmax };
+        }
+        if undecided {
+            self.arena_pass_exact(a, p, c, s, ranges);
+        }
+    }
+
+    /// [`Lidar::arena_pass`] the straightforward way: both facing walls' quotients
+    /// for every beam. The products are those of the wall's outward normal turned
+    /// into the robot frame (`proj = d·n`: `±(x·c − y·s)` for the x walls,
+    /// `±(x·s + y·c)` for the y walls, the negation exact), so each reading is the
+    /// very quotient `dist / proj` a per-wall test gives.
+    fn arena_pass_exact(&self, a: Arena, p: Vec2, c: f64, s: f64, ranges: &mut [f64]) {
+        let rmax = self.cfg.max_range;
+        let (xp, xm, yp, ym) = wall_distances(a, p, rmax);
+        for ((r, x), y) in ranges.iter_mut().zip(&self.dir_x).zip(&self.dir_y) {
+            // The beam's world direction.
+            let (wx, wy) = (x * c - y * s, x * s + y * c);
+            let (hx, ax) = (if wx > 0.0 { xp } else { xm }, wx.abs());
+            let (hy, ay) = (if wy > 0.0 { yp } else { ym }, wy.abs());
+            // A beam parallel to a wall (|w| = 0) never meets it.
+            let tx = if ax > 0.0 { hx / ax } else { f64::INFINITY };
+            let ty = if ay > 0.0 { hy / ay } else { f64::INFINITY };
+            let t = if tx < rmax { tx } else { rmax };
+            *r = if ty < t { ty } else { t };
+        }
+    }
+
+    /// Obstacle `j`: culled by its bounding circle (beyond `max_range + R`:
+    /// skipped; else only the beams of its sector `φ ± α` are tested, exactly).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn shape_pass(
+        &self,
+        world: &World,
+        j: usize,
+        p: Vec2,
+        c: f64,
+        s: f64,
+        ranges: &mut [f64],
+        edge_buf: &mut Vec<[f64; 5]>,
+    ) {
+        let (shape, b) = (&world.shapes()[j], world.bounds()[j]);
+        let rel = b.center - p;
+        let d2 = rel.norm2();
+        let r = b.radius;
+        let reach = self.cfg.max_range + r;
+        if d2 >= reach * reach {
+            return;
+        }
+        let c2 = d2 - r * r;
+        // World vector → robot frame.
+        let to_robot = |v: Vec2| Vec2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
+        let rl = to_robot(rel);
+        let (dx, dy) = (&self.dir_x, &self.dir_y);
+        if let Shape::Circle { .. } = shape {
+            if c2 <= 0.0 {
+                // Inside the disc (a collision): every beam reads 0.
+                ranges.fill(0.0);
+                return;
+            }
+            let (lo, hi) = sector(rl, r, c2);
+            self.for_beams_in(lo, hi, |run| circle_run(rl, c2, &mut ranges[run.clone()], &dx[run.clone()], &dy[run]));
+            return;
+        }
+        if c2 <= 0.0 && shape.distance(p) == 0.0 {
+            // Inside a filled shape or on a wall segment: every beam reads 0.
+            ranges.fill(0.0);
+            return;
+        }
+        // The shape's boundary edges in the robot frame, back faces dropped (a ray
+        // entering a solid crosses a front-facing edge), then every beam of the
+        // bounding sector against them.
+        let (edges, closed) = world.edges_of(j);
+        edge_buf.clear();
+        for &(a, bb) in edges {
+            let al = to_robot(a - p);
+            let e = to_robot(bb - a);
+            // Closed CCW outline: outward normal (e.y, −e.x) faces away iff a·n ≥ 0.
+            if closed && al.x * e.y - al.y * e.x >= 0.0 {
+                continue;
+            }
+            edge_buf.push([al.x, al.y, e.x, e.y, al.cross(e)]);
+        }
+        let (lo, hi) = if c2 <= 0.0 { (-3.0 * PI, 3.0 * PI) } else { sector(rl, r, c2) };
+        self.for_beams_in(lo, hi, |run| {
+            for edge in edge_buf.iter() {
+                edge_run(edge, &mut ranges[run.clone()], &dx[run.clone()], &dy[run.clone()]);
+            }
+        });
+    }
+
+    /// Occupancy grid: exact traversal per beam, bounded by the hits so far.
+    fn grid_pass(&self, g: &OccupancyGrid, p: Vec2, c: f64, s: f64, ranges: &mut [f64]) {
+        let (dx, dy) = (&self.dir_x, &self.dir_y);
+        let (_, yaw) = g.origin();
+        let (sy, cy) = sin_cos(yaw);
+        // Beam direction in the grid frame = rotation by (heading − yaw).
+        let (cg, sg) = (c * cy + s * sy, s * cy - c * sy);
+        for i in 0..ranges.len() {
+            let dg = Vec2::new(cg * dx[i] - sg * dy[i], sg * dx[i] + cg * dy[i]);
+            ranges[i] = g.ray_cast_grid_dir(p, dg, ranges[i]);
+        }
+    }
+
     /// Adds Gaussian noise `N(0, noise_std²)` to the last scan, clamped to
     /// `[min_range, max_range]`. A no-op when `noise_std` is 0.
     pub fn apply_noise<R: Rng>(&mut self, rng: &mut R) {
-        let Ok(normal) = Normal::new(0.0, self.cfg.noise_std) else {
-            return; // negative or non-finite: validation rejects these configs
-        };
         if self.cfg.noise_std == 0.0 {
             return;
         }
+        let Ok(normal) = Normal::new(0.0, self.cfg.noise_std) else {
+            return; // negative or non-finite: validation rejects these configs
+        };
         let (lo, hi) = (self.cfg.min_range, self.cfg.max_range);
         for r in &mut self.ranges {
             *r = (*r + normal.sample(rng)).clamp(lo, hi);
@@ -301,6 +319,56 @@ impl Lidar {
     /// World-frame unit direction of beam `i` for heading `(c, s)`.
     pub fn beam_dir(&self, i: usize, c: f64, s: f64) -> Vec2 {
         Vec2::new(self.dir_x[i], self.dir_y[i]).rotate_cs(c, s)
+    }
+}
+
+/// Distances from `p` to the arena walls `x = max.x`, `x = min.x`, `y = max.y`,
+/// `y = min.y` along their outward normals: ∞ for a wall at or beyond `rmax`
+/// (never seen), 0 for one the robot is past.
+#[inline]
+fn wall_distances(a: Arena, p: Vec2, rmax: f64) -> (f64, f64, f64, f64) {
+    let seen = |dist: f64| if dist >= rmax { f64::INFINITY } else { dist.max(0.0) };
+    (seen(a.max.x - p.x), seen(p.x - a.min.x), seen(a.max.y - p.y), seen(p.y - a.min.y))
+}
+
+/// The beams (robot frame) that can meet a bounding circle of radius `r` whose
+/// centre is at `rl` with `c2 = |rl|² − r² > 0`: the sector `φ ± α`, `α` the
+/// half-angle the circle subtends. `α = atan(r/√c2)` is bounded above by
+/// `r/√c2` (`atan z ≤ z`), which costs one division instead of a second
+/// arctangent; the slack only adds a beam now and then, which misses.
+#[inline]
+fn sector(rl: Vec2, r: f64, c2: f64) -> (f64, f64) {
+    let phi = fast_atan2(rl.y, rl.x);
+    let alpha = (r / c2.sqrt()).min(FRAC_PI_2) + SECTOR_MARGIN;
+    (phi - alpha, phi + alpha)
+}
+
+/// A run of beams (from the origin along `(dx, dy)`) against the circle at `rl`
+/// with `c2 = |rl|² − r²`: the nearer crossing where the beam meets it ahead.
+#[inline]
+fn circle_run(rl: Vec2, c2: f64, ranges: &mut [f64], dx: &[f64], dy: &[f64]) {
+    for ((rg, x), y) in ranges.iter_mut().zip(dx).zip(dy) {
+        let proj = rl.x * x + rl.y * y;
+        let disc = proj * proj - c2;
+        let t = proj - disc.max(0.0).sqrt();
+        let t = if proj > 0.0 && disc >= 0.0 { t } else { f64::INFINITY };
+        *rg = if t < *rg { t } else { *rg };
+    }
+}
+
+/// A run of beams against one edge `[a.x, a.y, e.x, e.y, a×e]` (robot frame):
+/// `t·d = a + u·e ⇒ t = (a×e)/(d×e), u = (a×d)/(d×e)`, a hit for `t ≥ 0` and
+/// `u ∈ [0, 1]`. One edge over many beams (rather than many edges per beam) is a
+/// plain loop the compiler vectorises. A parallel edge gives `u = ±∞` or NaN:
+/// rejected by the test.
+#[inline]
+fn edge_run(&[ax, ay, ex, ey, a_cross_e]: &[f64; 5], ranges: &mut [f64], dx: &[f64], dy: &[f64]) {
+    for ((rg, x), y) in ranges.iter_mut().zip(dx).zip(dy) {
+        let inv = 1.0 / (x * ey - y * ex);
+        let t = a_cross_e * inv;
+        let u = (ax * y - ay * x) * inv;
+        let hit = t >= 0.0 && (0.0..=1.0).contains(&u);
+        *rg = if hit && t < *rg { t } else { *rg };
     }
 }
 
