@@ -111,7 +111,8 @@ impl Batch {
             ));
         }
         let od = self.spec.obs_dim();
-        let shards = self.shards.iter_mut().zip(seeds.chunks(self.chunk)).zip(obs.chunks_mut(self.chunk * od));
+        let shards =
+            self.shards.iter_mut().zip(seeds.chunks(self.chunk)).zip(obs.chunks_mut(self.chunk * od));
         for ((shard, s), out) in shards {
             shard.reset_each(s).map_err(|e| e.to_string())?;
             reduce_rows(&self.spec, shard.obs(), out);

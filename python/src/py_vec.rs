@@ -62,7 +62,11 @@ impl PyVecEnv {
     /// continues), an int (env `i` gets `seed + i`), or a sequence of `num_envs`
     /// ints or Nones (env `i` gets `seed[i]`, Gymnasium's convention).
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let seeds = seed.map(|s| Seeds::extract(s, self.batch.num_envs())).transpose()?;
         let (n, od) = (self.batch.num_envs(), self.batch.spec().obs_dim());
         let obs = PyArray2::<f32>::zeros(py, [n, od], false);
@@ -150,7 +154,8 @@ impl PyVecEnv {
             Ok(a) if a.is_c_contiguous() => a.clone(),
             _ => {
                 let numpy = py.import(intern!(py, "numpy"))?;
-                let a = numpy.call_method1(intern!(py, "ascontiguousarray"), (actions, intern!(py, "float32")))?;
+                let a = numpy
+                    .call_method1(intern!(py, "ascontiguousarray"), (actions, intern!(py, "float32")))?;
                 a.cast_into::<PyArrayDyn<f32>>().map_err(|e| value_error(format!("actions: {e}")))?
             }
         };
@@ -181,7 +186,9 @@ impl PyVecEnv {
             match self.batch.finished(i) {
                 Some((r, l, o)) => {
                     (mask[i], ret[i], len[i]) = (true, r, l as i64);
-                    fin.push(PyArray1::from_slice(py, &self.final_obs[i * od..(i + 1) * od]).into_any().unbind());
+                    fin.push(
+                        PyArray1::from_slice(py, &self.final_obs[i * od..(i + 1) * od]).into_any().unbind(),
+                    );
                     outcome.push(PyString::intern(py, o.as_str()).into_any().unbind());
                 }
                 None => {
@@ -221,9 +228,8 @@ enum Seeds {
 impl Seeds {
     fn extract(seed: &Bound<'_, PyAny>, n: usize) -> PyResult<Seeds> {
         let one = |v: &Bound<'_, PyAny>, what: &str| -> PyResult<u64> {
-            v.extract::<u64>().map_err(|_| {
-                value_error(format!("{what} = {v}: a seed is an int in 0 ..= 2**64 - 1"))
-            })
+            v.extract::<u64>()
+                .map_err(|_| value_error(format!("{what} = {v}: a seed is an int in 0 ..= 2**64 - 1")))
         };
         let type_error = || {
             PyTypeError::new_err(format!(

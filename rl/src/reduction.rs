@@ -62,10 +62,20 @@ impl StateReducer for MinPool {
 
     fn reduce(&self, obs: &[f32], out: &mut [f32]) {
         assert!(obs.len() == self.obs_dim && out.len() == self.out_dim(), "MinPool: wrong lengths");
-        for j in 0..self.bins {
-            out[j] = obs[self.bounds[j]..self.bounds[j + 1]].iter().cloned().fold(f32::INFINITY, f32::min);
+        let (scan, rest) = obs.split_at(self.beams);
+        let (pooled, tail) = out.split_at_mut(self.bins);
+        if self.beams % self.bins == 0 {
+            // Equal sectors (60 beams into 20 bins, the default): fixed-width chunks
+            // without bounds checks, which the compiler unrolls; it runs every env step.
+            for (o, sector) in pooled.iter_mut().zip(scan.chunks_exact(self.beams / self.bins)) {
+                *o = sector.iter().copied().fold(f32::INFINITY, f32::min);
+            }
+        } else {
+            for (j, o) in pooled.iter_mut().enumerate() {
+                *o = scan[self.bounds[j]..self.bounds[j + 1]].iter().copied().fold(f32::INFINITY, f32::min);
+            }
         }
-        out[self.bins..].copy_from_slice(&obs[self.beams..]);
+        tail.copy_from_slice(rest);
     }
 
     /// The minimum is monotone in every input, so each sector lies between the

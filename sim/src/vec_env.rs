@@ -92,7 +92,11 @@ impl<E: Env> VecEnv<E> {
     /// Gymnasium's per-env seed list. `seeds` holds one entry per env.
     pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<(), SimError> {
         if seeds.len() != self.envs.len() {
-            return Err(SimError::Shape { what: "seeds".into(), expected: self.envs.len(), got: seeds.len() });
+            return Err(SimError::Shape {
+                what: "seeds".into(),
+                expected: self.envs.len(),
+                got: seeds.len(),
+            });
         }
         self.reset_with(|i| seeds[i]);
         Ok(())

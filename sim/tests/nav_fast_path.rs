@@ -6,10 +6,10 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use roam_sim::VecEnv;
 use roam_sim::nav::geometry::Vec2;
 use roam_sim::nav::lidar::{Lidar, LidarConfig};
 use roam_sim::nav::{NavConfig, NavEnv, Scene, World};
-use roam_sim::VecEnv;
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
@@ -104,7 +104,11 @@ fn trajectories_are_bit_identical_to_the_reference_implementation() {
         ("scene 2 (defaults)", NavConfig::default(), 0x47de063035d80f9c),
         ("scene 3", NavConfig { scene: 3, ..NavConfig::default() }, 0x290b4200072d5ba4),
         ("scene 2, 20 beams", NavConfig { beams: 20, ..NavConfig::default() }, 0xcff7b6e019c7553b),
-        ("scene 2, 270°, 45 beams", NavConfig { beams: 45, fov_deg: 270.0, ..NavConfig::default() }, 0x3bf898f7b7bb6882),
+        (
+            "scene 2, 270°, 45 beams",
+            NavConfig { beams: 45, fov_deg: 270.0, ..NavConfig::default() },
+            0x3bf898f7b7bb6882,
+        ),
         ("ros map", map, 0x03f8576f10b3a21b),
     ];
     let mut report = String::new();

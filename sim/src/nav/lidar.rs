@@ -171,44 +171,14 @@ impl Lidar {
 
     /// Initialises every beam with the nearest arena wall (or `max_range`).
     ///
-    /// From inside a box a beam faces exactly two walls, one per axis. Which of
-    /// them it meets first needs no division: `hx/ax < hy/ay ⟺ hx·ay < hy·ax`, and
-    /// division rounds monotonically, so the quotient of the pair whose products
-    /// say "nearer" is the minimum of the two rounded quotients, bit for bit. Only
-    /// a beam within rounding of a corner (or parallel to a wall while touching
-    /// it) leaves the products undecided; then the whole scan takes the exact
-    /// two-division path ([`Lidar::arena_pass_exact`]). One division per beam, in
-    /// a branch-free loop the compiler vectorises.
+    /// Every beam against the two walls its direction faces, in one branch-free
+    /// loop the compiler vectorises (two divisions per beam, no sector bounds to
+    /// compute). The products are those of the wall's outward normal turned into
+    /// the robot frame (`proj = d·n`: `±(x·c − y·s)` for the x walls, `±(x·s + y·c)`
+    /// for the y walls, the negation exact), so each reading is the very quotient
+    /// `dist / proj` a per-wall test gives. (Choosing the nearer wall first by
+    /// cross-multiplying, to divide once, measured slower: the divisions pipeline.)
     fn arena_pass(&self, a: Arena, p: Vec2, c: f64, s: f64, ranges: &mut [f64]) {
-        /// Relative gap that the products' rounding (a few ulps) cannot bridge.
-        const TIE: f64 = 1e-12;
-        let rmax = self.cfg.max_range;
-        let (xp, xm, yp, ym) = wall_distances(a, p, rmax);
-        let mut undecided = false;
-        for ((r, x), y) in ranges.iter_mut().zip(&self.dir_x).zip(&self.dir_y) {
-            let (wx, wy) = (x * c - y * s, x * s + y * c);
-            let (hx, ax) = (if wx > 0.0 { xp } else { xm }, wx.abs());
-            let (hy, ay) = (if wy > 0.0 { yp } else { ym }, wy.abs());
-            let (px, py) = (hx * ay, hy * ax);
-            let (h, w) = if px < py { (hx, ax) } else { (hy, ay) };
-            let t = h / w;
-            let tie = !(px < py * (1.0 - TIE) || py < px * (1.0 - TIE));
-            // A tie matters only if the range could end up below max_range (a NaN
-            // quotient, 0/0, counts as undecided too).
-            undecided |= tie && !(t >= rmax * (1.0 + TIE));
-            *r = if t < rmax { t } else { rmax };
-        }
-        if undecided {
-            self.arena_pass_exact(a, p, c, s, ranges);
-        }
-    }
-
-    /// [`Lidar::arena_pass`] the straightforward way: both facing walls' quotients
-    /// for every beam. The products are those of the wall's outward normal turned
-    /// into the robot frame (`proj = d·n`: `±(x·c − y·s)` for the x walls,
-    /// `±(x·s + y·c)` for the y walls, the negation exact), so each reading is the
-    /// very quotient `dist / proj` a per-wall test gives.
-    fn arena_pass_exact(&self, a: Arena, p: Vec2, c: f64, s: f64, ranges: &mut [f64]) {
         let rmax = self.cfg.max_range;
         let (xp, xm, yp, ym) = wall_distances(a, p, rmax);
         for ((r, x), y) in ranges.iter_mut().zip(&self.dir_x).zip(&self.dir_y) {
@@ -216,9 +186,11 @@ impl Lidar {
             let (wx, wy) = (x * c - y * s, x * s + y * c);
             let (hx, ax) = (if wx > 0.0 { xp } else { xm }, wx.abs());
             let (hy, ay) = (if wy > 0.0 { yp } else { ym }, wy.abs());
+            let tx = hx / ax;
+            let ty = hy / ay;
             // A beam parallel to a wall (|w| = 0) never meets it.
-            let tx = if ax > 0.0 { hx / ax } else { f64::INFINITY };
-            let ty = if ay > 0.0 { hy / ay } else { f64::INFINITY };
+            let tx = if ax > 0.0 { tx } else { f64::INFINITY };
+            let ty = if ay > 0.0 { ty } else { f64::INFINITY };
             let t = if tx < rmax { tx } else { rmax };
             *r = if ty < t { ty } else { t };
         }
@@ -258,7 +230,9 @@ impl Lidar {
                 return;
             }
             let (lo, hi) = sector(rl, r, c2);
-            self.for_beams_in(lo, hi, |run| circle_run(rl, c2, &mut ranges[run.clone()], &dx[run.clone()], &dy[run]));
+            self.for_beams_in(lo, hi, |run| {
+                circle_run(rl, c2, &mut ranges[run.clone()], &dx[run.clone()], &dy[run])
+            });
             return;
         }
         if c2 <= 0.0 && shape.distance(p) == 0.0 {
