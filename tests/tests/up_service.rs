@@ -471,6 +471,26 @@ fn up_runs_double_dqn_to_its_budget_over_grpc() {
     assert!((0.2..=0.8).contains(&from_0), "actor 0 reported {:.0} % of the episodes", 100.0 * from_0);
 }
 
+/// More envs per actor than a batch of the shared-memory frame has episode slots
+/// (16): with a 5-step limit all 32 envs time out in the same step, so one batch
+/// carries 32 episode reports. Over gRPC the learner must take them (the limit is
+/// the actor's envs), not refuse the batch and with it the actor.
+#[test]
+fn up_over_grpc_takes_more_episodes_per_batch_than_an_shm_frame_holds() {
+    let _turn = HEAVY.lock().unwrap_or_else(|e| e.into_inner());
+    const STEPS: u64 = 4_000;
+    let sets = ["actor.envs=32".to_string(), "env.nav.max_steps=5".into(), format!("run.steps={STEPS}")];
+    let mut run = start("many-envs", "grpc", 2, &sets);
+    run.wait_healthy();
+    assert!(wait_until(LIMIT, || !alive(run.up.id())), "up exits by itself\n{}", run.log());
+    let log = run.log();
+    assert!(!log.contains("too_large"), "no batch was refused as too large\n{log}");
+    assert!(log.contains("run complete (0 restarts)"), "no role was restarted\n{log}");
+    let ep = finish_at_budget(run, STEPS, LIMIT);
+    // 4,000 steps of 5-step episodes over two actors: about 800 episodes.
+    assert!(ep.rows.len() >= 600, "every episode reaches episodes.csv, got {}", ep.rows.len());
+}
+
 // ---- bad messages, against roles started by hand ----------------------------
 
 fn role(args: &[&str], sets: &[String], log: &Path) -> Child {
