@@ -127,6 +127,22 @@ impl Config {
             self.replay.min_size,
             &allowed,
         )?;
+        // An shm transitions frame has MAX_EPISODES_PER_BATCH episode slots, and one
+        // step of K envs can end K episodes (gRPC takes max(16, K) per batch).
+        let slots = roam_proto::shm::MAX_EPISODES_PER_BATCH;
+        let shm_transitions = self.transport.kind_for(roam_proto::transport::Link::Transitions)
+            == roam_proto::transport::TransportKind::Shm;
+        roam_config_core::check::ensure(
+            !shm_transitions || self.actor.envs <= slots,
+            &at("actor"),
+            "envs",
+            self.actor.envs,
+            &format!(
+                "<= {slots} when transitions go over shared memory (a frame carries {slots} episode \
+                 reports, and one step of K envs can end K episodes); use transport.transitions = \"grpc\" \
+                 for more envs per actor"
+            ),
+        )?;
         let top = self.metrics.actor_base_port as usize + self.up.actors;
         let allowed = format!("base + up.actors ({}) <= 65535", self.up.actors);
         roam_config_core::check::ensure(

@@ -147,3 +147,14 @@ fn the_resolved_snapshot_with_an_shm_prefix_loads_again() {
     assert_eq!(back.transport.shm.prefix.as_deref(), Some("up123_"));
     assert_eq!(back.run.seed, 7);
 }
+
+#[test]
+fn more_envs_per_actor_than_an_shm_frame_has_episode_slots_is_refused_over_shm_only() {
+    let e = set_err(&["transport.kind=\"shm\"", "actor.envs=32"]);
+    assert!(e.contains("actor.envs") && e.contains("32") && e.contains("<= 16"), "{e}");
+    let e = set_err(&["transport.transitions=\"shm\"", "actor.envs=17"]);
+    assert!(e.contains("actor.envs") && e.contains("17"), "{e}");
+    assert!(Config::load(None, &["transport.kind=\"shm\"".into(), "actor.envs=16".into()]).is_ok());
+    let grpc = Config::load(None, &["transport.kind=\"grpc\"".into(), "actor.envs=128".into()]);
+    assert!(grpc.is_ok(), "{:?}", grpc.err());
+}

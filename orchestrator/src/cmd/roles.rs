@@ -65,6 +65,10 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
     l.max_actors = cfg.up.actors as u32;
     l.max_obs_rows = l.max_obs_rows.max(cfg.actor.envs);
     l.max_transitions = l.max_transitions.max(cfg.actor.push_batch + cfg.actor.envs);
+    // An actor ships its batch once one more step could overflow the 16 episode
+    // slots, so a batch holds at most max(16, K) reports (a step of K envs can end
+    // K episodes). Over shm the frame has 16 slots: the config refuses more envs there.
+    l.max_episodes = l.max_episodes.max(cfg.actor.envs);
     l.bounds = Some(value_bounds(cfg, d));
     l
 }
