@@ -23,6 +23,34 @@ use roam_tests::wait_until;
 const T: Duration = Duration::from_secs(20);
 const COUNT: usize = 4;
 
+/// A learner's gRPC server, a fault proxy in front of it, and an actor's sink
+/// connected through the proxy.
+struct Rig {
+    _rt: tokio::runtime::Runtime,
+    counters: Arc<RejectCounters>,
+    stop: CancellationToken,
+    src: grpc::GrpcTransitionSource,
+    _weights: grpc::GrpcWeightsPublisher,
+    /// The learner's own address (a restarted actor may connect directly).
+    addr: std::net::SocketAddr,
+    proxy: FaultProxy,
+    sink: GrpcTransitionSink,
+}
+
+impl Rig {
+    fn start() -> Rig {
+        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+        let counters = Arc::new(RejectCounters::default());
+        let stop = CancellationToken::new();
+        let (src, weights, addr) =
+            grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 64, stop.clone(), None).unwrap();
+        let proxy =
+            FaultProxy::start(rt.handle(), "127.0.0.1:0".parse().unwrap(), addr, Faults::none()).unwrap();
+        let sink = GrpcTransitionSink::connect(&proxy.addr().to_string(), T, None).unwrap();
+        Rig { _rt: rt, counters, stop, src, _weights: weights, addr, proxy, sink }
+    }
+}
+
 /// Takes every batch that arrives within `quiet` of the previous one: their seqs.
 fn take_all(src: &mut dyn TransitionSource, quiet: Duration) -> Vec<u64> {
     std::iter::from_fn(|| src.recv_timeout(quiet).unwrap().map(|b| b.seq)).collect()
@@ -40,13 +68,7 @@ fn take(src: &mut dyn TransitionSource, n: usize) -> Vec<u64> {
 
 #[test]
 fn a_stream_broken_with_its_acknowledgements_in_flight_loses_nothing_and_takes_nothing_twice() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-    let counters = Arc::new(RejectCounters::default());
-    let stop = CancellationToken::new();
-    let (mut src, _w, addr) =
-        grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 64, stop.clone(), None).unwrap();
-    let proxy = FaultProxy::start(rt.handle(), "127.0.0.1:0".parse().unwrap(), addr, Faults::none()).unwrap();
-    let mut sink = GrpcTransitionSink::connect(&proxy.addr().to_string(), T, None).unwrap();
+    let Rig { _rt, counters, stop, mut src, _weights, addr, proxy, mut sink } = Rig::start();
 
     // 0..5 go through and are acknowledged.
     for seq in 0..5 {
@@ -90,13 +112,7 @@ fn a_stream_broken_with_its_acknowledgements_in_flight_loses_nothing_and_takes_n
 
 #[test]
 fn a_partitioned_stream_sends_what_it_held_again_once_healed() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-    let counters = Arc::new(RejectCounters::default());
-    let stop = CancellationToken::new();
-    let (mut src, _w, addr) =
-        grpc::serve_learner("127.0.0.1:0", limits(), counters.clone(), 64, stop.clone(), None).unwrap();
-    let proxy = FaultProxy::start(rt.handle(), "127.0.0.1:0".parse().unwrap(), addr, Faults::none()).unwrap();
-    let mut sink = GrpcTransitionSink::connect(&proxy.addr().to_string(), T, None).unwrap();
+    let Rig { _rt, counters, stop, mut src, _weights, proxy, mut sink, .. } = Rig::start();
     sink.push(&transition_batch(2, 0, COUNT)).unwrap();
     assert_eq!(take(&mut src, 1), vec![0]);
     assert!(wait_until(T, || sink.unacknowledged() == 0), "the learner acknowledges 0");
