@@ -74,15 +74,30 @@ pub struct Cluster {
     /// actor i → learner.
     pub push: Vec<FaultProxy>,
     token: roam_telemetry::Token,
-    // Dropped last: the roles and proxies go before their namespaces and runtime.
+    /// Arguments every actor gets besides its own (e.g. `--learner-may-restart`).
+    actor_flags: Vec<String>,
+    // Dropped last: the roles and proxies go before their namespaces and runtime,
+    // and the run directory (logs, certificates, checkpoints) after everything.
     pub net: Net,
     _rt: tokio::runtime::Runtime,
+    _scratch: crate::Scratch,
 }
 
 impl Cluster {
     /// Creates the hosts and proxies (every link with `faults`) and starts every role
     /// with [`EVERY_ROLE_SETS`] and `sets`; waits until every role serves `/metrics`.
     pub fn start(tag: &str, actors: usize, faults: Faults, sets: &[String]) -> Cluster {
+        Self::start_with(tag, actors, faults, sets, &[])
+    }
+
+    /// [`Cluster::start`] with `actor_flags` on every actor's command line.
+    pub fn start_with(
+        tag: &str,
+        actors: usize,
+        faults: Faults,
+        sets: &[String],
+        actor_flags: &[&str],
+    ) -> Cluster {
         let names: Vec<String> = ["learner".to_string(), "inference".to_string()]
             .into_iter()
             .chain((0..actors).map(|i| format!("actor{i}")))
@@ -97,7 +112,8 @@ impl Cluster {
         let weights = proxy(grpc("learner"), 1);
         let act = (0..actors).map(|i| proxy(grpc("inference"), 10 + i as u64)).collect();
         let push = (0..actors).map(|i| proxy(grpc("learner"), 20 + i as u64)).collect();
-        let run_dir = crate::scratch(tag).to_path_buf();
+        let scratch = crate::scratch(tag);
+        let run_dir = scratch.to_path_buf();
         let token = roam_telemetry::Token::parse(TOKEN, "test").unwrap();
         let mut c = Cluster {
             actors,
@@ -108,8 +124,10 @@ impl Cluster {
             act,
             push,
             token,
+            actor_flags: actor_flags.iter().map(|f| f.to_string()).collect(),
             net,
             _rt: rt,
+            _scratch: scratch,
         };
         std::fs::create_dir_all(c.run_dir.join("logs")).unwrap();
         c.write_certificates();
@@ -194,6 +212,9 @@ impl Cluster {
                     "--set".into(),
                     format!("transport.learner_addr={}", self.push[i].addr()),
                 ]
+                .into_iter()
+                .chain(self.actor_flags.iter().cloned())
+                .collect()
             }
         };
         a.extend(["--metrics-addr".into(), format!("{ip}:{METRICS_PORT}")]);
@@ -205,6 +226,11 @@ impl Cluster {
     }
 
     fn spawn(&self, name: &str) -> Role {
+        self.spawn_with(name, &[])
+    }
+
+    /// Starts role `name` with `extra` arguments after its own (`--auto-resume`).
+    fn spawn_with(&self, name: &str, extra: &[&str]) -> Role {
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -214,6 +240,7 @@ impl Cluster {
             .net
             .command(name, &orchestrator_bin())
             .args(self.role_args(name))
+            .args(extra)
             .env("ROAM_TOKEN", TOKEN)
             .env_remove("RUST_BACKTRACE")
             .stdin(Stdio::null())
@@ -252,11 +279,53 @@ impl Cluster {
 
     /// Starts actor `i` again after it exited (as a supervisor would).
     pub fn restart_actor(&mut self, i: usize) {
-        let name = format!("actor{i}");
-        let idx = self.index(&name);
+        self.restart(&format!("actor{i}"), &[]);
+    }
+
+    /// Starts role `name` again with `extra` arguments (as a supervisor would: the
+    /// learner with `--auto-resume`), killing its old process first if it still runs.
+    pub fn restart(&mut self, name: &str, extra: &[&str]) {
+        let idx = self.index(name);
         let _ = self.roles[idx].child.kill();
         let _ = self.roles[idx].child.wait();
-        self.roles[idx] = self.spawn(&name);
+        self.roles[idx] = self.spawn_with(name, extra);
+    }
+
+    /// kill -9 of role `name`; waits for (and reaps) the process.
+    pub fn kill_9(&mut self, name: &str) {
+        let idx = self.index(name);
+        let _ = crate::try_signal(self.roles[idx].child.id(), libc::SIGKILL);
+        let _ = self.roles[idx].child.wait();
+    }
+
+    /// The role's process id.
+    pub fn pid(&self, name: &str) -> u32 {
+        self.roles[self.index(name)].child.id()
+    }
+
+    /// The mutual-TLS access an actor host has (the client leaf, the run CA, the token),
+    /// for a test that talks to a role itself.
+    pub fn client_access(&self) -> roam_proto::transport::tls::Access {
+        let dir = self.run_dir.join("tls");
+        let file = |f: &str| dir.join(f).display().to_string();
+        let cfg = roam_proto::transport::tls::TlsConfig {
+            enabled: true,
+            cert_file: file("client.pem"),
+            key_file: file("client-key.pem"),
+            ca_file: file("ca.pem"),
+            ..Default::default()
+        };
+        let tls = cfg.context(roam_telemetry::TlsFailures::default()).expect("the run's client TLS").unwrap();
+        roam_proto::transport::tls::Access {
+            token: Some(self.token.clone()),
+            tls: Some(std::sync::Arc::new(tls)),
+            allow_insecure_remote: false,
+        }
+    }
+
+    /// The address role `name` serves gRPC on (its own host, not a proxy).
+    pub fn grpc_addr(&self, name: &str) -> SocketAddr {
+        SocketAddr::from((self.net.host(name).ip, GRPC_PORT))
     }
 
     /// The lines of role `name`'s log that contain any of `words` (a scenario's timeline).

@@ -15,12 +15,20 @@
 //!   the duplicates the learner dropped and the actor's reconnect log lines).
 //! - A 100 Mbit/s cap on the learner's link: the policy lag stays within twice its
 //!   value on an uncapped link (both printed).
+//! - Over mTLS across hosts, the single-host reliability cases: a bad batch from
+//!   another host is refused and counted; kill -9 of one role of each kind (an
+//!   actor, the inference server, the learner) is repaired by restarting it as
+//!   `up` would (the learner with `--auto-resume`), training goes on, the learner
+//!   resumes from its checkpoint (its counters do not start again from zero) and no
+//!   link refuses anyone's credentials.
 //!
 //! One scenario at a time (two cores): each test takes the `TURN` lock.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use roam_proto::transport::TransitionSink;
+use roam_proto::transport::grpc::GrpcTransitionSink;
 use roam_tests::fault_proxy::Faults;
 use roam_tests::multihost::{Cluster, quick_sets};
 use roam_tests::wait_until;
@@ -221,4 +229,155 @@ fn a_100_mbit_cap_on_the_learners_link_keeps_the_policy_lag_within_twice_its_unc
     eprintln!("bandwidth scenario: policy lag {open} versions uncapped, {capped} at 100 Mbit/s");
     // A lag of 0 or 1 version is within noise of either: allow the next whole version.
     assert!(capped <= (2.0 * open).max(open + 1.0), "policy lag {capped} capped vs {open} uncapped");
+}
+
+/// The learner's (ingested env steps, updates), or `None` while it does not answer.
+fn learner_figures(c: &Cluster) -> Option<(f64, f64)> {
+    let m = c.scrape("learner").ok()?;
+    Some((m.max("roam_learner_env_steps", &[]).unwrap_or(0.0), m.sum("roam_learner_updates_total", &[])))
+}
+
+/// Waits up to `limit` for `done`, restarting every role that exited meanwhile as
+/// `up` would (the learner with `--auto-resume`, the others as they were): the test
+/// is the monitor of these hosts. Returns whether `done` held, and the restarts.
+fn supervise_until(
+    c: &mut Cluster,
+    limit: Duration,
+    mut done: impl FnMut(&Cluster) -> bool,
+) -> (bool, Vec<String>) {
+    let start = Instant::now();
+    let mut restarted = Vec::new();
+    while start.elapsed() < limit {
+        let names: Vec<String> = c.roles.iter().map(|r| r.name.clone()).collect();
+        for name in names {
+            if let Some(status) = c.exited(&name) {
+                let extra: &[&str] = if name == "learner" { &["--auto-resume"] } else { &[] };
+                c.restart(&name, extra);
+                restarted.push(format!("{name} ({status})"));
+            }
+        }
+        if done(c) {
+            return (true, restarted);
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    (false, restarted)
+}
+
+/// Actor `i` has made 100 env steps since `(pid, steps)`: the same process past its
+/// count then, or a restarted one (its count starts again) past 100.
+fn stepped_since(c: &Cluster, i: usize, (pid, steps): (u32, f64)) -> bool {
+    let base = if c.pid(&format!("actor{i}")) == pid { steps } else { 0.0 };
+    actor_steps(c, i).is_some_and(|s| s > base + 100.0)
+}
+
+/// The learner is up again and has ingested `by` env steps more than `from`.
+fn ingests_past(c: &Cluster, from: f64, by: f64) -> bool {
+    learner_figures(c).is_some_and(|(steps, _)| steps >= from + by)
+}
+
+/// A batch with a NaN reward, sent from the test's host over mutual TLS with the token
+/// straight to the learner: refused (the call fails) and counted by reason.
+fn a_bad_batch_is_refused_and_counted(c: &Cluster) {
+    let count = 4;
+    let obs_dim = 24; // the default reduced state: 20 laser bins + 4
+    let batch = roam_proto::pb::TransitionBatch {
+        actor_id: 0,
+        seq: 1,
+        obs_dim: obs_dim as u32,
+        act_dim: 2,
+        count: count as u32,
+        obs: vec![0.1; count * obs_dim],
+        actions: vec![0.0; count * 2],
+        rewards: vec![0.0, f32::NAN, 0.0, 0.0],
+        next_obs: vec![0.1; count * obs_dim],
+        terminated: vec![false; count],
+        truncated: vec![false; count],
+        ..Default::default()
+    };
+    let addr = c.grpc_addr("learner").to_string();
+    let sent = GrpcTransitionSink::connect_secured(&addr, Duration::from_secs(10), &c.client_access())
+        .and_then(|mut s| s.push(&batch).and_then(|_| s.finish().map(|_| ())));
+    assert!(sent.is_err(), "a batch with a NaN reward went through to the learner\n{}", c.logs());
+    let non_finite = || {
+        c.scrape("learner")
+            .map(|m| m.sum("roam_rejected_messages_total", &[("reason", "non_finite")]))
+            .unwrap_or(0.0)
+    };
+    assert!(
+        wait_until(Duration::from_secs(30), || non_finite() >= 1.0),
+        "the learner counts the non-finite batch\n{}",
+        c.logs()
+    );
+}
+
+#[test]
+fn over_mtls_a_bad_batch_is_refused_and_kill_9_of_each_kind_of_role_is_repaired() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let mut sets = quick_sets(4);
+    // A checkpoint every 200 updates for the learner to resume from.
+    sets.push("learner.checkpoint_every=200".into());
+    let mut c = Cluster::start_with("mh-kill", 2, Faults::none(), &sets, &["--learner-may-restart"]);
+    wait_training(&c);
+    a_bad_batch_is_refused_and_counted(&c);
+    let limit = Duration::from_secs(150);
+    let mut timeline = Vec::new();
+
+    // An actor, then the inference server: restarted, and the learner takes in
+    // fresh env steps from the actors again.
+    for victim in ["actor1", "inference"] {
+        let (from, _) = learner_figures(&c).expect("the learner answers");
+        let at_kill: Vec<(u32, f64)> =
+            (0..2).map(|i| (c.pid(&format!("actor{i}")), actor_steps(&c, i).unwrap_or(0.0))).collect();
+        let pid = c.pid(victim);
+        c.kill_9(victim);
+        let (ok, restarted) = supervise_until(&mut c, limit, |c| {
+            ingests_past(c, from, 1000.0) && (0..2).all(|i| stepped_since(c, i, at_kill[i]))
+        });
+        assert!(ok, "after kill -9 of {victim} training goes on (restarted: {restarted:?})\n{}", c.logs());
+        assert_ne!(c.pid(victim), pid, "{victim} was restarted");
+        timeline.push(format!("{victim}: restarted {restarted:?}"));
+    }
+
+    // The learner: restarted with --auto-resume, it resumes from its checkpoint.
+    let (checkpointed, _) = supervise_until(&mut c, limit, |c| {
+        learner_figures(c).is_some_and(|(_, u)| u >= 400.0)
+            && c.run_dir.join("run/checkpoints/latest").exists()
+    });
+    assert!(checkpointed, "the learner makes 400 updates and a checkpoint\n{}", c.logs());
+    let (steps_before, updates_before) = learner_figures(&c).expect("the learner answers");
+    c.kill_9("learner");
+    let mut first_after = None;
+    let (ok, restarted) = supervise_until(&mut c, limit, |c| match learner_figures(c) {
+        Some((steps, updates)) => {
+            first_after.get_or_insert((steps, updates));
+            updates > updates_before && steps > steps_before
+        }
+        None => false,
+    });
+    assert!(ok, "after kill -9 of the learner training goes on (restarted: {restarted:?})\n{}", c.logs());
+    let (steps_resumed, updates_resumed) = first_after.unwrap();
+    let at_restart: Vec<(u32, f64)> =
+        (0..2).map(|i| (c.pid(&format!("actor{i}")), actor_steps(&c, i).unwrap_or(0.0))).collect();
+    let (ok, more) = supervise_until(&mut c, limit, |c| (0..2).all(|i| stepped_since(c, i, at_restart[i])));
+    assert!(ok, "both actors step again with the resumed learner (restarted: {more:?})\n{}", c.logs());
+    let log = c.log_lines("learner", &["resuming from checkpoint"]);
+    assert!(!log.is_empty(), "the new learner resumed from its checkpoint\n{}", c.logs());
+    // Resumed, not started over: at most two checkpoint intervals are redone.
+    assert!(
+        updates_resumed >= updates_before - 400.0 && updates_resumed > 0.0,
+        "the resumed learner's updates start at {updates_resumed} (before the kill {updates_before})\n{}",
+        c.logs()
+    );
+    timeline.push(format!(
+        "learner: restarted {restarted:?} then {more:?}; before the kill {steps_before} env steps / {updates_before} updates, \
+         first seen after {steps_resumed} / {updates_resumed}; {}",
+        log.join(" | ")
+    ));
+    for name in ["learner", "inference", "actor0", "actor1"] {
+        let refused = c.log_lines(name, &["credentials refused"]);
+        assert!(refused.is_empty(), "{name}: {refused:?}");
+    }
+    c.stop();
+    eprintln!("kill scenario:\n{}", timeline.join("\n"));
 }
