@@ -170,3 +170,37 @@ fn every_role_mounts_the_tls_secret_its_configuration_names() {
     }
     assert!(!client.tls.allow_insecure_remote, "the manifests never allow plaintext beyond loopback");
 }
+
+/// Each role's configuration as its manifest's container runs it (actor 0's).
+fn role_config(file: &str) -> Config {
+    let [args] = container_args(&read(file)).try_into().expect("one container");
+    match parse(&args, 0).command {
+        Command::Learner(l) => loaded(&l.role.config, &l.role.set),
+        Command::Inference(i) => loaded(&i.config, &i.set),
+        Command::Actor(a) => loaded(&a.role.config, &a.role.set),
+        _ => panic!("{file}: {args:?} is not a role"),
+    }
+}
+
+/// kubelet's HTTP probes speak what the metrics port serves: plain HTTP, or
+/// `scheme: HTTPS` where the role's `tls.metrics_tls` puts `/healthz` behind TLS (kubelet
+/// does not verify the certificate of an HTTPS probe). Turning `metrics_tls` on
+/// without the probes' scheme would make every pod unready and then restart it.
+#[test]
+fn the_probes_speak_what_each_metrics_port_serves() {
+    for file in ["learner.yaml", "inference.yaml", "actors.yaml"] {
+        let tls = role_config(file).tls.metrics_tls;
+        let yaml = read(file);
+        let probes: Vec<&str> = yaml.lines().filter(|l| l.contains("httpGet:")).collect();
+        assert!(!probes.is_empty(), "{file} has HTTP probes");
+        for p in probes {
+            assert!(p.contains("path: /healthz") && p.contains("port: metrics"), "{file}: {p}");
+            assert_eq!(
+                p.contains("scheme: HTTPS"),
+                tls,
+                "{file}: probe {:?} with tls.metrics_tls = {tls}",
+                p.trim()
+            );
+        }
+    }
+}
