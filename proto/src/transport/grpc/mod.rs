@@ -126,6 +126,12 @@ pub(crate) fn from_status(peer: &str, s: Status) -> TransportError {
         | Code::DeadlineExceeded
         | Code::Unknown
         | Code::Internal => TransportError::unavailable(peer, detail),
+        // A server without the call: most often a roam of another release (one
+        // without `Learner.PushAcked`, say) on the other host.
+        Code::Unimplemented => TransportError::protocol(
+            peer,
+            format!("{detail} (the peer does not serve this call: run the same roam release on every host)"),
+        ),
         _ => TransportError::protocol(peer, detail),
     }
 }
