@@ -345,3 +345,32 @@ fn pipelined_requests_are_answered_by_seq() {
     stop.cancel();
     assert_eq!(counters.total(), 0);
 }
+
+/// A pipelined request leaves the actor's process when it is submitted, not at the
+/// actor's next wait: while the actor's thread is busy elsewhere (stepping its other
+/// env groups; here it polls the server's endpoint), the server already holds the
+/// request. A client whose I/O ran only inside its own calls kept each request until
+/// the next `receive`, so the groups' round trips did not overlap the stepping.
+#[test]
+fn a_submitted_request_reaches_the_server_while_the_actor_is_busy() {
+    let counters = Arc::new(RejectCounters::default());
+    let (mut ep, addr) =
+        grpc::serve_inference("127.0.0.1:0", limits(), counters, CancellationToken::new(), None).unwrap();
+    let mut c = GrpcActionClient::connect_pipelined(&addr.to_string(), 0, T, &Default::default()).unwrap();
+    let p = c.pipelined().expect("gRPC pipelines");
+    let obs = obs_rows(2, 1.0);
+    let seq = p.submit(&obs, 2).unwrap();
+    let mut buf = Vec::new();
+    let mut ticket = None;
+    let arrived = roam_tests::wait_until(T, || {
+        ticket = ep.try_next(&mut buf).unwrap();
+        ticket.is_some()
+    });
+    assert!(arrived, "the submitted request never reached the server while the actor was busy");
+    let t = ticket.unwrap();
+    ep.respond(t, &expected_actions(&obs, 2), 3).unwrap();
+    let mut a = vec![0.0; 2 * ACT_DIM];
+    let r = p.receive(seq, &mut a).unwrap();
+    assert_eq!((r.seq, r.policy_version), (seq, 3));
+    assert_eq!(a, expected_actions(&obs, 2));
+}

@@ -233,13 +233,41 @@ impl GrpcActionClient {
     }
 
     /// [`GrpcActionClient::connect`] guarded by `access` (its token, over TLS if set).
+    ///
+    /// The stream's I/O runs on the actor's own thread, inside its calls: a blocking
+    /// [`ActionClient::act`] costs no hop to another thread. For pipelined use see
+    /// [`GrpcActionClient::connect_pipelined`].
     pub fn connect_secured(
         addr: &str,
         actor_id: u32,
         timeout: Duration,
         access: &Access,
     ) -> Result<Self, TransportError> {
-        let rt = runtime(0, "roam-grpc-act")?;
+        Self::connect_on(runtime(0, "roam-grpc-act")?, addr, actor_id, timeout, access)
+    }
+
+    /// [`GrpcActionClient::connect_secured`] for an actor that keeps several requests in
+    /// flight (`actor.inflight_groups` > 1): the stream's I/O runs on a thread of its
+    /// own, so a submitted request goes out, and answers come in, while the actor
+    /// steps its other env groups. (On the actor's thread a request would wait in the
+    /// client until the actor next blocked on an answer, and the groups' round trips
+    /// would not overlap the stepping.)
+    pub fn connect_pipelined(
+        addr: &str,
+        actor_id: u32,
+        timeout: Duration,
+        access: &Access,
+    ) -> Result<Self, TransportError> {
+        Self::connect_on(runtime(0, "roam-grpc-act")?, addr, actor_id, timeout, access)
+    }
+
+    fn connect_on(
+        rt: Runtime,
+        addr: &str,
+        actor_id: u32,
+        timeout: Duration,
+        access: &Access,
+    ) -> Result<Self, TransportError> {
         let auth = SendToken::new(access.token.as_ref());
         let tls = access.tls.clone();
         let peer = super::peer("inference server", addr, "Act");
