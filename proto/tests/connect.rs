@@ -31,7 +31,7 @@ fn roundtrip_transitions(kind: TransportKind, transitions: Option<TransportKind>
     wpub.publish(1, &[0.0; 8]).unwrap();
     // The actor's inference link is not exercised here: only the sink is used.
     cfg.act = Some(TransportKind::Shm);
-    let (_act, mut sink) = actor_ends(&cfg, 2, limits()).unwrap();
+    let (_act, mut sink) = actor_ends(&cfg, 2, limits(), false).unwrap();
     sink.push(&transition_batch(2, 1, 3)).unwrap();
     let b = src.recv_timeout(Duration::from_secs(10)).unwrap().expect("a batch");
     // gRPC's sink stamps its incarnation (for the learner's duplicate check); the rest arrives as pushed.
@@ -62,7 +62,7 @@ fn transitions_link_can_override_the_default_kind() {
 fn inproc_needs_the_hub_and_the_hub_connects_everything() {
     let cfg = TransportConfig { kind: TransportKind::Inproc, ..Default::default() };
     let counters = Arc::new(RejectCounters::default());
-    match actor_ends(&cfg, 0, limits()) {
+    match actor_ends(&cfg, 0, limits(), false) {
         Err(TransportError::Config(m)) => assert!(m.contains("transport.act = inproc"), "{m}"),
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("inproc ends built without a hub"),

@@ -370,7 +370,8 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         None => format!("127.0.0.1:{}", cfg.metrics.actor_base_port as u32 + args.id),
     };
     let side = side(&cfg, &addr, registry, metrics.heartbeat.clone(), &shutdown)?;
-    let (client, sink) = transport::actor_ends(&cfg.transport, args.id, limits(&cfg, &d))
+    let pipelined = cfg.actor.inflight_groups > 1;
+    let (client, sink) = transport::actor_ends(&cfg.transport, args.id, limits(&cfg, &d), pipelined)
         .context("actor transport ([transport])")?;
     side.ready.store(true, Ordering::SeqCst);
     let params = roam_actor::ActorParams {

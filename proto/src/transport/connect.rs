@@ -26,17 +26,24 @@ fn needs_hub(link: &str) -> TransportError {
     ))
 }
 
-/// An actor's two ends: its inference client and its transition sink.
-pub fn actor_ends(cfg: &TransportConfig, actor_id: u32, limits: Limits) -> Result<ActorEnds, TransportError> {
+/// An actor's two ends: its inference client and its transition sink. `pipelined`:
+/// the actor keeps several Act requests in flight (`actor.inflight_groups` > 1), so a
+/// gRPC client drives its stream on a thread of its own
+/// ([`GrpcActionClient::connect_pipelined`]).
+pub fn actor_ends(
+    cfg: &TransportConfig,
+    actor_id: u32,
+    limits: Limits,
+    pipelined: bool,
+) -> Result<ActorEnds, TransportError> {
     cfg.validate(&KeyPath::new("transport")).map_err(|e| TransportError::Config(e.to_string()))?;
     let access = cfg.access();
+    let (addr, timeout) = (&cfg.inference_addr, cfg.timeout());
     let act: Box<dyn ActionClient> = match cfg.kind_for(Link::Act) {
-        TransportKind::Grpc => Box::new(GrpcActionClient::connect_secured(
-            &cfg.inference_addr,
-            actor_id,
-            cfg.timeout(),
-            &access,
-        )?),
+        TransportKind::Grpc if pipelined => {
+            Box::new(GrpcActionClient::connect_pipelined(addr, actor_id, timeout, &access)?)
+        }
+        TransportKind::Grpc => Box::new(GrpcActionClient::connect_secured(addr, actor_id, timeout, &access)?),
         TransportKind::Shm => Box::new(cfg.shm_links(limits.clone()).action_client(actor_id)?),
         TransportKind::Inproc => return Err(needs_hub("act")),
     };

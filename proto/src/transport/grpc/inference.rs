@@ -258,7 +258,7 @@ impl GrpcActionClient {
         timeout: Duration,
         access: &Access,
     ) -> Result<Self, TransportError> {
-        Self::connect_on(runtime(0, "roam-grpc-act")?, addr, actor_id, timeout, access)
+        Self::connect_on(runtime(1, "roam-grpc-act")?, addr, actor_id, timeout, access)
     }
 
     fn connect_on(
