@@ -23,4 +23,6 @@ pub mod search;
 pub use error::PlanError;
 pub use navigator::{HopReport, NavReport, Navigator, NavigatorConfig};
 pub use policy::{ActionValue, ClearanceCritic, GoToGoal, LocalPolicy, ObsTransform};
-pub use prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig};
+pub use prm::{
+    EdgeValidity, HeadingSampling, PrmConfig, Roadmap, StraightLineCheck, ValueLinkage, ValueLinkageConfig,
+};

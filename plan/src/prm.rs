@@ -175,12 +175,27 @@ pub struct ValueLinkageConfig {
     pub max_reach: f64,
     /// Seed of the heading sampler. Default: `0`.
     pub seed: u64,
+    /// How the `m` headings are drawn. Default: `"stratified"`.
+    pub sampling: HeadingSampling,
 }
 
 impl Default for ValueLinkageConfig {
     fn default() -> Self {
-        Self { headings: 8, threshold: 0.0, max_reach: 2.5, seed: 0 }
+        Self { headings: 8, threshold: 0.0, max_reach: 2.5, seed: 0, sampling: HeadingSampling::Stratified }
     }
+}
+
+/// How eq. 27's `m` poses at `q` get their headings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadingSampling {
+    /// `φ_i = φ₀ + 2πi/m` with a seeded random `φ₀` per pair: the same mean as
+    /// independent draws, lower variance.
+    #[default]
+    Stratified,
+    /// `m` independent uniform headings per pair: the paper's "randomly sample m
+    /// poses at position q".
+    Random,
 }
 
 /// Eq. 27, value-function linkage: for `(q, q')` sample `m` headings `φ_i` at
@@ -192,8 +207,9 @@ impl Default for ValueLinkageConfig {
 /// action state value … the higher the probability that q to q' is reachable",
 /// so roam links on `≥` (docs/paper.md §8, §12).
 ///
-/// Headings are stratified: `φ_i = φ₀ + 2πi/m` with a seeded random `φ₀` per
-/// pair, which has lower variance than `m` independent draws and the same mean.
+/// Headings are drawn as [`ValueLinkageConfig::sampling`] says: stratified
+/// (`φ_i = φ₀ + 2πi/m` with a seeded random `φ₀` per pair, lower variance than `m`
+/// independent draws and the same mean) or, as the paper words it, `m` random ones.
 /// The `m` states are built into one buffer and evaluated with one
 /// `act_batch` / `q_batch` call each.
 pub struct ValueLinkage<P, C> {
@@ -262,7 +278,12 @@ impl<P: LocalPolicy, C: ActionValue> ValueLinkage<P, C> {
         let raw_dim = self.env.config().obs_dim();
         let phi0 = self.rng.random_range(-PI..PI);
         for i in 0..m {
-            let yaw = roam_sim::nav::geometry::wrap_angle(phi0 + 2.0 * PI * i as f64 / m as f64);
+            let phi = match self.cfg.sampling {
+                HeadingSampling::Stratified => phi0 + 2.0 * PI * i as f64 / m as f64,
+                HeadingSampling::Random if i == 0 => phi0,
+                HeadingSampling::Random => self.rng.random_range(-PI..PI),
+            };
+            let yaw = roam_sim::nav::geometry::wrap_angle(phi);
             let s = RobotState { x: q.x, y: q.y, yaw, v: 0.0, w: 0.0 };
             self.env.observation_at(s, q2, &mut self.raw[i * raw_dim..(i + 1) * raw_dim]);
         }
@@ -729,5 +750,34 @@ mod tests {
             ValueLinkage::new(env, Dim(3), Dim(3), ValueLinkageConfig::default()).unwrap().with_transform(t);
         let w = vl.weight(Vec2::new(1.0, 1.0), Vec2::new(1.0, 2.5));
         assert!((w - 1.5).abs() < 1e-5, "mean ρ = {w}");
+    }
+
+    /// A critic that scores the heading only: `cos θ` of the goal's bearing.
+    struct BearingCritic;
+    impl ActionValue for BearingCritic {
+        fn q(&mut self, obs: &[f32], _a: &[f32]) -> f32 {
+            obs[obs.len() - 3].cos()
+        }
+    }
+
+    #[test]
+    fn stratified_headings_cover_the_circle_and_random_ones_are_independent_draws() {
+        let cfg = |sampling| ValueLinkageConfig { headings: 4, sampling, seed: 5, ..Default::default() };
+        let (q, goal) = (Vec2::new(1.0, 1.0), Vec2::new(2.0, 1.5));
+        let weights = |sampling| {
+            let mut vl =
+                ValueLinkage::new(scene2_env(), GoToGoal::default(), BearingCritic, cfg(sampling)).unwrap();
+            (0..20).map(|_| vl.weight(q, goal)).collect::<Vec<f32>>()
+        };
+        // Four headings a quarter turn apart: their bearings' cosines cancel, whatever φ₀.
+        assert!(weights(HeadingSampling::Stratified).iter().all(|w| w.abs() < 1e-5));
+        // Four independent headings do not: the mean varies from pair to pair, within [-1, 1].
+        let random = weights(HeadingSampling::Random);
+        assert!(random.iter().all(|w| w.abs() <= 1.0));
+        assert!(random.iter().filter(|w| w.abs() > 1e-3).count() >= 18, "{random:?}");
+        // Seeded: the same draws again.
+        assert_eq!(random, weights(HeadingSampling::Random));
+        let parsed: ValueLinkageConfig = toml::from_str("sampling = \"random\"").unwrap();
+        assert_eq!(parsed.sampling, HeadingSampling::Random);
     }
 }
