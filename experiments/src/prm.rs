@@ -1,14 +1,16 @@
 //! `orchestrator experiment prm`: global planning (docs/paper.md §8) — a PRM whose
-//! edges are judged by value-function linkage (eq. 27) with a trained TD3 actor and
-//! critic, against plain straight-line collision checking, both driven hop by hop
-//! by the same actor (`roam_plan::experiment::compare_prm`). Trains a navigation
-//! TD3 (or loads `--checkpoint`), writes `summary.json`.
+//! edges are judged by value-function linkage (eq. 27) with a trained actor and
+//! critic (TD3's first critic `Q₁`, or DDPG's one, the paper's), against plain
+//! straight-line collision checking, both driven hop by hop by the same actor
+//! (`roam_plan::experiment::compare_prm`). Trains a navigation agent (or loads
+//! `--checkpoint`), writes `summary.json`.
 
 use anyhow::{Context, Result, bail};
 use roam_config::{AlgoKind, Config, EnvKind};
 use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
 use roam_plan::{ActionValue, LocalPolicy};
 use roam_rl::agent::Agent;
+use roam_rl::ddpg::Ddpg;
 use roam_rl::nn::Mlp;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::Td3;
@@ -32,7 +34,7 @@ impl LocalPolicy for ActorPolicy {
     }
 }
 
-/// The first trained critic `Q₁(s, a)` on raw NavEnv observations.
+/// The trained critic (TD3's `Q₁`, DDPG's `Q`) on raw NavEnv observations.
 pub struct CriticValue {
     reducer: Option<MinPool>,
     critic: Mlp,
@@ -54,7 +56,7 @@ impl ActionValue for CriticValue {
 
 #[derive(Debug, Clone)]
 pub struct PrmExperiment {
-    /// Train config (env.kind must be nav, algo td3).
+    /// Train config (env.kind must be nav, algo td3 or ddpg).
     pub config: Config,
     /// Use this checkpoint instead of training.
     pub checkpoint: Option<PathBuf>,
@@ -65,6 +67,8 @@ pub struct PrmExperiment {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PrmReport {
     pub checkpoint: String,
+    /// Whose critic judged the links: `td3 (Q1)` or `ddpg`.
+    pub critic: String,
     pub scene: u32,
     pub results: Vec<StrategyRow>,
 }
@@ -84,9 +88,9 @@ fn row(s: &StrategyResult) -> StrategyRow {
 
 pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     let cfg = &e.config;
-    if cfg.env.kind != EnvKind::Nav || cfg.algo.kind != AlgoKind::Td3 {
+    if cfg.env.kind != EnvKind::Nav || !matches!(cfg.algo.kind, AlgoKind::Td3 | AlgoKind::Ddpg) {
         bail!(
-            "experiment prm: needs env.kind = \"nav\" and algo.kind = \"td3\" (got {} / {})",
+            "experiment prm: needs env.kind = \"nav\" and algo.kind = \"td3\" or \"ddpg\" (got {} / {})",
             cfg.env.kind.as_str(),
             cfg.algo.kind.as_str()
         );
@@ -116,23 +120,39 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
             dir.checkpoint_path(summary.updates)
         }
     };
-    let mut td3 = Td3::new(obs_dim, 2, cfg.algo.td3.clone(), cfg.run.seed);
-    td3.load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
-    let mut policy =
-        ActorPolicy { reducer: reducer()?, actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
-    let mut critic = CriticValue {
-        reducer: reducer()?,
-        critic: td3.critics().0.clone(),
-        obs_dim,
-        buf: vec![0.0; obs_dim + 2],
-    };
+    let (actor, critic, critic_name) = actor_and_critic(cfg, obs_dim, &checkpoint)?;
+    let mut policy = ActorPolicy { reducer: reducer()?, actor, buf: vec![0.0; obs_dim] };
+    let mut critic = CriticValue { reducer: reducer()?, critic, obs_dim, buf: vec![0.0; obs_dim + 2] };
     let c = compare_prm(&env, &mut policy, &mut critic, &e.prm)
         .map_err(|x| anyhow::anyhow!("compare_prm: {x}"))?;
     let report = PrmReport {
         checkpoint: checkpoint.display().to_string(),
+        critic: critic_name.into(),
         scene: cfg.env.scene,
         results: vec![row(&c.value_linkage), row(&c.straight_line)],
     };
     super::write_file(&e.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
     Ok(report)
+}
+
+/// The checkpoint's actor and the critic eq. 27 reads (TD3's first, DDPG's one), and
+/// the critic's name for the report.
+fn actor_and_critic(
+    cfg: &Config,
+    obs_dim: usize,
+    checkpoint: &std::path::Path,
+) -> Result<(Mlp, Mlp, &'static str)> {
+    let loading = || format!("loading {} as {}", checkpoint.display(), cfg.algo.kind.as_str());
+    Ok(match cfg.algo.kind {
+        AlgoKind::Ddpg => {
+            let mut a = Ddpg::new(obs_dim, 2, cfg.algo.ddpg.clone(), cfg.run.seed);
+            a.load(checkpoint).with_context(loading)?;
+            (a.policy().clone(), a.critic().clone(), "ddpg")
+        }
+        _ => {
+            let mut a = Td3::new(obs_dim, 2, cfg.algo.td3.clone(), cfg.run.seed);
+            a.load(checkpoint).with_context(loading)?;
+            (a.policy().clone(), a.critics().0.clone(), "td3 (Q1)")
+        }
+    })
 }

@@ -176,13 +176,22 @@ fn pomdp_experiment_runs_end_to_end() {
 }
 
 #[test]
-fn prm_experiment_runs_end_to_end() {
-    let out = tmp("prm");
-    let o = out.to_str().unwrap();
-    let mut args = vec!["orchestrator", "experiment", "prm", "--steps", "300", "--out", o];
-    args.extend(TINY);
-    run(&args);
-    let s = json(&out.join("summary.json"));
+fn prm_experiment_runs_end_to_end_with_td3s_and_ddpgs_critic() {
+    for (algo, critic) in [("td3", "td3 (Q1)"), ("ddpg", "ddpg")] {
+        let out = tmp("prm");
+        let o = out.to_str().unwrap();
+        let kind = format!("algo.kind=\"{algo}\"");
+        let mut args =
+            vec!["orchestrator", "experiment", "prm", "--steps", "300", "--out", o, "--set", &kind];
+        args.extend(TINY);
+        run(&args);
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["critic"].as_str(), Some(critic), "{s}");
+        check_prm_results(&s);
+    }
+}
+
+fn check_prm_results(s: &serde_json::Value) {
     let r = s["results"].as_array().unwrap();
     assert_eq!(r[0]["strategy"].as_str(), Some("value-linkage"));
     assert_eq!(r[1]["strategy"].as_str(), Some("straight-line"));

@@ -116,6 +116,13 @@ impl Ddpg {
     }
 }
 
+impl Ddpg {
+    /// The critic `Q(s, a)` (for eq. 27's value linkage).
+    pub fn critic(&self) -> &Mlp {
+        &self.critic
+    }
+}
+
 impl Agent for Ddpg {
     fn name(&self) -> &'static str {
         "ddpg"

@@ -23,7 +23,7 @@ pub enum ExperimentCommand {
     Baseline(TableArgs),
     /// Scan reduction: NMF features vs min-pooling, reconstruction error on held-out NavEnv scans.
     Nmf(NmfArgs),
-    /// PRM with value-function linkage (trained TD3 actor + critic) vs straight-line checking.
+    /// PRM with value-function linkage (a trained TD3 or DDPG actor + critic) vs straight-line checking.
     Prm(PrmArgs),
     /// POMDP belief-space reduction: factored model, pruning (eqs. 14–17), VDC and VDC-NMF vs eq. 18.
     Pomdp(PomdpArgs),
