@@ -63,7 +63,7 @@ pub struct PrmArgs {
     /// PrmExperimentConfig TOML (default orchestrator/config/experiments/prm.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Train config of the TD3 policy (default orchestrator/config/nav_scene1.toml).
+    /// Train config of the policy (default orchestrator/config/nav_scene1.toml).
     #[arg(long)]
     pub train_config: Option<PathBuf>,
     /// Scene of training and planning.
@@ -74,7 +74,7 @@ pub struct PrmArgs {
     pub steps: Option<u64>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Use this TD3 checkpoint (trained with the same config) instead of training.
+    /// Use this checkpoint (TD3 or DDPG as algo.kind says, trained with the same config) instead of training.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// Override any train key: --set section.key=value (repeatable).
