@@ -16,6 +16,7 @@ use crate::prm::{EdgeValidity, PrmConfig, Roadmap, StraightLineCheck, ValueLinka
 use crate::render::{RoadmapPicture, roadmap_svg};
 use roam_sim::nav::{NavEnv, RobotState, Vec2};
 use roam_sim::{Env, Outcome};
+use std::time::Instant;
 
 /// Experiment parameters: a TOML document with `[prm]`, `[linkage]`,
 /// `[navigator]` tables and the scalar keys below ([`PrmExperimentConfig::from_toml_str`]).
@@ -79,6 +80,12 @@ pub struct StrategyResult {
     pub hop_successes: usize,
     /// Queries whose every hop succeeded.
     pub goals_reached: usize,
+    /// Planning time: building the roadmap (every pair judged), in seconds.
+    pub build_seconds: f64,
+    /// Planning time: answering every query (inserting start and goal, linking them
+    /// with the same strategy, the shortest-path search), in seconds. Driving is not
+    /// included.
+    pub query_seconds: f64,
 }
 
 impl StrategyResult {
@@ -120,19 +127,30 @@ pub fn compare_prm<P: LocalPolicy, C: ActionValue>(
     let qs = queries(env, cfg.queries, cfg.query_seed);
     let prm = PrmConfig { robot_radius: env.config().robot_radius, ..cfg.prm.clone() };
 
+    let secs = |t: Instant| t.elapsed().as_secs_f64();
     let mut vl = ValueLinkage::new(env.clone(), &mut *policy, &mut *critic, cfg.linkage.clone())?;
+    let t = Instant::now();
     let mut value_map = Roadmap::build(&world, &prm, &mut vl)?;
+    let value_build = secs(t);
+    let t = Instant::now();
     let value_paths = answer(&mut value_map, &qs, &mut vl)?;
+    let value_query = secs(t);
     drop(vl);
 
     let mut sl = StraightLineCheck::new(world.clone(), prm.robot_radius, cfg.straight_line_margin);
+    let t = Instant::now();
     let mut straight_map = Roadmap::build(&world, &prm, &mut sl)?;
+    let straight_build = secs(t);
+    let t = Instant::now();
     let straight_paths = answer(&mut straight_map, &qs, &mut sl)?;
+    let straight_query = secs(t);
 
     let mut nav = Navigator::new(&mut *policy, cfg.navigator.clone());
     let mut env = env.clone();
-    let value_linkage = drive(&mut nav, &mut env, "value-linkage", &value_map, &qs, &value_paths);
-    let straight_line = drive(&mut nav, &mut env, "straight-line", &straight_map, &qs, &straight_paths);
+    let mut value_linkage = drive(&mut nav, &mut env, "value-linkage", &value_map, &qs, &value_paths);
+    (value_linkage.build_seconds, value_linkage.query_seconds) = (value_build, value_query);
+    let mut straight_line = drive(&mut nav, &mut env, "straight-line", &straight_map, &qs, &straight_paths);
+    (straight_line.build_seconds, straight_line.query_seconds) = (straight_build, straight_query);
     Ok(PrmComparison { value_linkage, straight_line, value_map, straight_map })
 }
 
@@ -218,6 +236,8 @@ fn drive<P: LocalPolicy>(
         hops: 0,
         hop_successes: 0,
         goals_reached: 0,
+        build_seconds: 0.0,
+        query_seconds: 0.0,
     };
     let mut total_len = 0.0;
     for ((start, _), path) in qs.iter().zip(paths) {
