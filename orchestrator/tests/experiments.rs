@@ -200,3 +200,30 @@ fn check_prm_results(s: &serde_json::Value) {
         assert!(x["queries"].as_u64() == Some(20), "{x}");
     }
 }
+
+/// Every table-like spec in orchestrator/config/experiments (baseline, table1,
+/// table2, their variations) loads, and every variant's train configuration loads
+/// and validates: a spec that rots (a renamed key, a bad value) fails here, not an
+/// hour into a run.
+#[test]
+fn every_experiment_spec_and_every_variant_loads() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/experiments");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        if path.extension().is_none_or(|e| e != "toml") || !text.contains("[[variant]]") {
+            continue;
+        }
+        let spec = roam_experiments::table::TableSpec::load(&path).unwrap_or_else(|e| panic!("{e:#}"));
+        let base = dir.join(&spec.base);
+        for v in &spec.variant {
+            let sets: Vec<String> = spec.set.iter().chain(&v.set).cloned().collect();
+            let cfg = roam_config::Config::load(Some(&base), &sets)
+                .unwrap_or_else(|e| panic!("{}: variant `{}`: {e:#}", path.display(), v.label));
+            cfg.validate().unwrap_or_else(|e| panic!("{}: variant `{}`: {e:#}", path.display(), v.label));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "only {checked} variants found in {}", dir.display());
+}
