@@ -6,7 +6,7 @@ use std::net::SocketAddr;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::sync::mpsc as std_mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use futures::Stream;
 use roam_telemetry::Token;
@@ -306,32 +306,13 @@ impl GrpcActionClient {
     /// Opens a new stream, retrying with back-off until `timeout` has passed (a
     /// restarted inference server takes a moment to listen again).
     fn reconnect(&mut self) -> Result<(), TransportError> {
-        let deadline = Instant::now() + self.timeout;
-        let mut backoff = Duration::from_millis(20);
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            // Each attempt at most 5 s: one made while a partition lasts would otherwise wait
-            // out its SYN retries long after the link healed.
-            let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
-            let open = open_act_stream(
-                &self.peer,
-                &self.addr,
-                wait,
-                self.auth.clone(),
-                self.tls.as_ref(),
-                KEEPALIVE,
-            );
-            match self.rt.block_on(open) {
-                Ok((tx, inbound)) => {
-                    (self.tx, self.inbound) = (tx, inbound);
-                    tracing::info!(addr = %self.addr, actor = self.actor_id, "Act stream reopened");
-                    return Ok(());
-                }
-                Err(e) if Instant::now() >= deadline => return Err(e),
-                Err(_) => std::thread::sleep(backoff.min(left)),
-            }
-            backoff = (backoff * 2).min(Duration::from_millis(500));
-        }
+        let (rt, peer, addr, auth, tls) = (&self.rt, &self.peer, &self.addr, &self.auth, self.tls.as_ref());
+        let (tx, inbound) = super::retry_until(self.timeout, Duration::from_millis(20), |wait| {
+            rt.block_on(open_act_stream(peer, addr, wait, auth.clone(), tls, KEEPALIVE))
+        })?;
+        (self.tx, self.inbound) = (tx, inbound);
+        tracing::info!(addr = %self.addr, actor = self.actor_id, "Act stream reopened");
+        Ok(())
     }
 }
 

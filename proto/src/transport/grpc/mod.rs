@@ -143,6 +143,29 @@ pub(crate) fn connect_error(peer: &str, e: tonic::transport::Error) -> Transport
     TransportError::unavailable(peer, format!("cannot connect: {e:?}"))
 }
 
+/// Calls `attempt` until it succeeds or `timeout` has passed, with back-off between
+/// tries (doubling from `first`, at most 0.5 s); returns the last error. Each try is
+/// given at most 5 s (and at least 0.1 s): one made while a partition lasts would
+/// otherwise wait out its SYN retries long after the link healed. How both actor
+/// links reopen a broken stream (Act, Push).
+pub(crate) fn retry_until<T>(
+    timeout: Duration,
+    first: Duration,
+    mut attempt: impl FnMut(Duration) -> Result<T, TransportError>,
+) -> Result<T, TransportError> {
+    let deadline = std::time::Instant::now() + timeout;
+    let mut backoff = first;
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        match attempt(left.clamp(Duration::from_millis(100), Duration::from_secs(5))) {
+            Ok(v) => return Ok(v),
+            Err(e) if std::time::Instant::now() >= deadline => return Err(e),
+            Err(_) => std::thread::sleep(backoff.min(left)),
+        }
+        backoff = (backoff * 2).min(Duration::from_millis(500));
+    }
+}
+
 pub(crate) fn runtime(workers: usize, name: &str) -> Result<Runtime, TransportError> {
     let mut b = if workers == 0 {
         tokio::runtime::Builder::new_current_thread()

@@ -275,26 +275,16 @@ impl GrpcTransitionSink {
     /// Opens a new call, retrying with back-off for up to `timeout` (a partition may
     /// still be healing), and rewinds the buffer onto it.
     fn reopen(&mut self) -> Result<(), TransportError> {
-        let deadline = Instant::now() + self.timeout;
-        let mut backoff = Duration::from_millis(50);
-        loop {
-            // Each attempt at most 5 s (see the Act client's reconnect).
-            let left = deadline.saturating_duration_since(Instant::now());
-            let wait = left.clamp(Duration::from_millis(100), Duration::from_secs(5));
-            let (auth, tls) = (self.auth.clone(), self.tls.as_ref());
-            match open_call(&self.rt, &self.peer, &self.addr, wait, auth, self.keepalive, tls) {
-                Ok(call) => {
-                    self.call = Some(call);
-                    let again = self.buffer.rewind();
-                    self.resent += again as u64;
-                    tracing::info!(addr = %self.addr, resend = again, "Push stream reopened");
-                    return Ok(());
-                }
-                Err(e) if Instant::now() >= deadline => return Err(e),
-                Err(_) => std::thread::sleep(backoff.min(left)),
-            }
-            backoff = (backoff * 2).min(Duration::from_millis(500));
-        }
+        let (rt, peer, addr, keepalive) = (&self.rt, &self.peer, &self.addr, self.keepalive);
+        let (auth, tls) = (&self.auth, self.tls.as_ref());
+        let call = super::retry_until(self.timeout, Duration::from_millis(50), |wait| {
+            open_call(rt, peer, addr, wait, auth.clone(), keepalive, tls)
+        })?;
+        self.call = Some(call);
+        let again = self.buffer.rewind();
+        self.resent += again as u64;
+        tracing::info!(addr = %self.addr, resend = again, "Push stream reopened");
+        Ok(())
     }
 
     /// Sends the next unsent batch on the current call.
