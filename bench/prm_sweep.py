@@ -44,7 +44,7 @@ def main():
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as scratch:
-        for seed_dir in sorted(glob.glob(os.path.join(a.run_dir, 'seed*'))):
+        for seed_dir in sorted(d for d in glob.glob(os.path.join(a.run_dir, 'seed*')) if os.path.isdir(d)):
             seed = int(os.path.basename(seed_dir)[4:])
             for variant, algo in ALGOS.items():
                 ckpts = sorted(glob.glob(os.path.join(seed_dir, variant, 'checkpoints', '*.safetensors')),
