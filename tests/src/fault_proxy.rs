@@ -292,7 +292,11 @@ async fn direction(
     let writer = async move {
         let mut blackhole = shared.blackhole.subscribe();
         while let Some((due, buf)) = rx.recv().await {
-            tokio::time::sleep_until(due).await;
+            // tokio's timer fires on whole milliseconds: even a sleep until now waits for
+            // the next tick, which made an undelayed link a 1-2 ms round trip.
+            if due > Instant::now() {
+                tokio::time::sleep_until(due).await;
+            }
             // A partition holds the chunk until it heals (TCP would retransmit it).
             if blackhole.wait_for(|on| !on).await.is_err() {
                 return;
