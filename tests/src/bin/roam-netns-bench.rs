@@ -32,6 +32,9 @@ struct Args {
     seconds: f64,
     #[arg(long, default_value_t = 2)]
     actors: usize,
+    /// More `--set section.key=value` for every role (after the bench's own).
+    #[arg(long)]
+    set: Vec<String>,
 }
 
 /// Σ actors' env steps; a failed scrape is retried (a zero would spoil the window).
@@ -64,7 +67,9 @@ fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
         format!("actor.envs={}", a.envs),
         format!("actor.inflight_groups={groups}"),
     ]
-    .into();
+    .into_iter()
+    .chain(a.set.iter().cloned())
+    .collect();
     let mut c = Cluster::start("netns-bench", a.actors, faults, &sets);
     assert!(wait_until(Duration::from_secs(60), || steps(&c) > 0.0), "the actors step\n{}", c.logs());
     std::thread::sleep(Duration::from_secs(3));
