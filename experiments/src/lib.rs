@@ -20,6 +20,8 @@ pub mod prm;
 pub mod seeds;
 pub mod table;
 pub mod tracking;
+pub mod tracking_online;
+pub mod tracking_seeds;
 pub mod train;
 
 use anyhow::{Context, Result};
@@ -113,8 +115,12 @@ pub struct TrackingOptions {
     pub config: Option<PathBuf>,
     /// Training steps (overrides run.steps).
     pub steps: Option<u64>,
-    /// Seed of training and of the evaluation episode (same for all three controllers).
+    /// Seed of training and of the evaluation episode (same for every controller).
     pub seed: u64,
+    /// Run once per seed instead, side by side, and aggregate (median / min / max).
+    pub seeds: Vec<u64>,
+    /// Seeds trained at once with `seeds` (0: the available cores).
+    pub jobs: usize,
     /// Evaluation length [s].
     pub duration: f64,
     /// Errors are measured for t >= this [s].
@@ -204,6 +210,8 @@ impl Default for TrackingOptions {
             config: None,
             steps: None,
             seed: 0,
+            seeds: Vec::new(),
+            jobs: 0,
             duration: 60.0,
             convergence_time: 30.0,
             set: Vec::new(),
@@ -260,18 +268,34 @@ pub fn run(experiment: Experiment) -> Result<()> {
 
 fn run_tracking(a: TrackingOptions) -> Result<()> {
     let path = table::spec_path("tracking", a.config.as_deref());
-    let config = load_train_config(&path, vec![format!("run.seed={}", a.seed)], a.steps, a.set)?;
-    let out = a.out.unwrap_or_else(|| PathBuf::from(format!("runs/tracking-seed{}", a.seed)));
-    let exp = tracking::TrackingExperiment {
-        config,
-        out,
-        eval: roam_sim::tracking::EvalOptions {
+    let make = |seed: u64, out: PathBuf| -> Result<tracking::TrackingExperiment> {
+        let config = load_train_config(&path, vec![format!("run.seed={seed}")], a.steps, a.set.clone())?;
+        let eval = roam_sim::tracking::EvalOptions {
             duration: a.duration,
             convergence_time: a.convergence_time,
-            seed: a.seed,
-        },
+            seed,
+        };
+        Ok(tracking::TrackingExperiment { config, out, eval })
     };
-    let report = tracking::run(&exp)?;
+    if !a.seeds.is_empty() {
+        let names: Vec<String> = a.seeds.iter().map(u64::to_string).collect();
+        let out = a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("runs/tracking-seeds-{}", names.join("-"))));
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let jobs = if a.jobs == 0 { cores } else { a.jobs };
+        let per_seed = |seed: u64| make(seed, out.join(format!("seed{seed}")));
+        let report = tracking_seeds::run(&per_seed, &a.seeds, jobs, &out)?;
+        return print_summary(a.json, &report, |r| {
+            for s in &r.per_seed {
+                print!("{}", tracking::format_table(s));
+            }
+            print!("{}", tracking_seeds::format_table(r));
+        });
+    }
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/tracking-seed{}", a.seed)));
+    let report = tracking::run(&make(a.seed, out)?)?;
     print_summary(a.json, &report, |r| print!("{}", tracking::format_table(r)))
 }
 

@@ -1,18 +1,23 @@
 //! `orchestrator experiment tracking`: the paper's §6 experiment. Trains a TD3
 //! tracking controller on the circle under the configured disturbance (the `train
-//! --env tracking` machinery), then runs it, the PD controller and the Kanayama law
+//! --env tracking` machinery), then runs it frozen, it learning online
+//! ([`crate::tracking_online`], with and without exploration noise), the PD on the
+//! LOS errors, the paper's kinematic + dynamic PD cascade and the Kanayama law
 //! through `roam_sim::tracking::evaluate` on exactly the same configuration and
-//! episode seed, prints RMS / max position error after convergence side by side,
-//! and writes one CSV per controller plus SVG figures like the paper's Figs. 12–17.
+//! episode seed, prints RMS / max position error and the wheel-speed vibration
+//! (`roam_sim::tracking::vibration`) after convergence side by side, and writes one
+//! CSV per controller plus SVG figures like the paper's Figs. 12–17.
 
 use crate::plot::{PlotOptions, Series, line_plot};
+use crate::tracking_online::{OnlinePolicyController, copy_agent};
 use anyhow::{Context, Result};
 use roam_config::{Config, EnvKind};
 use roam_rl::agent::Agent;
 use roam_sim::tracking::tracking_env::{OBS_DIM, write_observation};
 use roam_sim::tracking::{
-    EvalOptions, Evaluation, KanayamaController, KanayamaGains, PdController, PdGains, Reference, RobotState,
-    TrackingConfig, TrackingController, TrackingErrors, evaluate, to_csv,
+    CascadeController, CascadeGains, EvalOptions, Evaluation, KanayamaController, KanayamaGains,
+    PdController, PdGains, Reference, RobotState, TrackingConfig, TrackingController, TrackingErrors,
+    Vibration, evaluate, to_csv, vibration,
 };
 use std::path::{Path, PathBuf};
 
@@ -66,14 +71,18 @@ pub struct TrackingExperiment {
     pub eval: EvalOptions,
 }
 
-/// Errors of one of the three controllers: sim's summary (flattened, its keys in
-/// its order) and the run's total reward.
+/// Errors of one controller: sim's summary and its vibration figures (flattened,
+/// their keys in their order), the run's total reward and the learning updates
+/// done during the run (0 for all but the online TD3).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ControllerResult {
     pub controller: String,
     #[serde(flatten)]
     pub errors: TrackingErrors,
+    #[serde(flatten)]
+    pub vibration: Vibration,
     pub total_reward: f64,
+    pub updates_during_run: u64,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -88,8 +97,14 @@ pub struct TrackingReport {
     pub out: String,
 }
 
-fn result(name: &str, e: &Evaluation) -> ControllerResult {
-    ControllerResult { controller: name.to_string(), errors: e.errors, total_reward: e.total_reward }
+fn result(name: &str, e: &Evaluation, eval: &EvalOptions, dt: f64, updates: u64) -> ControllerResult {
+    ControllerResult {
+        controller: name.to_string(),
+        errors: e.errors,
+        vibration: vibration(&e.samples, eval.convergence_time, dt),
+        total_reward: e.total_reward,
+        updates_during_run: updates,
+    }
 }
 
 /// Writes the figures (Figs. 12–17 of the paper) for the evaluated controllers.
@@ -123,7 +138,7 @@ pub fn write_figures(out: &Path, runs: &[(&str, &Evaluation)]) -> Result<()> {
     Ok(())
 }
 
-/// Trains TD3, evaluates the three controllers, writes CSV/SVG/summary.json.
+/// Trains TD3, evaluates the controllers, writes CSV/SVG/summary.json/summary.csv.
 pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
     let cfg = &exp.config;
     anyhow::ensure!(
@@ -141,15 +156,34 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
     let ev = |c: &mut dyn TrackingController| {
         evaluate(tcfg, c, &exp.eval).map_err(|e| anyhow::anyhow!("tracking evaluation: {e}"))
     };
+    // The online learners start from copies of the trained agent, seeded by the
+    // evaluation seed; the frozen one runs the trained agent itself.
+    let fresh = || cfg.agent_spec(OBS_DIM, 2).build();
+    let mut online =
+        OnlinePolicyController::new(copy_agent(agent.as_ref(), fresh())?, tcfg, false, exp.eval.seed)?;
+    let mut online_x =
+        OnlinePolicyController::new(copy_agent(agent.as_ref(), fresh())?, tcfg, true, exp.eval.seed)?;
     let td3 = ev(&mut PolicyController::new(agent.as_mut(), tcfg))?;
+    let td3_online = ev(&mut online)?;
+    let td3_online_x = ev(&mut online_x)?;
     let pd = ev(&mut PdController::new(PdGains::default(), &tcfg.robot))?;
+    let cascade = ev(&mut CascadeController::new(CascadeGains::default(), &tcfg.robot, &tcfg.wheels))?;
     let kan = ev(&mut KanayamaController::new(KanayamaGains::default(), &tcfg.robot))?;
     let name = cfg.algo.kind.as_str().to_uppercase();
-    let runs = [(name.as_str(), &td3), ("PD", &pd), ("Kanayama", &kan)];
-    for (n, e) in &runs {
+    let (n_online, n_online_x) = (format!("{name}-online"), format!("{name}-online-explore"));
+    let runs = [
+        (name.as_str(), &td3, 0),
+        (n_online.as_str(), &td3_online, online.updates()),
+        (n_online_x.as_str(), &td3_online_x, online_x.updates()),
+        ("PD", &pd, 0),
+        ("PD-cascade", &cascade, 0),
+        ("Kanayama", &kan, 0),
+    ];
+    for (n, e, _) in &runs {
         super::write_file(&exp.out.join(format!("tracking_{}.csv", n.to_lowercase())), &to_csv(&e.samples))?;
     }
-    write_figures(&exp.out, &runs)?;
+    let figure_runs: Vec<(&str, &Evaluation)> = runs.iter().map(|(n, e, _)| (*n, *e)).collect();
+    write_figures(&exp.out, &figure_runs)?;
     let report = TrackingReport {
         seed: cfg.run.seed,
         train_steps: summary.env_steps,
@@ -157,18 +191,53 @@ pub fn run(exp: &TrackingExperiment) -> Result<TrackingReport> {
         eval_seed: exp.eval.seed,
         duration: exp.eval.duration,
         convergence_time: exp.eval.convergence_time,
-        results: runs.iter().map(|(n, e)| result(n, e)).collect(),
+        results: runs.iter().map(|(n, e, u)| result(n, e, &exp.eval, tcfg.control_period, *u)).collect(),
         out: exp.out.display().to_string(),
     };
     super::write_file(&exp.out.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
+    super::write_file(&exp.out.join("summary.csv"), &summary_csv(&report.results))?;
     Ok(report)
+}
+
+/// `summary.csv`: one row per controller, the figures of summary.json.
+pub fn summary_csv(results: &[ControllerResult]) -> String {
+    let mut out = String::from(
+        "controller,rms_position,max_position,rms_x,rms_y,max_x,max_y,radius_error_rms,wheel_left_rms,\
+         wheel_right_rms,wheel_error_rms,wheel_accel_reversals_per_s,command_reversals_per_s,\
+         wheel_error_high_freq_share,total_reward,updates_during_run\n",
+    );
+    for r in results {
+        let (e, v) = (&r.errors, &r.vibration);
+        let f = [
+            e.rms_position,
+            e.max_position,
+            e.rms_x,
+            e.rms_y,
+            e.max_x,
+            e.max_y,
+            e.radius_error_rms,
+            e.wheel_left_rms,
+            e.wheel_right_rms,
+            v.wheel_error_rms,
+            v.wheel_accel_reversals_per_s,
+            v.command_reversals_per_s,
+            v.wheel_error_high_freq_share,
+            r.total_reward,
+        ];
+        out += &r.controller;
+        for x in f {
+            out += &format!(",{x}");
+        }
+        out += &format!(",{}\n", r.updates_during_run);
+    }
+    out
 }
 
 /// The side-by-side table printed by the command.
 pub fn format_table(r: &TrackingReport) -> String {
     let mut s = format!(
         "tracking after convergence (t ≥ {} s of {} s, eval seed {}; TD3 trained {} steps, seed {}, {:.1} s)\n\
-         {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}\n",
+         {:<20} {:>9} {:>9} {:>9} {:>9} {:>10} {:>11} {:>10} {:>9} {:>8} {:>7}\n",
         r.convergence_time,
         r.duration,
         r.eval_seed,
@@ -180,17 +249,28 @@ pub fn format_table(r: &TrackingReport) -> String {
         "max pos m",
         "max x m",
         "max y m",
-        "radius rms m"
+        "radius rms",
+        "wheel e rms",
+        "accel rev/s",
+        "cmd rev/s",
+        "hf share",
+        "updates"
     );
     for c in &r.results {
+        let v = &c.vibration;
         s += &format!(
-            "{:<10} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>12.4}\n",
+            "{:<20} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>10.4} {:>11.3} {:>10.2} {:>9.2} {:>8.3} {:>7}\n",
             c.controller,
             c.errors.rms_position,
             c.errors.max_position,
             c.errors.max_x,
             c.errors.max_y,
-            c.errors.radius_error_rms
+            c.errors.radius_error_rms,
+            v.wheel_error_rms,
+            v.wheel_accel_reversals_per_s,
+            v.command_reversals_per_s,
+            v.wheel_error_high_freq_share,
+            c.updates_during_run
         );
     }
     s
@@ -228,7 +308,9 @@ mod tests {
         let r = ControllerResult {
             controller: "pd".into(),
             errors: TrackingErrors::default(),
+            vibration: Vibration::default(),
             total_reward: 1.0,
+            updates_during_run: 0,
         };
         let text = serde_json::to_string(&r).unwrap();
         let want = [
@@ -242,10 +324,19 @@ mod tests {
             "radius_error_rms",
             "wheel_left_rms",
             "wheel_right_rms",
+            "wheel_error_rms",
+            "wheel_accel_reversals_per_s",
+            "command_reversals_per_s",
+            "wheel_error_high_freq_share",
             "total_reward",
+            "updates_during_run",
         ];
         let at: Vec<usize> = want.iter().map(|k| text.find(&format!("\"{k}\":")).expect(k)).collect();
         assert!(at.windows(2).all(|w| w[0] < w[1]), "{text}");
         assert_eq!(text.matches("\":").count(), want.len(), "{text}");
+        // summary.csv has the same figures as columns.
+        let csv = summary_csv(&[r]);
+        assert_eq!(csv.lines().next().unwrap().split(',').collect::<Vec<_>>(), want);
+        assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), want.len());
     }
 }

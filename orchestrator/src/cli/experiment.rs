@@ -13,7 +13,7 @@ pub struct ExperimentArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum ExperimentCommand {
-    /// §6: TD3 tracking controller vs PD and Kanayama on the circle under disturbance.
+    /// §6: TD3 tracking controller (frozen and learning online) vs PD, the PD cascade and Kanayama under disturbance.
     Tracking(TrackingArgs),
     /// Table 1: TD3 / DDPG with three- and four-layer networks, Double DQN (Scene 1, 300 episodes).
     Table1(TableArgs),
@@ -122,9 +122,16 @@ pub struct TrackingArgs {
     /// Training steps (overrides run.steps).
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Seed of training and of the evaluation episode (same for all three controllers).
+    /// Seed of training and of the evaluation episode (same for every controller).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Run once per seed, side by side, and write each seed's figures and their
+    /// median / min / max (seeds.json, seeds.csv): --seeds 0,1,2.
+    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
+    pub seeds: Vec<u64>,
+    /// Seeds trained at once with --seeds (0: the available cores).
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
     /// Evaluation length [s].
     #[arg(long, default_value_t = 60.0)]
     pub duration: f64,
@@ -207,8 +214,8 @@ impl From<NmfArgs> for NmfOptions {
 
 impl From<TrackingArgs> for TrackingOptions {
     fn from(a: TrackingArgs) -> Self {
-        let TrackingArgs { config, steps, seed, duration, convergence_time, set, out, json } = a;
-        TrackingOptions { config, steps, seed, duration, convergence_time, set, out, json }
+        let TrackingArgs { config, steps, seed, seeds, jobs, duration, convergence_time, set, out, json } = a;
+        TrackingOptions { config, steps, seed, seeds, jobs, duration, convergence_time, set, out, json }
     }
 }
 

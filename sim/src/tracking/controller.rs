@@ -1,5 +1,5 @@
 //! The one interface every tracking controller implements — the classical ones
-//! here (PD, Kanayama) and, later, a TD3 policy — so that all are measured on the
+//! here (PD, the PD cascade, Kanayama) and the TD3 policy (frozen or learning online) — so that all are measured on the
 //! same robot, reference and disturbance by [`super::evaluate()`].
 
 use super::dynamics::RobotState;
@@ -23,4 +23,10 @@ pub trait TrackingController {
     /// `[F_u / max_force, F_r / max_torque] ∈ [−1, 1]²`, the same space as
     /// [`super::TrackingEnv`]'s action.
     fn control(&mut self, state: &RobotState, reference: &Reference, dt: f64) -> [f32; 2];
+
+    /// What the step that applied the last `control` output earned: its eq. 40
+    /// reward and whether it ended the episode in failure. [`super::evaluate()`]
+    /// calls it after every step; a controller that learns online (TD3 with updates
+    /// continuing) completes its transition with it, the others ignore it.
+    fn feedback(&mut self, _reward: f32, _terminated: bool) {}
 }

@@ -219,6 +219,7 @@ pub fn evaluate(
     for _ in 0..steps {
         let a = controller.control(env.state(), env.reference(), dt);
         let step = env.step(&a, &mut obs);
+        controller.feedback(step.reward, step.terminated);
         total_reward += step.reward as f64;
         samples.push(sample(&env, env.prev_action(), step.reward as f64));
         if step.done() {

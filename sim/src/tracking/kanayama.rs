@@ -33,7 +33,7 @@
 
 use super::controller::{Reference, TrackingController};
 use super::dynamics::{RobotParams, RobotState};
-use super::trajectory::wrap_angle;
+use super::trajectory::{TrajectoryPoint, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,6 +61,24 @@ impl Default for KanayamaGains {
     }
 }
 
+/// Kanayama's kinematic law: the velocity commands `(u_c, r_c)` that steer the
+/// robot at `s` onto the reference point `pt` (the outer loop of this controller
+/// and of [`super::cascade`]).
+pub fn kinematic_command(kx: f64, ky: f64, ktheta: f64, s: &RobotState, pt: &TrajectoryPoint) -> (f64, f64) {
+    let (sin, cos) = s.psi.sin_cos();
+    let (dx, dy) = (pt.x - s.x, pt.y - s.y);
+    let e_x = cos * dx + sin * dy;
+    let e_y = -sin * dx + cos * dy;
+    // The law assumes the robot moves where it points; this one also slides
+    // sideways (sway), so steer its course `ψ + β`, `β = atan2(v, u)`, instead
+    // of its heading (sideslip compensation; β is only defined while moving).
+    let beta = if s.u > 0.05 { s.v.atan2(s.u) } else { 0.0 };
+    let e_th = wrap_angle(pt.heading - s.psi - beta);
+    let u_c = pt.speed * e_th.cos() + kx * e_x;
+    let r_c = pt.yaw_rate + pt.speed * (ky * e_y + ktheta * e_th.sin());
+    (u_c, r_c)
+}
+
 /// Kanayama's law with a feedback-linearising PI inner loop.
 #[derive(Debug, Clone)]
 pub struct KanayamaController {
@@ -85,17 +103,7 @@ impl TrackingController for KanayamaController {
     fn control(&mut self, s: &RobotState, reference: &Reference, dt: f64) -> [f32; 2] {
         let (g, p, pt) = (&self.gains, &self.robot, &reference.point);
         // Outer loop: Kanayama's kinematic law.
-        let (sin, cos) = s.psi.sin_cos();
-        let (dx, dy) = (pt.x - s.x, pt.y - s.y);
-        let e_x = cos * dx + sin * dy;
-        let e_y = -sin * dx + cos * dy;
-        // The law assumes the robot moves where it points; this one also slides
-        // sideways (sway), so steer its course `ψ + β`, `β = atan2(v, u)`, instead
-        // of its heading (sideslip compensation; β is only defined while moving).
-        let beta = if s.u > 0.05 { s.v.atan2(s.u) } else { 0.0 };
-        let e_th = wrap_angle(pt.heading - s.psi - beta);
-        let u_c = pt.speed * e_th.cos() + g.kx * e_x;
-        let r_c = pt.yaw_rate + pt.speed * (g.ky * e_y + g.ktheta * e_th.sin());
+        let (u_c, r_c) = kinematic_command(g.kx, g.ky, g.ktheta, s, pt);
 
         // Inner loop: feedback linearisation + PI, with conditional anti-windup.
         let (e_u, e_r) = (u_c - s.u, r_c - s.r);

@@ -10,10 +10,14 @@
 //! - [`reward`]: eqs. 38–40.
 //! - [`tracking_env`]: [`TrackingEnv`], the [`crate::Env`] TD3 trains on.
 //! - [`wheels`]: wheel speeds for Figs. 16–17.
-//! - [`controller`], [`pd`], [`kanayama`]: the controller interface, the paper's PD
-//!   and Kanayama's law with a dynamic inner loop.
-//! - [`mod@evaluate`]: runs a controller and measures its tracking errors.
+//! - [`controller`], [`pd`], [`cascade`], [`kanayama`]: the controller interface,
+//!   the PD on the LOS errors, the paper's kinematic + dynamic PD cascade (Kanayama's
+//!   kinematic law feeding a wheel-speed PD) and Kanayama's law with a model-based
+//!   inner loop.
+//! - [`mod@evaluate`]: runs a controller and measures its tracking errors;
+//!   [`mod@vibration`]: its wheel-speed vibration.
 
+pub mod cascade;
 pub mod config;
 pub mod controller;
 pub mod disturbance;
@@ -26,8 +30,10 @@ pub mod pd;
 pub mod reward;
 pub mod tracking_env;
 pub mod trajectory;
+pub mod vibration;
 pub mod wheels;
 
+pub use cascade::{CascadeController, CascadeGains};
 pub use config::{StartConfig, TrackingConfig};
 pub use controller::{Reference, TrackingController};
 pub use disturbance::{Disturbance, DisturbanceFrame};
@@ -42,4 +48,5 @@ pub use pd::{PdController, PdGains};
 pub use reward::RewardConfig;
 pub use tracking_env::TrackingEnv;
 pub use trajectory::{Trajectory, TrajectoryPoint};
+pub use vibration::{Vibration, vibration};
 pub use wheels::WheelGeometry;
