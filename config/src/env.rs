@@ -28,7 +28,7 @@ impl EnvKind {
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
     pub kind: EnvKind,
-    /// Navigation scene (1, 2 or 3); copied into `nav.scene`.
+    /// Navigation scene (1, 2, 3 or 4); copied into `nav.scene`.
     pub scene: u32,
     /// Min-pool the first `laser_beams` observation entries into this many bins (0 = off).
     pub laser_bins: usize,
@@ -62,7 +62,7 @@ impl EnvConfig {
 impl Validate for EnvConfig {
     /// The simulator section of the chosen `kind` is checked (the other one is unused).
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
-        in_range(at, "scene", self.scene, 1, 3)?;
+        in_range(at, "scene", self.scene, 1, 4)?;
         // The simulator first: the laser check below reads its beams.
         match self.kind {
             // The simulators also have an inherent `validate()`: call the trait's.

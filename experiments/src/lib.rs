@@ -93,7 +93,7 @@ pub struct PrmOptions {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct NmfOptions {
-    /// Navigation scene the scans are recorded in (1, 2 or 3).
+    /// Navigation scene the scans are recorded in (1, 2, 3 or 4).
     pub scene: u32,
     /// Lidar beams of a scan.
     pub beams: usize,

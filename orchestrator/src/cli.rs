@@ -131,7 +131,7 @@ pub struct BenchReplayArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchSimArgs {
-    /// Scene number (1, 2 or 3).
+    /// Scene number (1, 2, 3 or 4).
     #[arg(long, default_value_t = 2)]
     pub scene: u32,
     /// Lidar beams over the field of view.

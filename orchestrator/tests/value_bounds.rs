@@ -53,7 +53,7 @@ fn the_default_env_stays_inside_the_bounds_the_roles_check() {
     let mut l = limits(&cfg, &dims(&cfg).unwrap());
     l.max_transitions = 5000;
     assert!(l.bounds.is_some(), "every role checks values");
-    for scene in [1, 2, 3] {
+    for scene in [1, 2, 3, 4] {
         let b = random_batch(&cfg, scene, 5000);
         check_transition_batch(&b, &l).unwrap_or_else(|e| panic!("scene {scene}: {e}"));
         let mut poison = b.clone();

@@ -9,7 +9,7 @@ use roam_sim::nav::{NavConfig, NavEnv, Scene};
 fn main() -> anyhow::Result<()> {
     println!("| scene | features | seed | NMF rel. error | min-pool rel. error |");
     println!("|---|---|---|---|---|");
-    for scene in [1, 2, 3] {
+    for scene in [1, 2, 3, 4] {
         let env = NavEnv::with_scene(NavConfig::default(), Scene::builtin(scene)?)?;
         for seed in [0u64, 1, 2] {
             let train = record_scans(&env, 300, seed * 100_000, 5);

@@ -87,7 +87,7 @@ impl EnvSection {
 
 impl Validate for EnvSection {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
-        in_range(at, "scene", self.scene, 1, 3)?;
+        in_range(at, "scene", self.scene, 1, 4)?;
         match self.kind {
             EnvKind::Nav => Validate::validate(&self.nav, &at.join("nav"))?,
             EnvKind::Tracking => Validate::validate(&self.tracking, &at.join("tracking"))?,

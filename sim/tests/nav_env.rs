@@ -114,7 +114,7 @@ fn reward_and_outcome_at_success_collision_timeout() {
 fn same_seed_gives_bit_identical_episodes() {
     for cfg in [
         NavConfig::default(),
-        NavConfig { scene: 3, range_noise_std: 0.03, beams: 20, ..NavConfig::default() },
+        NavConfig { scene: 4, range_noise_std: 0.03, beams: 20, ..NavConfig::default() },
         NavConfig { scene: 1, substeps: 3, fov_deg: 270.0, ..NavConfig::default() },
     ] {
         let run = || {
@@ -164,7 +164,7 @@ fn config_validation_names_key_and_range() {
     bad(NavConfig { beams: 0, ..d() }, "beams");
     bad(NavConfig { goal_radius: 0.0, ..d() }, "goal_radius");
     bad(NavConfig { goal_radius: -1.0, ..d() }, "goal_radius");
-    bad(NavConfig { scene: 4, ..d() }, "scene");
+    bad(NavConfig { scene: 5, ..d() }, "scene");
     bad(NavConfig { fov_deg: 400.0, ..d() }, "fov_deg");
     bad(NavConfig { min_range: 4.0, ..d() }, "min_range");
     bad(NavConfig { dt: f64::NAN, ..d() }, "dt");
@@ -192,13 +192,21 @@ fn config_validation_names_key_and_range() {
 
 #[test]
 fn scene_files_load_and_bad_ones_are_explained() {
-    for n in 1..=3 {
+    for n in 1..=4 {
         let s = Scene::builtin(n).unwrap();
         assert_eq!(s.name, format!("Scene {n}"));
         let (lo, hi) = s.world.extent();
         assert_eq!((lo, hi), (Vec2::new(0.0, 0.0), Vec2::new(8.0, 8.0)));
     }
-    assert!(Scene::builtin(3).unwrap().world.has_moving());
+    // The paper's Scenes 1 and 3 have no small obstacle (every shape is at least
+    // 0.5 m in bounding radius) and nothing moving; Scene 4 has both.
+    for n in [1, 3] {
+        let w = Scene::builtin(n).unwrap().world;
+        let small = w.static_shapes().iter().filter(|sh| sh.bounding_circle().1 < 0.5).count();
+        assert_eq!((small, w.has_moving()), (0, false), "scene {n}");
+    }
+    assert!(Scene::builtin(4).unwrap().world.has_moving());
+    assert!(matches!(Scene::builtin(5), Err(SimError::Config { .. })));
     assert!(matches!(Scene::builtin(0), Err(SimError::Config { .. })));
 
     let p = std::path::Path::new("bad.toml");
@@ -231,7 +239,7 @@ fn scene_files_load_and_bad_ones_are_explained() {
 /// reachable (the scenes are trainable, not mazes).
 #[test]
 fn builtin_scenes_free_space_is_connected() {
-    for n in 1..=3 {
+    for n in 1..=4 {
         let scene = Scene::builtin(n).unwrap();
         let w = World::new(scene.world.arena(), scene.world.static_shapes().to_vec(), vec![], None);
         let (res, m) = (0.05, 160usize);
@@ -270,8 +278,8 @@ fn builtin_scenes_free_space_is_connected() {
 }
 
 #[test]
-fn scene3_thin_post_missed_by_5_beams_seen_by_60() {
-    let scene = Scene::builtin(3).unwrap();
+fn scene4_thin_post_missed_by_5_beams_seen_by_60() {
+    let scene = Scene::builtin(4).unwrap();
     let w = &scene.world;
     // The post at (5.3, 3.2), r 0.08, seen from 1.5 m away at a bearing of 39°
     // off the heading: between the 5-beam laser's beams (0°, ±72°, ±144°) but on
@@ -295,7 +303,7 @@ fn scene3_thin_post_missed_by_5_beams_seen_by_60() {
     let without60 = l60.scan(&w_without, p, c, s).to_vec();
     assert!((with60[36] - (1.5 - r_post)).abs() < 0.01, "beam 36 reads {}", with60[36]);
     assert!(without60[36] > 2.0);
-    // Over random poses in Scene 3, the 60-beam laser sees the thin posts far more
+    // Over random poses in Scene 4, the 60-beam laser sees the thin posts far more
     // often than the 5-beam one (measured with this fixed stream: 1509 against 398
     // poses of ~2000).
     let posts: Vec<Shape> =
@@ -372,7 +380,7 @@ fn vec_env_auto_resets_and_keeps_final_observation() {
 #[test]
 fn scene_pictures_in_docs_are_current() {
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/scenes");
-    for n in 1..=3 {
+    for n in 1..=4 {
         let path = dir.join(format!("scene{n}.svg"));
         let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
         let now = roam_sim::nav::picture::scene_picture(n).unwrap();
@@ -393,7 +401,7 @@ fn scene_pictures_in_docs_are_current() {
 fn sampled_episodes_are_solvable_within_the_step_budget() {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
-    for n in 1..=3 {
+    for n in 1..=4 {
         let cfg = NavConfig { scene: n, ..NavConfig::default() };
         let budget = cfg.max_steps as f64 * cfg.dt * cfg.max_linear_velocity;
         let mut e = env(cfg.clone());

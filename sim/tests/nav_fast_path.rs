@@ -17,10 +17,10 @@ fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
 }
 
-/// Every world the simulator ships: the three built-in scenes and the test ROS map
+/// Every world the simulator ships: the four built-in scenes and the test ROS map
 /// (a grid) alone and inside a scene with shapes.
 fn every_scene() -> Vec<Scene> {
-    let mut v: Vec<Scene> = (1..=3).map(|i| Scene::builtin(i).expect("built-in scene")).collect();
+    let mut v: Vec<Scene> = (1..=4).map(|i| Scene::builtin(i).expect("built-in scene")).collect();
     v.push(Scene::from_ros_map(&data("map.yaml")).expect("test map"));
     v.push(Scene::load(&data("map_scene.toml")).expect("test map scene"));
     v
@@ -102,7 +102,10 @@ fn trajectories_are_bit_identical_to_the_reference_implementation() {
     let cases = [
         ("scene 1", NavConfig { scene: 1, ..NavConfig::default() }, 0x36954d561966c1c5),
         ("scene 2 (defaults)", NavConfig::default(), 0x47de063035d80f9c),
-        ("scene 3", NavConfig { scene: 3, ..NavConfig::default() }, 0x290b4200072d5ba4),
+        ("scene 3", NavConfig { scene: 3, ..NavConfig::default() }, 0x8533858a8823ffc4),
+        // Scene 4 is the thin-post scene that was Scene 3 until issue 11: its
+        // fingerprint is that scene's.
+        ("scene 4", NavConfig { scene: 4, ..NavConfig::default() }, 0x290b4200072d5ba4),
         ("scene 2, 20 beams", NavConfig { beams: 20, ..NavConfig::default() }, 0xcff7b6e019c7553b),
         (
             "scene 2, 270°, 45 beams",

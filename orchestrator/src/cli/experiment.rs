@@ -89,7 +89,7 @@ pub struct PrmArgs {
 
 #[derive(Debug, Args)]
 pub struct NmfArgs {
-    /// Navigation scene the scans are recorded in (1, 2 or 3).
+    /// Navigation scene the scans are recorded in (1, 2, 3 or 4).
     #[arg(long, default_value_t = 2)]
     pub scene: u32,
     /// Lidar beams of a scan.

@@ -56,7 +56,7 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavConfig {
-    /// Built-in scene: 1, 2 or 3 (used when neither `scene_file` nor `map` is set). Default: `2`.
+    /// Built-in scene: 1, 2, 3 or 4 (used when neither `scene_file` nor `map` is set). Default: `2`.
     pub scene: u32,
     /// A scene TOML file to load instead of a built-in scene. Default: `none`.
     pub scene_file: Option<PathBuf>,
@@ -168,7 +168,7 @@ impl NavConfig {
         let nonneg = |key: &str, v: f64, max: f64| {
             check(v.is_finite() && (0.0..=max).contains(&v), key, v, &format!("[0, {max}]"))
         };
-        check((1..=3).contains(&self.scene), "scene", self.scene, "1, 2 or 3")?;
+        check((1..=4).contains(&self.scene), "scene", self.scene, "1, 2, 3 or 4")?;
         pos("robot_radius", self.robot_radius, 10.0)?;
         pos("dt", self.dt, 10.0)?;
         check((1..=1000).contains(&self.substeps), "substeps", self.substeps, "1 ..= 1000")?;

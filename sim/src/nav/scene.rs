@@ -1,6 +1,7 @@
 //! Scenes: the worlds of docs/paper.md §3 as TOML data files, loaded into a [`World`].
 //!
-//! Scenes 1–3 live in `sim/scenes/scene{1,2,3}.toml` and are compiled into the
+//! Scenes 1–4 live in `sim/scenes/scene{1,2,3,4}.toml` (1–3 the paper's, no small
+//! obstacle in 1 and 3; 4 roam's thin-post scene) and are compiled into the
 //! binary (`include_str!`), so [`Scene::builtin`] needs no files. Any other scene
 //! loads from a path ([`Scene::load`]); a scene may instead (or also) name a ROS
 //! `map_server` map (`map = "maps/office.yaml"`, relative to the scene file), and
@@ -49,6 +50,7 @@ use std::sync::Arc;
 const SCENE1: &str = include_str!("../../scenes/scene1.toml");
 const SCENE2: &str = include_str!("../../scenes/scene2.toml");
 const SCENE3: &str = include_str!("../../scenes/scene3.toml");
+const SCENE4: &str = include_str!("../../scenes/scene4.toml");
 
 /// A named world.
 #[derive(Debug, Clone)]
@@ -124,20 +126,21 @@ enum MovingSpec {
 const MAX_SIDE: f64 = 1000.0;
 
 impl Scene {
-    /// Scene 1, 2 or 3 (docs/paper.md §3) (embedded in the binary).
+    /// Scene 1, 2, 3 or 4 (docs/paper.md §3) (embedded in the binary).
     pub fn builtin(n: u32) -> Result<Scene, SimError> {
         let text = match n {
             1 => SCENE1,
             2 => SCENE2,
             3 => SCENE3,
-            _ => return Err(SimError::config("scene", n, "1, 2 or 3")),
+            4 => SCENE4,
+            _ => return Err(SimError::config("scene", n, "1, 2, 3 or 4")),
         };
         Scene::from_toml_str(text, Path::new(&format!("<builtin>/scene{n}.toml")), None)
     }
 
     /// The TOML text of a built-in scene (for tools that show or copy it).
     pub fn builtin_source(n: u32) -> Option<&'static str> {
-        [SCENE1, SCENE2, SCENE3].get((n as usize).wrapping_sub(1)).copied()
+        [SCENE1, SCENE2, SCENE3, SCENE4].get((n as usize).wrapping_sub(1)).copied()
     }
 
     /// Loads a scene file; a `map` it names is resolved relative to the file.
