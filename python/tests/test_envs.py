@@ -20,7 +20,7 @@ def test_every_env_passes_gymnasiums_checker(env_id):
 def test_every_builtin_scene_is_registered_and_a_ros_map_loads(ros_map):
     assert roam.scenes() == [1, 2, 3, 4]
     names = {gymnasium.make(f"roam/NavScene{n}-v0").unwrapped.world_name for n in roam.scenes()}
-    assert len(names) == 3
+    assert len(names) == 4
     env = gymnasium.make("roam/Nav-v0", map=ros_map)
     check_env(env.unwrapped)
     assert "ROS map" in env.unwrapped.world_name
