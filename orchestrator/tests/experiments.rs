@@ -51,12 +51,12 @@ fn tracking_experiment_runs_end_to_end() {
     let s = json(&out.join("summary.json"));
     let names: Vec<&str> =
         s["results"].as_array().unwrap().iter().map(|r| r["controller"].as_str().unwrap()).collect();
-    assert_eq!(names, ["TD3", "PD", "Kanayama"]);
+    assert_eq!(names, ["TD3", "TD3-online", "TD3-online-explore", "PD", "PD-cascade", "Kanayama"]);
     for r in s["results"].as_array().unwrap() {
         assert!(r["rms_position"].as_f64().unwrap().is_finite());
         assert!(r["max_position"].as_f64().unwrap() >= r["rms_position"].as_f64().unwrap());
     }
-    for c in ["td3", "pd", "kanayama"] {
+    for c in ["td3", "td3-online", "td3-online-explore", "pd", "pd-cascade", "kanayama"] {
         let csv = std::fs::read_to_string(out.join(format!("tracking_{c}.csv"))).unwrap();
         // Header + the start sample + 40 control periods of 0.1 s.
         assert_eq!(csv.lines().count(), 1 + 1 + 40, "{c}");
