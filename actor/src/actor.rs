@@ -12,7 +12,8 @@ use roam_proto::transport::{
     ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError,
 };
 use roam_rl::agent::scale_action;
-use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::reducer::Reducer;
+use roam_rl::reduction::StateReducer;
 use roam_sim::{Env, Outcome, VecEnv};
 use roam_telemetry::ActorMetrics;
 
@@ -85,7 +86,7 @@ enum Flow {
 pub struct Actor<E: Env> {
     params: ActorParams,
     envs: VecEnv<E>,
-    reducer: Option<MinPool>,
+    reducer: Option<Reducer>,
     client: Box<dyn ActionClient>,
     sink: Box<dyn TransitionSink>,
     metrics: ActorMetrics,
@@ -117,7 +118,7 @@ pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
 }
 
 /// Floats per observation as it leaves the actor; the reducer must take the env's.
-fn reduced_dim(reducer: Option<&MinPool>, raw_dim: usize) -> Result<usize, ActorError> {
+fn reduced_dim(reducer: Option<&Reducer>, raw_dim: usize) -> Result<usize, ActorError> {
     match reducer {
         None => Ok(raw_dim),
         Some(r) if r.in_dim() == raw_dim => Ok(r.out_dim()),
@@ -129,7 +130,7 @@ fn reduced_dim(reducer: Option<&MinPool>, raw_dim: usize) -> Result<usize, Actor
 }
 
 /// The observation as it leaves the actor: reduced when a reducer is given.
-fn reduce_rows(reducer: Option<&MinPool>, raw: &[f32], raw_dim: usize, out: &mut [f32]) {
+fn reduce_rows(reducer: Option<&Reducer>, raw: &[f32], raw_dim: usize, out: &mut [f32]) {
     match reducer {
         None => out.copy_from_slice(raw),
         Some(r) => {
@@ -164,7 +165,7 @@ impl<E: Env> Actor<E> {
     pub fn new(
         params: ActorParams,
         envs: Vec<E>,
-        reducer: Option<MinPool>,
+        reducer: Option<Reducer>,
         client: Box<dyn ActionClient>,
         sink: Box<dyn TransitionSink>,
         metrics: ActorMetrics,

@@ -8,7 +8,7 @@
 //! (return, length, outcome, policy version) inside those batches. It holds no network.
 //!
 //! State reduction happens HERE, once: the laser part of every observation is
-//! min-pooled (`roam_rl::reduction::MinPool`, the paper's 20 bins) before it leaves
+//! reduced (`roam_rl::reducer::Reducer`: min-pooling into the paper's 20 bins, or NMF features) before it leaves
 //! the actor, so the inference server, the learner and the replay all see the
 //! reduced state and nobody else reduces.
 //!
@@ -27,16 +27,16 @@ pub use config::ActorConfig;
 pub use exploration::{EpsilonGreedy, Exploration, Explorer};
 
 use roam_proto::transport::{ActionClient, CancellationToken, TransitionSink};
-use roam_rl::reduction::MinPool;
+use roam_rl::reducer::Reducer;
 use roam_sim::Env;
 use roam_telemetry::ActorMetrics;
 
 /// Runs one actor ([`Actor`]) until `shutdown`, `max_steps`, or the run ending, all
-/// of which return `Ok`. `envs` are K environments of one kind; `reducer` pools their laser.
+/// of which return `Ok`. `envs` are K environments of one kind; `reducer` reduces their laser (min-pooling or NMF).
 pub fn run<E: Env>(
     params: &ActorParams,
     envs: Vec<E>,
-    reducer: Option<MinPool>,
+    reducer: Option<Reducer>,
     client: Box<dyn ActionClient>,
     sink: Box<dyn TransitionSink>,
     metrics: ActorMetrics,

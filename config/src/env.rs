@@ -4,6 +4,8 @@
 
 use roam_config_core::check::{ensure, in_range};
 use roam_config_core::{ConfigError, KeyPath, Validate};
+use roam_rl::nmf::NmfConfig;
+use roam_rl::reducer::{Reducer, ReductionKind, ReductionSpec};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -34,6 +36,12 @@ pub struct EnvConfig {
     pub laser_bins: usize,
     /// 0 = every lidar beam (`env.nav.beams`) for navigation.
     pub laser_beams: usize,
+    /// How the laser is reduced to `laser_bins` numbers: `minpool` or `nmf`.
+    #[serde(default)]
+    pub reduction: ReductionKind,
+    /// `[env.nmf]`: the NMF basis fit and encoder (`roam_rl::nmf`), used with `reduction = "nmf"`.
+    #[serde(default)]
+    pub nmf: NmfConfig,
     /// `[env.nav]`: the lidar navigation environment (`roam_sim::nav`), every key
     /// optional with the simulator's documented defaults; `env.scene` sets its scene.
     #[serde(default)]
@@ -57,6 +65,32 @@ impl EnvConfig {
     pub fn laser_bins(&self) -> usize {
         if self.kind != EnvKind::Nav && self.laser_beams == 0 { 0 } else { self.laser_bins }
     }
+
+    /// The laser reduction, `None` when off (`laser_bins() == 0`).
+    pub fn reduction_spec(&self) -> Option<ReductionSpec> {
+        (self.laser_bins() > 0).then(|| ReductionSpec {
+            kind: self.reduction,
+            beams: self.laser_beams(),
+            bins: self.laser_bins(),
+            nmf: self.nmf.clone(),
+        })
+    }
+
+    /// The reducer for observations of `raw_obs_dim` entries, `None` when off; with
+    /// `reduction = "nmf"` its basis is fitted on scans of `[env.nav]`'s env, the same
+    /// bits in every process (`roam_rl::nmf::fit`).
+    pub fn reducer(&self, raw_obs_dim: usize) -> Result<Option<Reducer>, String> {
+        let Some(spec) = self.reduction_spec() else { return Ok(None) };
+        let built = match self.kind {
+            EnvKind::Nav => {
+                let mut env =
+                    roam_sim::NavEnv::new(self.nav.clone()).map_err(|e| format!("[env.nav] {e}"))?;
+                Reducer::build(&spec, raw_obs_dim, &mut env)
+            }
+            _ => Reducer::build(&spec, raw_obs_dim, &mut roam_sim::Pendulum::default()),
+        };
+        Ok(Some(built.map_err(|e| format!("[env] reduction / laser_bins / laser_beams: {e}"))?))
+    }
 }
 
 impl Validate for EnvConfig {
@@ -72,6 +106,8 @@ impl Validate for EnvConfig {
         }
         let beams = self.laser_beams();
         let allowed = format!("<= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)");
-        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)
+        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)?;
+        let nav = self.kind == EnvKind::Nav;
+        roam_rl::reducer::validate_keys(at, self.reduction, nav, self.laser_bins, &self.nmf)
     }
 }

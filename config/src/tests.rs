@@ -158,3 +158,31 @@ fn more_envs_per_actor_than_an_shm_frame_has_episode_slots_is_refused_over_shm_o
     let grpc = Config::load(None, &["transport.kind=\"grpc\"".into(), "actor.envs=128".into()]);
     assert!(grpc.is_ok(), "{:?}", grpc.err());
 }
+
+#[test]
+fn the_laser_reduction_keys_are_checked_and_named() {
+    let load = |sets: &[&str]| Config::load(None, &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    let c = load(&["env.reduction=\"nmf\""]).unwrap();
+    let spec = c.env.reduction_spec().unwrap();
+    assert_eq!((spec.kind.as_str(), spec.beams, spec.bins), ("nmf", 60, 20));
+    assert_eq!(load(&[]).unwrap().env.reduction_spec().unwrap().kind.as_str(), "minpool");
+    for (sets, starts) in [
+        (vec!["env.reduction=\"pca\""], "--set env.reduction=\"pca\": `env.reduction`"),
+        (vec!["env.reduction=\"nmf\"", "env.laser_bins=0"], "--set env.laser_bins=0: `env.laser_bins` = 0"),
+        (
+            vec!["env.kind=\"pendulum\"", "env.reduction=\"nmf\""],
+            "--set env.reduction=\"nmf\": `env.reduction`",
+        ),
+        (vec!["env.nmf.scans=0"], "--set env.nmf.scans=0: `env.nmf.scans` = 0"),
+        (vec!["env.nmf.encode_iters=0"], "--set env.nmf.encode_iters=0: `env.nmf.encode_iters` = 0"),
+        (vec!["env.nmf.encode_tol=-1.0"], "--set env.nmf.encode_tol=-1.0: `env.nmf.encode_tol` = -1"),
+        (vec!["env.nmf.fit_iters=0"], "--set env.nmf.fit_iters=0: `env.nmf.fit_iters` = 0"),
+    ] {
+        let e = load(&sets).unwrap_err().to_string();
+        assert!(e.starts_with(starts), "{sets:?}: {e}");
+    }
+    let e = load(&["env.reduction=\"nmf\"", "env.laser_bins=0"]).unwrap_err().to_string();
+    assert!(e.contains("1..=256 with env.reduction = \"nmf\""), "{e}");
+    let e = load(&["env.nmf.scanz=3"]).unwrap_err().to_string();
+    assert!(e.contains("env.nmf.scans"), "{e}");
+}

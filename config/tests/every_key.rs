@@ -13,7 +13,8 @@
 use roam_config::{Config, DEFAULT_TOML};
 
 /// Keys whose mechanical change would be invalid: the value to use instead.
-const EXPLICIT: [(&str, &str); 8] = [
+const EXPLICIT: [(&str, &str); 9] = [
+    ("env.reduction", "\"nmf\""),
     ("env.nav.timeout", "\"fail\""),
     ("algo.exploration", "\"epsilon\""),
     ("env.kind", "\"pendulum\""),
@@ -27,9 +28,11 @@ const EXPLICIT: [(&str, &str); 8] = [
 ];
 
 /// Keys under a prefix that only matter with another key set (in both the
-/// default and the changed configuration): the agent is built for `algo.kind` only.
+/// default and the changed configuration): the agent is built for `algo.kind` only,
+/// `[env.nmf]` is read with `env.reduction = "nmf"` only.
 /// `[tls]`: with `tls.generate` on, no file has to exist and each key may change alone.
-const CONTEXT: [(&str, &str); 4] = [
+const CONTEXT: [(&str, &str); 5] = [
+    ("env.nmf.", "env.reduction=\"nmf\""),
     ("algo.ddpg.", "algo.kind=\"ddpg\""),
     ("algo.ddqn.", "algo.kind=\"ddqn\""),
     ("algo.epsilon.", "algo.exploration=\"epsilon\""),
@@ -44,7 +47,7 @@ fn received(cfg: &Config) -> Vec<(&'static str, String)> {
         ("train / roles: the environment kind", format!("{:?}", cfg.env.kind)),
         ("train / actor: the navigation env", format!("{:?}", cfg.env.nav)),
         ("train: the tracking env", format!("{:?}", cfg.env.tracking)),
-        ("train / actor: the laser reduction", format!("{:?}", (cfg.laser_beams(), cfg.laser_bins()))),
+        ("train / roles / python: the laser reduction", format!("{:?}", cfg.env.reduction_spec())),
         ("roles: [transport]", format!("{:?}", cfg.transport)),
         ("inference: [inference]", format!("{:?}", cfg.inference)),
         ("learner: [learner]", format!("{:?}", cfg.learner)),

@@ -1,5 +1,5 @@
 //! What a checkpoint records of the env its policy runs in (`docs/checkpoints.md`):
-//! the observation layout (order, widths, min-pooling basis), the action bounds and
+//! the observation layout (order, widths, min-pooling sectors or the NMF encoder), the action bounds and
 //! the whole `[env]` section, computed from the `[env]` section ([`EnvConfig`]). `orchestrator train`, the
 //! learner role (through `LearnerParams`) and `orchestrator eval` all describe the
 //! env here, so a checkpoint's description and an eval env's compare field by field
@@ -7,7 +7,8 @@
 
 use anyhow::{Context, Result};
 use roam_config::{EnvConfig, EnvKind};
-use roam_run::{EnvSettings, ObservationLayout};
+use roam_rl::reducer::ReductionKind;
+use roam_run::{EnvSettings, NmfEncoderMeta, ObservationLayout};
 use roam_sim::Env;
 
 /// The observation layout and env settings of `cfg`'s environment (the env is
@@ -34,6 +35,7 @@ pub fn describe(cfg: &EnvConfig) -> Result<(ObservationLayout, EnvSettings)> {
     };
     let (beams, bins) = (cfg.laser_beams(), cfg.laser_bins());
     let pooled = bins > 0;
+    let nmf = cfg.reduction == ReductionKind::Nmf;
     let obs = ObservationLayout {
         obs_dim: if pooled { raw_obs_dim - beams + bins } else { raw_obs_dim },
         raw_obs_dim: Some(raw_obs_dim),
@@ -41,7 +43,10 @@ pub fn describe(cfg: &EnvConfig) -> Result<(ObservationLayout, EnvSettings)> {
         laser_bins: pooled.then_some(bins),
         order: Some(order),
         // The sectors of `rl::reduction::MinPool::new`.
-        pool_bounds: pooled.then(|| (0..=bins).map(|j| j * beams / bins).collect()),
+        pool_bounds: (pooled && !nmf).then(|| (0..=bins).map(|j| j * beams / bins).collect()),
+        reduction: pooled.then(|| cfg.reduction.as_str().to_string()),
+        nmf_encoder: (pooled && nmf)
+            .then_some(NmfEncoderMeta { iters: cfg.nmf.encode_iters, tol: cfg.nmf.encode_tol }),
     };
     let env = EnvSettings {
         kind: Some(cfg.kind.as_str().into()),

@@ -66,6 +66,13 @@ pub fn onnx_model(policy: &CheckpointPolicy) -> Result<Vec<u8>> {
 
 /// Navigation: the lidar input, from the `[env.nav]` the checkpoint records.
 fn scan_input(policy: &CheckpointPolicy) -> Result<Option<roam_onnx::ScanInput>> {
+    if let Some(roam_rl::reducer::Reducer::Nmf(_)) = &policy.reducer {
+        bail!(
+            "{}: the policy reads NMF laser features (env.reduction = \"nmf\"); the ONNX export has no \
+             graph for the NMF encoder yet (its definition: docs/architecture.md, \"NMF state\")",
+            policy.path.display()
+        );
+    }
     let Some(json) = &policy.meta.env.config else {
         if policy.reducer.is_some() {
             bail!(

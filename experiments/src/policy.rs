@@ -10,10 +10,14 @@ use rand::SeedableRng;
 use roam_rl::action_grid::ActionGrid;
 use roam_rl::agent::scale_action;
 use roam_rl::checkpoint::Checkpoint;
+use roam_rl::nmf::{EncodeParams, NmfBasis, NmfReducer};
 use roam_rl::nn::{Activation, Mlp, Workspace};
+use roam_rl::reducer::Reducer;
 use roam_rl::reduction::{MinPool, StateReducer};
+use roam_run::ObservationLayout;
 use roam_run::{ActionMapping, CheckpointMeta, RunDir};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// The network, reduction and action mapping of one checkpoint.
 pub struct CheckpointPolicy {
@@ -22,7 +26,7 @@ pub struct CheckpointPolicy {
     pub net: Mlp,
     /// Double DQN: the output is one Q-value per grid action.
     pub grid: Option<ActionGrid>,
-    pub reducer: Option<MinPool>,
+    pub reducer: Option<Reducer>,
     /// The env's action bounds (`[-1, 1]` per dimension when the file lacks them).
     pub action_low: Vec<f32>,
     pub action_high: Vec<f32>,
@@ -42,6 +46,33 @@ pub fn resolve(arg: &Path) -> Result<PathBuf> {
     match run.latest_checkpoint()? {
         Some((_, path)) => Ok(path),
         None => bail!("run directory {} has no checkpoint yet (checkpoints/latest)", arg.display()),
+    }
+}
+
+/// The laser reduction a checkpoint names: min-pooling, or NMF with the file's own
+/// basis (tensor `reduction.nmf.basis`) and encoder settings.
+fn checkpoint_reducer(
+    ck: &Checkpoint,
+    obs: &ObservationLayout,
+    raw: usize,
+    beams: usize,
+    bins: usize,
+) -> Result<Reducer> {
+    let path = ck.path.display();
+    match obs.reduction.as_deref() {
+        None | Some("minpool") => Ok(Reducer::MinPool(MinPool::new(raw, beams, bins)?)),
+        Some("nmf") => {
+            let Some(enc) = obs.nmf_encoder else {
+                bail!("{path}: NMF reduction without its encoder settings")
+            };
+            let Some(basis) = NmfBasis::from_checkpoint(ck)? else {
+                bail!("{path}: NMF reduction but no basis tensor `{}`", roam_rl::nmf::BASIS_TENSOR)
+            };
+            basis.check_shape(beams, bins).with_context(|| format!("{path}: its NMF basis"))?;
+            let params = EncodeParams { iters: enc.iters, tol: enc.tol };
+            Ok(Reducer::Nmf(NmfReducer::new(raw, Arc::new(basis), params)?))
+        }
+        Some(other) => bail!("{path}: unknown laser reduction `{other}` (this roam knows minpool, nmf)"),
     }
 }
 
@@ -73,7 +104,7 @@ impl CheckpointPolicy {
         };
         let obs = &meta.observation;
         let reducer = match (obs.laser_beams, obs.laser_bins, obs.raw_obs_dim) {
-            (Some(beams), Some(bins), Some(raw)) => Some(MinPool::new(raw, beams, bins)?),
+            (Some(beams), Some(bins), Some(raw)) => Some(checkpoint_reducer(&ck, obs, raw, beams, bins)?),
             (None, None, _) => None,
             _ => bail!(
                 "{}: observation {obs:?} names laser pooling without beams, bins and raw width",

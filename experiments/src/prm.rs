@@ -10,14 +10,15 @@ use roam_plan::experiment::{PrmExperimentConfig, StrategyResult, compare_prm};
 use roam_plan::{ActionValue, LocalPolicy};
 use roam_rl::agent::Agent;
 use roam_rl::nn::Mlp;
-use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::reducer::Reducer;
+use roam_rl::reduction::StateReducer;
 use roam_rl::td3::Td3;
 use roam_run::RunDir;
 use std::path::PathBuf;
 
-/// The trained actor on raw NavEnv observations (min-pooled as in training).
+/// The trained actor on raw NavEnv observations (reduced as in training).
 pub struct ActorPolicy {
-    reducer: Option<MinPool>,
+    reducer: Option<Reducer>,
     actor: Mlp,
     buf: Vec<f32>,
 }
@@ -34,7 +35,7 @@ impl LocalPolicy for ActorPolicy {
 
 /// The first trained critic `Q₁(s, a)` on raw NavEnv observations.
 pub struct CriticValue {
-    reducer: Option<MinPool>,
+    reducer: Option<Reducer>,
     critic: Mlp,
     obs_dim: usize,
     buf: Vec<f32>,
@@ -94,17 +95,8 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     std::fs::create_dir_all(&e.out).with_context(|| format!("creating {}", e.out.display()))?;
     let env = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|x| anyhow::anyhow!("[env.nav] {x}"))?;
     let raw_dim = env.config().obs_dim();
-    let reducer = || -> Result<Option<MinPool>> {
-        Ok(if cfg.laser_bins() > 0 {
-            Some(
-                MinPool::new(raw_dim, cfg.laser_beams(), cfg.env.laser_bins)
-                    .map_err(|x| anyhow::anyhow!("{x}"))?,
-            )
-        } else {
-            None
-        })
-    };
-    let obs_dim = reducer()?.as_ref().map_or(raw_dim, |r| r.out_dim());
+    let fitted = cfg.env.reducer(raw_dim).map_err(anyhow::Error::msg)?;
+    let obs_dim = fitted.as_ref().map_or(raw_dim, |r| r.out_dim());
     let checkpoint = match &e.checkpoint {
         Some(p) => p.clone(),
         None => {
@@ -118,14 +110,15 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     };
     let mut td3 = Td3::new(obs_dim, 2, cfg.algo.td3.clone(), cfg.run.seed);
     td3.load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
-    let mut policy =
-        ActorPolicy { reducer: reducer()?, actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
-    let mut critic = CriticValue {
-        reducer: reducer()?,
-        critic: td3.critics().0.clone(),
-        obs_dim,
-        buf: vec![0.0; obs_dim + 2],
+    // NMF: the basis the checkpoint was trained with, not a new fit.
+    let reducer = match fitted {
+        Some(Reducer::Nmf(_)) => crate::policy::CheckpointPolicy::load(&checkpoint)?.reducer,
+        other => other,
     };
+    let mut policy =
+        ActorPolicy { reducer: reducer.clone(), actor: td3.policy().clone(), buf: vec![0.0; obs_dim] };
+    let mut critic =
+        CriticValue { reducer, critic: td3.critics().0.clone(), obs_dim, buf: vec![0.0; obs_dim + 2] };
     let c = compare_prm(&env, &mut policy, &mut critic, &e.prm)
         .map_err(|x| anyhow::anyhow!("compare_prm: {x}"))?;
     let report = PrmReport {

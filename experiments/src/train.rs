@@ -6,7 +6,8 @@
 use anyhow::{Context, Result};
 use roam_config::{Config, EnvKind};
 use roam_rl::agent::Agent;
-use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::reducer::Reducer;
+use roam_rl::reduction::StateReducer;
 use roam_rl::trainer::{self, EpisodeRecord, EvalRecord, LearnerRecord, Observer, TrainSummary};
 use roam_run::tensorboard::RunEvents;
 use roam_run::{CheckpointMeta, CsvWriter, EpisodeRow, EvalRow, LearnerRow, OpenMode, RunDir, RunDirError};
@@ -147,24 +148,32 @@ pub fn run_dir(cfg: &Config, explicit: Option<&Path>) -> Result<RunDir> {
     })
 }
 
+/// The run's laser reduction (`None` when off). NMF: the basis is fitted from the
+/// configuration, and the run directory's saved one (when it has one: a resumed
+/// run) is used instead; either is saved as `nmf_basis.safetensors` and attached
+/// to `dir`, so every checkpoint carries it (`RunDir::settle_nmf_basis`).
+pub fn run_reducer(cfg: &Config, raw_dim: usize, dir: &mut RunDir) -> Result<Option<Reducer>> {
+    let Some(fitted) = cfg.env.reducer(raw_dim).map_err(anyhow::Error::msg)? else { return Ok(None) };
+    let (Some(basis), Some(spec)) = (fitted.nmf_basis(), cfg.env.reduction_spec()) else {
+        return Ok(Some(fitted));
+    };
+    let basis = dir.settle_nmf_basis((**basis).clone())?;
+    let reducer = Reducer::with_basis(&spec, raw_dim, basis)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.nmf_basis_path().display()))?;
+    Ok(Some(reducer))
+}
+
 /// Trains on a concrete environment type (the generic half of `run`).
 pub fn train_on<E: Env>(
     cfg: &Config,
     mut env: E,
     mut eval_env: E,
-    dir: &RunDir,
+    dir: &mut RunDir,
     navigation: bool,
 ) -> Result<(TrainSummary, Box<dyn Agent>)> {
     let raw_dim = env.observation_space().dim();
     let act_dim = env.action_space().dim();
-    let reducer: Option<MinPool> = if cfg.laser_bins() > 0 {
-        Some(
-            MinPool::new(raw_dim, cfg.laser_beams(), cfg.laser_bins())
-                .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
-        )
-    } else {
-        None
-    };
+    let reducer = run_reducer(cfg, raw_dim, dir)?;
     let obs_dim = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
     let mut agent = cfg.agent_spec(obs_dim, act_dim).build();
     let mut obs = RunObserver::new(dir, cfg.run.steps, navigation)?;
@@ -183,6 +192,8 @@ pub fn train_on<E: Env>(
 /// Trains `cfg` into `dir` on its environment and saves the final checkpoint when
 /// `run.checkpoint` (what `train` and the experiments share).
 pub fn train_config_run(cfg: &Config, dir: &RunDir) -> Result<(TrainSummary, Box<dyn Agent>)> {
+    // A copy that carries the run's NMF basis into its checkpoints (`run_reducer`).
+    let dir = &mut dir.clone();
     let (summary, agent) = match cfg.env.kind {
         EnvKind::Pendulum => train_on(cfg, Pendulum::default(), Pendulum::default(), dir, false)?,
         EnvKind::Nav => {

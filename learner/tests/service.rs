@@ -28,6 +28,7 @@ use roam_rl::checkpoint::Checkpoint;
 use roam_rl::ddpg::{Ddpg, DdpgConfig};
 use roam_rl::ddqn::{ActionGrid, Ddqn, DdqnConfig, EpsilonSchedule};
 use roam_rl::rate_limiter::RateLimiterConfig;
+use roam_rl::reducer::Reducer;
 use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::td3::{Td3, Td3Config};
 use roam_run::{ActionMapping, CheckpointMeta, RunDir};
@@ -180,7 +181,7 @@ fn service_run(algo: Algo, dir: &Path, steps: u64, resume: Option<PathBuf>) -> R
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());
-            roam_actor::run(&p, envs, Some(pool), client, sink, m, s)
+            roam_actor::run(&p, envs, Some(Reducer::MinPool(pool)), client, sink, m, s)
         }));
     }
     drop(hub);

@@ -17,13 +17,14 @@
 //! denominator only arises with a zero numerator (a zero row/column), and then the
 //! entry is left as it is (no `ε` is added, which would break monotonicity).
 //!
-//! The products run on nalgebra ([`crate::dense::Matrix`] is its `DMatrix<f64>`);
-//! [`Nmf::transform_into`] works in caller buffers through nalgebra's vector views,
-//! so transforming a scan allocates nothing.
+//! The products run on nalgebra ([`crate::dense::Matrix`] is its `DMatrix<f64>`).
+//! Encoding a scan with `W` fixed ([`Nmf::transform_into`]) is roam's one NMF
+//! encoder, `roam_rl::nmf::encode` (the policy's NMF state uses it too), in caller
+//! buffers, so transforming a scan allocates nothing.
 
 use crate::dense::{Matrix, mul_vec};
 use crate::error::PlanError;
-use nalgebra::{DVectorView, DVectorViewMut};
+use roam_rl::nmf::{EncodeParams, encode, gram};
 
 /// The objective the updates minimise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -57,8 +58,10 @@ impl Default for NmfConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Nmf {
     w: Matrix,
-    /// `WᵀW` (r × r), cached for [`Nmf::transform`].
-    wtw: Matrix,
+    /// `W` row-major (n × r): the encoder's layout.
+    w_rows: Vec<f64>,
+    /// `WᵀW` (r × r, row-major, `roam_rl::nmf::gram`), cached for [`Nmf::transform`].
+    wtw: Vec<f64>,
 }
 
 /// The result of [`fit`].
@@ -129,8 +132,7 @@ pub fn fit(v: &Matrix, cfg: &NmfConfig) -> Result<NmfFit, PlanError> {
         history.push(objective(v, &w, &h, cfg.objective));
     }
     let error = history.last().copied().unwrap_or_else(|| objective(v, &w, &h, cfg.objective));
-    let wtw = w.tr_mul(&w);
-    Ok(NmfFit { model: Nmf { w, wtw }, h, error, history })
+    Ok(NmfFit { model: Nmf::with_basis(w), h, error, history })
 }
 
 /// `(W, H, ‖V − WH‖_F)` with the Frobenius updates and seed 0.
@@ -198,8 +200,13 @@ impl Nmf {
     /// A model from a given basis (n × r, non-negative).
     pub fn from_basis(w: Matrix) -> Result<Nmf, PlanError> {
         check_input(&w, w.ncols().max(1))?;
-        let wtw = w.tr_mul(&w);
-        Ok(Nmf { w, wtw })
+        Ok(Nmf::with_basis(w))
+    }
+
+    fn with_basis(w: Matrix) -> Nmf {
+        let w_rows: Vec<f64> = w.row_iter().flat_map(|r| r.iter().copied().collect::<Vec<_>>()).collect();
+        let wtw = gram(&w_rows, w.nrows(), w.ncols());
+        Nmf { w, w_rows, wtw }
     }
     pub fn basis(&self) -> &Matrix {
         &self.w
@@ -212,9 +219,9 @@ impl Nmf {
         self.w.ncols()
     }
 
-    /// `h = argmin_{h ≥ 0} ‖v − Wh‖²` (W fixed) by `iters` multiplicative updates
-    /// `h ← h ⊙ (Wᵀv) ⊘ (WᵀWh)` from `h = 1·√(mean v / r)` — the same rule as
-    /// `fit`'s H step, so the residual never increases.
+    /// `h = argmin_{h ≥ 0} ‖v − Wh‖²` (W fixed) by `iters` multiplicative updates:
+    /// roam's one NMF encoder, `roam_rl::nmf::encode` (with no early stop), the same
+    /// rule as `fit`'s H step, so the residual never increases.
     pub fn transform(&self, v: &[f64], iters: usize) -> Vec<f64> {
         let mut h = vec![0.0; self.rank()];
         let mut scratch = vec![0.0; 2 * self.rank()];
@@ -225,20 +232,7 @@ impl Nmf {
     /// [`Nmf::transform`] into caller buffers (`v`: [`Nmf::input_dim`], `h`: r,
     /// `scratch`: 2r); no allocation. Panics on other lengths.
     pub fn transform_into(&self, v: &[f64], iters: usize, h: &mut [f64], scratch: &mut [f64]) {
-        let r = self.rank();
-        let (wtv, den) = scratch[..2 * r].split_at_mut(r);
-        DVectorViewMut::from_slice(wtv, r).gemv_tr(1.0, &self.w, &DVectorView::from_slice(v, v.len()), 0.0);
-        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
-        h.fill((mean.max(1e-12) / r as f64).sqrt());
-        for _ in 0..iters {
-            // WᵀW is symmetric: its product with h is the rows' dot products.
-            DVectorViewMut::from_slice(den, r).gemv(1.0, &self.wtw, &DVectorView::from_slice(h, r), 0.0);
-            for ((x, n), d) in h.iter_mut().zip(wtv.iter()).zip(den.iter()) {
-                if *d > 0.0 {
-                    *x *= n / d;
-                }
-            }
-        }
+        encode(&self.w_rows, &self.wtw, v, EncodeParams { iters, tol: 0.0 }, h, scratch);
     }
 
     /// `W·h`.

@@ -56,6 +56,11 @@ class Policy:
         self.layers = layers  # [(weight [out, in] f32, bias [out] f32, activation name)]
         obs = meta["observation"]
         self.obs_dim = obs["obs_dim"]
+        if obs.get("reduction") == "nmf":
+            raise ValueError(
+                f"{path}: the policy reads NMF laser features (env.reduction = \"nmf\"); roam.policy "
+                "runs min-pooled checkpoints only (the encoder: docs/architecture.md, \"NMF state\")"
+            )
         self.pool_bounds = obs.get("pool_bounds")
         if obs.get("laser_bins") is not None and self.pool_bounds is None:
             beams, bins = obs["laser_beams"], obs["laser_bins"]

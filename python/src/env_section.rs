@@ -9,6 +9,8 @@
 
 use roam_config_core::check::{ensure, in_range};
 use roam_config_core::{ConfigError, KeyPath, Layers, Origin, Problem, Rules, Validate};
+use roam_rl::nmf::NmfConfig;
+use roam_rl::reducer::ReductionKind;
 use roam_sim::nav::NavConfig;
 use roam_sim::tracking::TrackingConfig;
 use serde::{Deserialize, Serialize};
@@ -44,6 +46,10 @@ pub struct EnvSection {
     pub scene: u32,
     pub laser_bins: usize,
     pub laser_beams: usize,
+    #[serde(default)]
+    pub reduction: ReductionKind,
+    #[serde(default)]
+    pub nmf: NmfConfig,
     #[serde(default)]
     pub nav: NavConfig,
     #[serde(default)]
@@ -95,7 +101,9 @@ impl Validate for EnvSection {
         }
         let beams = self.laser_beams();
         let allowed = format!("<= the laser beams ({beams}: env.laser_beams, or env.nav.beams when 0)");
-        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)
+        ensure(self.laser_bins() <= beams, at, "laser_bins", self.laser_bins, &allowed)?;
+        let nav = self.kind == EnvKind::Nav;
+        roam_rl::reducer::validate_keys(at, self.reduction, nav, self.laser_bins, &self.nmf)
     }
 }
 

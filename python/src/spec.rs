@@ -8,13 +8,14 @@
 
 use crate::env_section::{EnvKind, EnvSection};
 use crate::envs::AnyEnv;
-use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::reducer::{Reducer, ReductionSpec};
+use roam_rl::reduction::StateReducer;
 use roam_sim::tracking::TrackingEnv;
 use roam_sim::{BoxSpace, Env, NavEnv, Pendulum, PendulumConfig};
 use std::path::Path;
 
 /// Keys of `[env]` itself; every other keyword belongs to the simulator's section.
-const ENV_KEYS: [&str; 3] = ["scene", "laser_bins", "laser_beams"];
+const ENV_KEYS: [&str; 4] = ["scene", "laser_bins", "laser_beams", "reduction"];
 
 /// A resolved environment configuration: what to build, how to reduce its
 /// observation, and the spaces the Python side declares.
@@ -22,8 +23,8 @@ const ENV_KEYS: [&str; 3] = ["scene", "laser_bins", "laser_beams"];
 pub struct Spec {
     pub kind: EnvKind,
     pub config: EnvSection,
-    /// The laser min-pooling (`env.laser_bins` > 0), as the actor role applies it.
-    pub pool: Option<MinPool>,
+    /// The laser reduction (`env.laser_bins` > 0, `env.reduction`), as the actor role applies it.
+    pub pool: Option<Reducer>,
     /// Observation space after the reduction, from `roam_sim::bounds` (true bounds).
     pub obs_space: BoxSpace,
     /// The env's own action space (what it clips actions to).
@@ -60,11 +61,18 @@ impl Spec {
         let config = EnvSection::load(file, &sets).map_err(|e| e.to_string())?;
         let probe = build_one(kind, &config)?;
         let raw = probe.observation_space().dim();
-        let pool = match config.laser_bins() {
-            0 => None,
-            bins => Some(
-                MinPool::new(raw, config.laser_beams(), bins)
-                    .map_err(|e| format!("`env.laser_bins` / `env.laser_beams`: {e}"))?,
+        let spec = (config.laser_bins() > 0).then(|| ReductionSpec {
+            kind: config.reduction,
+            beams: config.laser_beams(),
+            bins: config.laser_bins(),
+            nmf: config.nmf.clone(),
+        });
+        // NMF fits its basis on scans of a fresh env: the same bits as every role's fit.
+        let pool = match spec {
+            None => None,
+            Some(spec) => Some(
+                Reducer::build(&spec, raw, &mut build_one(kind, &config)?)
+                    .map_err(|e| format!("`env.reduction` / `env.laser_bins` / `env.laser_beams`: {e}"))?,
             ),
         };
         let bounds = match kind {

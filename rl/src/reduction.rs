@@ -2,9 +2,9 @@
 //! entries are laser ranges are reduced to `k` entries per scan; the rest of the
 //! observation (goal distance and bearing, velocities) passes through. Min-pooling
 //! keeps the nearest obstacle of each angular sector, which is what collision
-//! avoidance needs. Any other reducer plugs in through the same [`StateReducer`]
-//! trait; NMF scan features (`roam_plan::nmf`) are compared against min-pooling by
-//! reconstruction error (`orchestrator experiment nmf`), not used as the state.
+//! avoidance needs. The other reducer, NMF features (`crate::nmf::NmfReducer`),
+//! plugs in through the same [`StateReducer`] trait; `crate::reducer` chooses one
+//! from `env.reduction`.
 
 use roam_sim::BoxSpace;
 
@@ -25,6 +25,8 @@ pub enum ReductionError {
     Bins { beams: usize, bins: usize },
     #[error("observation has {obs_dim} entries but {beams} laser beams were requested")]
     Beams { beams: usize, obs_dim: usize },
+    #[error("{0}")]
+    Basis(#[from] crate::nmf::BasisError),
 }
 
 /// Min-pooling of `beams` beams into `bins` contiguous sectors. When `beams` is not

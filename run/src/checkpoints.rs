@@ -33,7 +33,10 @@ impl RunDir {
         meta: &CheckpointMeta,
     ) -> Result<PathBuf, RunDirError> {
         let path = self.checkpoint_path(version);
-        let (tensors, mut keys) = agent.state();
+        let (mut tensors, mut keys) = agent.state();
+        if let Some(b) = &self.nmf_basis {
+            tensors.push(b.tensor());
+        }
         if let Some(t) = tensors.iter().find(|t| !t.data.iter().fold(true, |ok, x| ok & x.is_finite())) {
             return Err(RunDirError::NonFinite { path, tensor: t.name.clone() });
         }

@@ -50,6 +50,9 @@ pub enum RunDirError {
     /// `latest` only ever names a finite one.
     #[error("{path}: not written: tensor `{tensor}` is not finite (a diverged state is never checkpointed)")]
     NonFinite { path: PathBuf, tensor: String },
+    /// A missing, unreadable or mismatched NMF basis (`nmf_basis.safetensors`, a checkpoint's).
+    #[error("{path}: {message}")]
+    NmfBasis { path: PathBuf, message: String },
     #[error(transparent)]
     Checkpoint(#[from] roam_rl::checkpoint::CheckpointError),
 }

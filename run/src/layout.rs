@@ -15,6 +15,8 @@ use std::time::SystemTime;
 #[derive(Debug, Clone)]
 pub struct RunDir {
     root: PathBuf,
+    /// The NMF basis every checkpoint carries (`env.reduction = "nmf"`, `nmf_basis.rs`).
+    pub(crate) nmf_basis: Option<std::sync::Arc<roam_rl::nmf::NmfBasis>>,
 }
 
 impl RunDir {
@@ -61,7 +63,7 @@ impl RunDir {
         if !path.join("checkpoints").is_dir() {
             return Err(RunDirError::NotARunDir { path: path.to_owned() });
         }
-        Ok(Self { root: path.to_owned() })
+        Ok(Self { root: path.to_owned(), nmf_basis: None })
     }
 
     fn create_layout(root: PathBuf) -> Result<Self, RunDirError> {
@@ -69,7 +71,7 @@ impl RunDir {
             let p = root.join(sub);
             std::fs::create_dir_all(&p).map_err(io_err(&p))?;
         }
-        Ok(Self { root })
+        Ok(Self { root, nmf_basis: None })
     }
 
     pub fn path(&self) -> &Path {

@@ -34,6 +34,7 @@ mod layout;
 mod lock;
 pub mod meta;
 mod name;
+mod nmf_basis;
 mod replay;
 mod replay_store;
 mod rows;
@@ -50,9 +51,11 @@ pub use error::RunDirError;
 pub use layout::RunDir;
 pub use lock::{LOCK_FILE, LOCK_HOLDER_ENV, LockHold, RunLock};
 pub use meta::{
-    ActionMapping, CheckpointMeta, EnvSettings, LearnerCounters, NetworkMeta, ObservationLayout, ReplayMeta,
+    ActionMapping, CheckpointMeta, EnvSettings, LearnerCounters, NetworkMeta, NmfEncoderMeta,
+    ObservationLayout, ReplayMeta,
 };
 pub use name::default_run_name;
+pub use nmf_basis::NMF_BASIS_FILE;
 pub use replay::{ReplayMatch, replay_snapshot_bytes};
 pub use replay_store::{REPLAY_MANIFEST_FORMAT, ReplayManifest, Segment, SegmentRef};
 pub use rows::{EpisodeRow, EvalRow, LearnerRow};

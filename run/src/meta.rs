@@ -72,6 +72,22 @@ pub struct ObservationLayout {
     /// `pool_bounds[j] .. pool_bounds[j + 1]` (`bins + 1` entries).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pool_bounds: Option<Vec<usize>>,
+    /// The laser reduction, `minpool` or `nmf` (`env.reduction`); `None` in files
+    /// of roam before it (min-pooling when `laser_bins` is set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reduction: Option<String>,
+    /// With `reduction = "nmf"`: the encoder's settings; its basis is the file's
+    /// tensor `reduction.nmf.basis` (docs/architecture.md, "NMF state").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nmf_encoder: Option<NmfEncoderMeta>,
+}
+
+/// The NMF encoder's settings as a checkpoint records them (`env.nmf.encode_iters`,
+/// `env.nmf.encode_tol`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NmfEncoderMeta {
+    pub iters: usize,
+    pub tol: f64,
 }
 
 /// How the network's output becomes the env's action.
@@ -263,6 +279,13 @@ impl CheckpointMeta {
                 return Err(mismatch(what, s(&a), s(&b)));
             }
         }
+        let reduction = |o: &ObservationLayout| {
+            o.laser_bins.map(|_| o.reduction.clone().unwrap_or_else(|| "minpool".into()))
+        };
+        if reduction(mine) != reduction(obs) || mine.nmf_encoder != obs.nmf_encoder {
+            let r = |o: &ObservationLayout| format!("{:?} {:?}", reduction(o), o.nmf_encoder);
+            return Err(mismatch("laser reduction", r(mine), r(obs)));
+        }
         if differ(&mine.order, &obs.order) {
             return Err(mismatch("observation order", s(&mine.order), s(&obs.order)));
         }
@@ -392,6 +415,8 @@ mod tests {
                 "omega".into(),
             ]),
             pool_bounds: None,
+            reduction: None,
+            nmf_encoder: None,
         };
         let env = EnvSettings {
             kind: Some("nav".into()),

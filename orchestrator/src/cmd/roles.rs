@@ -18,7 +18,8 @@ use roam_proto::validate::{Limits, RejectCounters, ValueBounds};
 use roam_rl::build::action_grid;
 use roam_rl::ddqn::EpsilonSchedule;
 use roam_rl::epsilon::ExplorationKind;
-use roam_rl::reduction::{MinPool, StateReducer};
+use roam_rl::reducer::Reducer;
+use roam_rl::reduction::StateReducer;
 use roam_sim::Env;
 use roam_telemetry::{Endpoints, MetricsServer, Registry, ServerConfig};
 
@@ -30,7 +31,7 @@ pub struct Dims {
     pub raw_obs: usize,
     pub obs: usize,
     pub act: usize,
-    pub pool: Option<MinPool>,
+    pub pool: Option<Reducer>,
 }
 
 pub fn dims(cfg: &Config) -> Result<Dims> {
@@ -46,14 +47,8 @@ pub fn dims(cfg: &Config) -> Result<Dims> {
         }
         EnvKind::Tracking => bail!("env.kind = tracking: the service roles run nav | pendulum"),
     };
-    let pool = if cfg.laser_bins() > 0 {
-        Some(
-            MinPool::new(raw, cfg.laser_beams(), cfg.laser_bins())
-                .map_err(|e| anyhow::anyhow!("[env] laser_bins/laser_beams: {e}"))?,
-        )
-    } else {
-        None
-    };
+    // NMF: every role fits the same basis from the configuration (`roam_rl::nmf::fit`).
+    let pool = cfg.env.reducer(raw).map_err(anyhow::Error::msg)?;
     let obs = pool.as_ref().map_or(raw, |p| p.out_dim());
     Ok(Dims { raw_obs: raw, obs, act, pool })
 }
@@ -276,13 +271,31 @@ fn learner_params(
     })
 }
 
+/// NMF: the run directory keeps the basis (saved when the run starts, carried by
+/// every checkpoint). The actors and the inference server fit theirs from the
+/// configuration, so a saved basis (a resumed run) must be that one, bit for bit.
+fn settle_nmf_basis(run_dir: &mut roam_run::RunDir, d: &Dims) -> Result<()> {
+    let Some(fitted) = d.pool.as_ref().and_then(|p| p.nmf_basis()) else { return Ok(()) };
+    let saved = run_dir.settle_nmf_basis((**fitted).clone())?;
+    if saved != *fitted {
+        bail!(
+            "{}: the saved NMF basis differs from the one fitted from this configuration ([env.nmf], \
+             env.scene, [env.nav]); the actors fit theirs from the configuration and would encode \
+             differently: resume with the configuration the run started with, or use a new run directory",
+            run_dir.nmf_basis_path().display()
+        );
+    }
+    Ok(())
+}
+
 pub fn learner(args: RoleLearnerArgs) -> Result<()> {
     let cfg = load(&args.role)?;
     let d = dims(&cfg)?;
-    let run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
+    let mut run_dir = roam_run::RunDir::create_or_open(&args.run_dir)
         .with_context(|| format!("run directory {}", args.run_dir.display()))?;
     // Held (or, under `up`, checked) for the whole run: one run per run directory.
     let _lock = run_dir.lock_or_join()?;
+    settle_nmf_basis(&mut run_dir, &d)?;
     // Before the networks and the replay are allocated.
     crate::resources::check(&cfg, d.obs, d.act, Some(run_dir.path()))?;
     let mut agent = cfg.agent_spec(d.obs, d.act).build();
@@ -414,7 +427,7 @@ struct ActorLinks {
 fn spawn_actor(
     cfg: &Config,
     params: roam_actor::ActorParams,
-    pool: Option<MinPool>,
+    pool: Option<Reducer>,
     ends: ActorLinks,
 ) -> Result<std::sync::mpsc::Receiver<Result<roam_actor::ActorReport>>> {
     let (k, env) = (cfg.actor.envs, cfg.env.clone());
