@@ -74,6 +74,8 @@ fn table_runs(name: &str, variants: usize) {
     let mut args = vec!["orchestrator", "experiment", name, "--episodes", "2", "--out", o];
     args.extend(TINY);
     args.extend(["--set", "algo.ddpg.batch_size=32", "--set", "algo.ddqn.batch_size=32"]);
+    // Table 2's NMF variants: a small basis fit (the default's takes seconds at 80 features).
+    args.extend(["--set", "env.nmf.scans=200", "--set", "env.nmf.fit_iters=20"]);
     run(&args);
     let s = json(&out.join("summary.json"));
     let v = s["variants"].as_array().unwrap();
@@ -97,7 +99,8 @@ fn table1_runs_end_to_end() {
 
 #[test]
 fn table2_runs_end_to_end() {
-    table_runs("table2", 6);
+    // 80 / 20 / 5 in Scenes 1 and 3, min-pooled and NMF.
+    table_runs("table2", 12);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The learner's steady state allocates nothing: sampling a minibatch into a
 //! preallocated [`Batch`] and one update of each algorithm, after warm-up, make no
-//! heap allocation of roam's (issue 3: "preallocated buffers, no allocation per
+//! heap allocation of roam's, nor does reducing an observation (min-pooling, NMF) (issue 3: "preallocated buffers, no allocation per
 //! update in steady state"). A counting global allocator checks it. This file is
 //! its own test binary without libtest's harness (`harness = false`), so no
 //! thread but the agents' own is alive to allocate: the count covers the calling
@@ -20,6 +20,9 @@
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::{Ddpg, DdpgConfig};
 use roam_rl::ddqn::{Ddqn, DdqnConfig};
+use roam_rl::nmf::{EncodeParams, NmfBasis, NmfReducer};
+use roam_rl::reducer::Reducer;
+use roam_rl::reduction::{MinPool, StateReducer};
 use roam_rl::replay::{Batch, Replay, Transition};
 use roam_rl::td3::{Td3, Td3Config};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -133,5 +136,23 @@ fn main() {
             "{name}: {roam} allocations in 50 sample + update rounds (allowed {allowed}), {gemm} of gemm's scratch"
         );
     }
-    println!("no_allocation: sampling and updates allocate nothing in steady state");
+    // The laser reducers run every env step: neither allocates (NMF's scratch is on the stack).
+    let basis = std::sync::Arc::new(
+        NmfBasis::from_rows(12, 4, &(0..48).map(|i| (i % 7) as f32 + 0.5).collect::<Vec<_>>()).unwrap(),
+    );
+    let reducers = [
+        Reducer::MinPool(MinPool::new(16, 12, 4).unwrap()),
+        Reducer::Nmf(NmfReducer::new(16, basis, EncodeParams { iters: 20, tol: 1e-3 }).unwrap()),
+    ];
+    let obs: Vec<f32> = (0..16).map(|i| 0.1 + (i % 5) as f32 * 0.2).collect();
+    let mut out = vec![0.0f32; 8];
+    for r in &reducers {
+        let (roam, _) = allocations(|| {
+            for _ in 0..50 {
+                r.reduce(&obs, &mut out);
+            }
+        });
+        assert_eq!(roam, 0, "{:?}: {roam} heap allocations in 50 reductions", r.kind());
+    }
+    println!("no_allocation: sampling, updates and the laser reductions allocate nothing in steady state");
 }
