@@ -32,7 +32,8 @@ pub struct EnvConfig {
     pub kind: EnvKind,
     /// Navigation scene (1, 2 or 3); copied into `nav.scene`.
     pub scene: u32,
-    /// Min-pool the first `laser_beams` observation entries into this many bins (0 = off).
+    /// Reduce the first `laser_beams` observation entries to this many numbers (0 = off):
+    /// min-pooled bins or NMF features (`reduction`).
     pub laser_bins: usize,
     /// 0 = every lidar beam (`env.nav.beams`) for navigation.
     pub laser_beams: usize,

@@ -159,7 +159,7 @@ impl Config {
         self.env.laser_beams()
     }
 
-    /// Bins the laser is min-pooled into (see [`EnvConfig::laser_bins`]).
+    /// Numbers the laser is reduced to (see [`EnvConfig::laser_bins`]).
     pub fn laser_bins(&self) -> usize {
         self.env.laser_bins()
     }
