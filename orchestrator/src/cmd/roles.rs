@@ -34,6 +34,21 @@ pub struct Dims {
     pub pool: Option<Reducer>,
 }
 
+/// [`dims`] without the reducer (NMF's basis is not fitted): the sizes alone, for
+/// the resource checks of `up` and `train`.
+pub fn sizes(cfg: &Config) -> Result<Dims> {
+    let mut no_reduction = cfg.clone();
+    no_reduction.env.laser_bins = 0;
+    let d = dims(&no_reduction)?;
+    let obs = match cfg.env.reduction_spec() {
+        Some(spec) if spec.beams <= d.raw_obs => d.raw_obs - spec.beams + spec.bins,
+        // Too many beams: the reducer's own error.
+        Some(_) => return dims(cfg),
+        None => d.raw_obs,
+    };
+    Ok(Dims { obs, ..d })
+}
+
 pub fn dims(cfg: &Config) -> Result<Dims> {
     let (raw, act) = match cfg.env.kind {
         EnvKind::Nav => {

@@ -33,7 +33,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let cfg = Config::load(args.config.as_deref(), &overrides(&args))?;
     // The service's environments have their dimensions here; the tracking env
     // (train only) is small by construction and not estimated.
-    let dims = (cfg.env.kind != EnvKind::Tracking).then(|| super::roles::dims(&cfg)).transpose()?;
+    let dims = (cfg.env.kind != EnvKind::Tracking).then(|| super::roles::sizes(&cfg)).transpose()?;
     if let Some(d) = &dims {
         crate::resources::check(&cfg, d.obs, d.act, None)?;
     }

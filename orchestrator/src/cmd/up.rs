@@ -114,7 +114,7 @@ impl Up {
         };
         let mut cfg = resolve_config(&args)?;
         let token = cfg.auth.token()?;
-        let d = super::roles::dims(&cfg)?;
+        let d = super::roles::sizes(&cfg)?;
         let run_dir = open_run_dir(&args, &cfg)?;
         // Before anything is written: one run per run directory.
         let lock = run_dir.lock()?;
