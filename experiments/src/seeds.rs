@@ -60,6 +60,43 @@ pub struct SeedsReport {
     pub out: String,
 }
 
+/// Runs `one(seed)` for every seed on up to `jobs` threads (each takes the next seed
+/// when it is done) and returns the results in the seeds' order; the first failure,
+/// named by its seed, fails the whole run. Shared by every `--seeds` runner.
+pub fn per_seed<T: Send>(
+    seeds: &[u64],
+    jobs: usize,
+    one: impl Fn(u64) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
+    if seeds.is_empty() {
+        return Err(anyhow!("--seeds is empty: name at least one seed"));
+    }
+    let next = Mutex::new(0usize);
+    let results: Mutex<Vec<Option<Result<T>>>> = Mutex::new((0..seeds.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, seeds.len()) {
+            scope.spawn(|| {
+                loop {
+                    let i = {
+                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
+                        *n += 1;
+                        *n - 1
+                    };
+                    let Some(&seed) = seeds.get(i) else { break };
+                    let r = one(seed);
+                    results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                }
+            });
+        }
+    });
+    let mut out = Vec::with_capacity(seeds.len());
+    for (seed, r) in seeds.iter().zip(results.into_inner().unwrap_or_else(|e| e.into_inner())) {
+        let r = r.ok_or_else(|| anyhow!("seed {seed}: its thread ended without a result"))?;
+        out.push(r.map_err(|e| e.context(format!("seed {seed}")))?);
+    }
+    Ok(out)
+}
+
 /// Runs `spec` once per seed on up to `jobs` threads and aggregates the reports.
 pub fn run(
     spec_path: &Path,
@@ -69,34 +106,10 @@ pub fn run(
     jobs: usize,
     out: &Path,
 ) -> Result<SeedsReport> {
-    if seeds.is_empty() {
-        return Err(anyhow!("--seeds is empty: name at least one seed"));
-    }
-    let next = Mutex::new(0usize);
-    let results: Mutex<Vec<Option<Result<TableReport>>>> =
-        Mutex::new((0..seeds.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, seeds.len()) {
-            scope.spawn(|| {
-                loop {
-                    let i = {
-                        let mut n = next.lock().unwrap();
-                        *n += 1;
-                        *n - 1
-                    };
-                    let Some(&seed) = seeds.get(i) else { break };
-                    let ov = TableOverrides { seed: Some(seed), ..ov.clone() };
-                    let r = table::run(spec_path, spec, &ov, &out.join(format!("seed{seed}")));
-                    results.lock().unwrap()[i] = Some(r);
-                }
-            });
-        }
-    });
-    let mut per_seed = Vec::with_capacity(seeds.len());
-    for (seed, r) in seeds.iter().zip(results.into_inner().unwrap()) {
-        let r = r.ok_or_else(|| anyhow!("seed {seed}: its thread ended without a result"))?;
-        per_seed.push(r.map_err(|e| e.context(format!("seed {seed}")))?);
-    }
+    let per_seed = per_seed(seeds, jobs, |seed| {
+        let ov = TableOverrides { seed: Some(seed), ..ov.clone() };
+        table::run(spec_path, spec, &ov, &out.join(format!("seed{seed}")))
+    })?;
     let aggregate = aggregate(&per_seed);
     let report = SeedsReport {
         title: spec.title.clone(),

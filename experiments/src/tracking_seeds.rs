@@ -11,7 +11,6 @@ use anyhow::{Result, anyhow};
 use serde::Serialize;
 use std::fmt::Write;
 use std::path::Path;
-use std::sync::Mutex;
 
 /// The figures aggregated per controller: name and how to read it.
 type Figure = (&'static str, fn(&ControllerResult) -> f64);
@@ -53,30 +52,8 @@ pub fn run(
         return Err(anyhow!("--seeds is empty: name at least one seed"));
     }
     std::fs::create_dir_all(out).map_err(|e| anyhow!("creating {}: {e}", out.display()))?;
-    let next = Mutex::new(0usize);
-    let results: Mutex<Vec<Option<Result<TrackingReport>>>> =
-        Mutex::new((0..seeds.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, seeds.len()) {
-            scope.spawn(|| {
-                loop {
-                    let i = {
-                        let mut n = next.lock().unwrap();
-                        *n += 1;
-                        *n - 1
-                    };
-                    let Some(&seed) = seeds.get(i) else { break };
-                    let r = make(seed).and_then(|e| crate::tracking::run(&e));
-                    results.lock().unwrap()[i] = Some(r);
-                }
-            });
-        }
-    });
-    let mut per_seed = Vec::with_capacity(seeds.len());
-    for (seed, r) in seeds.iter().zip(results.into_inner().unwrap()) {
-        let r = r.ok_or_else(|| anyhow!("seed {seed}: its thread ended without a result"))?;
-        per_seed.push(r.map_err(|e| e.context(format!("seed {seed}")))?);
-    }
+    let per_seed =
+        crate::seeds::per_seed(seeds, jobs, |seed| make(seed).and_then(|e| crate::tracking::run(&e)))?;
     let report = TrackingSeedsReport {
         seeds: seeds.to_vec(),
         aggregate: aggregate(&per_seed),
