@@ -108,6 +108,27 @@ fn steady_state_allocations(agent: &mut dyn Agent) -> (u64, u64) {
 }
 
 fn main() {
+    // The laser reducers run every env step: neither allocates (NMF's scratch is on the
+    // stack). Measured first, while no agent's thread pool is alive: the counter counts
+    // every thread, and a two-thread agent's pool may still allocate as it winds down.
+    let basis = std::sync::Arc::new(
+        NmfBasis::from_rows(12, 4, &(0..48).map(|i| (i % 7) as f32 + 0.5).collect::<Vec<_>>()).unwrap(),
+    );
+    let reducers = [
+        Reducer::MinPool(MinPool::new(16, 12, 4).unwrap()),
+        Reducer::Nmf(NmfReducer::new(16, basis, EncodeParams { iters: 20, tol: 1e-3 }).unwrap()),
+    ];
+    let obs: Vec<f32> = (0..16).map(|i| 0.1 + (i % 5) as f32 * 0.2).collect();
+    let mut out = vec![0.0f32; 8];
+    for r in &reducers {
+        r.reduce(&obs, &mut out); // warm: the measured calls are the steady state
+        let (roam, _) = allocations(|| {
+            for _ in 0..50 {
+                r.reduce(&obs, &mut out);
+            }
+        });
+        assert_eq!(roam, 0, "{:?}: {roam} heap allocations in 50 reductions", r.kind());
+    }
     let hidden = vec![16, 16];
     let td3 = Td3Config { hidden: hidden.clone(), batch_size: BATCH, ..Default::default() };
     let ddpg = DdpgConfig { hidden: hidden.clone(), batch_size: BATCH, ..Default::default() };
@@ -135,24 +156,6 @@ fn main() {
         println!(
             "{name}: {roam} allocations in 50 sample + update rounds (allowed {allowed}), {gemm} of gemm's scratch"
         );
-    }
-    // The laser reducers run every env step: neither allocates (NMF's scratch is on the stack).
-    let basis = std::sync::Arc::new(
-        NmfBasis::from_rows(12, 4, &(0..48).map(|i| (i % 7) as f32 + 0.5).collect::<Vec<_>>()).unwrap(),
-    );
-    let reducers = [
-        Reducer::MinPool(MinPool::new(16, 12, 4).unwrap()),
-        Reducer::Nmf(NmfReducer::new(16, basis, EncodeParams { iters: 20, tol: 1e-3 }).unwrap()),
-    ];
-    let obs: Vec<f32> = (0..16).map(|i| 0.1 + (i % 5) as f32 * 0.2).collect();
-    let mut out = vec![0.0f32; 8];
-    for r in &reducers {
-        let (roam, _) = allocations(|| {
-            for _ in 0..50 {
-                r.reduce(&obs, &mut out);
-            }
-        });
-        assert_eq!(roam, 0, "{:?}: {roam} heap allocations in 50 reductions", r.kind());
     }
     println!("no_allocation: sampling, updates and the laser reductions allocate nothing in steady state");
 }
