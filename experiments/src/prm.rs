@@ -12,7 +12,7 @@ use roam_plan::{ActionValue, LocalPolicy};
 use roam_rl::agent::Agent;
 use roam_rl::ddpg::Ddpg;
 use roam_rl::nn::Mlp;
-use roam_rl::reducer::Reducer;
+use roam_rl::reducer::{Reducer, ReductionKind};
 use roam_rl::reduction::StateReducer;
 use roam_rl::td3::Td3;
 use roam_run::RunDir;
@@ -99,8 +99,6 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
     std::fs::create_dir_all(&e.out).with_context(|| format!("creating {}", e.out.display()))?;
     let env = roam_sim::NavEnv::new(cfg.env.nav.clone()).map_err(|x| anyhow::anyhow!("[env.nav] {x}"))?;
     let raw_dim = env.config().obs_dim();
-    let fitted = cfg.env.reducer(raw_dim).map_err(anyhow::Error::msg)?;
-    let obs_dim = fitted.as_ref().map_or(raw_dim, |r| r.out_dim());
     let checkpoint = match &e.checkpoint {
         Some(p) => p.clone(),
         None => {
@@ -112,12 +110,16 @@ pub fn run(e: &PrmExperiment) -> Result<PrmReport> {
             dir.checkpoint_path(summary.updates)
         }
     };
-    let (actor, critic, critic_name) = actor_and_critic(cfg, obs_dim, &checkpoint)?;
-    // NMF: the basis the checkpoint was trained with, not a new fit.
-    let reducer = match fitted {
-        Some(Reducer::Nmf(_)) => crate::policy::CheckpointPolicy::load(&checkpoint)?.reducer,
-        other => other,
+    // NMF: the basis the checkpoint was trained with (fitting one here would only be
+    // thrown away); min-pooling is built from the configuration.
+    let reducer = match cfg.env.reduction_spec() {
+        Some(s) if s.kind == ReductionKind::Nmf => {
+            crate::policy::CheckpointPolicy::load(&checkpoint)?.reducer
+        }
+        _ => cfg.env.reducer(raw_dim).map_err(anyhow::Error::msg)?,
     };
+    let obs_dim = reducer.as_ref().map_or(raw_dim, |r| r.out_dim());
+    let (actor, critic, critic_name) = actor_and_critic(cfg, obs_dim, &checkpoint)?;
     let mut policy = ActorPolicy { reducer: reducer.clone(), actor, buf: vec![0.0; obs_dim] };
     let mut critic = CriticValue { reducer, critic, obs_dim, buf: vec![0.0; obs_dim + 2] };
     let c = compare_prm(&env, &mut policy, &mut critic, &e.prm)
