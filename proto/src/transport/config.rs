@@ -17,6 +17,7 @@ impl Validate for TransportConfig {
         in_range(at, "sleep_us", self.sleep_us, 0, 100_000)?;
         in_range(at, "spin_us", self.spin_us, 0, 1_000_000)?;
         in_range(at, "transitions_queue", self.transitions_queue, 1, 4096)?;
+        in_range(at, "push_window_kib", self.push_window_kib, 64, 16 * 1024)?;
         let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
         let run = &self.shm.run;
         let fine = !run.is_empty() && run.chars().all(ok) && run.len() <= 64;
@@ -60,6 +61,11 @@ pub struct TransportConfig {
     /// Transition batches queued at the learner before actors feel back-pressure (1..=4096);
     /// both sides of an shm run must agree on it, so it lives here.
     pub transitions_queue: usize,
+    /// HTTP/2 receive window of each actor's Push stream at the learner, KiB
+    /// (64..=16384). Transitions in the window are policy lag, and a stream carries
+    /// at most window / round trip: a link with a long round trip needs at least its
+    /// bandwidth × round trip (e.g. 1024 KiB for ~100 MB/s at 10 ms).
+    pub push_window_kib: u32,
     /// The run's shared bearer token for the gRPC links, if any: servers refuse calls
     /// without it, clients send it. Never read from or written to a config file
     /// (a secret): the roles set it from the environment (`[auth]`).
@@ -88,6 +94,7 @@ impl Default for TransportConfig {
             spin_us: 200,
             sleep_us: 50,
             transitions_queue: 16,
+            push_window_kib: crate::transport::grpc::DEFAULT_PUSH_WINDOW / 1024,
             token: None,
             tls: None,
             allow_insecure_remote: false,

@@ -80,7 +80,7 @@ pub fn learner_ends(
             &cfg.learner_addr,
             limits.clone(),
             counters.clone(),
-            cfg.transitions_queue,
+            grpc::Intake { queue: cfg.transitions_queue, push_window: cfg.push_window_kib * 1024 },
             shutdown.clone(),
             &cfg.access(),
         )?)

@@ -96,7 +96,7 @@ fn a_silent_peer_is_noticed_within_the_keepalive() {
         "127.0.0.1:0",
         Limits::new(2, 1),
         counters,
-        64,
+        Intake::queue(64),
         stop.clone(),
         &Default::default(),
         ka,

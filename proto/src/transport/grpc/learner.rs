@@ -39,8 +39,25 @@ use crate::transport::{
 };
 use crate::validate::{Gate, Limits, RejectCounters, WeightsGate};
 
-/// HTTP/2 stream receive window of the learner's server, in bytes (see `serve_learner`).
-const LEARNER_STREAM_WINDOW: u32 = 128 * 1024;
+/// HTTP/2 receive window of each Push stream of the learner's server, in bytes, by
+/// default (`transport.push_window_kib`; see `serve_learner_service`).
+pub const DEFAULT_PUSH_WINDOW: u32 = 128 * 1024;
+
+/// What the learner's server takes in before the actors feel back-pressure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Intake {
+    /// Validated batches waiting for the learner (`transport.transitions_queue`).
+    pub queue: usize,
+    /// HTTP/2 receive window of each Push stream, bytes (`transport.push_window_kib`).
+    pub push_window: u32,
+}
+
+impl Intake {
+    /// `queue` batches and the default window.
+    pub fn queue(queue: usize) -> Intake {
+        Intake { queue, push_window: DEFAULT_PUSH_WINDOW }
+    }
+}
 
 /// How long [`TransitionSource::end_run`] lets the server deliver the answers before
 /// its runtime goes (a graceful stop of connections whose calls all ended).
@@ -184,19 +201,21 @@ pub fn serve_learner(
     shutdown: CancellationToken,
     token: Option<Token>,
 ) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
-    serve_learner_with(addr, limits, counters, queue, shutdown, &Access::token(token), KEEPALIVE)
+    let intake = Intake::queue(queue);
+    serve_learner_with(addr, limits, counters, intake, shutdown, &Access::token(token), KEEPALIVE)
 }
 
-/// [`serve_learner`] guarded by `access` (token, TLS, the non-loopback rule).
+/// [`serve_learner`] guarded by `access` (token, TLS, the non-loopback rule), taking
+/// in what `intake` says.
 pub fn serve_learner_secured(
     addr: &str,
     limits: Limits,
     counters: Arc<RejectCounters>,
-    queue: usize,
+    intake: Intake,
     shutdown: CancellationToken,
     access: &Access,
 ) -> Result<(GrpcTransitionSource, GrpcWeightsPublisher, SocketAddr), TransportError> {
-    serve_learner_with(addr, limits, counters, queue, shutdown, access, KEEPALIVE)
+    serve_learner_with(addr, limits, counters, intake, shutdown, access, KEEPALIVE)
 }
 
 /// [`serve_learner_secured`] with a given keepalive (tests use a short one).
@@ -204,7 +223,7 @@ pub(super) fn serve_learner_with(
     addr: &str,
     limits: Limits,
     counters: Arc<RejectCounters>,
-    queue: usize,
+    intake: Intake,
     shutdown: CancellationToken,
     access: &Access,
     keepalive: KeepAlive,
@@ -214,7 +233,7 @@ pub(super) fn serve_learner_with(
     let token = access.token.clone();
     let rt = Arc::new(runtime(1, "roam-grpc-learner")?);
     let (listener, local) = bind(&rt, addr)?;
-    let (to_learner, from_actors) = mpsc::channel(queue.max(1));
+    let (to_learner, from_actors) = mpsc::channel(intake.queue.max(1));
     let (wtx, wrx) = watch::channel(None);
     let (end_tx, ended) = watch::channel(None);
     let stop = shutdown.child_token();
@@ -232,7 +251,8 @@ pub(super) fn serve_learner_with(
     .max_decoding_message_size(caps.transitions)
     .max_encoding_message_size(caps.weights);
     let svc = InterceptedService::new(svc, auth);
-    let server = rt.spawn(serve_learner_service(svc, listener, tls, keepalive, stop.clone()));
+    let server =
+        rt.spawn(serve_learner_service(svc, listener, tls, keepalive, intake.push_window, stop.clone()));
     tracing::info!(%local, "learner gRPC server listening");
     let guard = Arc::new(StopOnDrop(stop));
     let source = GrpcTransitionSource {
@@ -251,6 +271,7 @@ async fn serve_learner_service(
     listener: tokio::net::TcpListener,
     tls: super::secure::ServerTls,
     keepalive: KeepAlive,
+    push_window: u32,
     stop: CancellationToken,
 ) {
     let (reporter, health) = tonic_health::server::health_reporter();
@@ -258,11 +279,13 @@ async fn serve_learner_service(
     reporter.set_service_status("", tonic_health::ServingStatus::Serving).await;
     // Small HTTP/2 receive windows: every transition buffered between an actor and
     // the learner is policy lag. hyper's default 1 MiB stream window holds ~5,000
-    // transitions per actor, which let the lag grow without bound; 128 KiB keeps
-    // a few push batches in flight, and flow control stops the actor beyond that.
+    // transitions per actor, which let the lag grow without bound; the default
+    // 128 KiB keeps a few push batches in flight, and flow control stops the actor
+    // beyond that. A window also caps a stream at window / RTT bytes per second, so
+    // links with a long round trip need a larger one (`transport.push_window_kib`).
     let router = super::server_builder(keepalive)
-        .initial_stream_window_size(LEARNER_STREAM_WINDOW)
-        .initial_connection_window_size(LEARNER_STREAM_WINDOW * 4)
+        .initial_stream_window_size(push_window)
+        .initial_connection_window_size(push_window.saturating_mul(4))
         .max_concurrent_streams(MAX_STREAMS_PER_CONNECTION)
         .add_service(health)
         .add_service(svc);

@@ -63,7 +63,8 @@ use crate::validate::{RejectReason, Rejection};
 
 pub use inference::{GrpcActionClient, GrpcObsEndpoint, serve_inference, serve_inference_secured};
 pub use learner::{
-    GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, serve_learner, serve_learner_secured,
+    DEFAULT_PUSH_WINDOW, GrpcTransitionSource, GrpcWeightsPublisher, GrpcWeightsSource, Intake,
+    serve_learner, serve_learner_secured,
 };
 pub use push::GrpcTransitionSink;
 
