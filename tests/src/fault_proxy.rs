@@ -34,6 +34,13 @@ pub const MSS: usize = 1448;
 /// Chunks queued per direction before the proxy stops reading (back-pressure to the sender).
 const QUEUE_CHUNKS: usize = 1024;
 
+/// The most bytes of due chunks one write carries.
+const COALESCE_BYTES: usize = 64 * 1024;
+
+/// A chunk due this soon after the one being written goes with it (so it may leave up
+/// to this much early): the proxy's timing precision on a busy link.
+const GRAIN: Duration = Duration::from_micros(200);
+
 /// What the proxy does to every chunk, per direction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Faults {
@@ -291,12 +298,9 @@ async fn direction(
     };
     let writer = async move {
         let mut blackhole = shared.blackhole.subscribe();
-        while let Some((due, buf)) = rx.recv().await {
-            // tokio's timer fires on whole milliseconds: even a sleep until now waits for
-            // the next tick, which made an undelayed link a 1-2 ms round trip.
-            if due > Instant::now() {
-                tokio::time::sleep_until(due).await;
-            }
+        let mut next = rx.recv().await;
+        while let Some((due, mut out)) = next.take() {
+            wait_until(due).await;
             // A partition holds the chunk until it heals (TCP would retransmit it).
             if blackhole.wait_for(|on| !on).await.is_err() {
                 return;
@@ -306,13 +310,46 @@ async fn direction(
             {
                 return;
             }
-            if to.write_all(&buf).await.is_err() {
+            // Chunks due within [`GRAIN`] leave with it in one write, as segments that
+            // arrive together are delivered together (a wake-up and a write per chunk
+            // cost the proxy more CPU than the roles it carries on a busy link).
+            let soon = Instant::now() + GRAIN;
+            loop {
+                match rx.try_recv() {
+                    Ok((d, b)) if d <= soon && out.len() < COALESCE_BYTES => out.extend_from_slice(&b),
+                    Ok(later) => {
+                        next = Some(later);
+                        break;
+                    }
+                    Err(_) => break,
+                }
+            }
+            if to.write_all(&out).await.is_err() {
                 return;
+            }
+            if next.is_none() {
+                next = rx.recv().await;
             }
         }
     };
     // The writer finishes sending what was read before the direction ends.
     let (_, _) = tokio::join!(reader, writer);
+}
+
+/// Waits until `due` to within ~0.1 ms. tokio's timer fires on whole milliseconds
+/// (a sleep is rounded up to the next tick, even a sleep until now), which would add
+/// up to a millisecond to every delayed chunk and made an undelayed link a 1-2 ms
+/// round trip; so tokio sleeps only the whole milliseconds and a blocking-pool thread
+/// the rest.
+async fn wait_until(due: Instant) {
+    let coarse = due.checked_sub(Duration::from_millis(2));
+    if let Some(c) = coarse.filter(|c| *c > Instant::now()) {
+        tokio::time::sleep_until(c).await;
+    }
+    let rest = due.saturating_duration_since(Instant::now());
+    if !rest.is_zero() {
+        let _ = tokio::task::spawn_blocking(move || std::thread::sleep(rest)).await;
+    }
 }
 
 /// The delay of one chunk: `delay ± jitter`, plus `rto` for the stalled fraction.

@@ -1,8 +1,9 @@
 //! `roam-netns-bench`: env steps per second of actors over test hosts
 //! (`roam_tests::multihost`), with and without a link delay, for several
 //! `actor.inflight_groups`: the measurement behind docs/benchmarks.md, "Pipelined
-//! inference". The learner only ingests (its replay never reaches `min_size`), so the
-//! actors are the bottleneck. Needs root. One JSON object per configuration on stdout.
+//! inference". The learner only ingests (its replay never reaches `min_size`, and the
+//! bench fails a configuration whose learner updated), so the actors are the
+//! bottleneck. Needs root. One JSON object per configuration on stdout.
 //!
 //! `cargo build --release -p roam-orchestrator --bins && cargo run --release -p roam-tests
 //!  --bin roam-netns-bench -- --envs 32 --groups 1,2,4 --delay-us 2500 --jitter-us 1000`
@@ -10,9 +11,13 @@
 use std::time::Duration;
 
 use clap::Parser;
+use roam_telemetry::metrics::names;
 use roam_tests::fault_proxy::Faults;
 use roam_tests::multihost::Cluster;
 use roam_tests::wait_until;
+
+/// The learner's `replay.min_size` (and capacity): never reached in a run.
+const MIN_SIZE: u64 = 8_000_000;
 
 #[derive(Parser)]
 struct Args {
@@ -35,6 +40,10 @@ struct Args {
     /// More `--set section.key=value` for every role (after the bench's own).
     #[arg(long)]
     set: Vec<String>,
+    /// Windows per configuration, without and with the delay in turn (single
+    /// windows on a shared 2-core machine vary by up to 2x); medians are reported.
+    #[arg(long, default_value_t = 1)]
+    repeats: usize,
 }
 
 /// Σ actors' env steps; a failed scrape is retried (a zero would spoil the window).
@@ -60,10 +69,18 @@ fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
         "env.scene=1".to_string(),
         "run.steps=100000000".into(),
         "run.random_steps=0".into(),
-        "replay.capacity=1000000".into(),
-        "replay.min_size=1000000".into(),
+        // More than a run of this bench inserts (~100k env steps/s at most on
+        // 2 cores): once the replay reaches `min_size` the learner starts updating
+        // and its rate limiter holds the actors back, which is not what is measured.
+        // The replay's buffers are zeroed lazily, so only what is inserted is touched.
+        format!("replay.capacity={MIN_SIZE}"),
+        format!("replay.min_size={MIN_SIZE}"),
         "learner.save_replay=false".into(),
         "learner.checkpoint_every=0".into(),
+        // A Push stream carries at most window / round trip: the default 128 KiB caps
+        // an actor near 60k transitions/s at a 10 ms round trip, below what 1024 envs
+        // step (docs/benchmarks.md, "Pipelined inference"). Both runs get the same.
+        "transport.push_window_kib=1024".into(),
         format!("actor.envs={}", a.envs),
         format!("actor.inflight_groups={groups}"),
     ]
@@ -76,7 +93,14 @@ fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
     let t0 = (std::time::Instant::now(), steps(&c));
     std::thread::sleep(Duration::from_secs_f64(a.seconds));
     let rate = (steps(&c) - t0.1) / t0.0.elapsed().as_secs_f64();
+    let updates = c.scrape("learner").map(|m| m.sum(names::LEARNER_UPDATES_TOTAL, &[]));
     c.stop();
+    assert_eq!(
+        updates,
+        Ok(0.0),
+        "the learner updated during the window (its replay reached min_size = {MIN_SIZE}?): \
+         the actors were not the bottleneck, so the rate says nothing"
+    );
     rate
 }
 
@@ -90,14 +114,27 @@ fn main() {
     let delayed =
         Faults::delayed(Duration::from_micros(a.delay_us), Duration::from_micros(a.jitter_us), 0.0, 1);
     for &g in &a.groups {
-        let open = measure(&a, g, Faults::none());
-        let slow = measure(&a, g, delayed);
+        let (mut open, mut slow) = (Vec::new(), Vec::new());
+        for _ in 0..a.repeats.max(1) {
+            open.push(measure(&a, g, Faults::none()));
+            slow.push(measure(&a, g, delayed));
+        }
+        let (o, s) = (median(&open), median(&slow));
         let line = serde_json::json!({
             "envs": a.envs, "actors": a.actors, "inflight_groups": g,
             "rtt_ms": 2.0 * a.delay_us as f64 / 1000.0,
-            "steps_per_s_no_delay": open.round(), "steps_per_s_delay": slow.round(),
-            "ratio": (slow / open * 100.0).round() / 100.0,
+            "steps_per_s_no_delay": o.round(), "steps_per_s_delay": s.round(),
+            "ratio": (s / o * 100.0).round() / 100.0,
+            "windows_no_delay": open.iter().map(|r| r.round()).collect::<Vec<_>>(),
+            "windows_delay": slow.iter().map(|r| r.round()).collect::<Vec<_>>(),
         });
         println!("{line}");
     }
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
