@@ -3,7 +3,8 @@
 //! chosen episodes, an env the policy does not fit is refused naming the
 //! difference, and (with the tests' Python, `.venv` of requirements-test.txt)
 //! the numpy forward of `python/roam/policy.py` and the exported ONNX model under
-//! onnxruntime give roam's actions to 1e-5 (`python/tests/test_policy.py`).
+//! onnxruntime give roam's actions to 1e-5, behind min-pooling and behind the NMF
+//! encoder (`python/tests/test_policy.py`).
 
 use roam_tests::{orchestrator, python_command, scratch, workspace_root};
 use std::path::{Path, PathBuf};
@@ -123,6 +124,6 @@ fn python_numpy_forward_and_onnx_export_match_roam() {
         .expect("starting the tests' Python");
     let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert!(out.status.success(), "python/tests/test_policy.py:\n{text}");
-    // Three checkpoints × four tests, none skipped.
-    assert!(text.contains("12 passed") && !text.contains("skipped"), "{text}");
+    // Four checkpoints (one behind NMF) × five tests, none skipped.
+    assert!(text.contains("20 passed") && !text.contains("skipped"), "{text}");
 }

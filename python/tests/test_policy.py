@@ -2,7 +2,8 @@
 ONNX model of ``orchestrator export`` (run by onnxruntime) give the actions roam's
 own forward gives, to 1e-5, on the 1,000 observations ``orchestrator eval
 --dump-actions`` records, for every activation (relu, tanh, identity), the actor
-of TD3 and DDPG and the Q-network of Double DQN.
+of TD3 and DDPG and the Q-network of Double DQN, behind min-pooling and behind the
+NMF encoder (``env.reduction = "nmf"``, a small basis fitted on 300 scans).
 
 The checkpoints are trained here, briefly and seeded, by the orchestrator binary:
 ``$ROAM_ORCHESTRATOR``, else ``target/release/orchestrator`` (build it first:
@@ -22,12 +23,29 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 RECORDED = 1000
 TOL = 1e-5
+NMF_ITERS = 30
 
 # name: (env, algorithm, hidden activation, extra --set)
 CASES = {
     "nav_td3_relu": ("nav", "td3", "relu", ["env.scene=1"]),
     "nav_ddqn_tanh": ("nav", "ddqn", "tanh", ["env.scene=3", "env.laser_bins=7"]),
     "pendulum_ddpg_identity": ("pendulum", "ddpg", "identity", []),
+    "nav_td3_nmf": (
+        "nav",
+        "td3",
+        "relu",
+        [
+            'env.reduction="nmf"',
+            "env.scene=1",
+            "env.nav.beams=24",
+            "env.laser_bins=8",
+            "env.nmf.scans=300",
+            "env.nmf.fit_iters=50",
+            # Some rows stop early, others run every sweep (test_laser_reduction_is_the_checkpoints).
+            f"env.nmf.encode_iters={NMF_ITERS}",
+            "env.nmf.encode_tol=0.003",
+        ],
+    ),
 }
 
 
@@ -99,7 +117,37 @@ def test_checkpoint_names_its_activations_and_layout(case):
     order = p.meta["observation"]["order"]
     if p.meta["env"]["kind"] == "nav":
         assert order[1:] == ["rho", "theta", "v", "omega"]
-        assert p.pool_bounds[0] == 0 and p.pool_bounds[-1] == p.meta["env"]["config"]["nav"]["beams"]
+        beams = p.meta["env"]["config"]["nav"]["beams"]
+        if p.nmf is not None:
+            assert p.nmf.w.shape == (beams, p.meta["observation"]["laser_bins"]) and p.pool_bounds is None
+        else:
+            assert p.pool_bounds[0] == 0 and p.pool_bounds[-1] == beams
+
+
+def test_laser_reduction_is_the_checkpoints(case):
+    p = policy_mod.load(case["checkpoint"])
+    if "nmf" not in case["name"]:
+        assert p.nmf is None
+        return
+    assert (p.nmf.iters, p.nmf.tol) == (NMF_ITERS, np.float32(0.003))
+    beams = p.nmf.beams
+    h, sweeps = p.nmf.encode(case["obs"][:, :beams])
+    assert h.shape == (RECORDED, p.nmf.rank) and h.dtype == np.float32
+    assert np.all(h >= 0) and np.all(np.isfinite(h))
+    # The recorded scans exercise the per-row early stop: the comparisons below
+    # hold for rows that stopped at different sweeps and for rows that ran them all.
+    assert sweeps.min() < NMF_ITERS and (sweeps == NMF_ITERS).any(), np.bincount(sweeps)
+    assert len(np.unique(sweeps)) >= 5, np.bincount(sweeps)
+    print(f"{case['name']}: rows stop after {sweeps.min()}..{sweeps.max()} sweeps")
+    # The ONNX model normalises metres in f32, an ulp off the simulator's f64 for
+    # some beams; on these scans that moves no row's stop (else test_onnx_model_matches_roam
+    # would compare features about encode_tol apart).
+    seen = _onnx_inputs(p, case["obs"])["scan"]
+    nav = p.meta["env"]["config"]["nav"]
+    lo, hi = np.float32(nav["min_range"]), np.float32(nav["max_range"])
+    seen = np.clip(seen, lo, hi) * np.float32(1.0 / nav["max_range"])
+    assert (seen != case["obs"][:, :beams]).any()
+    assert np.array_equal(p.nmf.encode(seen)[1], sweeps)
 
 
 def test_numpy_forward_matches_roam(case):
@@ -108,6 +156,7 @@ def test_numpy_forward_matches_roam(case):
     want = case["actions"]
     assert got.shape == want.shape
     diff = np.abs(got - want).max()
+    print(f"{case['name']}: numpy vs roam, max |diff| {diff:.2g} over {len(want)} observations")
     assert diff <= TOL, f"{case['name']}: numpy forward differs from roam's by {diff}"
     if p.grid is None:
         # Not trivially equal: the actor's actions vary with the observation.
@@ -134,6 +183,7 @@ def test_onnx_model_matches_roam(case):
     assert sorted(i.name for i in sess.get_inputs()) == sorted(feeds)
     out = sess.run(["action"], feeds)[0]
     diff = np.abs(out - case["actions"]).max()
+    print(f"{case['name']}: onnxruntime vs roam, max |diff| {diff:.2g} over {len(out)} observations")
     assert diff <= TOL, f"{case['name']}: onnxruntime differs from roam's forward by {diff}"
     # One row at a time too (the batch dimension is symbolic).
     one = sess.run(["action"], {k: v[:1] for k, v in feeds.items()})[0]
