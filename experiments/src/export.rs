@@ -2,13 +2,17 @@
 //! `roam_onnx::PolicySpec` from a [`CheckpointPolicy`] and its metadata. For
 //! navigation the model takes the lidar ranges in metres (`scan`) and ρ, θ, v, ω
 //! (`state`), and folds in what roam does between the sensor and the network:
-//! the range clamp and normalisation of the simulator and the min-pooling; other
-//! envs take their observation (`obs`). The output is the env's action.
+//! the range clamp and normalisation of the simulator and the laser reduction
+//! (min-pooling, or the NMF encoder with the checkpoint's basis and settings);
+//! other envs take their observation (`obs`). The output is the env's action.
 
 use crate::policy::CheckpointPolicy;
 use anyhow::{Context, Result, bail};
 use roam_config::{EnvConfig, EnvKind};
+use roam_onnx::ScanReduction;
+use roam_rl::nmf::NmfReducer;
 use roam_rl::nn::Activation;
+use roam_rl::reducer::Reducer;
 use roam_rl::reduction::StateReducer;
 
 /// The graph description of `policy`.
@@ -66,13 +70,6 @@ pub fn onnx_model(policy: &CheckpointPolicy) -> Result<Vec<u8>> {
 
 /// Navigation: the lidar input, from the `[env.nav]` the checkpoint records.
 fn scan_input(policy: &CheckpointPolicy) -> Result<Option<roam_onnx::ScanInput>> {
-    if let Some(roam_rl::reducer::Reducer::Nmf(_)) = &policy.reducer {
-        bail!(
-            "{}: the policy reads NMF laser features (env.reduction = \"nmf\"); the ONNX export has no \
-             graph for the NMF encoder yet (its definition: docs/architecture.md, \"NMF state\")",
-            policy.path.display()
-        );
-    }
     let Some(json) = &policy.meta.env.config else {
         if policy.reducer.is_some() {
             bail!(
@@ -99,15 +96,40 @@ fn scan_input(policy: &CheckpointPolicy) -> Result<Option<roam_onnx::ScanInput>>
             env.nav.obs_dim()
         );
     }
-    let pool_bounds = match (&policy.meta.observation.pool_bounds, &policy.reducer) {
-        (Some(b), _) => Some(b.clone()),
-        (None, Some(_)) => bail!("{}: pooling without its sector bounds", policy.path.display()),
-        (None, None) => None,
+    let reduction = match (&policy.reducer, &policy.meta.observation.pool_bounds) {
+        (Some(Reducer::Nmf(r)), _) => ScanReduction::Nmf(nmf_encoder(policy, r, beams)?),
+        (_, Some(b)) => ScanReduction::MinPool(b.clone()),
+        (Some(Reducer::MinPool(_)), None) => {
+            bail!("{}: pooling without its sector bounds", policy.path.display())
+        }
+        (None, None) => ScanReduction::None,
     };
     Ok(Some(roam_onnx::ScanInput {
         beams,
         min_range: env.nav.min_range as f32,
         max_range: env.nav.max_range as f32,
-        pool_bounds,
+        reduction,
     }))
+}
+
+/// The NMF encoder of the checkpoint: its basis, roam's Gram matrix of it and the
+/// encoder's settings, for a basis that covers every beam of the scan.
+fn nmf_encoder(policy: &CheckpointPolicy, r: &NmfReducer, beams: usize) -> Result<roam_onnx::NmfEncoder> {
+    let basis = r.basis();
+    if basis.beams() != beams {
+        bail!(
+            "{}: the NMF basis covers {} beams, the scan has {beams} (env.laser_beams): the model's \
+             scan input would not be the encoder's",
+            policy.path.display(),
+            basis.beams()
+        );
+    }
+    let params = r.params();
+    Ok(roam_onnx::NmfEncoder {
+        rank: basis.rank(),
+        basis: basis.w().to_vec(),
+        gram: basis.gram().to_vec(),
+        iters: params.iters,
+        tol: params.tol,
+    })
 }

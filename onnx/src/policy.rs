@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! scan [batch, beams] (m) ─ Clip(min_range, max_range) ─ Mul(1/max_range) ─ Gather+ReduceMin (sectors) ─┐
+//!                                                                          or NMF features (crate::nmf) ─┤
 //! state [batch, k] (ρ, θ, v, ω) ───────────────────────────────────────────────────────────── Concat ◄──┘
 //!   └─ Gemm ─ act ─ … ─ Gemm ─ act ─┬─ (actor)  Clip(−1, 1) ──────────────────────────┐
 //!                                   └─ (Q-net)  ArgMax ─ Gather(grid) ─ q_values out   │
@@ -12,9 +13,11 @@
 //! the operation roam's own forward does, in the same order, so the outputs agree
 //! with `CheckpointPolicy::act` to float rounding. Min-pooling sectors of unequal
 //! size are padded by repeating their last beam (the minimum does not change),
-//! so pooling is one Gather and one ReduceMin.
+//! so pooling is one Gather and one ReduceMin; the NMF encoder is unrolled sweep
+//! by sweep ([`crate::nmf`]).
 
 use crate::graph::{Attr, Graph};
+pub use crate::nmf::NmfEncoder;
 use prost::Message;
 
 /// A layer's activation.
@@ -36,15 +39,24 @@ pub struct Dense {
 }
 
 /// The lidar part of the input: ranges in metres, normalised as the simulator
-/// does, then min-pooled.
+/// does, then reduced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScanInput {
     pub beams: usize,
     pub min_range: f32,
     pub max_range: f32,
-    /// Sector `j` is the minimum of beams `pool_bounds[j] .. pool_bounds[j + 1]`;
-    /// `None`: no pooling.
-    pub pool_bounds: Option<Vec<usize>>,
+    pub reduction: ScanReduction,
+}
+
+/// What the normalised scan becomes before the network.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScanReduction {
+    /// The beams as they are.
+    None,
+    /// Sector `j` is the minimum of beams `bounds[j] .. bounds[j + 1]`.
+    MinPool(Vec<usize>),
+    /// The NMF features of the scan ([`NmfEncoder`]).
+    Nmf(NmfEncoder),
 }
 
 /// How the network's output becomes the action.
@@ -128,18 +140,25 @@ fn input_features(g: &mut Graph, spec: &PolicySpec) -> String {
     let clipped = g.node("Clip", &["scan", &lo, &hi], &[]);
     // 1 / max_range in f64, as the simulator computes it, then rounded once.
     let inv = g.float_init("inv_max_range", &[], &[(1.0 / scan.max_range as f64) as f32]);
-    let mut s = g.node("Mul", &[&clipped, &inv], &[]);
-    if let Some(bounds) = &scan.pool_bounds {
-        let widest = bounds.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(1);
-        let idx: Vec<i64> = bounds
-            .windows(2)
-            .flat_map(|w| (0..widest).map(move |i| (w[0] + i).min(w[1] - 1) as i64))
-            .collect();
-        let idx = g.int_init("sectors", &[bounds.len() - 1, widest], &idx);
-        let gathered = g.node("Gather", &[&s, &idx], &[("axis", Attr::Int(1))]);
-        s = g.node("ReduceMin", &[&gathered], &[("axes", Attr::Ints(vec![2])), ("keepdims", Attr::Int(0))]);
-    }
-    g.node("Concat", &[&s, "state"], &[("axis", Attr::Int(1))])
+    let s = g.node("Mul", &[&clipped, &inv], &[]);
+    let reduced = match &scan.reduction {
+        ScanReduction::None => s,
+        ScanReduction::MinPool(bounds) => min_pool(g, bounds, &s),
+        ScanReduction::Nmf(enc) => crate::nmf::features(g, enc, scan.beams, &s),
+    };
+    g.node("Concat", &[&reduced, "state"], &[("axis", Attr::Int(1))])
+}
+
+/// Sector minima of the normalised scan `s`: sectors of unequal size are padded
+/// by repeating their last beam (the minimum does not change), so pooling is one
+/// Gather and one ReduceMin.
+fn min_pool(g: &mut Graph, bounds: &[usize], s: &str) -> String {
+    let widest = bounds.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(1);
+    let idx: Vec<i64> =
+        bounds.windows(2).flat_map(|w| (0..widest).map(move |i| (w[0] + i).min(w[1] - 1) as i64)).collect();
+    let idx = g.int_init("sectors", &[bounds.len() - 1, widest], &idx);
+    let gathered = g.node("Gather", &[s, &idx], &[("axis", Attr::Int(1))]);
+    g.node("ReduceMin", &[&gathered], &[("axes", Attr::Ints(vec![2])), ("keepdims", Attr::Int(0))])
 }
 
 /// `low + (clip(a, −1, 1) + 1) · 0.5 · (high − low)`, in `rl::agent::scale_action`'s order.
@@ -215,12 +234,12 @@ fn check_layers(layers: &[Dense]) -> Result<(), SpecError> {
     Ok(())
 }
 
-/// Features the scan contributes (its sectors when pooled, else its beams), after
-/// checking the pooling bounds and the range.
+/// Features the scan contributes (its sectors when pooled, its NMF features, else
+/// its beams), after checking the reduction and the range.
 fn scan_features(s: &ScanInput) -> Result<usize, SpecError> {
     let shape = |m: String| Err(SpecError::Shape(m));
-    let pooled = match &s.pool_bounds {
-        Some(b)
+    let pooled = match &s.reduction {
+        ScanReduction::MinPool(b)
             if b.len() < 2
                 || b[0] != 0
                 || b[b.len() - 1] != s.beams
@@ -228,8 +247,9 @@ fn scan_features(s: &ScanInput) -> Result<usize, SpecError> {
         {
             return shape(format!("pool bounds {b:?} do not split {} beams into sectors", s.beams));
         }
-        Some(b) => b.len() - 1,
-        None => s.beams,
+        ScanReduction::MinPool(b) => b.len() - 1,
+        ScanReduction::Nmf(enc) => enc.check(s.beams).map_err(SpecError::Shape)?,
+        ScanReduction::None => s.beams,
     };
     if !(s.max_range > 0.0 && s.min_range >= 0.0 && s.min_range < s.max_range) {
         return shape(format!("ranges {}..{} m", s.min_range, s.max_range));
@@ -264,7 +284,7 @@ mod tests {
                 beams: 7,
                 min_range: 0.1,
                 max_range: 3.5,
-                pool_bounds: Some(vec![0, 2, 4, 7]),
+                reduction: ScanReduction::MinPool(vec![0, 2, 4, 7]),
             }),
             state_dim: 2,
             head: Head::Continuous,
@@ -310,7 +330,7 @@ mod tests {
             SpecError::Shape("the input has 6 features but the network takes 5".into())
         );
         let mut s = spec();
-        s.scan.as_mut().unwrap().pool_bounds = Some(vec![0, 4, 4, 7]);
+        s.scan.as_mut().unwrap().reduction = ScanReduction::MinPool(vec![0, 4, 4, 7]);
         assert!(model_bytes(&s).unwrap_err().to_string().contains("pool bounds [0, 4, 4, 7]"));
     }
 }

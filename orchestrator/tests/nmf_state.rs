@@ -1,7 +1,7 @@
 //! `env.reduction = "nmf"` end to end: `orchestrator train` fits the basis, writes
 //! `nmf_basis.safetensors` and the same basis into its checkpoint with the
 //! encoder's settings; `orchestrator eval` runs the checkpoint behind that basis;
-//! `orchestrator export` refuses it with the reason; a run directory whose basis
+//! `orchestrator export` writes it with the encoder in the graph; a run directory whose basis
 //! file does not fit the configuration is refused naming the file.
 
 use roam_rl::checkpoint::Checkpoint;
@@ -56,10 +56,14 @@ fn train_with_nmf_state_writes_the_basis_and_eval_runs_it() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["per_episode"].as_array().map(|a| a.len()), Some(3), "{v}");
 
+    // The export folds the encoder in (python/tests/test_policy.py runs it against roam).
     let onnx = dir.join("p.onnx");
     let out = orchestrator(&["export", "--checkpoint", r, "--onnx", onnx.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("NMF") && err.contains("ONNX"), "export: {err}");
+    assert!(out.status.success() && err.contains("inputs scan, state"), "export: {err}");
+    let model = std::fs::read(&onnx).unwrap();
+    let has = |s: &str| model.windows(s.len()).any(|w| w == s.as_bytes());
+    assert!(has("nmf_basis") && has("CumSum") && !has("ReduceMin"), "the model encodes, it does not pool");
 
     // The same folder with another laser dimension: the saved basis does not fit.
     let out = train(run.to_str().unwrap(), &["env.laser_bins=6"]);
