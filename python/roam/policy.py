@@ -3,10 +3,12 @@
 Reads a ``.safetensors`` checkpoint without the safetensors package (8-byte
 little-endian header length, JSON header, raw tensors), rebuilds the served
 network from the ``roam.checkpoint`` metadata (layer sizes and one activation
-per layer: relu, tanh, identity), and runs it the way roam does: min-pool the
-laser beams into sectors, forward, for Double DQN take the grid action of the
-largest Q-value, then scale the normalised action to the env's bounds.
-``orchestrator eval --dump-actions`` writes roam's own actions to compare with.
+per layer: relu, tanh, identity), and runs it the way roam does: reduce the
+laser beams (min-pool them into sectors, or encode them into NMF features with
+the checkpoint's basis: :class:`NmfEncoder`), forward, for Double DQN take the
+grid action of the largest Q-value, then scale the normalised action to the
+env's bounds. ``orchestrator eval --dump-actions`` writes roam's own actions to
+compare with.
 """
 
 import json
@@ -16,6 +18,7 @@ import numpy as np
 
 META_KEY = "roam.checkpoint"
 FORMAT_VERSION = 1
+BASIS_TENSOR = "reduction.nmf.basis"
 _DTYPES = {"F32": np.float32, "F64": np.float64, "I64": np.int64, "I32": np.int32, "U8": np.uint8}
 _ACTIVATIONS = {
     "relu": lambda x: np.maximum(x, np.float32(0.0)),
@@ -50,19 +53,19 @@ class Policy:
     """The policy of one checkpoint: ``act(obs)`` maps raw env observations
     (one row, or a batch ``[n, raw_obs_dim]``) to env actions."""
 
-    def __init__(self, meta, layers, path="<checkpoint>"):
+    def __init__(self, meta, layers, path="<checkpoint>", nmf_basis=None):
         self.meta = meta
         self.path = path
         self.layers = layers  # [(weight [out, in] f32, bias [out] f32, activation name)]
         obs = meta["observation"]
         self.obs_dim = obs["obs_dim"]
-        if obs.get("reduction") == "nmf":
-            raise ValueError(
-                f"{path}: the policy reads NMF laser features (env.reduction = \"nmf\"); roam.policy "
-                "runs min-pooled checkpoints only (the encoder: docs/architecture.md, \"NMF state\")"
-            )
         self.pool_bounds = obs.get("pool_bounds")
-        if obs.get("laser_bins") is not None and self.pool_bounds is None:
+        self.nmf = None
+        if obs.get("reduction") == "nmf":
+            self.nmf = NmfEncoder.from_checkpoint(obs, nmf_basis, path)
+        elif obs.get("reduction") not in (None, "minpool"):
+            raise ValueError(f"{path}: unknown laser reduction {obs['reduction']!r} (known: minpool, nmf)")
+        elif obs.get("laser_bins") is not None and self.pool_bounds is None:
             beams, bins = obs["laser_beams"], obs["laser_bins"]
             self.pool_bounds = [j * beams // bins for j in range(bins + 1)]
         self.raw_obs_dim = obs.get("raw_obs_dim") or self.obs_dim
@@ -101,10 +104,14 @@ class Policy:
             if w is None or b is None or w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
                 raise ValueError(f"{path}: {prefix}.{2 * i}.weight/bias missing or not [{dims[i + 1]}, {dims[i]}]")
             layers.append((w.astype(np.float32), b.astype(np.float32), act))
-        return cls(meta, layers, path)
+        return cls(meta, layers, path, nmf_basis=tensors.get(BASIS_TENSOR))
 
     def reduce(self, obs):
-        """Min-pools the laser part of raw observations ``[n, raw_obs_dim]``."""
+        """Reduces the laser part of raw observations ``[n, raw_obs_dim]``: NMF
+        features or sector minima, the rest passed through."""
+        if self.nmf is not None:
+            h, _ = self.nmf.encode(obs[:, : self.nmf.beams])
+            return np.concatenate([h, obs[:, self.nmf.beams :]], axis=1)
         if self.pool_bounds is None:
             return obs
         b = self.pool_bounds
@@ -129,6 +136,79 @@ class Policy:
         out = self.action_low + (a + np.float32(1.0)) * np.float32(0.5) * (self.action_high - self.action_low)
         out = out.astype(np.float32)
         return out[0] if single else out
+
+
+def _ordered_sum(x, axis):
+    """Sum along ``axis`` adding in index order (``np.sum`` adds pairwise), in
+    ``x``'s dtype: the last entry of the running sum."""
+    return np.add.accumulate(x, axis=axis).take(-1, axis=axis)
+
+
+class NmfEncoder:
+    """roam's NMF encoder (``roam_rl::nmf::encode``, docs/architecture.md "NMF
+    state") in float32: scans ``v`` ``[n, beams]`` to features ``h >= 0`` ``[n, rank]``
+    for the fixed basis ``W`` ``[beams, rank]``, every sum in roam's index order and
+    every operation roam's, so the features are roam's bits (the per-row early
+    stop compares two sums: a different order could stop a row a sweep apart)."""
+
+    def __init__(self, basis, iters, tol):
+        self.w = np.ascontiguousarray(basis, dtype=np.float32)
+        self.beams, self.rank = self.w.shape
+        self.iters = int(iters)
+        self.tol = np.float32(tol)  # roam compares in f32: `tol as f32`
+        # G = WᵀW, G_ab = Σ_i W_ia W_ib over i in order (roam_rl::nmf::gram).
+        g = np.zeros((self.rank, self.rank), dtype=np.float32)
+        for row in self.w:
+            g += np.outer(row, row)
+        self.gram = g
+        self.gram_sum = _ordered_sum(g.ravel(), 0)
+
+    @classmethod
+    def from_checkpoint(cls, obs, basis, path):
+        enc, beams, bins = obs.get("nmf_encoder"), obs.get("laser_beams"), obs.get("laser_bins")
+        if enc is None:
+            raise ValueError(f"{path}: NMF reduction without its encoder settings (observation.nmf_encoder)")
+        if basis is None:
+            raise ValueError(f"{path}: NMF reduction but no basis tensor {BASIS_TENSOR!r}")
+        if basis.shape != (beams, bins):
+            raise ValueError(f"{path}: NMF basis of shape {list(basis.shape)}, the observation needs [{beams}, {bins}]")
+        if not np.all(np.isfinite(basis) & (basis >= 0)):
+            raise ValueError(f"{path}: NMF basis has negative or non-finite entries")
+        return cls(basis, enc["iters"], enc["tol"])
+
+    def encode(self, v):
+        """(features ``[n, rank]`` float32, sweeps run per row ``[n]``)."""
+        v = np.asarray(v, dtype=np.float32)
+        n, r = v.shape[0], self.rank
+        # Step 1: v⁺ = max(v, 0), b_a = Σ_i W_ia v⁺_i over i in order.
+        vplus = np.where(v > 0, v, np.float32(0.0))
+        b = np.zeros((n, r), dtype=np.float32)
+        for i in range(self.beams):
+            b += vplus[:, i : i + 1] * self.w[i]
+        # Step 2: h = α, α = Σ_a b_a / Σ_ac G_ac (0 unless that is > 0).
+        if self.gram_sum > 0:
+            alpha = _ordered_sum(b, 1) / self.gram_sum
+        else:
+            alpha = np.zeros(n, dtype=np.float32)
+        h = np.repeat(alpha[:, None], r, axis=1).astype(np.float32)
+        # Step 3: Jacobi sweeps; a row stops after the sweep that changed it little.
+        running = np.ones(n, dtype=bool)
+        sweeps = np.zeros(n, dtype=np.int64)
+        for _ in range(self.iters):
+            if not running.any():
+                break
+            d = np.zeros((n, r), dtype=np.float32)
+            for c in range(r):
+                d += h[:, c : c + 1] * self.gram[c]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                new = np.where(d > 0, h * (b / d), h)
+            old, h = h, np.where(running[:, None], new, h)
+            sweeps += running
+            if self.tol > 0:
+                # An entry that was not updated adds |h - h| = 0, as in roam.
+                change = _ordered_sum(np.abs(new - old), 1)
+                running &= ~(change <= self.tol * _ordered_sum(new, 1))
+        return h, sweeps
 
 
 def grid_table(bins, act_dim):
