@@ -14,8 +14,9 @@ use roam_sim::tracking::TrackingEnv;
 use roam_sim::{BoxSpace, Env, NavEnv, Pendulum, PendulumConfig};
 use std::path::Path;
 
-/// Keys of `[env]` itself; every other keyword belongs to the simulator's section.
-const ENV_KEYS: [&str; 4] = ["scene", "laser_bins", "laser_beams", "reduction"];
+/// Keys of `[env]` itself (`nmf` is the `[env.nmf]` table: `nmf={"scans": 300}`);
+/// every other keyword belongs to the simulator's section.
+const ENV_KEYS: [&str; 5] = ["scene", "laser_bins", "laser_beams", "reduction", "nmf"];
 
 /// A resolved environment configuration: what to build, how to reduce its
 /// observation, and the spaces the Python side declares.
@@ -171,6 +172,7 @@ mod tests {
         assert!(e.contains("env.scene"), "{e}");
         let e = Spec::resolve(EnvKind::Nav, None, &[("beems".into(), int(20))]).unwrap_err();
         assert!(e.contains("env.nav.beems") && e.contains("beams"), "{e}");
+        assert_eq!(key_path(EnvKind::Nav, "nmf"), "env.nmf");
         let map = toml::Value::String("/nonexistent/map.yaml".into());
         let e = Spec::resolve(EnvKind::Nav, None, &[("map".into(), map)]).unwrap_err();
         assert!(e.contains("/nonexistent/map.yaml"), "{e}");
