@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::KeepAlive;
-use super::learner::serve_learner_with;
+use super::learner::{Intake, serve_learner_with};
 use super::push::GrpcTransitionSink;
 use crate::pb;
 use crate::transport::{CancellationToken, TransitionSink, TransitionSource, TransportError};
