@@ -104,8 +104,15 @@ type Learner = (grpc::GrpcTransitionSource, grpc::GrpcWeightsPublisher, String);
 fn learner(server: &Arc<TlsContext>, token: Option<Token>, stop: &CancellationToken) -> Learner {
     let counters = Arc::new(RejectCounters::default());
     let a = access(server, token);
-    let (src, publisher, addr) =
-        grpc::serve_learner_secured("127.0.0.1:0", limits(), counters, 4, stop.clone(), &a).unwrap();
+    let (src, publisher, addr) = grpc::serve_learner_secured(
+        "127.0.0.1:0",
+        limits(),
+        counters,
+        grpc::Intake::queue(4),
+        stop.clone(),
+        &a,
+    )
+    .unwrap();
     (src, publisher, addr.to_string())
 }
 
@@ -271,8 +278,16 @@ fn a_non_loopback_data_port_needs_tls_and_a_token_or_insecure() {
     let (server, _) = pki.context(pki.files("ca.pem", "server"));
     let counters = Arc::new(RejectCounters::default());
     let stop = CancellationToken::new();
-    let serve =
-        |a: &Access| grpc::serve_learner_secured("0.0.0.0:0", limits(), counters.clone(), 4, stop.clone(), a);
+    let serve = |a: &Access| {
+        grpc::serve_learner_secured(
+            "0.0.0.0:0",
+            limits(),
+            counters.clone(),
+            grpc::Intake::queue(4),
+            stop.clone(),
+            a,
+        )
+    };
     for a in [Access::default(), Access::token(Some(token())), access(&server, None)] {
         let e = serve(&a).err().expect("a non-loopback bind without TLS and a token");
         let text = e.to_string();
