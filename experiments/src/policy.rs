@@ -36,8 +36,17 @@ pub struct CheckpointPolicy {
 }
 
 /// The checkpoint a `--checkpoint` argument names: a file as is, a run directory's
-/// `checkpoints/latest`.
+/// `checkpoints/latest`, and that pointer itself (`<run>/checkpoints/latest`, a
+/// text file) the checkpoint it names.
 pub fn resolve(arg: &Path) -> Result<PathBuf> {
+    let pointer_of = |a: &Path| {
+        let dir = a.parent()?;
+        let run = dir.parent().map(|r| if r.as_os_str().is_empty() { Path::new(".") } else { r });
+        (a.file_name()? == "latest" && dir.file_name()? == "checkpoints").then(|| run.map(Path::to_owned))?
+    };
+    if let Some(run) = pointer_of(arg) {
+        return resolve(&run);
+    }
     if arg.is_file() {
         return Ok(arg.to_owned());
     }

@@ -45,7 +45,7 @@ pub enum Command {
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// A checkpoint file, or a run directory (its checkpoints/latest).
+    /// A checkpoint file, a run directory, or its checkpoints/latest pointer (the checkpoint it names).
     #[arg(long)]
     pub checkpoint: std::path::PathBuf,
     /// Built-in navigation scene instead of the checkpoint's.
@@ -81,7 +81,7 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// A checkpoint file, or a run directory (its checkpoints/latest).
+    /// A checkpoint file, a run directory, or its checkpoints/latest pointer (the checkpoint it names).
     #[arg(long)]
     pub checkpoint: std::path::PathBuf,
     /// The ONNX model to write.
