@@ -310,20 +310,7 @@ async fn direction(
             {
                 return;
             }
-            // Chunks due within [`GRAIN`] leave with it in one write, as segments that
-            // arrive together are delivered together (a wake-up and a write per chunk
-            // cost the proxy more CPU than the roles it carries on a busy link).
-            let soon = Instant::now() + GRAIN;
-            loop {
-                match rx.try_recv() {
-                    Ok((d, b)) if d <= soon && out.len() < COALESCE_BYTES => out.extend_from_slice(&b),
-                    Ok(later) => {
-                        next = Some(later);
-                        break;
-                    }
-                    Err(_) => break,
-                }
-            }
+            next = take_due_with(&mut out, &mut rx);
             if to.write_all(&out).await.is_err() {
                 return;
             }
@@ -334,6 +321,24 @@ async fn direction(
     };
     // The writer finishes sending what was read before the direction ends.
     let (_, _) = tokio::join!(reader, writer);
+}
+
+/// Appends to `out` the queued chunks due within [`GRAIN`] (they leave with it in one
+/// write, as segments that arrive together are delivered together: a wake-up and a
+/// write per chunk cost the proxy more CPU than the roles it carries on a busy
+/// link); returns the first chunk that is not due yet, if one was queued.
+fn take_due_with(
+    out: &mut Vec<u8>,
+    rx: &mut mpsc::Receiver<(Instant, Vec<u8>)>,
+) -> Option<(Instant, Vec<u8>)> {
+    let soon = Instant::now() + GRAIN;
+    loop {
+        match rx.try_recv() {
+            Ok((d, b)) if d <= soon && out.len() < COALESCE_BYTES => out.extend_from_slice(&b),
+            Ok(later) => return Some(later),
+            Err(_) => return None,
+        }
+    }
 }
 
 /// Waits until `due` to within ~0.1 ms. tokio's timer fires on whole milliseconds
