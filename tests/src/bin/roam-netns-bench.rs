@@ -17,7 +17,7 @@ use roam_tests::multihost::Cluster;
 use roam_tests::wait_until;
 
 /// The learner's `replay.min_size` (and capacity): never reached in a run.
-const MIN_SIZE: u64 = 8_000_000;
+const MIN_SIZE: u64 = 40_000_000;
 
 #[derive(Parser)]
 struct Args {
@@ -69,7 +69,7 @@ fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
         "env.scene=1".to_string(),
         "run.steps=100000000".into(),
         "run.random_steps=0".into(),
-        // More than a run of this bench inserts (~100k env steps/s at most on
+        // More than a run of this bench inserts (~500k env steps/s at most on
         // 2 cores): once the replay reaches `min_size` the learner starts updating
         // and its rate limiter holds the actors back, which is not what is measured.
         // The replay's buffers are zeroed lazily, so only what is inserted is touched.
