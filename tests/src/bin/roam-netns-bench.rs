@@ -3,7 +3,9 @@
 //! `actor.inflight_groups`: the measurement behind docs/benchmarks.md, "Pipelined
 //! inference". The learner only ingests (its replay never reaches `min_size`, and the
 //! bench fails a configuration whose learner updated), so the actors are the
-//! bottleneck. Needs root. One JSON object per configuration on stdout.
+//! bottleneck. Needs root. `--loopback` measures the baseline instead: the same
+//! settings under `orchestrator up` on this host. One JSON object per configuration
+//! on stdout.
 //!
 //! `cargo build --release -p roam-orchestrator --bins && cargo run --release -p roam-tests
 //!  --bin roam-netns-bench -- --envs 32 --groups 1,2,4 --delay-us 2500 --jitter-us 1000`
@@ -44,15 +46,14 @@ struct Args {
     /// windows on a shared 2-core machine vary by up to 2x); medians are reported.
     #[arg(long, default_value_t = 1)]
     repeats: usize,
+    /// Measure the loopback baseline instead: the same settings under `orchestrator
+    /// up` on this host (no namespaces, no proxies, no root needed).
+    #[arg(long)]
+    loopback: bool,
 }
 
-/// Σ actors' env steps; a failed scrape is retried (a zero would spoil the window).
-fn steps(c: &Cluster) -> f64 {
-    let once = || -> Result<f64, String> {
-        (0..c.actors)
-            .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum("roam_env_steps_total", &[])))
-            .sum()
-    };
+/// `once()`, retried on a failed scrape (a zero would spoil the window).
+fn retrying(once: impl Fn() -> Result<f64, String>) -> f64 {
     (0..20)
         .find_map(|_| {
             once().ok().or_else(|| {
@@ -63,9 +64,19 @@ fn steps(c: &Cluster) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// Env steps per second of all actors with `groups` and `faults` on every link.
-fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
-    let sets: Vec<String> = [
+/// Σ actors' env steps of a multi-host run.
+fn steps(c: &Cluster) -> f64 {
+    retrying(|| {
+        (0..c.actors)
+            .map(|i| c.scrape(&format!("actor{i}")).map(|m| m.sum(names::ENV_STEPS_TOTAL, &[])))
+            .sum()
+    })
+}
+
+/// What every role of a measured run gets: the learner only ingests, the actors run
+/// `a.envs` envs in `groups` groups (then the caller's `--set`s).
+fn bench_sets(a: &Args, groups: usize) -> Vec<String> {
+    [
         "env.scene=1".to_string(),
         "run.steps=100000000".into(),
         "run.random_steps=0".into(),
@@ -86,17 +97,58 @@ fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
     ]
     .into_iter()
     .chain(a.set.iter().cloned())
-    .collect();
-    let mut c = Cluster::start("netns-bench", a.actors, faults, &sets);
-    assert!(wait_until(Duration::from_secs(60), || steps(&c) > 0.0), "the actors step\n{}", c.logs());
-    std::thread::sleep(Duration::from_secs(3));
-    let t0 = (std::time::Instant::now(), steps(&c));
-    std::thread::sleep(Duration::from_secs_f64(a.seconds));
-    let rate = (steps(&c) - t0.1) / t0.0.elapsed().as_secs_f64();
-    let updates = c.scrape("learner").map(|m| m.sum(names::LEARNER_UPDATES_TOTAL, &[]));
+    .collect()
+}
+
+/// Env steps per second of all actors with `groups` and `faults` on every link.
+fn measure(a: &Args, groups: usize, faults: Faults) -> f64 {
+    let mut c = Cluster::start("netns-bench", a.actors, faults, &bench_sets(a, groups));
+    let learner = |c: &Cluster| c.scrape("learner").map(|m| m.sum(names::LEARNER_UPDATES_TOTAL, &[]));
+    let rate = window(a, || steps(&c), || learner(&c), || c.logs());
     c.stop();
+    rate
+}
+
+/// The same on loopback: `orchestrator up` with the bench's settings and the
+/// multi-host kit's mutual TLS (a throwaway run CA), no namespaces, no proxies;
+/// env steps from `up`'s aggregate `/metrics`.
+fn measure_loopback(a: &Args, groups: usize) -> f64 {
+    let dir = roam_tests::tempdir("netns-bench-loopback");
+    let port = roam_tests::free_port();
+    let tls = ["tls.enabled=true", "tls.require_client_cert=true", "tls.generate=true"].map(String::from);
+    let mut cmd = roam_tests::orchestrator_command();
+    cmd.args(["up", "--actors", &a.actors.to_string(), "--run-dir"]).arg(dir.path().join("run"));
+    for s in bench_sets(a, groups).into_iter().chain(roam_tests::loopback_port_sets(port)).chain(tls) {
+        cmd.args(["--set", &s]);
+    }
+    let log = dir.path().join("up.log");
+    let out = std::fs::File::create(&log).expect("up's log");
+    let mut up = cmd.stdout(out.try_clone().expect("log")).stderr(out).spawn().expect("orchestrator up");
+    let url = format!("http://127.0.0.1:{port}/metrics");
+    let sum = |name: &str| roam_tests::scrape(&url).map(|m| m.sum(name, &[]));
+    let logs = || std::fs::read_to_string(&log).unwrap_or_default();
+    let rate =
+        window(a, || retrying(|| sum(names::ENV_STEPS_TOTAL)), || sum(names::LEARNER_UPDATES_TOTAL), logs);
+    roam_tests::signal(up.id(), libc::SIGINT);
+    let _ = up.wait();
+    rate
+}
+
+/// One window: waits for the first env steps and 3 s more, then the rate over
+/// `a.seconds`; fails when the learner updated by then.
+fn window(
+    a: &Args,
+    steps: impl Fn() -> f64,
+    updates: impl Fn() -> Result<f64, String>,
+    logs: impl Fn() -> String,
+) -> f64 {
+    assert!(wait_until(Duration::from_secs(60), || steps() > 0.0), "the actors step\n{}", logs());
+    std::thread::sleep(Duration::from_secs(3));
+    let t0 = (std::time::Instant::now(), steps());
+    std::thread::sleep(Duration::from_secs_f64(a.seconds));
+    let rate = (steps() - t0.1) / t0.0.elapsed().as_secs_f64();
     assert_eq!(
-        updates,
+        updates(),
         Ok(0.0),
         "the learner updated during the window (its replay reached min_size = {MIN_SIZE}?): \
          the actors were not the bottleneck, so the rate says nothing"
@@ -113,6 +165,18 @@ fn main() {
     }
     let delayed =
         Faults::delayed(Duration::from_micros(a.delay_us), Duration::from_micros(a.jitter_us), 0.0, 1);
+    if a.loopback {
+        for &g in &a.groups {
+            let windows: Vec<f64> = (0..a.repeats.max(1)).map(|_| measure_loopback(&a, g)).collect();
+            let line = serde_json::json!({
+                "envs": a.envs, "actors": a.actors, "inflight_groups": g,
+                "steps_per_s_loopback": median(&windows).round(),
+                "windows_loopback": windows.iter().map(|r| r.round()).collect::<Vec<_>>(),
+            });
+            println!("{line}");
+        }
+        return;
+    }
     for &g in &a.groups {
         let (mut open, mut slow) = (Vec::new(), Vec::new());
         for _ in 0..a.repeats.max(1) {
