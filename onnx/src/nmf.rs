@@ -1,5 +1,5 @@
-//! The NMF encoder of roam (`roam_rl::nmf::encode`, docs/architecture.md "NMF
-//! state") as ONNX nodes: the normalised scan `v` `[batch, beams]` becomes its
+//! The NMF encoder of roam (`roam_rl::nmf::encode`, defined step by step in
+//! docs/nmf.md) as ONNX nodes: the normalised scan `v` `[batch, beams]` becomes its
 //! `rank` features `h ≥ 0` for the fixed basis `W`, step by step as roam computes
 //! them, so the same f32 scan gives the same bits:
 //!

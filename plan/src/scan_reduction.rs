@@ -130,7 +130,7 @@ mod tests {
         for features in [5, 20] {
             let c = compare_reductions(&train, &test, features, 150).unwrap();
             // Measured (train seed 0, test seed 10000): 5 → 0.35 vs 0.62, 20 → 0.19 vs 0.29;
-            // other seeds in docs/architecture.md. Margin: NMF ≥ 25 % better.
+            // the command-line comparison: docs/results.md, "Scan reduction". Margin: NMF ≥ 25 % better.
             assert!(c.nmf_error < 0.75 * c.min_pool_error, "{c:?}");
         }
     }

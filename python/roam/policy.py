@@ -145,8 +145,8 @@ def _ordered_sum(x, axis):
 
 
 class NmfEncoder:
-    """roam's NMF encoder (``roam_rl::nmf::encode``, docs/architecture.md "NMF
-    state") in float32: scans ``v`` ``[n, beams]`` to features ``h >= 0`` ``[n, rank]``
+    """roam's NMF encoder (``roam_rl::nmf::encode``, defined step by step in
+    docs/nmf.md) in float32: scans ``v`` ``[n, beams]`` to features ``h >= 0`` ``[n, rank]``
     for the fixed basis ``W`` ``[beams, rank]``, every sum in roam's index order and
     every operation roam's, so the features are roam's bits (the per-row early
     stop compares two sums: a different order could stop a row a sweep apart)."""

@@ -77,7 +77,7 @@ pub struct ObservationLayout {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reduction: Option<String>,
     /// With `reduction = "nmf"`: the encoder's settings; its basis is the file's
-    /// tensor `reduction.nmf.basis` (docs/architecture.md, "NMF state").
+    /// tensor `reduction.nmf.basis` (docs/nmf.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nmf_encoder: Option<NmfEncoderMeta>,
 }

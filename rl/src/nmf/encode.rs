@@ -1,8 +1,7 @@
 //! The NMF encoder: the one definition of how a scan `v` (n ranges) becomes its
 //! `r` NMF features `h ≥ 0` for a fixed basis `W` (n × r, entries ≥ 0), used by the
 //! laser reducer on every env step ([`super::NmfReducer`]), by `roam_plan`'s
-//! comparison of reductions and documented step by step in docs/architecture.md
-//! ("NMF state"), so that an export can reproduce it.
+//! comparison of reductions and documented step by step in docs/nmf.md, so that an export can reproduce it.
 //!
 //! It solves `min_{h ≥ 0} ‖v − W h‖²` by Lee–Seung multiplicative updates — the H
 //! step of the factorisation with `W` held fixed — not by a pseudo-inverse:

@@ -1,7 +1,7 @@
 //! NMF laser state (docs/paper.md §4, the paper's §3.1.1; `env.reduction = "nmf"`):
 //! a basis `W` fitted on recorded scans ([`fit`]), checked and stored as a tensor
 //! ([`basis`]), and the one encoder that turns a scan into its features with `W`
-//! fixed ([`encode`], documented in docs/architecture.md, "NMF state"), applied to
+//! fixed ([`encode`], documented in docs/nmf.md), applied to
 //! observations by [`NmfReducer`] wherever min-pooling runs. `[env.nmf]` holds its
 //! settings ([`NmfConfig`]).
 
