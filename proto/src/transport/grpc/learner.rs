@@ -29,7 +29,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
 use super::push::{AckStream, AckedIngest, serve_push_acked};
-use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, runtime};
+use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, run_end, runtime};
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
 use crate::transport::acks::AckTable;
 use crate::transport::auth::{RequireToken, SendToken};
@@ -83,20 +83,6 @@ impl LearnerSvc {
     /// says how its run ended, then the summary (on purpose) or UNAVAILABLE (failed).
     async fn outcome(&self, summary: pb::PushSummary) -> Result<Response<pb::PushSummary>, Status> {
         run_end(self.ended.clone()).await.map(|()| Response::new(summary))
-    }
-}
-
-/// Waits until the learner says how its run ended: `Ok` when it finished on purpose,
-/// else the `UNAVAILABLE` status that names the failure.
-pub(super) async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Status> {
-    let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
-    match end {
-        Some(RunEnd::Finished) => Ok(()),
-        Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
-        Some(RunEnd::Stopped) => {
-            Err(Status::unavailable("the learner was stopped before the end of its run"))
-        }
-        None => Err(Status::unavailable("the learner stopped without ending the run")),
     }
 }
 

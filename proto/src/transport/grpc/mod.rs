@@ -55,9 +55,10 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use tokio::runtime::Runtime;
+use tokio::sync::watch;
 use tonic::{Code, Status};
 
-use super::TransportError;
+use super::{RunEnd, TransportError};
 pub use super::tls::Access;
 use crate::validate::{RejectReason, Rejection};
 
@@ -95,6 +96,20 @@ pub const KEEPALIVE: KeepAlive =
 /// `what` at `addr` on `link`, as errors name a peer: `the learner at 127.0.0.1:50062 (Push)`.
 pub(crate) fn peer(what: &str, addr: &str, link: &str) -> String {
     format!("the {what} at {addr} ({link})")
+}
+
+/// Waits until the learner says how its run ended: `Ok` when it finished on purpose,
+/// else the `UNAVAILABLE` status that names the failure.
+async fn run_end(mut ended: watch::Receiver<Option<RunEnd>>) -> Result<(), Status> {
+    let end = ended.wait_for(Option::is_some).await.map(|e| e.clone()).ok().flatten();
+    match end {
+        Some(RunEnd::Finished) => Ok(()),
+        Some(RunEnd::Failed(why)) => Err(Status::unavailable(format!("the learner failed: {why}"))),
+        Some(RunEnd::Stopped) => {
+            Err(Status::unavailable("the learner was stopped before the end of its run"))
+        }
+        None => Err(Status::unavailable("the learner stopped without ending the run")),
+    }
 }
 
 /// Maps a gRPC status from `peer` to the variant of its meaning.

@@ -64,7 +64,7 @@ pub(super) fn serve_push_acked(ctx: AckedIngest, inbound: Streaming<pb::Transiti
         let last = match take_batches(&ctx, inbound, &out).await {
             Ok(Ended::ByActor(summary, next_seq)) => Ok(pb::PushAck { next_seq, summary: Some(summary) }),
             Ok(Ended::ByLearner(summary, next_seq)) => {
-                let end = super::learner::run_end(ctx.ended.clone()).await;
+                let end = super::run_end(ctx.ended.clone()).await;
                 end.map(|()| pb::PushAck { next_seq, summary: Some(summary) })
             }
             Ok(Ended::Gone) => return,
