@@ -40,22 +40,10 @@ def test_spaces_are_the_true_bounds_after_the_reduction():
     assert gymnasium.make("roam/Tracking-v0").observation_space.shape == (10,)
 
 
-def rollout(env, seed, steps=120):
-    obs, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    out = [obs]
-    for _ in range(steps):
-        obs, r, term, trunc, _ = env.step(env.action_space.sample())
-        out.append(np.append(obs, r))
-        if term or trunc:
-            out.append(env.reset()[0])
-    return np.concatenate(out)
-
-
 @pytest.mark.parametrize("env_id", ["roam/Nav-v0", "roam/Tracking-v0", "roam/Pendulum-v0"])
-def test_reset_with_a_seed_is_reproducible(env_id):
+def test_reset_with_a_seed_is_reproducible(env_id, rollout):
     env = gymnasium.make(env_id)
-    a, b, c = rollout(env, 5), rollout(env, 5), rollout(env, 6)
+    a, b, c = (np.concatenate([obs.ravel(), rewards]) for obs, rewards in (rollout(env, s, 120) for s in (5, 5, 6)))
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
 

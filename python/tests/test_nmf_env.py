@@ -12,25 +12,13 @@ import roam  # noqa: F401  (registers the roam/ ids)
 SMALL = {"beams": 24, "laser_bins": 6, "scene": 1, "nmf": {"scans": 200, "fit_iters": 30}}
 
 
-def rollout(env, seed, steps=80):
-    obs, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    out = [obs]
-    for _ in range(steps):
-        obs, _, term, trunc, _ = env.step(env.action_space.sample())
-        out.append(obs)
-        if term or trunc:
-            out.append(env.reset()[0])
-    return np.stack(out)
-
-
-def test_nmf_features_are_the_observation_within_its_space_and_reproducible():
+def test_nmf_features_are_the_observation_within_its_space_and_reproducible(rollout):
     env = gymnasium.make("roam/Nav-v0", reduction="nmf", **SMALL)
     space = env.observation_space
     assert space.shape == (6 + 4,)  # laser_bins features + rho, theta, v, omega
     text = env.unwrapped.env_config_toml()
     assert 'reduction = "nmf"' in text and "scans = 200" in text and "fit_iters = 30" in text
-    a, b, c = rollout(env, 3), rollout(env, 3), rollout(env, 4)
+    a, b, c = (rollout(env, seed, 80)[0] for seed in (3, 3, 4))
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
     features = a[:, :6]
@@ -39,10 +27,10 @@ def test_nmf_features_are_the_observation_within_its_space_and_reproducible():
     # Features, not sector minima: every one moves with the scan.
     assert np.ptp(features, axis=0).min() > 0.0
     minpool = gymnasium.make("roam/Nav-v0", **SMALL)
-    assert not np.array_equal(rollout(minpool, 3)[:, :6], features)
+    assert not np.array_equal(rollout(minpool, 3, 80)[0][:, :6], features)
     # The same keywords fit the same basis in a fresh env (every process fits it itself).
     again = gymnasium.make("roam/Nav-v0", reduction="nmf", **SMALL)
-    assert np.array_equal(rollout(again, 3), a)
+    assert np.array_equal(rollout(again, 3, 80)[0], a)
 
 
 @pytest.mark.parametrize(
