@@ -29,7 +29,9 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::caps::{MAX_STREAMS_PER_CONNECTION, MessageCaps};
 use super::push::{AckStream, AckedIngest, serve_push_acked};
-use super::{Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, run_end, runtime};
+use super::{
+    Access, KEEPALIVE, KeepAlive, MAX_MESSAGE_BYTES, bind, connect_channel, from_status, run_end, runtime,
+};
 use crate::pb::{self, learner_client::LearnerClient, learner_server::LearnerServer};
 use crate::transport::acks::AckTable;
 use crate::transport::auth::{RequireToken, SendToken};

@@ -58,8 +58,8 @@ use tokio::runtime::Runtime;
 use tokio::sync::watch;
 use tonic::{Code, Status};
 
-use super::{RunEnd, TransportError};
 pub use super::tls::Access;
+use super::{RunEnd, TransportError};
 use crate::validate::{RejectReason, Rejection};
 
 pub use inference::{GrpcActionClient, GrpcObsEndpoint, serve_inference, serve_inference_secured};
