@@ -39,12 +39,7 @@ pub struct CheckpointPolicy {
 /// `checkpoints/latest`, and that pointer itself (`<run>/checkpoints/latest`, a
 /// text file) the checkpoint it names.
 pub fn resolve(arg: &Path) -> Result<PathBuf> {
-    let pointer_of = |a: &Path| {
-        let dir = a.parent()?;
-        let run = dir.parent().map(|r| if r.as_os_str().is_empty() { Path::new(".") } else { r });
-        (a.file_name()? == "latest" && dir.file_name()? == "checkpoints").then(|| run.map(Path::to_owned))?
-    };
-    if let Some(run) = pointer_of(arg) {
+    if let Some(run) = run_of_latest_pointer(arg) {
         return resolve(&run);
     }
     if arg.is_file() {
@@ -56,6 +51,17 @@ pub fn resolve(arg: &Path) -> Result<PathBuf> {
         Some((_, path)) => Ok(path),
         None => bail!("run directory {} has no checkpoint yet (checkpoints/latest)", arg.display()),
     }
+}
+
+/// The run directory of a `<run>/checkpoints/latest` path (`.` for a relative
+/// `checkpoints/latest`); `None` for any other path.
+fn run_of_latest_pointer(arg: &Path) -> Option<PathBuf> {
+    let dir = arg.parent()?;
+    if arg.file_name()? != "latest" || dir.file_name()? != "checkpoints" {
+        return None;
+    }
+    let run = dir.parent()?;
+    Some(if run.as_os_str().is_empty() { PathBuf::from(".") } else { run.to_owned() })
 }
 
 /// The laser reduction a checkpoint names: min-pooling, or NMF with the file's own

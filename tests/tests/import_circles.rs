@@ -11,24 +11,21 @@
 //! Comments, string literals and `#[cfg(test)]` modules are not read; an inline
 //! `mod name { … }` is part of its file, with `super` resolved from inside it.
 
+use roam_tests::workspace_root;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 type ModPath = Vec<String>;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
-
 /// The workspace members, from the root manifest.
 fn members() -> Vec<PathBuf> {
-    let text = std::fs::read_to_string(root().join("Cargo.toml")).expect("root Cargo.toml");
+    let text = std::fs::read_to_string(workspace_root().join("Cargo.toml")).expect("root Cargo.toml");
     let manifest: toml::Table = text.parse().expect("root Cargo.toml is TOML");
     manifest["workspace"]["members"]
         .as_array()
         .expect("workspace.members is an array")
         .iter()
-        .map(|m| root().join(m.as_str().expect("a member is a string")))
+        .map(|m| workspace_root().join(m.as_str().expect("a member is a string")))
         .collect()
 }
 
@@ -432,7 +429,11 @@ fn no_module_of_any_crate_is_in_an_import_circle() {
                     if circle.contains(b) {
                         let names: Vec<&str> = paths.iter().map(String::as_str).collect();
                         let rel = |m: &ModPath| {
-                            modules[m].strip_prefix(root()).unwrap_or(&modules[m]).display().to_string()
+                            modules[m]
+                                .strip_prefix(workspace_root())
+                                .unwrap_or(&modules[m])
+                                .display()
+                                .to_string()
                         };
                         lines.push(format!("  {} -> {}: {}", rel(a), rel(b), names.join(", ")));
                     }

@@ -4,13 +4,10 @@
 //! would stay in the root table unseen: this test is that half of the check
 //! (issue 9, "no dead code").
 
+use roam_tests::workspace_root;
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use toml::Table;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
 
 fn read_table(path: &Path) -> Table {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -35,7 +32,7 @@ fn member_dependencies(manifest: &Table) -> BTreeSet<String> {
 
 #[test]
 fn every_workspace_dependency_is_used_by_a_member() {
-    let root_manifest = read_table(&root().join("Cargo.toml"));
+    let root_manifest = read_table(&workspace_root().join("Cargo.toml"));
     let workspace = root_manifest["workspace"].as_table().expect("[workspace] is a table");
     let declared: BTreeSet<String> = workspace["dependencies"]
         .as_table()
@@ -47,7 +44,7 @@ fn every_workspace_dependency_is_used_by_a_member() {
     let mut used = BTreeSet::new();
     for member in members {
         let dir = member.as_str().expect("a member is a path string");
-        used.extend(member_dependencies(&read_table(&root().join(dir).join("Cargo.toml"))));
+        used.extend(member_dependencies(&read_table(&workspace_root().join(dir).join("Cargo.toml"))));
     }
     let unused: Vec<&String> = declared.difference(&used).collect();
     assert!(
