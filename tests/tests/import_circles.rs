@@ -16,6 +16,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 type ModPath = Vec<String>;
+/// Module → imported module → the paths that tie them.
+type Graph = BTreeMap<ModPath, BTreeMap<ModPath, BTreeSet<String>>>;
 
 /// The workspace members, from the root manifest.
 fn members() -> Vec<PathBuf> {
@@ -253,12 +255,12 @@ fn skip_item(toks: &[String], at: usize) -> usize {
 /// only the module part matters, so `as` aliases and `*` end a path.
 fn expand_use(toks: &[String]) -> Vec<Vec<String>> {
     let mut out = Vec::new();
-    expand_into(toks, &mut Vec::new(), &mut out);
+    expand_into(toks, &[], &mut out);
     out
 }
 
-fn expand_into(toks: &[String], prefix: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
-    let mut path = prefix.clone();
+fn expand_into(toks: &[String], prefix: &[String], out: &mut Vec<Vec<String>>) {
+    let mut path = prefix.to_vec();
     let mut i = 0;
     while i < toks.len() {
         match toks[i].as_str() {
@@ -266,7 +268,7 @@ fn expand_into(toks: &[String], prefix: &mut Vec<String>, out: &mut Vec<Vec<Stri
             "{" => {
                 let close = matching_brace(toks, i);
                 for part in split_top_level(&toks[i + 1..close]) {
-                    expand_into(part, &mut path.clone(), out);
+                    expand_into(part, &path, out);
                 }
                 return;
             }
@@ -363,7 +365,7 @@ fn resolve(from: &ModPath, r: &Reference, modules: &BTreeMap<ModPath, PathBuf>) 
 }
 
 /// The circles (strongly connected components of more than one module) of a graph.
-fn circles(graph: &BTreeMap<ModPath, BTreeMap<ModPath, BTreeSet<String>>>) -> Vec<Vec<ModPath>> {
+fn circles(graph: &Graph) -> Vec<Vec<ModPath>> {
     let nodes: Vec<&ModPath> = graph.keys().collect();
     let reach = |from: &ModPath| -> BTreeSet<ModPath> {
         let mut seen = BTreeSet::new();
@@ -398,9 +400,7 @@ fn circles(graph: &BTreeMap<ModPath, BTreeMap<ModPath, BTreeSet<String>>>) -> Ve
 }
 
 /// The import graph of one crate: module → imported module → the paths that tie them.
-fn import_graph(
-    src: &Path,
-) -> (BTreeMap<ModPath, PathBuf>, BTreeMap<ModPath, BTreeMap<ModPath, BTreeSet<String>>>) {
+fn import_graph(src: &Path) -> (BTreeMap<ModPath, PathBuf>, Graph) {
     let modules = module_files(src);
     let mut graph = BTreeMap::new();
     for (module, file) in &modules {
