@@ -12,6 +12,7 @@ use roam_proto::transport::{
     ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError,
 };
 use roam_rl::agent::scale_action;
+use roam_rl::nstep::{NStep, NStepTransition};
 use roam_rl::reducer::Reducer;
 use roam_rl::reduction::StateReducer;
 use roam_sim::{Env, Outcome, VecEnv};
@@ -60,6 +61,10 @@ pub struct ActorParams {
     /// actor is restarted too, and reconnects to the new learner) instead of stopping
     /// as if the run were over.
     pub learner_may_restart: bool,
+    /// `replay.n_step`: env steps per transition (1: one-step transitions), and the
+    /// discount `γ` of their returns (`roam_rl::nstep`).
+    pub n_step: usize,
+    pub gamma: f32,
 }
 
 /// What the actor did.
@@ -102,6 +107,9 @@ pub struct Actor<E: Env> {
     scaled: Vec<f32>,
     /// The transitions collected since the last push.
     out: pb::TransitionBatch,
+    /// Each env's pending steps with n-step returns (`None`: one-step transitions,
+    /// which go straight into `out`).
+    nstep: Option<NStep>,
     report: ActorReport,
     /// Whether the unacknowledged transitions were counted as dropped (once).
     dropped_counted: bool,
@@ -115,6 +123,18 @@ pub struct Actor<E: Env> {
 pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
     let g = g.clamp(1, k.max(1));
     (0..g).map(|i| (i * k / g)..((i + 1) * k / g)).collect()
+}
+
+/// Appends one n-step transition to the outgoing batch.
+fn add_transition(out: &mut pb::TransitionBatch, t: NStepTransition<'_>) {
+    out.obs.extend_from_slice(t.obs);
+    out.actions.extend_from_slice(t.action);
+    out.rewards.push(t.reward);
+    out.next_obs.extend_from_slice(t.next_obs);
+    out.terminated.push(t.terminated);
+    out.truncated.push(t.truncated);
+    out.steps.push(t.steps);
+    out.count += 1;
 }
 
 /// Floats per observation as it leaves the actor; the reducer must take the env's.
@@ -188,7 +208,9 @@ impl<E: Env> Actor<E> {
         let mut obs = vec![0.0f32; k * od];
         reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
         let groups = env_groups(k, params.actor.inflight_groups);
+        let nstep = (params.n_step > 1).then(|| NStep::new(params.n_step, params.gamma, k, od, ad));
         let mut actor = Actor {
+            nstep,
             pending: vec![None; groups.len()],
             groups,
             out: pb::TransitionBatch::default(),
@@ -373,17 +395,44 @@ impl<E: Env> Actor<E> {
         let n = envs.len();
         self.report.env_steps += n as u64;
         self.metrics.env_steps.inc_by(n as u64);
-        let out = &mut self.out;
-        out.obs.extend_from_slice(&self.obs[o.clone()]);
-        out.actions.extend_from_slice(&self.act[a]);
-        out.rewards.extend_from_slice(&self.envs.rewards()[envs.clone()]);
-        out.next_obs.extend_from_slice(&self.next[o]);
-        out.terminated.extend_from_slice(&self.envs.terminated()[envs.clone()]);
-        out.truncated.extend_from_slice(&self.envs.truncated()[envs.clone()]);
-        out.count += n as u32;
-        out.policy_version = self.report.last_policy_version;
+        if self.nstep.is_some() {
+            self.collect_n_step(envs.clone());
+        } else {
+            let out = &mut self.out;
+            out.obs.extend_from_slice(&self.obs[o.clone()]);
+            out.actions.extend_from_slice(&self.act[a]);
+            out.rewards.extend_from_slice(&self.envs.rewards()[envs.clone()]);
+            out.next_obs.extend_from_slice(&self.next[o]);
+            out.terminated.extend_from_slice(&self.envs.terminated()[envs.clone()]);
+            out.truncated.extend_from_slice(&self.envs.truncated()[envs.clone()]);
+            out.count += n as u32;
+        }
+        self.out.policy_version = self.report.last_policy_version;
         self.record_episodes(envs);
         Ok(())
+    }
+
+    /// Feeds this step of `envs` to their n-step windows; what completes goes into
+    /// the outgoing batch (up to `n` transitions for an env whose episode ended).
+    fn collect_n_step(&mut self, envs: Range<usize>) {
+        let (_, od, ad) = self.dims;
+        let Some(acc) = self.nstep.as_mut() else { return };
+        let (rewards, terminated, truncated) =
+            (self.envs.rewards(), self.envs.terminated(), self.envs.truncated());
+        for i in envs {
+            let (o, a) = (i * od..(i + 1) * od, i * ad..(i + 1) * ad);
+            let out = &mut self.out;
+            acc.push(
+                i,
+                &self.obs[o.clone()],
+                &self.act[a],
+                rewards[i],
+                &self.next[o],
+                terminated[i],
+                truncated[i],
+                |t| add_transition(out, t),
+            );
+        }
     }
 
     /// Reports every episode of `envs` that ended in this step (metrics, ε, the outgoing batch).
@@ -406,7 +455,9 @@ impl<E: Env> Actor<E> {
     }
 
     /// Whether another step could overflow the batch (`push_batch` transitions, or the
-    /// episode reports one batch carries).
+    /// episode reports one batch carries). A step adds K transitions; with n-step
+    /// returns up to K·n where episodes end, which the learner's limits allow for
+    /// (`max_transitions >= push_batch + K·n`).
     fn batch_full(&self) -> bool {
         let k = self.envs.num_envs();
         self.out.count as usize + k > self.params.actor.push_batch
@@ -464,7 +515,7 @@ impl<E: Env> Actor<E> {
     /// run ended the sink is dropped instead (which aborts the stream), so SIGTERM
     /// never waits on a busy learner.
     fn finish(mut self) -> Result<ActorReport, ActorError> {
-        if !self.shutdown.is_cancelled() && self.reached_max_steps() {
+        if !self.shutdown.is_cancelled() && self.reached_max_steps() && self.send_last()? == Flow::Go {
             let s = self.sink.finish()?;
             let id = self.params.id;
             tracing::info!(batches = s.batches, transitions = s.transitions, "actor {id} finished");
@@ -472,6 +523,19 @@ impl<E: Env> Actor<E> {
         self.count_unacknowledged(false);
         self.report.epsilon = self.explorer.epsilon();
         Ok(self.report)
+    }
+
+    /// Ships the last steps of an actor that stopped by itself: the n-step windows'
+    /// tails (each bootstrapping from where its env stands) and the batch not yet full.
+    fn send_last(&mut self) -> Result<Flow, ActorError> {
+        if let Some(acc) = self.nstep.as_mut() {
+            let out = &mut self.out;
+            acc.flush_all(|t| add_transition(out, t));
+        }
+        if self.out.count == 0 {
+            return Ok(Flow::Go);
+        }
+        self.send()
     }
 
     /// Counts what the sink holds unacknowledged as lost (`link_lost`, else `stopped`): the actor
@@ -513,6 +577,7 @@ impl<E: Env> Actor<E> {
             truncated: Vec::with_capacity(cap),
             episodes: Vec::new(),
             incarnation: 0, // the sink stamps its own
+            steps: Vec::new(),
         }
     }
 }

@@ -3,7 +3,10 @@
 //! transitions of the one-round-trip actor (same envs, same deterministic policy), in
 //! the same order per env; several requests really are in flight; answers are taken
 //! by their seq even when they come back in another order; and a served action
-//! outside [-1, 1] still fails the actor. Fake transport ends around real Pendulum envs.
+//! outside [-1, 1] still fails the actor. With n-step returns (`replay.n_step`), with
+//! and without groups, the actor ships exactly each env's one-step stream turned into
+//! n-step transitions (`roam_rl::nstep`), its last steps included when it stops.
+//! Fake transport ends around real Pendulum envs.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -87,8 +90,19 @@ impl TransitionSink for Recorder {
 }
 
 const ENVS: usize = 6;
+const GAMMA: f32 = 0.9;
 
 fn run(groups: usize, client: Fake, sink: Recorder) -> Result<roam_actor::ActorReport, ActorError> {
+    run_with(groups, 1, Pendulum::default, client, sink)
+}
+
+fn run_with(
+    groups: usize,
+    n_step: usize,
+    env: impl Fn() -> Pendulum,
+    client: Fake,
+    sink: Recorder,
+) -> Result<roam_actor::ActorReport, ActorError> {
     let params = ActorParams {
         actor: ActorConfig {
             envs: ENVS,
@@ -105,8 +119,10 @@ fn run(groups: usize, client: Fake, sink: Recorder) -> Result<roam_actor::ActorR
         exploration: Default::default(),
         start_episodes: 0,
         learner_may_restart: false,
+        n_step,
+        gamma: GAMMA,
     };
-    let envs = (0..ENVS).map(|_| Pendulum::default()).collect();
+    let envs = (0..ENVS).map(|_| env()).collect();
     let metrics = ActorMetrics::register(&mut Registry::default());
     roam_actor::run(&params, envs, None, Box::new(client), Box::new(sink), metrics, CancellationToken::new())
 }
@@ -170,4 +186,77 @@ fn groups_split_the_envs_evenly_and_contiguously() {
     assert_eq!(env_groups(4, 2), vec![0..2, 2..4]);
     assert_eq!(env_groups(5, 2), vec![0..2, 2..5]);
     assert_eq!(env_groups(6, 4), vec![0..1, 1..3, 3..4, 4..6]);
+}
+
+/// Every transition shipped, as (obs, action, reward, next_obs, terminated, truncated,
+/// steps), sorted by the observation's bits (each is distinct).
+type Row = (Vec<u32>, u32, f32, Vec<u32>, bool, bool, u32);
+
+fn rows_of(batches: &[pb::TransitionBatch]) -> Vec<Row> {
+    let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let mut rows: Vec<Row> = batches
+        .iter()
+        .flat_map(|b| {
+            (0..b.count as usize).map(move |i| {
+                let steps = b.steps.get(i).copied().unwrap_or(1);
+                let (o, n) = (&b.obs[i * 3..(i + 1) * 3], &b.next_obs[i * 3..(i + 1) * 3]);
+                (
+                    bits(o),
+                    b.actions[i].to_bits(),
+                    b.rewards[i],
+                    bits(n),
+                    b.terminated[i],
+                    b.truncated[i],
+                    steps,
+                )
+            })
+        })
+        .collect();
+    rows.sort_by(|a, b| a.0.cmp(&b.0));
+    rows
+}
+
+fn add(out: &mut pb::TransitionBatch, x: roam_rl::nstep::NStepTransition<'_>) {
+    out.obs.extend(x.obs);
+    out.actions.extend(x.action);
+    out.rewards.push(x.reward);
+    out.next_obs.extend(x.next_obs);
+    out.terminated.push(x.terminated);
+    out.truncated.push(x.truncated);
+    out.steps.push(x.steps);
+    out.count += 1;
+}
+
+#[test]
+fn n_step_transitions_are_each_envs_one_step_stream_accumulated() {
+    // Episodes of 30 steps: each env (100 steps) times out three times and stops mid-episode.
+    let short = || Pendulum::new(roam_sim::PendulumConfig { max_episode_steps: 30, ..Default::default() });
+    let one = Recorder::default();
+    run_with(1, 1, short, Fake::default(), one.clone()).unwrap();
+    let one = one.0.lock().unwrap().clone();
+    assert!(one.iter().all(|b| b.steps.is_empty()), "one-step batches carry no step counts");
+    // The reference: each env's one-step stream through the accumulator.
+    let per = per_env(&one, &roam_actor::actor::env_groups(ENVS, 1));
+    let flags: Vec<(bool, bool)> =
+        one.iter().flat_map(|b| b.terminated.iter().copied().zip(b.truncated.clone())).collect();
+    let mut acc = roam_rl::nstep::NStep::new(3, GAMMA, ENVS, 3, 1);
+    let mut want = pb::TransitionBatch::default();
+    for (t, &(term, trunc)) in flags.iter().enumerate() {
+        let (e, k) = (t % ENVS, t / ENVS);
+        let r = &per[e][k];
+        acc.push(e, &r[..3], &r[3..4], r[4], &r[5..8], term, trunc, |x| add(&mut want, x));
+    }
+    assert_eq!(flags.iter().filter(|f| f.1).count(), 3 * ENVS, "three timeouts per env");
+    acc.flush_all(|x| add(&mut want, x));
+    let want = rows_of(&[want]);
+    assert_eq!(want.len(), 600, "every env step, once");
+    for groups in [1, 2] {
+        let rec = Recorder::default();
+        let r = run_with(groups, 3, short, Fake::default(), rec.clone()).unwrap();
+        assert_eq!((r.env_steps, r.transitions), (600, 600), "{groups} groups: the tails were shipped");
+        let got = rows_of(&rec.0.lock().unwrap());
+        assert_eq!(got, want, "{groups} groups");
+        let by_steps = |m| got.iter().filter(|r| r.6 == m).count();
+        assert_eq!((by_steps(1), by_steps(2)), (4 * ENVS, 4 * ENVS), "two short tails per episode");
+    }
 }

@@ -92,6 +92,8 @@ fn run(
         exploration: Default::default(),
         start_episodes: 0,
         learner_may_restart,
+        n_step: 1,
+        gamma: 0.99,
     };
     let envs = (0..2).map(|_| Pendulum::default()).collect();
     let sink = Scripted { accepted: 0, accept_first: 2, errors: errors.into() };

@@ -27,6 +27,8 @@ impl Config {
                 roam_rl::epsilon::ExplorationKind::Epsilon => Some(self.algo.epsilon),
                 roam_rl::epsilon::ExplorationKind::Noise => None,
             },
+            n_step: self.replay.n_step,
+            gamma: self.algo.gamma(),
         }
     }
 

@@ -85,7 +85,7 @@ impl OnlinePolicyController {
     /// the replay holds a minibatch.
     fn learn(&mut self) {
         let Some((obs, action, reward, terminated)) = self.pending.take() else { return };
-        let t = Transition { obs: &obs, action: &action, reward, next_obs: &self.obs, terminated };
+        let t = Transition { obs: &obs, action: &action, reward, next_obs: &self.obs, terminated, steps: 1 };
         // The env's observations, actions and rewards are finite; a refused
         // transition (non-finite) is dropped rather than poisoning the networks.
         if self.replay.push(t).is_err() || self.replay.len() < self.batch.size {

@@ -221,6 +221,8 @@ impl<'p> Learner<'p> {
                 next_obs: &b.next_obs[i * od..(i + 1) * od],
                 // Truncated steps are not terminal: they bootstrap from s'.
                 terminated: b.terminated[i],
+                // An actor without n-step returns sends no step counts: one each.
+                steps: b.steps.get(i).copied().unwrap_or(1),
             })?;
         }
         self.limiter.on_insert(n as u64);

@@ -178,6 +178,8 @@ fn service_run(algo: Algo, dir: &Path, steps: u64, resume: Option<PathBuf>) -> R
                 exploration,
                 start_episodes: 0,
                 learner_may_restart: false,
+                n_step: 1,
+                gamma: 0.99,
             };
             let envs = (0..2).map(|_| NavEnv::new(nav.clone()).unwrap()).collect();
             let m = ActorMetrics::register(&mut Registry::default());

@@ -61,9 +61,10 @@ pub struct EpisodeRecord {
     pub outcome: i32,
 }
 
-/// Header of a transition batch. Payload: `count * (2 * obs_dim + act_dim + 3)`
+/// Header of a transition batch. Payload: `count * (2 * obs_dim + act_dim + 4)`
 /// floats in column blocks: obs, actions, rewards, next_obs, terminated (0/1),
-/// truncated (0/1) — see [`transition_payload_len`].
+/// truncated (0/1), steps (the env steps each spans, 1 without n-step returns) —
+/// see [`transition_payload_len`].
 #[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
 #[type_name("roam::TransitionHeader")]
@@ -92,7 +93,7 @@ pub struct WeightsHeader {
 /// Saturating: a received header's fields are a peer's word, and a length that does
 /// not fit is one no payload has.
 pub fn transition_payload_len(count: usize, obs_dim: usize, act_dim: usize) -> usize {
-    count.saturating_mul(obs_dim.saturating_mul(2).saturating_add(act_dim).saturating_add(3))
+    count.saturating_mul(obs_dim.saturating_mul(2).saturating_add(act_dim).saturating_add(4))
 }
 
 /// Writes a transition batch into a transitions payload (column blocks, see [`TransitionHeader`]).
@@ -111,6 +112,7 @@ pub fn write_transition_payload(m: &pb::TransitionBatch, out: &mut [f32]) {
     for i in 0..n {
         out[base + i] = if m.terminated[i] { 1.0 } else { 0.0 };
         out[base + n + i] = if m.truncated[i] { 1.0 } else { 0.0 };
+        out[base + 2 * n + i] = m.steps.get(i).map_or(1.0, |&k| k as f32);
     }
 }
 
@@ -133,6 +135,12 @@ pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionB
     let next_obs = take(n.saturating_mul(od));
     let terminated = take(n).iter().map(|&x| x != 0.0).collect();
     let truncated = take(n).iter().map(|&x| x != 0.0).collect();
+    // `as` saturates (NaN and negatives to 0): the learner's check rejects those.
+    // One step each is what an empty column means, as in the protobuf message.
+    let mut steps: Vec<u32> = take(n).iter().map(|&x| x as u32).collect();
+    if steps.iter().all(|&k| k == 1) {
+        steps.clear();
+    }
     let k = (h.n_episodes as usize).min(MAX_EPISODES_PER_BATCH);
     let episodes = h.episodes[..k]
         .iter()
@@ -159,6 +167,7 @@ pub fn read_transition(h: &TransitionHeader, payload: &[f32]) -> pb::TransitionB
         terminated,
         truncated,
         episodes,
+        steps,
         incarnation: 0, // shm delivers in order on one host: no duplicate check
     }
 }

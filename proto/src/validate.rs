@@ -145,6 +145,9 @@ pub struct Limits {
     pub weight_floats: usize,
     /// Hard cap on floats in one Weights message.
     pub max_weight_floats: usize,
+    /// Most env steps one transition spans (`replay.n_step`; 1: one-step returns).
+    #[serde(default = "one_step")]
+    pub max_steps: u32,
     /// The range of every observation, action and reward (`None`: finiteness only,
     /// for tests and benchmarks that send arbitrary values; every role sets it).
     #[serde(default)]
@@ -163,8 +166,29 @@ impl Limits {
             max_actors: 64,
             weight_floats: 0,
             max_weight_floats: 16 << 20,
+            max_steps: 1,
             bounds: None,
         }
+    }
+}
+
+fn one_step() -> u32 {
+    1
+}
+
+/// Checks the step counts of n-step transitions: none (one step each), or one per
+/// transition in `1..=max_steps`.
+fn check_steps(steps: &[u32], n: usize, max_steps: u32) -> Result<(), Rejection> {
+    if steps.is_empty() {
+        return Ok(());
+    }
+    check_len("steps", steps.len(), n)?;
+    match steps.iter().position(|&m| m == 0 || m > max_steps) {
+        None => Ok(()),
+        Some(at) => Err(Rejection::new(
+            RejectReason::OutOfRange,
+            format!("steps[{at}] = {} is outside 1..={max_steps} (replay.n_step)", steps[at]),
+        )),
     }
 }
 
@@ -329,6 +353,7 @@ pub fn check_transition_batch(m: &pb::TransitionBatch, limits: &Limits) -> Resul
     check_len("next_obs", m.next_obs.len(), n * limits.obs_dim)?;
     check_len("terminated", m.terminated.len(), n)?;
     check_len("truncated", m.truncated.len(), n)?;
+    check_steps(&m.steps, n, limits.max_steps)?;
     check_finite("obs", &m.obs)?;
     check_finite("actions", &m.actions)?;
     check_finite("rewards", &m.rewards)?;

@@ -35,6 +35,7 @@ fn batch() -> pb::TransitionBatch {
         truncated: vec![false; 2],
         episodes: vec![],
         incarnation: 0,
+        steps: Vec::new(),
     }
 }
 

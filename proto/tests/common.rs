@@ -67,6 +67,7 @@ pub fn transition_batch(actor_id: u32, seq: u64, count: usize) -> roam_proto::pb
             policy_version: 3,
         }],
         incarnation: 0,
+        steps: Vec::new(),
     }
 }
 

@@ -37,6 +37,7 @@ fn oversized_batch() -> pb::TransitionBatch {
         truncated: vec![false],
         episodes: vec![],
         incarnation: 0,
+        steps: Vec::new(),
     }
 }
 

@@ -48,6 +48,32 @@ fn shm_transition_layout_round_trips() {
         outcome: e.outcome,
     };
     assert_eq!(read_transition(&h, &payload), tb);
+    // n-step transitions carry their step counts through the same frame.
+    let tb = pb::TransitionBatch { steps: vec![1, 2, 3, 3, 3, 2, 1], ..tb };
+    write_transition_payload(&tb, &mut payload);
+    assert_eq!(read_transition(&h, &payload), tb);
+}
+
+#[test]
+fn step_counts_are_checked_against_the_runs_n_step() {
+    let l = roam_proto::validate::Limits { max_steps: 3, ..limits() };
+    let one_step = transition_batch(0, 1, 4);
+    assert!(validate::check_transition_batch(&one_step, &l).is_ok(), "no counts: one step each");
+    let ok = pb::TransitionBatch { steps: vec![3, 2, 1, 3], ..one_step.clone() };
+    assert!(validate::check_transition_batch(&ok, &l).is_ok());
+    for (steps, reason, says) in [
+        (vec![3, 4, 1, 1], RejectReason::OutOfRange, "steps[1] = 4 is outside 1..=3"),
+        (vec![0, 1, 1, 1], RejectReason::OutOfRange, "steps[0] = 0 is outside 1..=3"),
+        (vec![1, 1], RejectReason::Dimension, "steps has 2"),
+    ] {
+        let bad = pb::TransitionBatch { steps, ..one_step.clone() };
+        let r = validate::check_transition_batch(&bad, &l).unwrap_err();
+        assert_eq!(r.reason, reason, "{r:?}");
+        assert!(r.detail.contains(says), "{}", r.detail);
+    }
+    // A one-step run takes no longer transition.
+    let two = pb::TransitionBatch { steps: vec![1, 2, 1, 1], ..one_step };
+    assert!(validate::check_transition_batch(&two, &limits()).is_err());
 }
 
 #[test]

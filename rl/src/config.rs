@@ -78,6 +78,9 @@ pub struct ReplayConfig {
     pub samples_per_insert: f64,
     /// How far (in updates) the ratio may drift; >= max(1, samples_per_insert).
     pub error_buffer: f64,
+    /// Env steps per stored transition: n-step returns (`crate::nstep`), 1 to 32;
+    /// 1 stores one-step transitions.
+    pub n_step: usize,
 }
 
 impl AlgoConfig {
@@ -98,6 +101,10 @@ impl AlgoConfig {
         (self.ddqn.hidden, self.ddqn.activation, self.ddqn.threads) = (h.clone(), a, t);
     }
 }
+
+/// The longest n-step return `replay.n_step` allows: past a few tens of steps the
+/// return is close to Monte Carlo, and the actor holds `n` steps per env.
+pub const MAX_N_STEP: usize = 32;
 
 impl ReplayConfig {
     /// The samples-per-insert limiter's settings.
@@ -178,6 +185,7 @@ impl Validate for NetworkConfig {
 impl Validate for ReplayConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         at_least(at, "capacity", self.capacity, 1)?;
+        in_range(at, "n_step", self.n_step, 1, MAX_N_STEP)?;
         let allowed = format!(
             "<= replay.capacity = {} (the replay never holds more: no update would run)",
             self.capacity
@@ -233,12 +241,18 @@ mod tests {
         let net = NetworkConfig { hidden: vec![64, 0], activation: Activation::Relu };
         let e = net.validate(&KeyPath::new("network")).unwrap_err().to_string();
         assert!(e.contains("`network.hidden` = [64, 0]"), "{e}");
-        let r = ReplayConfig { capacity: 10, min_size: 1, samples_per_insert: 2.0, error_buffer: 0.5 };
+        let r =
+            ReplayConfig { capacity: 10, min_size: 1, samples_per_insert: 2.0, error_buffer: 0.5, n_step: 1 };
         let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
         assert!(
             e.contains("`replay.error_buffer` = 0.5") && e.contains(">= max(1, samples_per_insert) = 2"),
             "{e}"
         );
+        for n in [0, MAX_N_STEP + 1] {
+            let r = ReplayConfig { error_buffer: 100.0, n_step: n, ..r.clone() };
+            let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
+            assert!(e.contains(&format!("`replay.n_step` = {n}; allowed: 1..=32")), "{e}");
+        }
     }
 
     #[test]

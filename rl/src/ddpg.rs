@@ -158,7 +158,7 @@ impl Agent for Ddpg {
         let ta = self.actor_target.forward(&batch.next_obs, b);
         concat_rows(&batch.next_obs, ta, o, a, &mut self.sa);
         let qt = self.critic_target.forward(&self.sa, b);
-        td_targets(&mut self.y, &batch.reward, &batch.done, self.cfg.gamma, qt.iter().copied());
+        td_targets(&mut self.y, &batch.reward, &batch.done, &batch.steps, self.cfg.gamma, qt.iter().copied());
         // 2. Eq. 21: critic regression.
         concat_rows(&batch.obs, &batch.action, o, a, &mut self.sa);
         let (critic_loss, q_mean) =

@@ -234,7 +234,7 @@ impl Agent for Ddqn {
         }
         let qt = self.q_target.forward(&batch.next_obs, b);
         let at_best = qt.chunks_exact(na).zip(&self.best).map(|(row, k)| row[*k]);
-        td_targets(&mut self.y, &batch.reward, &batch.done, self.cfg.gamma, at_best);
+        td_targets(&mut self.y, &batch.reward, &batch.done, &batch.steps, self.cfg.gamma, at_best);
         // Regress Q(s, a_taken) on y; the other outputs get zero gradient.
         for i in 0..b {
             self.best[i] = self.grid.index_of(&batch.action[i * a..(i + 1) * a]);

@@ -29,10 +29,14 @@ pub enum ReplayError {
     Empty,
     #[error("replay capacity must be at least 1")]
     ZeroCapacity,
+    #[error("a transition spans {0} env steps; it must span at least 1")]
+    ZeroSteps(u32),
 }
 
-/// One transition `(s, a, r, s', terminated)`. A truncated (timeout) step is stored
-/// with `terminated = false`: its target still bootstraps.
+/// One transition `(s, a, r, s', terminated)` spanning `steps` env steps (`1`, or
+/// an n-step transition of [`crate::nstep`]: `r` is the discounted return over the
+/// steps and the target bootstraps with `γ^steps`). A truncated (timeout) step is
+/// stored with `terminated = false`: its target still bootstraps.
 #[derive(Debug, Clone, Copy)]
 pub struct Transition<'a> {
     pub obs: &'a [f32],
@@ -40,9 +44,18 @@ pub struct Transition<'a> {
     pub reward: f32,
     pub next_obs: &'a [f32],
     pub terminated: bool,
+    pub steps: u32,
 }
 
-/// A sampled minibatch, row-major; `done[i]` is 1.0 for a true terminal, else 0.0.
+impl<'a> From<crate::nstep::NStepTransition<'a>> for Transition<'a> {
+    fn from(t: crate::nstep::NStepTransition<'a>) -> Self {
+        let crate::nstep::NStepTransition { obs, action, reward, next_obs, terminated, steps, .. } = t;
+        Transition { obs, action, reward, next_obs, terminated, steps }
+    }
+}
+
+/// A sampled minibatch, row-major; `done[i]` is 1.0 for a true terminal, else 0.0;
+/// `steps[i]` the env steps transition `i` spans (its bootstrap is `γ^steps[i]`).
 #[derive(Debug, Clone)]
 pub struct Batch {
     pub size: usize,
@@ -53,6 +66,7 @@ pub struct Batch {
     pub reward: Vec<f32>,
     pub next_obs: Vec<f32>,
     pub done: Vec<f32>,
+    pub steps: Vec<f32>,
 }
 
 impl Batch {
@@ -66,6 +80,7 @@ impl Batch {
             reward: vec![0.0; size],
             next_obs: vec![0.0; size * obs_dim],
             done: vec![0.0; size],
+            steps: vec![1.0; size],
         }
     }
 }
@@ -83,6 +98,7 @@ pub struct Replay {
     reward: Vec<f32>,
     next_obs: Vec<f32>,
     terminated: Vec<f32>,
+    steps: Vec<f32>,
     rng: ChaCha8Rng,
     inserted: u64,
 }
@@ -98,9 +114,9 @@ fn check(field: &'static str, x: &[f32], expected: usize) -> Result<(), ReplayEr
 }
 
 /// Bytes one stored transition takes: `obs` and `next_obs` (`obs_dim` f32 each),
-/// `action` (`act_dim` f32), `reward` and `terminated` (one f32 each).
+/// `action` (`act_dim` f32), `reward`, `terminated` and `steps` (one f32 each).
 pub fn row_bytes(obs_dim: usize, act_dim: usize) -> u64 {
-    (2 * obs_dim as u64 + act_dim as u64 + 2) * 4
+    (2 * obs_dim as u64 + act_dim as u64 + 3) * 4
 }
 
 /// Bytes [`Replay::new`] allocates for `capacity` transitions (saturating), checked
@@ -127,6 +143,7 @@ impl Replay {
             reward: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             terminated: vec![0.0; capacity],
+            steps: vec![1.0; capacity],
             rng: ChaCha8Rng::seed_from_u64(seed),
             inserted: 0,
         })
@@ -150,8 +167,12 @@ impl Replay {
     }
 
     /// Stores a transition, overwriting the oldest once full. Rejects wrong
-    /// dimensions and non-finite numbers (they would poison the networks).
+    /// dimensions, non-finite numbers (they would poison the networks) and a
+    /// transition of no steps.
     pub fn push(&mut self, t: Transition<'_>) -> Result<(), ReplayError> {
+        if t.steps == 0 {
+            return Err(ReplayError::ZeroSteps(t.steps));
+        }
         check("obs", t.obs, self.obs_dim)?;
         check("action", t.action, self.act_dim)?;
         check("next_obs", t.next_obs, self.obs_dim)?;
@@ -163,6 +184,7 @@ impl Replay {
         self.next_obs[i * o..(i + 1) * o].copy_from_slice(t.next_obs);
         self.reward[i] = t.reward;
         self.terminated[i] = if t.terminated { 1.0 } else { 0.0 };
+        self.steps[i] = t.steps as f32;
         self.next = (i + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         self.inserted += 1;
@@ -186,6 +208,7 @@ impl Replay {
             batch.action[r * a..(r + 1) * a].copy_from_slice(&self.action[i * a..(i + 1) * a]);
             batch.reward[r] = self.reward[i];
             batch.done[r] = self.terminated[i];
+            batch.steps[r] = self.steps[i];
         }
         Ok(())
     }
@@ -200,7 +223,7 @@ const META_INSERTED: &str = "replay.inserted";
 impl Replay {
     /// The stored transitions as tensors — `replay.obs [len, obs_dim]`,
     /// `replay.action [len, act_dim]`, `replay.reward [len]`, `replay.next_obs`,
-    /// `replay.terminated` (rows in storage order) — and the ring's counters as
+    /// `replay.terminated`, `replay.steps` (rows in storage order) — and the ring's counters as
     /// metadata, for [`crate::checkpoint::save`]. Borrows the storage: no copy.
     pub fn state(&self) -> (Vec<TensorRef<'_>>, BTreeMap<String, String>) {
         fn t<'a>(name: &str, shape: Vec<usize>, data: &'a [f32]) -> TensorRef<'a> {
@@ -213,6 +236,7 @@ impl Replay {
             t("replay.reward", vec![n], &self.reward[..n]),
             t("replay.next_obs", vec![n, o], &self.next_obs[..n * o]),
             t("replay.terminated", vec![n], &self.terminated[..n]),
+            t("replay.steps", vec![n], &self.steps[..n]),
         ];
         let meta = [
             (META_LEN, n as u64),
@@ -228,8 +252,10 @@ impl Replay {
 
     /// Pushes the transitions of a replay saved with [`Replay::state`] into this
     /// one, oldest first — so a smaller buffer keeps the newest — through the same
-    /// checks as [`Replay::push`]: a file with the wrong dimensions or a non-finite
-    /// number is rejected with an error naming it, before anything is pushed.
+    /// checks as [`Replay::push`]: a file with the wrong dimensions, a non-finite
+    /// number or a step count that is not a whole number >= 1 is rejected with an
+    /// error naming it, before anything is pushed. A file without `replay.steps`
+    /// (written before n-step returns) holds one-step transitions.
     /// Returns the number of transitions restored.
     pub fn restore(&mut self, ck: &Checkpoint) -> Result<usize, CheckpointError> {
         let (o, a) = (self.obs_dim, self.act_dim);
@@ -247,6 +273,8 @@ impl Replay {
         let reward = ck.tensor("replay.reward", &[n])?;
         let next_obs = ck.tensor("replay.next_obs", &[n, o])?;
         let terminated = ck.tensor("replay.terminated", &[n])?;
+        let ones = vec![1.0; n];
+        let steps = optional_steps(ck, n, &ones)?;
         for (name, data) in [
             ("obs", obs),
             ("action", action),
@@ -258,6 +286,9 @@ impl Replay {
                 return Err(format(format!("replay.{name} holds a non-finite value at flat index {k}")));
             }
         }
+        if let Some(k) = steps.iter().position(|&v| !is_step_count(v)) {
+            return Err(format(format!("replay.steps[{k}] = {} is not a whole number >= 1", steps[k])));
+        }
         // A full ring's oldest row is `next`; a filling one's is row 0.
         let start = if n == saved_capacity { next } else { 0 };
         for k in 0..n {
@@ -268,11 +299,26 @@ impl Replay {
                 reward: reward[i],
                 next_obs: &next_obs[i * o..(i + 1) * o],
                 terminated: terminated[i] != 0.0,
+                steps: steps[i] as u32,
             })
             .map_err(|e| format(e.to_string()))?;
         }
         Ok(n)
     }
+}
+
+/// Whether a stored step count is one a transition can have (a whole number >= 1).
+pub fn is_step_count(v: f32) -> bool {
+    v >= 1.0 && v.fract() == 0.0 && v <= u32::MAX as f32
+}
+
+/// The `replay.steps` tensor of `n` rows, or `ones` when the file predates it.
+pub fn optional_steps<'a>(
+    ck: &'a Checkpoint,
+    n: usize,
+    ones: &'a [f32],
+) -> Result<&'a [f32], CheckpointError> {
+    if ck.tensors.contains_key("replay.steps") { ck.tensor("replay.steps", &[n]) } else { Ok(ones) }
 }
 
 #[cfg(test)]
@@ -282,7 +328,12 @@ mod tests {
     #[test]
     fn replay_bytes_is_what_new_allocates() {
         let r = Replay::new(10, 3, 2, 0).unwrap();
-        let floats = r.obs.len() + r.next_obs.len() + r.action.len() + r.reward.len() + r.terminated.len();
+        let floats = r.obs.len()
+            + r.next_obs.len()
+            + r.action.len()
+            + r.reward.len()
+            + r.terminated.len()
+            + r.steps.len();
         assert_eq!(replay_bytes(10, 3, 2), floats as u64 * 4);
         assert_eq!(replay_bytes(usize::MAX, 1000, 2), u64::MAX, "saturates");
     }
@@ -296,8 +347,15 @@ mod tests {
         let mut r = Replay::new(3, 2, 1, 7).unwrap();
         for k in 0..5 {
             let (o, a, n, term) = t(k as f32, k % 2 == 0);
-            r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
-                .unwrap();
+            r.push(Transition {
+                obs: &o,
+                action: &a,
+                reward: k as f32,
+                next_obs: &n,
+                terminated: term,
+                steps: 1,
+            })
+            .unwrap();
         }
         assert_eq!(r.len(), 3);
         assert_eq!(r.inserted(), 5);
@@ -327,6 +385,7 @@ mod tests {
             reward: 0.0,
             next_obs: &[0.0, 0.0],
             terminated: false,
+            steps: 1,
         });
         assert_eq!(e, Err(ReplayError::Dim { field: "obs", expected: 2, got: 1 }));
         let e = r.push(Transition {
@@ -335,6 +394,7 @@ mod tests {
             reward: 0.0,
             next_obs: &[0.0, 0.0],
             terminated: false,
+            steps: 1,
         });
         assert_eq!(e, Err(ReplayError::NonFinite { field: "action" }));
         assert!(r.is_empty());
@@ -347,8 +407,15 @@ mod tests {
             let mut r = Replay::new(100, 2, 1, 42).unwrap();
             for k in 0..100 {
                 let (o, a, n, term) = t(k as f32, false);
-                r.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
-                    .unwrap();
+                r.push(Transition {
+                    obs: &o,
+                    action: &a,
+                    reward: k as f32,
+                    next_obs: &n,
+                    terminated: term,
+                    steps: 1,
+                })
+                .unwrap();
             }
             let mut b = Batch::new(16, 2, 1);
             r.sample(&mut b).unwrap();
@@ -362,8 +429,16 @@ mod tests {
         let mut full = Replay::new(4, 2, 1, 7).unwrap();
         for k in 0..6 {
             let (o, a, n, term) = t(k as f32, k % 3 == 0);
-            full.push(Transition { obs: &o, action: &a, reward: k as f32, next_obs: &n, terminated: term })
-                .unwrap();
+            let steps = 1 + k % 3;
+            full.push(Transition {
+                obs: &o,
+                action: &a,
+                reward: k as f32,
+                next_obs: &n,
+                terminated: term,
+                steps,
+            })
+            .unwrap();
         }
         let (tensors, meta) = full.state();
         let bytes = crate::checkpoint::to_safetensors(&tensors, &meta).unwrap();
@@ -374,6 +449,7 @@ mod tests {
         assert_eq!((small.len(), small.inserted()), (3, 4));
         assert_eq!(small.reward, vec![5.0, 3.0, 4.0], "ring slots after 4 pushes into 3");
         assert_eq!(small.terminated, vec![0.0, 1.0, 0.0]);
+        assert_eq!(small.steps, vec![3.0, 1.0, 2.0], "the step counts travel with their rows");
         assert_eq!(&small.obs[4..6], &[4.0, -4.0]);
         // Into a large buffer: the four stored, in age order 2, 3, 4, 5.
         let mut big = Replay::new(10, 2, 1, 1).unwrap();
@@ -382,6 +458,27 @@ mod tests {
         // A buffer of other dimensions names the tensor and both shapes.
         let e = Replay::new(10, 3, 1, 1).unwrap().restore(&ck).unwrap_err().to_string();
         assert!(e.contains("replay.obs") && e.contains("[4, 3]") && e.contains("[4, 2]"), "{e}");
+        // A file without `replay.steps` (older roam) holds one-step transitions; a
+        // step count of 0 is refused.
+        let no_steps: Vec<_> = tensors.iter().filter(|t| t.name != "replay.steps").cloned().collect();
+        let old = Checkpoint::from_bytes(
+            &crate::checkpoint::to_safetensors(&no_steps, &meta).unwrap(),
+            std::path::Path::new("old.safetensors"),
+        )
+        .unwrap();
+        let mut r = Replay::new(10, 2, 1, 1).unwrap();
+        assert_eq!(r.restore(&old).unwrap(), 4);
+        assert_eq!(&r.steps[..4], &[1.0; 4]);
+        let zero = [0.0f32; 4];
+        let mut bad: Vec<_> = no_steps.clone();
+        bad.push(TensorRef { name: "replay.steps".into(), shape: vec![4], data: &zero });
+        let ck0 = Checkpoint::from_bytes(
+            &crate::checkpoint::to_safetensors(&bad, &meta).unwrap(),
+            std::path::Path::new("zero.safetensors"),
+        )
+        .unwrap();
+        let e = Replay::new(10, 2, 1, 1).unwrap().restore(&ck0).unwrap_err().to_string();
+        assert!(e.contains("replay.steps[0] = 0") && e.contains("whole number >= 1"), "{e}");
         // A NaN is refused before anything is pushed.
         let mut obs = tensors[0].data.to_vec();
         obs[3] = f32::NAN;

@@ -278,7 +278,7 @@ impl Td3 {
         // Eq. 33: clipped double Q; `done` is 1 only for true terminals.
         let (q1, q2) = (self.critic1_target.output(), self.critic2_target.output());
         let twin_min = q1.iter().zip(q2).map(|(x, y)| x.min(*y));
-        td_targets(&mut self.y[..b], &batch.reward, &batch.done, self.cfg.gamma, twin_min);
+        td_targets(&mut self.y[..b], &batch.reward, &batch.done, &batch.steps, self.cfg.gamma, twin_min);
     }
 
     /// Eq. 34: both critics regress on `y`.
@@ -325,7 +325,14 @@ impl Td3 {
             let q2t = c2t.forward_in(&mut sh.critic2_target, &sh.sa, m);
             // Eq. 33.
             let twin_min = q1t.iter().zip(q2t).map(|(x, y)| x.min(*y));
-            td_targets(&mut sh.y, &batch.reward[r.clone()], &batch.done[r.clone()], gamma, twin_min);
+            td_targets(
+                &mut sh.y,
+                &batch.reward[r.clone()],
+                &batch.done[r.clone()],
+                &batch.steps[r.clone()],
+                gamma,
+                twin_min,
+            );
             // Eq. 34: each critic's MSE over the whole batch, this shard's share.
             concat_rows(
                 &batch.obs[r.start * o..r.end * o],

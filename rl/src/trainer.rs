@@ -6,7 +6,8 @@
 //!
 //! The loop, per environment step: act (uniformly random for the first
 //! `random_steps`, then the policy with exploration), step, store the transition
-//! (a timeout is stored as not terminated, so it bootstraps), then run updates while
+//! (a timeout is stored as not terminated, so it bootstraps; with `n_step > 1` the
+//! n-step transition that became complete, `crate::nstep`), then run updates while
 //! the rate limiter allows — `samples_per_insert` updates per step on average once
 //! `min_size` transitions are in. At episode end the agent is told (OU reset, ε decay).
 //! With `epsilon` set, a policy step is replaced by a uniform random action with
@@ -14,9 +15,10 @@
 
 use crate::agent::{Agent, UpdateStats, scale_action};
 use crate::epsilon::{ContinuousEpsilon, EpsilonConfig};
+use crate::nstep::NStep;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::reduction::StateReducer;
-use crate::replay::{Batch, Replay, ReplayError, Transition};
+use crate::replay::{Batch, Replay, ReplayError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use roam_sim::{Env, Outcome};
@@ -50,6 +52,10 @@ pub struct TrainerConfig {
     /// The paper's ε-greedy on top of the agent's own exploration (TD3 / DDPG,
     /// `algo.exploration = "epsilon"`); `None`: the agent's noise only.
     pub epsilon: Option<EpsilonConfig>,
+    /// Env steps per stored transition (`replay.n_step`; 1: one-step transitions).
+    pub n_step: usize,
+    /// The discount of the n-step returns: the agent's `γ`.
+    pub gamma: f32,
 }
 
 impl Default for TrainerConfig {
@@ -66,6 +72,8 @@ impl Default for TrainerConfig {
             rate: RateLimiterConfig::default(),
             learner_log_every: 250,
             epsilon: None,
+            n_step: 1,
+            gamma: 0.99,
         }
     }
 }
@@ -218,6 +226,7 @@ pub fn train<E: Env>(
     let mut replay = Replay::new(cfg.replay_capacity, obs_dim, act_dim, cfg.seed ^ 0x007e_91a1)?;
     let mut limiter = RateLimiter::new(cfg.rate)?;
     let mut batch = Batch::new(agent.batch_size(), obs_dim, act_dim);
+    let mut nstep = NStep::new(cfg.n_step.max(1), cfg.gamma, 1, obs_dim, act_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xac7_0001);
     let mut eps =
         cfg.epsilon.map(|c| (ContinuousEpsilon::new(c, 1), ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe95_0001)));
@@ -264,14 +273,14 @@ pub fn train<E: Env>(
         scale_action(&a, &low, &high, &mut a_env);
         let s = env.step(&a_env, &mut raw);
         reduce(reducer, &raw, &mut next_obs);
-        replay.push(Transition {
-            obs: &obs,
-            action: &a,
-            reward: s.reward,
-            next_obs: &next_obs,
-            terminated: s.terminated,
-        })?;
-        limiter.on_insert(1);
+        let mut pushed = Ok(());
+        nstep.push(0, &obs, &a, s.reward, &next_obs, s.terminated, s.truncated, |t| {
+            if pushed.is_ok() {
+                pushed = replay.push(t.into());
+                limiter.on_insert(1);
+            }
+        });
+        pushed?;
         ep_ret += s.reward as f64;
         ep_len += 1;
         std::mem::swap(&mut obs, &mut next_obs);

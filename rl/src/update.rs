@@ -27,19 +27,24 @@ pub(crate) fn adam_step(net: &mut Mlp, opt: &mut Adam) {
     opt.step(p, g);
 }
 
-/// The bootstrapped TD targets `y_i = r_i + γ·(1 − terminated_i)·q'_i` into `y`,
-/// where `next_q` yields the algorithm's value of the next state (TD3: the min of
-/// the twin targets, DDPG: the target critic, Double DQN: the target net at the
-/// online argmax). `done` is 1 only for true terminals: a timeout still bootstraps.
+/// The bootstrapped TD targets `y_i = r_i + γ^{m_i}·(1 − terminated_i)·q'_i` into
+/// `y`, where `next_q` yields the algorithm's value of the next state (TD3: the min
+/// of the twin targets, DDPG: the target critic, Double DQN: the target net at the
+/// online argmax) and `m_i = steps[i]` is the env steps transition `i` spans (1, or
+/// an n-step return's, `crate::nstep`). `done` is 1 only for true terminals: a
+/// timeout still bootstraps.
 pub(crate) fn td_targets(
     y: &mut [f32],
     reward: &[f32],
     done: &[f32],
+    steps: &[f32],
     gamma: f32,
     next_q: impl IntoIterator<Item = f32>,
 ) {
-    for (((y, r), d), q) in y.iter_mut().zip(reward).zip(done).zip(next_q) {
-        *y = r + gamma * (1.0 - d) * q;
+    for ((((y, r), d), m), q) in y.iter_mut().zip(reward).zip(done).zip(steps).zip(next_q) {
+        // γ itself for one step, so one-step targets are the same to the bit.
+        let discount = if *m == 1.0 { gamma } else { gamma.powi(*m as i32) };
+        *y = r + discount * (1.0 - d) * q;
     }
 }
 
@@ -152,8 +157,15 @@ mod tests {
     #[test]
     fn targets_cut_at_terminals_only() {
         let mut y = [0.0; 3];
-        td_targets(&mut y, &[1.0, 2.0, 3.0], &[0.0, 1.0, 0.0], 0.5, [10.0, 10.0, -4.0]);
+        td_targets(&mut y, &[1.0, 2.0, 3.0], &[0.0, 1.0, 0.0], &[1.0; 3], 0.5, [10.0, 10.0, -4.0]);
         assert_eq!(y, [6.0, 2.0, 1.0]);
+    }
+
+    #[test]
+    fn an_n_step_target_bootstraps_with_gamma_to_the_steps() {
+        let mut y = [0.0; 3];
+        td_targets(&mut y, &[1.0, 2.0, 3.0], &[0.0, 1.0, 0.0], &[3.0, 2.0, 2.0], 0.5, [16.0, 10.0, -4.0]);
+        assert_eq!(y, [1.0 + 0.125 * 16.0, 2.0, 3.0 - 0.25 * 4.0]);
     }
 
     #[test]

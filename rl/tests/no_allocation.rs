@@ -83,6 +83,7 @@ fn replay() -> Replay {
             reward: x,
             next_obs: &obs,
             terminated: i % 50 == 49,
+            steps: 1 + (i % 3) as u32,
         })
         .unwrap();
     }

@@ -30,8 +30,9 @@ use crate::layout::RunDir;
 const REPLAY_DIR: &str = "replay";
 /// The manifest format this roam writes and reads.
 pub const REPLAY_MANIFEST_FORMAT: u32 = 1;
-/// The five stored fields of a row, in file order.
-const FIELDS: [&str; 5] = ["obs", "action", "reward", "next_obs", "terminated"];
+/// The six stored fields of a row, in file order (a segment written before n-step
+/// returns has no `steps`: its rows span one step each).
+const FIELDS: [&str; 6] = ["obs", "action", "reward", "next_obs", "terminated", "steps"];
 
 /// One segment a manifest names: rows `from..to` in `file` (in `checkpoints/replay/`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,7 +83,7 @@ pub struct Segment {
     obs_dim: usize,
     act_dim: usize,
     /// One flat array per field of [`FIELDS`].
-    data: [Vec<f32>; 5],
+    data: [Vec<f32>; 6],
 }
 
 impl Segment {
@@ -92,7 +93,7 @@ impl Segment {
         let (tensors, _) = replay.state();
         let widths: Vec<usize> = tensors.iter().map(|t| t.data.len() / replay.len().max(1)).collect();
         let rows = (to - from) as usize;
-        let mut data: [Vec<f32>; 5] = std::array::from_fn(|k| Vec::with_capacity(rows * widths[k]));
+        let mut data: [Vec<f32>; 6] = std::array::from_fn(|k| Vec::with_capacity(rows * widths[k]));
         for g in from..to {
             // The replay started empty, so its k-th insert sits at k mod capacity.
             let at = ((g - base) % replay.capacity() as u64) as usize;
@@ -124,7 +125,7 @@ impl RunDir {
         let named = SegmentRef::rows(seg.from, seg.to());
         let path = dir.join(&named.file);
         let (o, a, n) = (seg.obs_dim, seg.act_dim, seg.rows);
-        let shapes = [vec![n, o], vec![n, a], vec![n], vec![n, o], vec![n]];
+        let shapes = [vec![n, o], vec![n, a], vec![n], vec![n, o], vec![n], vec![n]];
         let tensors: Vec<TensorRef<'_>> = FIELDS
             .iter()
             .zip(shapes)
@@ -193,8 +194,14 @@ impl RunDir {
             let (obs, action, next_obs) = (get("obs", o)?, get("action", a)?, get("next_obs", o)?);
             let reward = ck.tensor("replay.reward", &[n])?;
             let terminated = ck.tensor("replay.terminated", &[n])?;
+            let ones = vec![1.0; n];
+            let steps = roam_rl::replay::optional_steps(&ck, n, &ones)?;
             for g in s.from.max(m.start)..s.to.min(m.end) {
                 let i = (g - s.from) as usize;
+                if !roam_rl::replay::is_step_count(steps[i]) {
+                    let msg = format!("row {g}: replay.steps = {} is not a whole number >= 1", steps[i]);
+                    return Err(CheckpointError::Format { path: path.clone(), msg }.into());
+                }
                 replay
                     .push(Transition {
                         obs: &obs[i * o..(i + 1) * o],
@@ -202,6 +209,7 @@ impl RunDir {
                         reward: reward[i],
                         next_obs: &next_obs[i * o..(i + 1) * o],
                         terminated: terminated[i] != 0.0,
+                        steps: steps[i] as u32,
                     })
                     .map_err(|e| CheckpointError::Format {
                         path: path.clone(),
@@ -315,16 +323,17 @@ mod tests {
             reward: v,
             next_obs: &[v + 1.0, 0.0],
             terminated: k.is_multiple_of(3),
+            steps: 1 + (k % 4) as u32,
         };
         r.push(t).unwrap();
     }
 
-    /// The rows of a replay in insertion order, as (reward, terminated).
-    fn rows(r: &Replay) -> Vec<(f32, f32)> {
+    /// The rows of a replay in insertion order, as (reward, terminated, steps).
+    fn rows(r: &Replay) -> Vec<(f32, f32, f32)> {
         let (t, _) = r.state();
         let n = r.len();
         let start = if r.inserted() as usize > n { r.inserted() as usize % r.capacity() } else { 0 };
-        (0..n).map(|k| (start + k) % n).map(|i| (t[2].data[i], t[4].data[i])).collect()
+        (0..n).map(|k| (start + k) % n).map(|i| (t[2].data[i], t[4].data[i], t[5].data[i])).collect()
     }
 
     /// Saves like the learner does: the new rows as a segment, then the manifest.
@@ -377,7 +386,7 @@ mod tests {
         let m1 = run.replay_manifest(1).unwrap().unwrap();
         let mut one = Replay::new(5, 2, 1, 0).unwrap();
         assert_eq!(run.load_replay(&m1, &mut one).unwrap(), 3);
-        assert_eq!(rows(&one), vec![(0.0, 1.0), (1.0, 0.0), (2.0, 0.0)]);
+        assert_eq!(rows(&one), vec![(0.0, 1.0, 1.0), (1.0, 0.0, 2.0), (2.0, 0.0, 3.0)]);
         // …and once it is pruned, its manifest and segment go.
         std::fs::remove_file(run.checkpoint_path(1)).unwrap();
         assert_eq!(run.prune_replay().unwrap(), 2);

@@ -270,6 +270,7 @@ fn replay_snapshot_belongs_to_a_checkpoint() {
                 reward: 1.0,
                 next_obs: &x,
                 terminated: false,
+                steps: 1,
             })
             .unwrap();
     }

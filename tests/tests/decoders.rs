@@ -66,6 +66,7 @@ fn transition_batch() -> impl Strategy<Value = pb::TransitionBatch> {
             policy_version: 3,
         }],
         incarnation: 0,
+        steps: Vec::new(),
     })
 }
 

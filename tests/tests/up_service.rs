@@ -526,6 +526,7 @@ fn good_batch(obs_dim: usize, count: usize) -> pb::TransitionBatch {
         truncated: vec![false; count],
         episodes: vec![],
         incarnation: 0,
+        steps: Vec::new(),
     }
 }
 

@@ -95,5 +95,6 @@ pub fn batch(od: usize, ad: usize, n: usize, seq: u64) -> pb::TransitionBatch {
         truncated: vec![false; n],
         episodes: vec![],
         incarnation: 0,
+        steps: Vec::new(),
     }
 }

@@ -85,6 +85,7 @@ fn fill(replay: &mut Replay, args: &BenchReplayArgs, n: usize, k: &mut u64) -> R
             reward: 1.0,
             next_obs: &obs,
             terminated: false,
+            steps: 1,
         })?;
         *k += 1;
     }

@@ -74,7 +74,10 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
     let mut l = Limits::new(d.obs, d.act);
     l.max_actors = cfg.up.actors as u32;
     l.max_obs_rows = l.max_obs_rows.max(cfg.actor.envs);
-    l.max_transitions = l.max_transitions.max(cfg.actor.push_batch + cfg.actor.envs);
+    // A step of K envs adds up to K·n transitions with n-step returns (every window
+    // of an ended episode at once); the actor ships once a step could pass push_batch.
+    l.max_transitions = l.max_transitions.max(cfg.actor.push_batch + cfg.actor.envs * cfg.replay.n_step);
+    l.max_steps = cfg.replay.n_step as u32;
     // An actor ships its batch once one more step could overflow the 16 episode
     // slots, so a batch holds at most max(16, K) reports (a step of K envs can end
     // K episodes). Over shm the frame has 16 slots: the config refuses more envs there.
@@ -85,20 +88,23 @@ pub fn limits(cfg: &Config, d: &Dims) -> Limits {
 
 /// What a legitimate message carries, as it travels: observations in the env's
 /// range after the actor's laser reduction, actions normalised to `[-1, 1]` (the
-/// actor clamps them there), rewards in the env's range.
+/// actor clamps them there), rewards in the env's range — or, with n-step returns,
+/// the range of a discounted sum of up to `replay.n_step` of them.
 pub fn value_bounds(cfg: &Config, d: &Dims) -> ValueBounds {
     let env = cfg.env_bounds();
     let obs = match &d.pool {
         Some(p) => p.reduce_space(&env.obs),
         None => env.obs,
     };
+    let (reward_low, reward_high) =
+        roam_rl::nstep::return_range(env.reward.low, env.reward.high, cfg.replay.n_step, cfg.algo.gamma());
     ValueBounds {
         obs_low: obs.low,
         obs_high: obs.high,
         act_low: vec![-1.0; d.act],
         act_high: vec![1.0; d.act],
-        reward_low: env.reward.low,
-        reward_high: env.reward.high,
+        reward_low,
+        reward_high,
     }
 }
 
@@ -412,6 +418,8 @@ pub fn actor(args: RoleActorArgs) -> Result<()> {
         exploration: exploration(&cfg, &d),
         start_episodes: args.start_episodes,
         learner_may_restart: args.learner_may_restart,
+        n_step: cfg.replay.n_step,
+        gamma: cfg.algo.gamma(),
     };
     let ends = ActorLinks { client, sink, metrics, shutdown: shutdown.clone() };
     let done_rx = spawn_actor(&cfg, params, d.pool.clone(), ends)?;

@@ -464,8 +464,10 @@ fn fits_layout(m: &pb::TransitionBatch, len: usize) -> Result<(), Rejection> {
         ));
     }
     let n = m.count as usize;
-    let floats = m.obs.len() + m.actions.len() + m.rewards.len() + m.next_obs.len() + 2 * n;
-    if floats != len || m.terminated.len() != n || m.truncated.len() != n {
+    // terminated, truncated and steps: one float each per row (no step counts: all 1).
+    let floats = m.obs.len() + m.actions.len() + m.rewards.len() + m.next_obs.len() + 3 * n;
+    let steps_fit = m.steps.is_empty() || m.steps.len() == n;
+    if floats != len || m.terminated.len() != n || m.truncated.len() != n || !steps_fit {
         return Err(Rejection::new(RejectReason::Dimension, "transition columns disagree with count"));
     }
     Ok(())
