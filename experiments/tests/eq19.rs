@@ -4,10 +4,12 @@
 //! the baseline's constants (orchestrator/config/experiments/baseline.toml, variant 0:
 //! R_s = 200, R_m = −0.3, R_f = −100, 200 steps, a timeout a failure) on Scene 1.
 //!
-//! No learning outcome is asserted: measured on seeds 0–2 these constants reach a
-//! sliding-50 success of 0–3 % after 6000 steps and 0 % at 16,000 on Scene 1
-//! (docs/results.md, "Eq. 19's constants, argued"), so no honest margin exists at
-//! a test's budget.
+//!
+//! And eq. 19 learns Scene 1 in 20,000 steps with 5-step returns (`replay.n_step =
+//! 5`), not with one-step ones. Measured on seeds 0–5 (docs/results.md, "n-step
+//! returns"): final sliding-50 success 36 / 70 / 54 / 62 / 54 / 56 % with n = 5
+//! against 0 / 4 / 0 / 2 / 4 / 6 % with n = 1; the test asserts >= 25 % and <= 10 %
+//! on seed 0, the lowest of the six with n = 5.
 
 use roam_experiments::curves::COLUMNS;
 use roam_experiments::table::{self, TableOverrides, TableSpec};
@@ -73,4 +75,23 @@ fn curves_of_eq19_on_scene1_have_the_papers_columns() {
     let (episodes, learner_rows) = check_tensorboard_against_csvs(Path::new(&v.run_dir));
     assert_eq!(episodes, eps.len(), "one point per episodes.csv row");
     assert!(learner_rows > 0, "learner.csv rows as TensorBoard scalars");
+}
+
+#[test]
+fn eq19_learns_scene1_in_20000_steps_with_5_step_returns_and_not_with_one_step() {
+    let dir = tmp("eq19-nstep");
+    let path = spec(&dir);
+    let s = TableSpec::load(&path).unwrap();
+    let success = |n: usize| {
+        let set = vec!["run.steps=20000".to_string(), format!("replay.n_step={n}")];
+        let o = TableOverrides { seed: Some(0), set, ..Default::default() };
+        let r = table::run(&path, &s, &o, &dir.join(format!("n{n}"))).unwrap();
+        let v = &r.variants[0];
+        eprintln!("eq19 scene 1, 20000 steps, seed 0, n = {n}: {v:?}");
+        assert_eq!(v.env_steps, 20_000);
+        v.final_success_rate_50
+    };
+    let (five, one) = (success(5), success(1));
+    assert!(five >= 0.25, "5-step returns: sliding-50 success {five} (measured 0.36 on seed 0)");
+    assert!(one <= 0.10, "one-step returns: sliding-50 success {one} (measured 0.0 on seed 0)");
 }
