@@ -125,8 +125,8 @@ pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
     (0..g).map(|i| (i * k / g)..((i + 1) * k / g)).collect()
 }
 
-/// Appends one n-step transition to the outgoing batch.
-fn add_transition(out: &mut pb::TransitionBatch, t: NStepTransition<'_>) {
+/// Appends one n-step transition to an outgoing batch.
+pub fn add_transition(out: &mut pb::TransitionBatch, t: NStepTransition<'_>) {
     out.obs.extend_from_slice(t.obs);
     out.actions.extend_from_slice(t.action);
     out.rewards.push(t.reward);

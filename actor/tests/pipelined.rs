@@ -216,17 +216,6 @@ fn rows_of(batches: &[pb::TransitionBatch]) -> Vec<Row> {
     rows
 }
 
-fn add(out: &mut pb::TransitionBatch, x: roam_rl::nstep::NStepTransition<'_>) {
-    out.obs.extend(x.obs);
-    out.actions.extend(x.action);
-    out.rewards.push(x.reward);
-    out.next_obs.extend(x.next_obs);
-    out.terminated.push(x.terminated);
-    out.truncated.push(x.truncated);
-    out.steps.push(x.steps);
-    out.count += 1;
-}
-
 #[test]
 fn n_step_transitions_are_each_envs_one_step_stream_accumulated() {
     // Episodes of 30 steps: each env (100 steps) times out three times and stops mid-episode.
@@ -244,10 +233,12 @@ fn n_step_transitions_are_each_envs_one_step_stream_accumulated() {
     for (t, &(term, trunc)) in flags.iter().enumerate() {
         let (e, k) = (t % ENVS, t / ENVS);
         let r = &per[e][k];
-        acc.push(e, &r[..3], &r[3..4], r[4], &r[5..8], term, trunc, |x| add(&mut want, x));
+        acc.push(e, &r[..3], &r[3..4], r[4], &r[5..8], term, trunc, |x| {
+            roam_actor::actor::add_transition(&mut want, x)
+        });
     }
     assert_eq!(flags.iter().filter(|f| f.1).count(), 3 * ENVS, "three timeouts per env");
-    acc.flush_all(|x| add(&mut want, x));
+    acc.flush_all(|x| roam_actor::actor::add_transition(&mut want, x));
     let want = rows_of(&[want]);
     assert_eq!(want.len(), 600, "every env step, once");
     for groups in [1, 2] {

@@ -33,7 +33,8 @@ fn step_counts_reach_the_replay_and_its_saves() {
         sink.push(&b).unwrap();
     }
     let p = common::params(&dir, 100);
-    let agent = Box::new(Td3::new(OD, AD, Td3Config { batch_size: 16, hidden: vec![16], ..Default::default() }, 1));
+    let agent =
+        Box::new(Td3::new(OD, AD, Td3Config { batch_size: 16, hidden: vec![16], ..Default::default() }, 1));
     let r = roam_learner::run(&p, agent, lt, metrics.clone(), CancellationToken::new()).unwrap();
     assert!(r.finished && r.env_steps == 100, "{r:?}");
     assert_eq!(metrics.rejected.get("out_of_range"), 1);

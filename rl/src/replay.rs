@@ -338,24 +338,18 @@ mod tests {
         assert_eq!(replay_bytes(usize::MAX, 1000, 2), u64::MAX, "saturates");
     }
 
-    fn t(v: f32, term: bool) -> ([f32; 2], [f32; 1], [f32; 2], bool) {
-        ([v, -v], [v / 10.0], [v + 1.0, -v - 1.0], term)
+    /// Pushes row `k`: obs `[k, -k]`, action `k / 10`, reward `k`, next obs `[k + 1, -k - 1]`.
+    fn push_row(r: &mut Replay, k: usize, terminated: bool, steps: u32) -> Result<(), ReplayError> {
+        let v = k as f32;
+        let (obs, action, next_obs) = ([v, -v], [v / 10.0], [v + 1.0, -v - 1.0]);
+        r.push(Transition { obs: &obs, action: &action, reward: v, next_obs: &next_obs, terminated, steps })
     }
 
     #[test]
     fn ring_overwrites_oldest_and_samples_consistent_rows() {
         let mut r = Replay::new(3, 2, 1, 7).unwrap();
         for k in 0..5 {
-            let (o, a, n, term) = t(k as f32, k % 2 == 0);
-            r.push(Transition {
-                obs: &o,
-                action: &a,
-                reward: k as f32,
-                next_obs: &n,
-                terminated: term,
-                steps: 1,
-            })
-            .unwrap();
+            push_row(&mut r, k, k % 2 == 0, 1).unwrap();
         }
         assert_eq!(r.len(), 3);
         assert_eq!(r.inserted(), 5);
@@ -397,6 +391,7 @@ mod tests {
             steps: 1,
         });
         assert_eq!(e, Err(ReplayError::NonFinite { field: "action" }));
+        assert_eq!(push_row(&mut r, 1, false, 0), Err(ReplayError::ZeroSteps(0)));
         assert!(r.is_empty());
         assert_eq!(Replay::new(0, 1, 1, 0).unwrap_err(), ReplayError::ZeroCapacity);
     }
@@ -406,16 +401,7 @@ mod tests {
         let mk = || {
             let mut r = Replay::new(100, 2, 1, 42).unwrap();
             for k in 0..100 {
-                let (o, a, n, term) = t(k as f32, false);
-                r.push(Transition {
-                    obs: &o,
-                    action: &a,
-                    reward: k as f32,
-                    next_obs: &n,
-                    terminated: term,
-                    steps: 1,
-                })
-                .unwrap();
+                push_row(&mut r, k, false, 1).unwrap();
             }
             let mut b = Batch::new(16, 2, 1);
             r.sample(&mut b).unwrap();
@@ -428,17 +414,7 @@ mod tests {
     fn saved_replay_restores_oldest_first_and_rejects_bad_files() {
         let mut full = Replay::new(4, 2, 1, 7).unwrap();
         for k in 0..6 {
-            let (o, a, n, term) = t(k as f32, k % 3 == 0);
-            let steps = 1 + k % 3;
-            full.push(Transition {
-                obs: &o,
-                action: &a,
-                reward: k as f32,
-                next_obs: &n,
-                terminated: term,
-                steps,
-            })
-            .unwrap();
+            push_row(&mut full, k, k % 3 == 0, 1 + (k % 3) as u32).unwrap();
         }
         let (tensors, meta) = full.state();
         let bytes = crate::checkpoint::to_safetensors(&tensors, &meta).unwrap();
