@@ -12,9 +12,10 @@ use roam_proto::transport::{
     ActReply, ActionClient, CancellationToken, Link, TransitionSink, TransportError,
 };
 use roam_rl::agent::scale_action;
-use roam_rl::nstep::{NStep, NStepTransition};
+use roam_rl::nstep::NStep;
 use roam_rl::reducer::Reducer;
 use roam_rl::reduction::StateReducer;
+use roam_rl::replay::Transition;
 use roam_sim::{Env, Outcome, VecEnv};
 use roam_telemetry::ActorMetrics;
 
@@ -125,14 +126,15 @@ pub fn env_groups(k: usize, g: usize) -> Vec<Range<usize>> {
     (0..g).map(|i| (i * k / g)..((i + 1) * k / g)).collect()
 }
 
-/// Appends one n-step transition to an outgoing batch.
-pub fn add_transition(out: &mut pb::TransitionBatch, t: NStepTransition<'_>) {
+/// Appends one n-step transition to an outgoing batch (`truncated`: its episode
+/// ended by its time limit at `next_obs`).
+pub fn add_transition(out: &mut pb::TransitionBatch, t: Transition<'_>, truncated: bool) {
     out.obs.extend_from_slice(t.obs);
     out.actions.extend_from_slice(t.action);
     out.rewards.push(t.reward);
     out.next_obs.extend_from_slice(t.next_obs);
     out.terminated.push(t.terminated);
-    out.truncated.push(t.truncated);
+    out.truncated.push(truncated);
     out.steps.push(t.steps);
     out.count += 1;
 }
@@ -430,7 +432,7 @@ impl<E: Env> Actor<E> {
                 &self.next[o],
                 terminated[i],
                 truncated[i],
-                |t| add_transition(out, t),
+                |t, truncated| add_transition(out, t, truncated),
             );
         }
     }
@@ -530,7 +532,7 @@ impl<E: Env> Actor<E> {
     fn send_last(&mut self) -> Result<Flow, ActorError> {
         if let Some(acc) = self.nstep.as_mut() {
             let out = &mut self.out;
-            acc.flush_all(|t| add_transition(out, t));
+            acc.flush_all(|t, truncated| add_transition(out, t, truncated));
         }
         if self.out.count == 0 {
             return Ok(Flow::Go);

@@ -233,12 +233,12 @@ fn n_step_transitions_are_each_envs_one_step_stream_accumulated() {
     for (t, &(term, trunc)) in flags.iter().enumerate() {
         let (e, k) = (t % ENVS, t / ENVS);
         let r = &per[e][k];
-        acc.push(e, &r[..3], &r[3..4], r[4], &r[5..8], term, trunc, |x| {
-            roam_actor::actor::add_transition(&mut want, x)
+        acc.push(e, &r[..3], &r[3..4], r[4], &r[5..8], term, trunc, |x, tr| {
+            roam_actor::actor::add_transition(&mut want, x, tr)
         });
     }
     assert_eq!(flags.iter().filter(|f| f.1).count(), 3 * ENVS, "three timeouts per env");
-    acc.flush_all(|x| roam_actor::actor::add_transition(&mut want, x));
+    acc.flush_all(|x, tr| roam_actor::actor::add_transition(&mut want, x, tr));
     let want = rows_of(&[want]);
     assert_eq!(want.len(), 600, "every env step, once");
     for groups in [1, 2] {

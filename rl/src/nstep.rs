@@ -11,22 +11,13 @@
 //! pending step with the return to the end (`m < n`: exact, a terminal ends the sum,
 //! a timeout bootstraps from the final observation with `γ^m`); [`NStep::flush_all`]
 //! does the same for every env when the producer stops, so no step is lost. With
-//! `n = 1` a step is emitted unchanged, as a one-step transition.
+//! `n = 1` a step is emitted unchanged, as a one-step transition. Each emitted
+//! [`Transition`] comes with whether its episode ended by its time limit at
+//! `next_obs` (not terminal: the actor's `truncated` column).
 //!
 //! Pure computation, no allocation after [`NStep::new`] (`tests/no_allocation.rs`).
 
-/// One emitted n-step transition; `steps` is `m`, the env steps it spans.
-#[derive(Debug, Clone, Copy)]
-pub struct NStepTransition<'a> {
-    pub obs: &'a [f32],
-    pub action: &'a [f32],
-    pub reward: f32,
-    pub next_obs: &'a [f32],
-    pub terminated: bool,
-    /// The episode ended by its time limit at `next_obs` (the step is not terminal).
-    pub truncated: bool,
-    pub steps: u32,
-}
+use crate::replay::Transition;
 
 /// The pending steps of one env: a ring of `n` slots, `len` of them in use from `head`.
 #[derive(Debug, Clone)]
@@ -71,11 +62,6 @@ impl NStep {
         }
     }
 
-    /// The `n` of the returns.
-    pub fn n(&self) -> usize {
-        self.n
-    }
-
     /// Steps env `env` has pending (emitted later, by a full window or an episode end).
     pub fn pending(&self, env: usize) -> usize {
         self.windows[env].len
@@ -94,7 +80,7 @@ impl NStep {
         next_obs: &[f32],
         terminated: bool,
         truncated: bool,
-        mut emit: impl FnMut(NStepTransition<'_>),
+        mut emit: impl FnMut(Transition<'_>, bool),
     ) {
         let (n, od, ad) = (self.n, self.obs_dim, self.act_dim);
         let w = &mut self.windows[env];
@@ -113,7 +99,7 @@ impl NStep {
 
     /// Emits every pending step of every env, bootstrapping from the last observation
     /// each reached (the producer stops; the episodes go on, so nothing is terminal).
-    pub fn flush_all(&mut self, mut emit: impl FnMut(NStepTransition<'_>)) {
+    pub fn flush_all(&mut self, mut emit: impl FnMut(Transition<'_>, bool)) {
         for env in 0..self.windows.len() {
             self.drain(env, false, false, &mut emit);
         }
@@ -124,7 +110,7 @@ impl NStep {
         env: usize,
         terminated: bool,
         truncated: bool,
-        emit: &mut impl FnMut(NStepTransition<'_>),
+        emit: &mut impl FnMut(Transition<'_>, bool),
     ) {
         while self.windows[env].len > 0 {
             self.emit_oldest(env, terminated, truncated, emit);
@@ -138,7 +124,7 @@ impl NStep {
         env: usize,
         terminated: bool,
         truncated: bool,
-        emit: &mut impl FnMut(NStepTransition<'_>),
+        emit: &mut impl FnMut(Transition<'_>, bool),
     ) {
         let (n, od, ad) = (self.n, self.obs_dim, self.act_dim);
         let w = &mut self.windows[env];
@@ -149,15 +135,15 @@ impl NStep {
             discount *= self.gamma;
         }
         let h = w.head;
-        emit(NStepTransition {
+        let t = Transition {
             obs: &w.obs[h * od..(h + 1) * od],
             action: &w.action[h * ad..(h + 1) * ad],
             reward: ret,
             next_obs: &self.last_next[env * od..(env + 1) * od],
             terminated,
-            truncated,
             steps: w.len as u32,
-        });
+        };
+        emit(t, truncated);
         w.head = (h + 1) % n;
         w.len -= 1;
     }
@@ -188,11 +174,11 @@ mod tests {
         let mut out = Vec::new();
         for (t, &(r, term, trunc)) in steps.iter().enumerate() {
             let (o, a, next) = ([t as f32], [0.5], [t as f32 + 1.0]);
-            acc.push(0, &o, &a, r, &next, term, trunc, |x| {
+            acc.push(0, &o, &a, r, &next, term, trunc, |x, _| {
                 out.push((x.obs[0], x.reward, x.next_obs[0], x.terminated, x.steps))
             });
         }
-        acc.flush_all(|x| out.push((x.obs[0], x.reward, x.next_obs[0], x.terminated, x.steps)));
+        acc.flush_all(|x, _| out.push((x.obs[0], x.reward, x.next_obs[0], x.terminated, x.steps)));
         out
     }
 
@@ -254,7 +240,7 @@ mod tests {
         let mut acc = NStep::new(2, 1.0, 2, 1, 1);
         let mut out = Vec::new();
         let mut push = |acc: &mut NStep, env: usize, o: f32, r: f32| {
-            acc.push(env, &[o], &[0.0], r, &[o + 1.0], false, false, |x| out.push((x.obs[0], x.reward)))
+            acc.push(env, &[o], &[0.0], r, &[o + 1.0], false, false, |x, _| out.push((x.obs[0], x.reward)))
         };
         push(&mut acc, 0, 0.0, 1.0);
         push(&mut acc, 1, 10.0, 5.0);

@@ -47,13 +47,6 @@ pub struct Transition<'a> {
     pub steps: u32,
 }
 
-impl<'a> From<crate::nstep::NStepTransition<'a>> for Transition<'a> {
-    fn from(t: crate::nstep::NStepTransition<'a>) -> Self {
-        let crate::nstep::NStepTransition { obs, action, reward, next_obs, terminated, steps, .. } = t;
-        Transition { obs, action, reward, next_obs, terminated, steps }
-    }
-}
-
 /// A sampled minibatch, row-major; `done[i]` is 1.0 for a true terminal, else 0.0;
 /// `steps[i]` the env steps transition `i` spans (its bootstrap is `γ^steps[i]`).
 #[derive(Debug, Clone)]

@@ -274,9 +274,9 @@ pub fn train<E: Env>(
         let s = env.step(&a_env, &mut raw);
         reduce(reducer, &raw, &mut next_obs);
         let mut pushed = Ok(());
-        nstep.push(0, &obs, &a, s.reward, &next_obs, s.terminated, s.truncated, |t| {
+        nstep.push(0, &obs, &a, s.reward, &next_obs, s.terminated, s.truncated, |t, _| {
             if pushed.is_ok() {
-                pushed = replay.push(t.into());
+                pushed = replay.push(t);
                 limiter.on_insert(1);
             }
         });
