@@ -199,10 +199,10 @@ impl Explorer {
         if let Some(e) = &mut self.eps_greedy {
             e.end_episode();
         }
-        if let Some((_, _, Some(e))) = &mut self.cont_eps {
-            if env < e.envs() {
-                e.end_episode(env);
-            }
+        if let Some((_, _, Some(e))) = &mut self.cont_eps
+            && env < e.envs()
+        {
+            e.end_episode(env);
         }
     }
 

@@ -209,7 +209,7 @@ impl Runner<'_> {
                 frames.push(AnimFrame { position: p, yaw: s.yaw, rays });
             });
             r.path_length = Some(length);
-            r.time_to_goal = (r.outcome == "success").then(|| r.steps as f64 * dt);
+            r.time_to_goal = (r.outcome == "success").then_some(r.steps as f64 * dt);
             if animate {
                 let title = format!("episode {i} (seed {}): {} after {} steps", r.seed, r.outcome, r.steps);
                 let g = (goal, env.config().goal_radius);
@@ -224,10 +224,12 @@ impl Runner<'_> {
 
     /// Runs episode `i` to its end; `watch` sees the env after the reset and after
     /// every step. Returns the result and (navigation) the goal.
-    fn episode<E: Env>(&mut self, env: &mut E, i: usize, mut watch: impl FnMut(&E)) -> (EpisodeResult, Vec2)
-    where
-        E: GoalOf,
-    {
+    fn episode<E: Env + GoalOf>(
+        &mut self,
+        env: &mut E,
+        i: usize,
+        mut watch: impl FnMut(&E),
+    ) -> (EpisodeResult, Vec2) {
         let seed = self.opts.seed.wrapping_add(i as u64);
         let mut obs = vec![0.0f32; env.observation_space().dim()];
         let mut action = vec![0.0f32; self.policy.act_dim()];

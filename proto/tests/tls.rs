@@ -49,7 +49,7 @@ impl Pki {
             ("client", LeafSpec { server: false, ..LeafSpec::new("client", vec!["client".into()], 1) }),
             ("expired", {
                 let mut s = LeafSpec::new("server", names, 1);
-                s.not_before = s.not_before - time::Duration::days(30);
+                s.not_before -= time::Duration::days(30);
                 s.not_after = s.not_before + time::Duration::days(2);
                 s
             }),

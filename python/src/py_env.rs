@@ -17,6 +17,9 @@ use roam_sim::Env;
 use roam_sim::nav::Vec2;
 use std::path::PathBuf;
 
+/// What `step` hands Python: `(obs, reward, terminated, truncated, outcome)`.
+type StepResult<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, &'static str);
+
 #[pyclass(name = "Env", module = "roam._roam")]
 pub struct PyEnv {
     spec: Spec,
@@ -75,7 +78,7 @@ impl PyEnv {
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArrayDyn<'py, f32>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, &'static str)> {
+    ) -> PyResult<StepResult<'py>> {
         let ad = self.spec.act_dim();
         if action.shape() != [ad] {
             return Err(value_error(format!("action: expected shape ({ad},), got {:?}", action.shape())));

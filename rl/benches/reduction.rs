@@ -26,10 +26,10 @@ fn quality(basis: &roam_rl::nmf::NmfBasis, scans: &[f32], p: EncodeParams) -> (f
     let (mut sweeps, mut err, mut norm) = (0usize, 0.0f64, 0.0f64);
     for v in scans.chunks(n) {
         sweeps += encode(basis.w(), basis.gram(), v, p, &mut h, &mut s);
-        for i in 0..n {
-            let rec: f32 = (0..r).map(|a| basis.w()[i * r + a] * h[a]).sum();
-            err += f64::from(rec - v[i]).powi(2);
-            norm += f64::from(v[i]).powi(2);
+        for (row, &x) in basis.w().chunks(r).zip(v) {
+            let rec: f32 = row.iter().zip(&h).map(|(w, h)| w * h).sum();
+            err += f64::from(rec - x).powi(2);
+            norm += f64::from(x).powi(2);
         }
     }
     (sweeps as f64 / (scans.len() / n) as f64, (err / norm).sqrt())

@@ -73,7 +73,12 @@ pub struct Footprint {
 
 /// Parameters of a dense MLP over `dims` (weights and biases).
 fn mlp_params(dims: &[usize]) -> u128 {
-    dims.windows(2).map(|w| w[0] as u128 * w[1] as u128 + w[1] as u128).sum()
+    sum_saturating(dims.windows(2).map(|w| (w[0] as u128 * w[1] as u128).saturating_add(w[1] as u128)))
+}
+
+/// A sum that stops at `u128::MAX` (absurd layer sizes must not overflow in debug builds).
+fn sum_saturating(xs: impl Iterator<Item = u128>) -> u128 {
+    xs.fold(0, u128::saturating_add)
 }
 
 fn saturate(x: u128) -> u64 {
@@ -101,13 +106,13 @@ impl AgentSpec {
                 (vec![with(o, &c.hidden, out)], c.batch_size)
             }
         };
-        let params: u128 = nets.iter().map(|d| mlp_params(d)).sum();
-        let widths: u128 = nets.iter().map(|d| d.iter().map(|&w| w as u128).sum::<u128>()).sum();
-        let activations = batch as u128 * widths * 2 * 2;
+        let params = sum_saturating(nets.iter().map(|d| mlp_params(d)));
+        let widths = sum_saturating(nets.iter().map(|d| sum_saturating(d.iter().map(|&w| w as u128))));
+        let activations = widths.saturating_mul(batch as u128 * 2 * 2);
         Footprint {
             params: saturate(params),
-            memory_bytes: saturate((params * 6 + activations) * 4),
-            checkpoint_bytes: saturate(params * 4 * 4),
+            memory_bytes: saturate(params.saturating_mul(6).saturating_add(activations).saturating_mul(4)),
+            checkpoint_bytes: saturate(params.saturating_mul(4 * 4)),
         }
     }
 }

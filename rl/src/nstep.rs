@@ -254,7 +254,7 @@ mod tests {
     fn the_return_range_covers_every_partial_sum() {
         assert_eq!(return_range(-1.0, 2.0, 1, 0.9), (-1.0, 2.0));
         let (lo, hi) = return_range(-1.0, 2.0, 3, 0.5);
-        assert!(lo <= -1.75 && lo > -1.76 && hi >= 3.5 && hi < 3.51, "{lo} {hi}");
+        assert!(lo <= -1.75 && lo > -1.76 && (3.5..3.51).contains(&hi), "{lo} {hi}");
         // A non-negative low stays the one-step low (a one-step tail can end there).
         let (lo, hi) = return_range(0.5, 2.0, 3, 0.5);
         assert!(lo <= 0.5 && lo > 0.49 && hi >= 3.5, "{lo} {hi}");

@@ -66,7 +66,7 @@ impl StateReducer for MinPool {
         assert!(obs.len() == self.obs_dim && out.len() == self.out_dim(), "MinPool: wrong lengths");
         let (scan, rest) = obs.split_at(self.beams);
         let (pooled, tail) = out.split_at_mut(self.bins);
-        if self.beams % self.bins == 0 {
+        if self.beams.is_multiple_of(self.bins) {
             // Equal sectors (60 beams into 20 bins, the default): fixed-width chunks
             // without bounds checks, which the compiler unrolls; it runs every env step.
             for (o, sector) in pooled.iter_mut().zip(scan.chunks_exact(self.beams / self.bins)) {

@@ -24,8 +24,11 @@ pub fn limits() -> Limits {
     Limits::new(OBS_DIM, ACT_DIM)
 }
 
+/// A decoder under test: `true` when it accepted the bytes.
+pub type Decoder = fn(&[u8]) -> bool;
+
 /// The decoders by name: the fuzz targets' and the reproducers' folder names.
-pub const DECODERS: [(&str, fn(&[u8]) -> bool); 10] = [
+pub const DECODERS: [(&str, Decoder); 10] = [
     ("proto_transitions", proto_transitions),
     ("proto_obs", proto_obs),
     ("proto_weights", proto_weights),

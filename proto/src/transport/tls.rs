@@ -48,7 +48,7 @@ impl Validate for TlsConfig {
         let on = self.enabled || self.generate;
         let files = !self.generate;
         ensure(
-            !(on && files) || !self.ca_file.is_empty(),
+            !(on && files && self.ca_file.is_empty()),
             at,
             "ca_file",
             format!("{:?}", self.ca_file),

@@ -46,7 +46,10 @@ mod tests {
         assert_eq!(crc32c(&[0xffu8; 32]), 0x62A8_AB43);
     }
 
+    // Spelled out with shifts, not `rotate_right`, so the check is independent of
+    // the implementation it tests.
     #[test]
+    #[allow(clippy::manual_rotate)]
     fn mask_rotates_and_offsets() {
         let c = crc32c(b"abc");
         assert_eq!(masked_crc32c(b"abc"), ((c >> 15) | (c << 17)).wrapping_add(0xa282_ead8));
