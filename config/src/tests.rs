@@ -29,11 +29,13 @@ fn set_err(sets: &[&str]) -> String {
 #[test]
 fn default_loads_and_reads_back_through_the_checked_loader() {
     let c = Config::load(None, &[]).unwrap();
-    // The algorithms' own defaults, with the embedded config's 64×64 networks.
-    let hidden = vec![64, 64];
-    assert_eq!(c.algo.td3, Td3Config { hidden: hidden.clone(), ..Td3Config::default() });
-    assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), ..DdqnConfig::default() });
-    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, ..DdpgConfig::default() });
+    // The algorithms' own defaults, with the embedded config's 64×64 networks, two
+    // threads per update, and TD3's 128-row batches (the service's speed settings).
+    let (hidden, threads) = (vec![64, 64], 2);
+    let td3 = Td3Config { hidden: hidden.clone(), threads, batch_size: 128, ..Td3Config::default() };
+    assert_eq!(c.algo.td3, td3);
+    assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), threads, ..DdqnConfig::default() });
+    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, threads, ..DdpgConfig::default() });
     let dir = Scratch::new("back");
     let p = dir.file("resolved.toml", &c.to_toml().unwrap());
     assert_eq!(Config::load(Some(&p), &[]).unwrap(), c);

@@ -105,7 +105,7 @@ fn table2_runs_end_to_end() {
 
 #[test]
 fn baseline_runs_end_to_end() {
-    table_runs("baseline", 2);
+    table_runs("baseline", 3);
 }
 
 #[test]

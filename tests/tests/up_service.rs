@@ -405,7 +405,9 @@ fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     // seeds 0-4 and five runs of this test (docs/results.md, "up learns Scene 1"):
     // first 50 episodes 0.22-0.60 (it can learn within them), last 50 0.78-0.98,
     // rise 0.22-0.66 — hence last >= 0.5 and a rise >= 0.15. With 5-step returns
-    // (the default since) seeds 0-4: first 50 0.28-0.48, last 50 0.90-1.00, rise 0.50-0.64.
+    // (the default since) seeds 0-4: first 50 0.28-0.48, last 50 0.90-1.00, rise 0.50-0.64;
+    // with two learner threads and 128-row batches (the default since): first 50
+    // 0.18-0.38, last 50 0.90-0.96, rise 0.56-0.72, actor 0 54-58 % of the episodes.
     let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
     run.wait_healthy();
     let ep = finish_at_budget(run, LEARN_STEPS, LEARN_LIMIT);
