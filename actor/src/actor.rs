@@ -175,11 +175,11 @@ fn outcome_pb(o: Outcome) -> (pb::EpisodeOutcome, &'static str) {
 
 /// The exploration of actor `p.id`: its σ_i, its seeded RNG and its share of the warm-up
 /// (none for an actor that joins a run under way).
-fn explorer_for(p: &ActorParams, act_dim: usize) -> Result<Explorer, String> {
+fn explorer_for(p: &ActorParams, envs: usize, act_dim: usize) -> Result<Explorer, String> {
     let sigma = p.actor.sigma_for(p.id as usize, p.actors);
     let seed = p.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(p.id as u64 + 1));
     let random_steps = if p.start_episodes > 0 { 0 } else { p.random_steps / p.actors.max(1) as u64 };
-    Explorer::new(p.exploration, sigma, seed, random_steps, p.start_episodes, act_dim)
+    Explorer::new(p.exploration, sigma, seed, random_steps, p.start_episodes, (envs, act_dim))
 }
 
 impl<E: Env> Actor<E> {
@@ -205,7 +205,7 @@ impl<E: Env> Actor<E> {
         let mut envs = VecEnv::new(envs)?;
         let (k, raw_dim, ad) = (envs.num_envs(), envs.obs_dim(), envs.act_dim());
         let od = reduced_dim(reducer.as_ref(), raw_dim)?;
-        let explorer = explorer_for(&params, ad).map_err(ActorError::Config)?;
+        let explorer = explorer_for(&params, k, ad).map_err(ActorError::Config)?;
         envs.reset(Some(params.seed.wrapping_add(1000 * params.id as u64)));
         let mut obs = vec![0.0f32; k * od];
         reduce_rows(reducer.as_ref(), envs.obs(), raw_dim, &mut obs);
@@ -343,7 +343,8 @@ impl<E: Env> Actor<E> {
         }
         self.report.last_policy_version = reply.policy_version;
         self.metrics.policy_version.set(reply.policy_version as i64);
-        self.explorer.explore(&mut self.act[act]).map_err(ActorError::Config)?;
+        let first_env = act.start / self.dims.2.max(1);
+        self.explorer.explore(first_env, &mut self.act[act]).map_err(ActorError::Config)?;
         Ok(Flow::Go)
     }
 
@@ -352,8 +353,8 @@ impl<E: Env> Actor<E> {
         let random_steps = self.explorer.random_steps();
         match self.explorer.epsilon() {
             None => {
-                let sigma = self.explorer.sigma();
-                tracing::info!(id, envs, obs_dim, sigma, random_steps, "actor starts")
+                let (sigma, noise_scale) = (self.explorer.sigma(), self.explorer.noise_scale());
+                tracing::info!(id, envs, obs_dim, sigma, noise_scale, random_steps, "actor starts")
             }
             Some(epsilon) => {
                 tracing::info!(id, envs, obs_dim, epsilon, random_steps, "actor starts (ε-greedy)")

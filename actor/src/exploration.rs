@@ -25,22 +25,30 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::{Distribution, StandardNormal};
 use roam_rl::ddqn::{ActionGrid, EpsilonSchedule};
 use roam_rl::epsilon::{ContinuousEpsilon, EpsilonConfig};
+use roam_rl::noise_anneal::NoiseAnneal;
 
 /// The actor's exploration, chosen from `algo.kind` by whoever builds the params.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Exploration {
-    /// TD3 / DDPG: Gaussian noise σ_i (`actor.noise_sigma`, `actor.noise_spread`).
-    #[default]
-    Gaussian,
+    /// TD3 / DDPG: Gaussian noise σ_i (`actor.noise_sigma`, `actor.noise_spread`),
+    /// scaled per env by `anneal` after each of its episodes.
+    Gaussian { anneal: NoiseAnneal },
     /// TD3 / DDPG with `algo.exploration = "epsilon"`: per env, with probability ε a
     /// uniformly random action, else the served action plus the Gaussian noise σ_i;
     /// ε of each env decays after each of its episodes (`roam_rl::epsilon`).
-    GaussianEpsilon { schedule: EpsilonConfig },
+    GaussianEpsilon { schedule: EpsilonConfig, anneal: NoiseAnneal },
     /// Double DQN: ε-greedy over `grid`, ε following `schedule`.
     EpsilonGreedy { grid: ActionGrid, schedule: EpsilonSchedule },
+}
+
+impl Default for Exploration {
+    /// Constant Gaussian noise.
+    fn default() -> Self {
+        Exploration::Gaussian { anneal: NoiseAnneal::default() }
+    }
 }
 
 /// ε-greedy state of one actor.
@@ -116,34 +124,42 @@ impl EpsilonGreedy {
 /// actor's seeded RNG, so a run's draws come in one fixed order.
 #[derive(Debug, Clone)]
 pub struct Explorer {
-    noise: Normal<f32>,
     sigma: f32,
     eps_greedy: Option<EpsilonGreedy>,
-    /// `GaussianEpsilon`: the schedule, the episodes to continue from, and the
-    /// per-env state (made at the first step, when the number of envs is known).
-    cont_eps: Option<(EpsilonConfig, u64, Option<ContinuousEpsilon>)>,
+    /// `GaussianEpsilon`: the per-env ε.
+    cont_eps: Option<ContinuousEpsilon>,
+    /// The noise schedule, each env's finished episodes and its noise scale now.
+    anneal: NoiseAnneal,
+    episodes: Vec<u64>,
+    scale: Vec<f32>,
     act_dim: usize,
     rng: ChaCha8Rng,
     random_steps: u64,
 }
 
 impl Explorer {
-    /// `sigma` is this actor's σ_i (Gaussian); `start_episodes` continues the ε
-    /// schedule; `act_dim` must match a Double DQN grid.
+    /// `sigma` is this actor's σ_i (Gaussian); `start_episodes` (the actor's, spread
+    /// evenly over its `envs`) continues the ε and noise schedules; `act_dim` must
+    /// match a Double DQN grid.
     pub fn new(
         kind: Exploration,
         sigma: f32,
         seed: u64,
         random_steps: u64,
         start_episodes: u64,
-        act_dim: usize,
+        (envs, act_dim): (usize, usize),
     ) -> Result<Self, String> {
-        let cont_eps = match kind {
-            Exploration::GaussianEpsilon { schedule } => Some((schedule, start_episodes, None)),
-            _ => None,
-        };
-        let eps_greedy = match kind {
-            Exploration::Gaussian | Exploration::GaussianEpsilon { .. } => None,
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(format!("exploration noise sigma {sigma}: must be a finite number >= 0"));
+        }
+        let per_env = start_episodes / envs.max(1) as u64;
+        let (mut anneal, mut cont_eps, mut eps_greedy) = (NoiseAnneal::default(), None, None);
+        match kind {
+            Exploration::Gaussian { anneal: a } => anneal = a,
+            Exploration::GaussianEpsilon { schedule, anneal: a } => {
+                anneal = a;
+                cont_eps = Some(continuing(schedule, envs, per_env));
+            }
             Exploration::EpsilonGreedy { grid, schedule } => {
                 if grid.act_dim() != act_dim {
                     return Err(format!(
@@ -151,13 +167,13 @@ impl Explorer {
                         grid.act_dim()
                     ));
                 }
-                Some(EpsilonGreedy::continuing(grid, schedule, start_episodes))
+                eps_greedy = Some(EpsilonGreedy::continuing(grid, schedule, start_episodes));
             }
-        };
-        let noise = Normal::new(0.0f32, sigma.max(f32::MIN_POSITIVE))
-            .map_err(|e| format!("exploration noise sigma {sigma}: {e}"))?;
+        }
+        let episodes = vec![per_env; envs];
+        let scale = vec![anneal.scale_at(per_env); envs];
         let rng = ChaCha8Rng::seed_from_u64(seed);
-        Ok(Explorer { noise, sigma, eps_greedy, cont_eps, act_dim, rng, random_steps })
+        Ok(Explorer { sigma, eps_greedy, cont_eps, anneal, episodes, scale, act_dim, rng, random_steps })
     }
 
     /// Whether the step after `env_steps` steps still takes random actions.
@@ -173,18 +189,22 @@ impl Explorer {
         }
     }
 
-    /// This actor's exploration around the served actions `act`.
-    pub fn explore(&mut self, act: &mut [f32]) -> Result<(), String> {
+    /// This actor's exploration around the served actions `act`: the rows of envs
+    /// `first_env..` (a pipelined group's share, or all envs).
+    pub fn explore(&mut self, first_env: usize, act: &mut [f32]) -> Result<(), String> {
         match &self.eps_greedy {
             None => {
-                for a in act.iter_mut() {
-                    *a = (*a + self.noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+                let rows = act.chunks_exact_mut(self.act_dim.max(1));
+                for (row, &scale) in rows.zip(&self.scale[first_env..]) {
+                    let sigma = self.sigma * scale;
+                    for a in row.iter_mut() {
+                        let n: f32 = StandardNormal.sample(&mut self.rng);
+                        *a = (*a + sigma * n).clamp(-1.0, 1.0);
+                    }
                 }
-                if let Some((cfg, done, state)) = &mut self.cont_eps {
-                    let rows = act.len() / self.act_dim.max(1);
-                    let e = state.get_or_insert_with(|| continuing(*cfg, rows, *done));
+                if let Some(e) = &mut self.cont_eps {
                     for (i, row) in act.chunks_exact_mut(self.act_dim.max(1)).enumerate() {
-                        e.apply(i, &mut self.rng, row);
+                        e.apply(first_env + i, &mut self.rng, row);
                     }
                 }
                 Ok(())
@@ -194,15 +214,19 @@ impl Explorer {
     }
 
     /// The episode of env `env` ended (ε decays: Double DQN's per actor, the
-    /// continuous ε-greedy's per env).
+    /// continuous ε-greedy's per env; the noise scale follows its schedule per env).
     pub fn end_episode(&mut self, env: usize) {
         if let Some(e) = &mut self.eps_greedy {
             e.end_episode();
         }
-        if let Some((_, _, Some(e))) = &mut self.cont_eps
+        if let Some(e) = &mut self.cont_eps
             && env < e.envs()
         {
             e.end_episode(env);
+        }
+        if let Some(n) = self.episodes.get_mut(env) {
+            *n += 1;
+            self.scale[env] = self.anneal.scale_at(*n);
         }
     }
 
@@ -210,13 +234,19 @@ impl Explorer {
     pub fn epsilon(&self) -> Option<f32> {
         match (&self.eps_greedy, &self.cont_eps) {
             (Some(e), _) => Some(e.epsilon()),
-            (None, Some((cfg, _, state))) => Some(state.as_ref().map_or(cfg.start, |e| e.epsilon(0))),
+            (None, Some(e)) => Some(e.epsilon(0)),
             (None, None) => None,
         }
     }
 
+    /// This actor's σ_i before the schedule's scale.
     pub fn sigma(&self) -> f32 {
         self.sigma
+    }
+
+    /// Env 0's noise scale now (`roam_rl::noise_anneal`).
+    pub fn noise_scale(&self) -> f32 {
+        self.scale.first().copied().unwrap_or(1.0)
     }
 
     pub fn random_steps(&self) -> u64 {
@@ -224,11 +254,11 @@ impl Explorer {
     }
 }
 
-/// The continuous ε-greedy of `envs` envs after `episodes` of the actor's episodes
-/// (a restarted actor: spread evenly over its envs).
-fn continuing(cfg: EpsilonConfig, envs: usize, episodes: u64) -> ContinuousEpsilon {
+/// The continuous ε-greedy of `envs` envs after `per_env` episodes of each (a
+/// restarted actor).
+fn continuing(cfg: EpsilonConfig, envs: usize, per_env: u64) -> ContinuousEpsilon {
     let mut e = ContinuousEpsilon::new(cfg, envs);
-    let per_env = (episodes / envs.max(1) as u64).min(10_000);
+    let per_env = per_env.min(10_000);
     for i in 0..envs {
         for _ in 0..per_env {
             e.end_episode(i);
@@ -309,20 +339,55 @@ mod tests {
     #[test]
     fn continuous_epsilon_is_per_env() {
         let schedule = EpsilonConfig { start: 1.0, decay: 0.0, min: 0.0 };
-        let mut x = Explorer::new(Exploration::GaussianEpsilon { schedule }, 1e-6, 3, 0, 0, 2).unwrap();
+        let kind = Exploration::GaussianEpsilon { schedule, anneal: NoiseAnneal::default() };
+        let mut x = Explorer::new(kind, 1e-6, 3, 0, 0, (2, 2)).unwrap();
         let mut act = [0.25f32; 4]; // two envs
-        x.explore(&mut act).unwrap();
+        x.explore(0, &mut act).unwrap();
         assert!(act.iter().all(|a| (a - 0.25).abs() > 1e-3), "ε = 1: both rows random: {act:?}");
         x.end_episode(0); // env 0's ε drops to 0, env 1's stays 1
         for _ in 0..20 {
             let mut act = [0.25f32; 4];
-            x.explore(&mut act).unwrap();
+            x.explore(0, &mut act).unwrap();
             assert!((act[0] - 0.25).abs() < 1e-3 && (act[1] - 0.25).abs() < 1e-3, "{act:?}");
             assert!((act[2] - 0.25).abs() > 1e-3, "{act:?}");
+            // A pipelined group of env 1 alone: env 1's ε, not env 0's.
+            let mut group = [0.25f32; 2];
+            x.explore(1, &mut group).unwrap();
+            assert!((group[0] - 0.25).abs() > 1e-3, "{group:?}");
         }
         assert_eq!(x.epsilon(), Some(0.0));
-        let r = continuing(EpsilonConfig::default(), 4, 8);
+        let r = continuing(EpsilonConfig::default(), 4, 2);
         assert!((r.epsilon(3) - 0.96f32.powi(2)).abs() < 1e-6);
+    }
+
+    /// The spread of `rows` draws of one env's noise around 0.
+    fn spread(x: &mut Explorer, env: usize, rows: usize) -> f64 {
+        let mut sum2 = 0.0;
+        for _ in 0..rows {
+            let mut a = [0.0f32];
+            x.explore(env, &mut a).unwrap();
+            sum2 += (a[0] as f64).powi(2);
+        }
+        (sum2 / rows as f64).sqrt()
+    }
+
+    #[test]
+    fn the_noise_anneals_per_env_and_a_restarted_actor_continues_it() {
+        let anneal = NoiseAnneal { from_episode: 0, to_episode: 2, final_scale: 0.5 };
+        let kind = Exploration::Gaussian { anneal };
+        let mut x = Explorer::new(kind, 0.1, 7, 0, 0, (2, 1)).unwrap();
+        assert!((spread(&mut x, 1, 20_000) - 0.1).abs() < 0.005);
+        x.end_episode(1);
+        assert!((spread(&mut x, 1, 20_000) - 0.075).abs() < 0.004, "halfway");
+        x.end_episode(1);
+        x.end_episode(1);
+        assert!((spread(&mut x, 1, 20_000) - 0.05).abs() < 0.003, "the floor");
+        assert!((spread(&mut x, 0, 20_000) - 0.1).abs() < 0.005, "env 0 has finished no episode");
+        // Four episodes of the actor's two envs: two each, at the floor already.
+        let mut restarted = Explorer::new(kind, 0.1, 7, 0, 4, (2, 1)).unwrap();
+        assert_eq!(restarted.noise_scale(), 0.5);
+        assert!((spread(&mut restarted, 0, 20_000) - 0.05).abs() < 0.003);
+        assert!(Explorer::new(kind, f32::NAN, 7, 0, 0, (2, 1)).unwrap_err().contains("sigma NaN"));
     }
 
     #[test]

@@ -27,6 +27,7 @@ impl Config {
                 roam_rl::epsilon::ExplorationKind::Epsilon => Some(self.algo.epsilon),
                 roam_rl::epsilon::ExplorationKind::Noise => None,
             },
+            noise_anneal: self.algo.noise_anneal,
             n_step: self.replay.n_step,
             gamma: self.algo.gamma(),
         }

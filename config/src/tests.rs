@@ -82,6 +82,12 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
     assert!(e.ends_with("did you mean `transport.timeout_ms`?"), "{e}");
     let e = set_err(&["actor.noise_sigmaa=1"]);
     assert!(e.ends_with("did you mean `actor.noise_sigma`?"), "{e}");
+    let e = set_err(&["algo.noise_anneal.final_scale=0"]);
+    assert!(e.contains("`algo.noise_anneal.final_scale` = 0; allowed: in (0, 1]"), "{e}");
+    let e = set_err(&["algo.noise_anneal.from_episode=5"]);
+    assert!(e.contains("`algo.noise_anneal.to_episode` = 0; allowed: >= from_episode (5)"), "{e}");
+    let e = set_err(&["algo.kind=\"ddqn\"", "algo.noise_anneal.final_scale=0.5"]);
+    assert!(e.contains("algo.kind = ddqn"), "{e}");
 }
 
 #[test]

@@ -30,13 +30,15 @@ const EXPLICIT: [(&str, &str); 9] = [
 /// Keys under a prefix that only matter with another key set (in both the
 /// default and the changed configuration): the agent is built for `algo.kind` only,
 /// `[env.nmf]` is read with `env.reduction = "nmf"` only.
-/// `[tls]`: with `tls.generate` on, no file has to exist and each key may change alone.
-const CONTEXT: [(&str, &str); 5] = [
+/// `[tls]`: with `tls.generate` on, no file has to exist and each key may change alone;
+/// `[algo.noise_anneal]`: with room between its episodes, `from_episode` may grow.
+const CONTEXT: [(&str, &str); 6] = [
     ("env.nmf.", "env.reduction=\"nmf\""),
     ("algo.ddpg.", "algo.kind=\"ddpg\""),
     ("algo.ddqn.", "algo.kind=\"ddqn\""),
     ("algo.epsilon.", "algo.exploration=\"epsilon\""),
     ("tls.", "tls.generate=true"),
+    ("algo.noise_anneal.", "algo.noise_anneal.to_episode=100"),
 ];
 
 /// What the roles and commands receive, by name.

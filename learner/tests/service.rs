@@ -79,7 +79,7 @@ impl Algo {
     fn exploration(self, grid: Option<ActionGrid>) -> Exploration {
         match grid {
             Some(grid) => Exploration::EpsilonGreedy { grid, schedule: EpsilonSchedule::new(&ddqn_cfg()) },
-            None => Exploration::Gaussian,
+            None => Exploration::default(),
         }
     }
 }

@@ -38,6 +38,9 @@ pub trait Agent: Send {
     fn update(&mut self, batch: &Batch) -> UpdateStats;
     /// Called at the end of every training episode (OU reset, ε decay).
     fn end_episode(&mut self) {}
+    /// Scales the exploration noise of TD3 / DDPG from now on (`crate::noise_anneal`);
+    /// 1 is the configured noise. Double DQN explores by its ε and ignores it.
+    fn set_noise_scale(&mut self, _scale: f32) {}
     /// Updates done so far.
     fn updates(&self) -> u64;
     /// The network the inference role serves: the actor for TD3/DDPG (its output

@@ -12,6 +12,7 @@ use crate::ddpg::DdpgConfig;
 use crate::ddqn::DdqnConfig;
 use crate::epsilon::{EpsilonConfig, ExplorationKind};
 use crate::nn::Activation;
+use crate::noise_anneal::NoiseAnneal;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::td3::Td3Config;
 use roam_config_core::check::{at_least, ensure, in_range, non_negative, positive, unit};
@@ -54,6 +55,8 @@ pub struct AlgoConfig {
     pub exploration: ExplorationKind,
     /// The ε schedule of `exploration = "epsilon"`.
     pub epsilon: EpsilonConfig,
+    /// TD3 / DDPG: the per-episode scale of their exploration noise.
+    pub noise_anneal: NoiseAnneal,
     pub td3: Td3Config,
     pub ddpg: DdpgConfig,
     pub ddqn: DdqnConfig,
@@ -124,6 +127,24 @@ impl Validate for AlgoConfig {
         unit(&eps, "start", self.epsilon.start, false)?;
         unit(&eps, "decay", self.epsilon.decay, false)?;
         unit(&eps, "min", self.epsilon.min, false)?;
+        let anneal = at.join("noise_anneal");
+        let na = self.noise_anneal;
+        ensure(
+            na.final_scale > 0.0 && na.final_scale <= 1.0,
+            &anneal,
+            "final_scale",
+            na.final_scale,
+            "in (0, 1]",
+        )?;
+        let from = format!(">= from_episode ({})", na.from_episode);
+        ensure(na.to_episode >= na.from_episode, &anneal, "to_episode", na.to_episode, &from)?;
+        if !self.noise_anneal.is_constant() && self.kind == AlgoKind::Ddqn {
+            return Err(ConfigError::invalid(
+                anneal.join("final_scale"),
+                self.noise_anneal.final_scale,
+                "1 with algo.kind = ddqn (Double DQN explores ε-greedily by [algo.ddqn] epsilon_*)",
+            ));
+        }
         if self.exploration == ExplorationKind::Epsilon && self.kind == AlgoKind::Ddqn {
             return Err(ConfigError::invalid(
                 at.join("exploration"),
@@ -215,6 +236,7 @@ mod tests {
             threads: 1,
             exploration: ExplorationKind::Noise,
             epsilon: EpsilonConfig::default(),
+            noise_anneal: NoiseAnneal::default(),
             td3: Td3Config::default(),
             ddpg: DdpgConfig::default(),
             ddqn: DdqnConfig::default(),

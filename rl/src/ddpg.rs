@@ -151,6 +151,11 @@ impl Agent for Ddpg {
         self.noise.reset();
     }
 
+    fn set_noise_scale(&mut self, scale: f32) {
+        // OU with μ = 0 is linear in σ: scaling σ scales the whole process.
+        self.noise.cfg.sigma = self.cfg.ou.sigma * scale;
+    }
+
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         assert_eq!(batch.size, self.cfg.batch_size, "DDPG: batch size != config batch_size");
         let (b, o, a) = (batch.size, self.obs_dim, self.act_dim);

@@ -19,6 +19,7 @@ pub mod epsilon;
 pub mod nmf;
 pub mod nn;
 pub mod noise;
+pub mod noise_anneal;
 pub mod nstep;
 pub mod ou_noise;
 pub mod rate_limiter;

@@ -450,6 +450,10 @@ impl Agent for Td3 {
         }
     }
 
+    fn set_noise_scale(&mut self, scale: f32) {
+        self.explore.sigma = self.cfg.exploration_noise * scale;
+    }
+
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         assert_eq!(batch.size, self.cfg.batch_size, "TD3: batch size != config batch_size");
         match self.pool.clone() {

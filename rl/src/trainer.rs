@@ -15,6 +15,7 @@
 
 use crate::agent::{Agent, UpdateStats, scale_action};
 use crate::epsilon::{ContinuousEpsilon, EpsilonConfig};
+use crate::noise_anneal::NoiseAnneal;
 use crate::nstep::NStep;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::reduction::StateReducer;
@@ -52,6 +53,8 @@ pub struct TrainerConfig {
     /// The paper's ε-greedy on top of the agent's own exploration (TD3 / DDPG,
     /// `algo.exploration = "epsilon"`); `None`: the agent's noise only.
     pub epsilon: Option<EpsilonConfig>,
+    /// The per-episode scale of the agent's exploration noise (`crate::noise_anneal`).
+    pub noise_anneal: NoiseAnneal,
     /// Env steps per stored transition (`replay.n_step`; 1: one-step transitions).
     pub n_step: usize,
     /// The discount of the n-step returns: the agent's `γ`.
@@ -72,6 +75,7 @@ impl Default for TrainerConfig {
             rate: RateLimiterConfig::default(),
             learner_log_every: 250,
             epsilon: None,
+            noise_anneal: NoiseAnneal::default(),
             n_step: 1,
             gamma: 0.99,
         }
@@ -329,6 +333,7 @@ pub fn train<E: Env>(
                 success_rate_50: window.iter().filter(|w| **w).count() as f64 / window.len() as f64,
             });
             agent.end_episode();
+            agent.set_noise_scale(cfg.noise_anneal.scale_at(episodes));
             if let Some((e, _)) = &mut eps {
                 e.end_episode(0);
             }

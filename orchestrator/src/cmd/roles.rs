@@ -122,10 +122,11 @@ fn serving_policy(cfg: &Config, d: &Dims, net: roam_rl::nn::Mlp) -> Result<Box<d
 fn exploration(cfg: &Config, d: &Dims) -> roam_actor::Exploration {
     match cfg.algo.kind {
         AlgoKind::Td3 | AlgoKind::Ddpg => match cfg.algo.exploration {
-            ExplorationKind::Noise => roam_actor::Exploration::Gaussian,
-            ExplorationKind::Epsilon => {
-                roam_actor::Exploration::GaussianEpsilon { schedule: cfg.algo.epsilon }
-            }
+            ExplorationKind::Noise => roam_actor::Exploration::Gaussian { anneal: cfg.algo.noise_anneal },
+            ExplorationKind::Epsilon => roam_actor::Exploration::GaussianEpsilon {
+                schedule: cfg.algo.epsilon,
+                anneal: cfg.algo.noise_anneal,
+            },
         },
         AlgoKind::Ddqn => roam_actor::Exploration::EpsilonGreedy {
             grid: action_grid(&cfg.algo, d.act),
