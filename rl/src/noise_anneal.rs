@@ -7,9 +7,11 @@
 //! multiplies TD3's Gaussian σ (`algo.td3.exploration_noise` in the trainer, the
 //! actor's σ_i in `up`) and DDPG's Ornstein–Uhlenbeck output. Why a schedule and not
 //! a lower fixed σ: on the eq. 19 baseline a fixed σ 0.07 kept the success rate up
-//! once learnt but left one seed without a first success to learn from
-//! (docs/results.md, "Annealed exploration noise"). The default (`final_scale = 1`)
-//! is constant noise.
+//! once learnt but left one seed without a first success to learn from. Measured,
+//! the schedules tried kept it up on one seed of two and did not bring `up` to 90 %
+//! in fewer episodes (docs/results.md, "Annealed exploration noise" and "Speed of
+//! the default run"), so no shipped configuration anneals: the default
+//! (`final_scale = 1`) is constant noise.
 
 use serde::{Deserialize, Serialize};
 
