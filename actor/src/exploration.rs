@@ -192,6 +192,14 @@ impl Explorer {
     /// This actor's exploration around the served actions `act`: the rows of envs
     /// `first_env..` (a pipelined group's share, or all envs).
     pub fn explore(&mut self, first_env: usize, act: &mut [f32]) -> Result<(), String> {
+        let rows = act.len() / self.act_dim.max(1);
+        if first_env + rows > self.scale.len() {
+            return Err(format!(
+                "actions for envs {first_env}..{} of an actor with {} envs",
+                first_env + rows,
+                self.scale.len()
+            ));
+        }
         match &self.eps_greedy {
             None => {
                 let rows = act.chunks_exact_mut(self.act_dim.max(1));
@@ -388,6 +396,8 @@ mod tests {
         assert_eq!(restarted.noise_scale(), 0.5);
         assert!((spread(&mut restarted, 0, 20_000) - 0.05).abs() < 0.003);
         assert!(Explorer::new(kind, f32::NAN, 7, 0, 0, (2, 1)).unwrap_err().contains("sigma NaN"));
+        let e = restarted.explore(1, &mut [0.0, 0.0]).unwrap_err();
+        assert_eq!(e, "actions for envs 1..3 of an actor with 2 envs");
     }
 
     #[test]
