@@ -179,7 +179,7 @@ fn explorer_for(p: &ActorParams, envs: usize, act_dim: usize) -> Result<Explorer
     let sigma = p.actor.sigma_for(p.id as usize, p.actors);
     let seed = p.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(p.id as u64 + 1));
     let random_steps = if p.start_episodes > 0 { 0 } else { p.random_steps / p.actors.max(1) as u64 };
-    Explorer::new(p.exploration, sigma, seed, random_steps, p.start_episodes, (envs, act_dim))
+    Explorer::new(p.exploration, sigma, seed, random_steps, p.start_episodes, envs, act_dim)
 }
 
 impl<E: Env> Actor<E> {

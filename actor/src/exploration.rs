@@ -128,10 +128,10 @@ pub struct Explorer {
     eps_greedy: Option<EpsilonGreedy>,
     /// `GaussianEpsilon`: the per-env ε.
     cont_eps: Option<ContinuousEpsilon>,
-    /// The noise schedule, each env's finished episodes and its noise scale now.
+    /// The noise schedule and each env's finished episodes (its noise scale is
+    /// `anneal.scale_at(episodes[env])`).
     anneal: NoiseAnneal,
     episodes: Vec<u64>,
-    scale: Vec<f32>,
     act_dim: usize,
     rng: ChaCha8Rng,
     random_steps: u64,
@@ -147,7 +147,8 @@ impl Explorer {
         seed: u64,
         random_steps: u64,
         start_episodes: u64,
-        (envs, act_dim): (usize, usize),
+        envs: usize,
+        act_dim: usize,
     ) -> Result<Self, String> {
         if !(sigma.is_finite() && sigma >= 0.0) {
             return Err(format!("exploration noise sigma {sigma}: must be a finite number >= 0"));
@@ -171,9 +172,8 @@ impl Explorer {
             }
         }
         let episodes = vec![per_env; envs];
-        let scale = vec![anneal.scale_at(per_env); envs];
         let rng = ChaCha8Rng::seed_from_u64(seed);
-        Ok(Explorer { sigma, eps_greedy, cont_eps, anneal, episodes, scale, act_dim, rng, random_steps })
+        Ok(Explorer { sigma, eps_greedy, cont_eps, anneal, episodes, act_dim, rng, random_steps })
     }
 
     /// Whether the step after `env_steps` steps still takes random actions.
@@ -193,18 +193,18 @@ impl Explorer {
     /// `first_env..` (a pipelined group's share, or all envs).
     pub fn explore(&mut self, first_env: usize, act: &mut [f32]) -> Result<(), String> {
         let rows = act.len() / self.act_dim.max(1);
-        if first_env + rows > self.scale.len() {
+        if first_env + rows > self.episodes.len() {
             return Err(format!(
                 "actions for envs {first_env}..{} of an actor with {} envs",
                 first_env + rows,
-                self.scale.len()
+                self.episodes.len()
             ));
         }
         match &self.eps_greedy {
             None => {
                 let rows = act.chunks_exact_mut(self.act_dim.max(1));
-                for (row, &scale) in rows.zip(&self.scale[first_env..]) {
-                    let sigma = self.sigma * scale;
+                for (row, &n) in rows.zip(&self.episodes[first_env..]) {
+                    let sigma = self.sigma * self.anneal.scale_at(n);
                     for a in row.iter_mut() {
                         let n: f32 = StandardNormal.sample(&mut self.rng);
                         *a = (*a + sigma * n).clamp(-1.0, 1.0);
@@ -234,7 +234,6 @@ impl Explorer {
         }
         if let Some(n) = self.episodes.get_mut(env) {
             *n += 1;
-            self.scale[env] = self.anneal.scale_at(*n);
         }
     }
 
@@ -254,7 +253,7 @@ impl Explorer {
 
     /// Env 0's noise scale now (`roam_rl::noise_anneal`).
     pub fn noise_scale(&self) -> f32 {
-        self.scale.first().copied().unwrap_or(1.0)
+        self.episodes.first().map_or(1.0, |&n| self.anneal.scale_at(n))
     }
 
     pub fn random_steps(&self) -> u64 {
@@ -348,7 +347,7 @@ mod tests {
     fn continuous_epsilon_is_per_env() {
         let schedule = EpsilonConfig { start: 1.0, decay: 0.0, min: 0.0 };
         let kind = Exploration::GaussianEpsilon { schedule, anneal: NoiseAnneal::default() };
-        let mut x = Explorer::new(kind, 1e-6, 3, 0, 0, (2, 2)).unwrap();
+        let mut x = Explorer::new(kind, 1e-6, 3, 0, 0, 2, 2).unwrap();
         let mut act = [0.25f32; 4]; // two envs
         x.explore(0, &mut act).unwrap();
         assert!(act.iter().all(|a| (a - 0.25).abs() > 1e-3), "ε = 1: both rows random: {act:?}");
@@ -383,7 +382,7 @@ mod tests {
     fn the_noise_anneals_per_env_and_a_restarted_actor_continues_it() {
         let anneal = NoiseAnneal { from_episode: 0, to_episode: 2, final_scale: 0.5 };
         let kind = Exploration::Gaussian { anneal };
-        let mut x = Explorer::new(kind, 0.1, 7, 0, 0, (2, 1)).unwrap();
+        let mut x = Explorer::new(kind, 0.1, 7, 0, 0, 2, 1).unwrap();
         assert!((spread(&mut x, 1, 20_000) - 0.1).abs() < 0.005);
         x.end_episode(1);
         assert!((spread(&mut x, 1, 20_000) - 0.075).abs() < 0.004, "halfway");
@@ -392,10 +391,10 @@ mod tests {
         assert!((spread(&mut x, 1, 20_000) - 0.05).abs() < 0.003, "the floor");
         assert!((spread(&mut x, 0, 20_000) - 0.1).abs() < 0.005, "env 0 has finished no episode");
         // Four episodes of the actor's two envs: two each, at the floor already.
-        let mut restarted = Explorer::new(kind, 0.1, 7, 0, 4, (2, 1)).unwrap();
+        let mut restarted = Explorer::new(kind, 0.1, 7, 0, 4, 2, 1).unwrap();
         assert_eq!(restarted.noise_scale(), 0.5);
         assert!((spread(&mut restarted, 0, 20_000) - 0.05).abs() < 0.003);
-        assert!(Explorer::new(kind, f32::NAN, 7, 0, 0, (2, 1)).unwrap_err().contains("sigma NaN"));
+        assert!(Explorer::new(kind, f32::NAN, 7, 0, 0, 2, 1).unwrap_err().contains("sigma NaN"));
         let e = restarted.explore(1, &mut [0.0, 0.0]).unwrap_err();
         assert_eq!(e, "actions for envs 1..3 of an actor with 2 envs");
     }

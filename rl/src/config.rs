@@ -138,10 +138,10 @@ impl Validate for AlgoConfig {
         )?;
         let from = format!(">= from_episode ({})", na.from_episode);
         ensure(na.to_episode >= na.from_episode, &anneal, "to_episode", na.to_episode, &from)?;
-        if !self.noise_anneal.is_constant() && self.kind == AlgoKind::Ddqn {
+        if !na.is_constant() && self.kind == AlgoKind::Ddqn {
             return Err(ConfigError::invalid(
                 anneal.join("final_scale"),
-                self.noise_anneal.final_scale,
+                na.final_scale,
                 "1 with algo.kind = ddqn (Double DQN explores ε-greedily by [algo.ddqn] epsilon_*)",
             ));
         }
