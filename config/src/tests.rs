@@ -88,6 +88,16 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
     assert!(e.contains("`algo.noise_anneal.to_episode` = 0; allowed: >= from_episode (5)"), "{e}");
     let e = set_err(&["algo.kind=\"ddqn\"", "algo.noise_anneal.final_scale=0.5"]);
     assert!(e.contains("algo.kind = ddqn"), "{e}");
+    let e = set_err(&["algo.kind=\"ddqn\"", "network.critic_layer_norm=true"]);
+    assert!(e.contains("`network.critic_layer_norm` = true; allowed: false with algo.kind = ddqn"), "{e}");
+}
+
+#[test]
+fn critic_layer_norm_reaches_td3_and_ddpg() {
+    let c = Config::load(None, &["network.critic_layer_norm=true".into()]).unwrap();
+    assert!(c.algo.td3.critic_layer_norm && c.algo.ddpg.critic_layer_norm);
+    let c = Config::load(None, &[]).unwrap();
+    assert!(!c.algo.td3.critic_layer_norm && !c.algo.ddpg.critic_layer_norm);
 }
 
 #[test]

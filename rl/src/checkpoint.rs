@@ -33,6 +33,11 @@ pub enum CheckpointError {
     Shape { path: PathBuf, name: String, expected: Vec<usize>, got: Vec<usize> },
     #[error("{path}: metadata key `{key}` is missing or not {what}")]
     Meta { path: PathBuf, key: String, what: &'static str },
+    #[error(
+        "{path}: network `{network}` was saved with layer norm {saved}, this agent has {wanted} \
+         (set network.critic_layer_norm = {saved} to load it)"
+    )]
+    LayerNorm { path: PathBuf, network: String, saved: bool, wanted: bool },
     #[error("{path}: {source}")]
     Nn { path: PathBuf, source: NnError },
 }

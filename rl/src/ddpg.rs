@@ -45,6 +45,8 @@ pub struct DdpgConfig {
     pub hidden: Vec<usize>,
     /// Hidden activation (actor output tanh, critic output identity).
     pub activation: Activation,
+    /// Layer-normalise the critic's hidden layers (`crate::nn::layer_norm`).
+    pub critic_layer_norm: bool,
     /// Threads for the matrix products.
     pub threads: usize,
 }
@@ -60,6 +62,7 @@ impl Default for DdpgConfig {
             ou: OuConfig::default(),
             hidden: vec![256, 256],
             activation: Activation::Relu,
+            critic_layer_norm: false,
             threads: 1,
         }
     }
@@ -90,6 +93,9 @@ impl Ddpg {
         let mut actor = Mlp::new(&layer_dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
         let mut critic =
             Mlp::new(&layer_dims(obs_dim + act_dim, &cfg.hidden, 1), act, Activation::Identity, &mut rng);
+        if cfg.critic_layer_norm {
+            critic = critic.with_layer_norm();
+        }
         let b = cfg.batch_size;
         for n in [&mut actor, &mut critic] {
             n.reserve(b);
@@ -218,6 +224,14 @@ impl Agent for Ddpg {
 mod tests {
     use super::*;
     use rand::Rng;
+
+    #[test]
+    fn critic_layer_norm_normalises_the_critic_only() {
+        let cfg = DdpgConfig { hidden: vec![6, 5], critic_layer_norm: true, ..Default::default() };
+        let d = Ddpg::new(3, 2, cfg, 0);
+        assert!(d.critic.layer_norm() && d.critic_target.layer_norm());
+        assert!(!d.actor.layer_norm() && !d.actor_target.layer_norm());
+    }
 
     #[test]
     fn critic_learns_a_fixed_target_and_timeouts_bootstrap() {

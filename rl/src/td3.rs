@@ -66,6 +66,8 @@ pub struct Td3Config {
     pub hidden: Vec<usize>,
     /// Hidden activation (the actor's output is tanh, the critics' identity).
     pub activation: Activation,
+    /// Layer-normalise the critics' hidden layers (`crate::nn::layer_norm`).
+    pub critic_layer_norm: bool,
     /// Threads for one update (1 = the calling thread).
     pub threads: usize,
 }
@@ -84,6 +86,7 @@ impl Default for Td3Config {
             exploration_noise: 0.1,
             hidden: vec![256, 256],
             activation: Activation::Relu,
+            critic_layer_norm: false,
             threads: 1,
         }
     }
@@ -186,8 +189,12 @@ impl Td3 {
         let act = cfg.activation;
         let mut actor = Mlp::new(&layer_dims(obs_dim, &cfg.hidden, act_dim), act, Activation::Tanh, &mut rng);
         let cdims = layer_dims(obs_dim + act_dim, &cfg.hidden, 1);
-        let mut critic1 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
-        let mut critic2 = Mlp::new(&cdims, act, Activation::Identity, &mut rng);
+        let critic = |rng: &mut ChaCha8Rng| {
+            let net = Mlp::new(&cdims, act, Activation::Identity, rng);
+            if cfg.critic_layer_norm { net.with_layer_norm() } else { net }
+        };
+        let mut critic1 = critic(&mut rng);
+        let mut critic2 = critic(&mut rng);
         let b = cfg.batch_size;
         for n in [&mut actor, &mut critic1, &mut critic2] {
             n.reserve(b);
@@ -526,6 +533,17 @@ mod tests {
     /// The actor gradient (dQ/da backpropagated through the critic into the actor)
     /// matches finite differences of `−mean Q1(s, π(s))` w.r.t. the actor's weights.
     #[test]
+    fn critic_layer_norm_normalises_the_critics_only() {
+        for on in [false, true] {
+            let cfg = Td3Config { hidden: vec![6, 5], critic_layer_norm: on, ..Default::default() };
+            let t = Td3::new(3, 2, cfg, 0);
+            let critics = [&t.critic1, &t.critic2, &t.critic1_target, &t.critic2_target];
+            assert!(critics.iter().all(|c| c.layer_norm() == on));
+            assert!(!t.actor.layer_norm() && !t.actor_target.layer_norm());
+        }
+    }
+
+    #[test]
     fn actor_gradient_through_critic_matches_finite_differences() {
         let cfg = Td3Config { hidden: vec![6, 5], batch_size: 4, ..Default::default() };
         let mut td3 = Td3::new(3, 2, cfg, 1);
@@ -600,6 +618,35 @@ mod tests {
             assert_eq!(a.update(bt), b.update(bt));
         }
         assert_eq!(a.actor.params(), b.actor.params());
+    }
+
+    #[test]
+    fn layer_normalised_critics_resume_exactly_and_refuse_a_plain_checkpoint() {
+        let cfg =
+            Td3Config { hidden: vec![16, 16], batch_size: 8, critic_layer_norm: true, ..Default::default() };
+        let mut a = Td3::new(3, 1, cfg.clone(), 9);
+        let mut two = Td3::new(3, 1, Td3Config { threads: 2, ..cfg.clone() }, 9);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let batches: Vec<Batch> = (0..6).map(|_| batch(&mut rng, 8, 3, 1)).collect();
+        for bt in &batches[..2] {
+            let (s, t) = (a.update(bt), two.update(bt));
+            assert!((s.critic_loss - t.critic_loss).abs() < 1e-4 * s.critic_loss.abs().max(1.0));
+        }
+        let tmp = roam_tests::tempdir("td3-ln");
+        let path = tmp.path().join("td3.safetensors");
+        a.save(&path).unwrap();
+        let mut b = Td3::new(3, 1, cfg.clone(), 123);
+        b.load(&path).unwrap();
+        b.rng = a.rng.clone();
+        for bt in &batches[2..] {
+            assert_eq!(a.update(bt), b.update(bt));
+        }
+        let mut plain = Td3::new(3, 1, Td3Config { critic_layer_norm: false, ..cfg.clone() }, 0);
+        let e = plain.load(&path).unwrap_err().to_string();
+        assert!(e.contains("network `critic1` was saved with layer norm true, this agent has false"), "{e}");
+        plain.save(&path).unwrap();
+        let e = b.load(&path).unwrap_err().to_string();
+        assert!(e.contains("set network.critic_layer_norm = false"), "{e}");
     }
 
     #[test]

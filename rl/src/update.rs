@@ -119,7 +119,8 @@ pub(crate) fn soft_update<const N: usize>(pairs: [(&mut Mlp, &Mlp); N], tau: f32
 
 /// An agent's checkpoint state: every named network's tensors, then every named
 /// optimiser's moments, with the update count (and the optimisers' step counts)
-/// as metadata.
+/// as metadata, and `<name>.layer_norm = true` for each layer-normalised network
+/// (the tensors alone do not tell it apart from a plain one).
 pub(crate) fn save_state<'a>(
     nets: &[(&str, &'a Mlp)],
     opts: &[(&str, &'a Adam)],
@@ -127,6 +128,9 @@ pub(crate) fn save_state<'a>(
 ) -> (Vec<TensorRef<'a>>, BTreeMap<String, String>) {
     let mut m = BTreeMap::new();
     m.insert("updates".into(), updates.to_string());
+    for (name, net) in nets.iter().filter(|(_, net)| net.layer_norm()) {
+        m.insert(format!("{name}.layer_norm"), "true".into());
+    }
     let mut t: Vec<TensorRef<'a>> = nets.iter().flat_map(|(name, net)| mlp_tensors(name, net)).collect();
     for (name, opt) in opts {
         t.extend(adam_tensors(name, opt, &mut m));
@@ -135,12 +139,20 @@ pub(crate) fn save_state<'a>(
 }
 
 /// Restores what [`save_state`] wrote into the same named networks and optimisers;
-/// returns the update count.
+/// returns the update count. A network whose layer norm differs from the saved
+/// one's is an error that names the key (nothing is loaded then).
 pub(crate) fn load_state(
     ck: &Checkpoint,
     nets: &mut [(&str, &mut Mlp)],
     opts: &mut [(&str, &mut Adam)],
 ) -> Result<u64, CheckpointError> {
+    for (name, net) in nets.iter() {
+        let saved = ck.meta.get(&format!("{name}.layer_norm")).is_some_and(|v| v == "true");
+        if saved != net.layer_norm() {
+            let (path, network) = (ck.path.clone(), name.to_string());
+            return Err(CheckpointError::LayerNorm { path, network, saved, wanted: net.layer_norm() });
+        }
+    }
     for (name, net) in nets.iter_mut() {
         ck.load_mlp(name, net)?;
     }

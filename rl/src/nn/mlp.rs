@@ -17,6 +17,7 @@
 //! `torch.nn.Sequential(Linear, act, Linear, act, …)`, so the tensor names are
 //! `"{2l}.weight"` / `"{2l}.bias"` (see [`Mlp::tensor_layout`]).
 
+use super::layer_norm;
 use gemm::Parallelism;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -69,6 +70,10 @@ pub struct Workspace {
     input: Vec<f32>,
     /// Post-activation output of each layer, `cap × dims[l+1]`.
     outs: Vec<Vec<f32>>,
+    /// Layer-normalised pre-activations (`cap × dims[l+1]`) and each row's
+    /// `1/σ` (`cap`) of the layers with layer norm; empty for the others.
+    normed: Vec<Vec<f32>>,
+    inv_std: Vec<Vec<f32>>,
     /// Two ping-pong buffers for the backward pass, `cap × max width`.
     delta_a: Vec<f32>,
     delta_b: Vec<f32>,
@@ -99,6 +104,8 @@ impl Workspace {
 pub struct Mlp {
     dims: Vec<usize>,
     acts: Vec<Activation>,
+    /// Whether layer `l` normalises its pre-activation (`crate::nn::layer_norm`).
+    norm: Vec<bool>,
     /// Start of layer `l`'s weight in `params`; its bias follows at `w_off + out·in`.
     w_off: Vec<usize>,
     params: Vec<f32>,
@@ -185,6 +192,42 @@ pub fn matmul_gflops(n: usize, threads: usize, min_seconds: f64) -> f64 {
     2.0 * (n as f64).powi(3) * reps as f64 / start.elapsed().as_secs_f64() / 1e9
 }
 
+/// Adds the bias `b` to every `out`-wide row of `y` and applies `act`, in one pass.
+fn bias_then(y: &mut [f32], b: &[f32], out: usize, act: Activation) {
+    match act {
+        Activation::Relu => {
+            for row in y.chunks_exact_mut(out) {
+                for (v, bj) in row.iter_mut().zip(b) {
+                    *v = (*v + bj).max(0.0);
+                }
+            }
+        }
+        Activation::Tanh => {
+            for row in y.chunks_exact_mut(out) {
+                for (v, bj) in row.iter_mut().zip(b) {
+                    *v = (*v + bj).tanh();
+                }
+            }
+        }
+        Activation::Identity => {
+            for row in y.chunks_exact_mut(out) {
+                for (v, bj) in row.iter_mut().zip(b) {
+                    *v += bj;
+                }
+            }
+        }
+    }
+}
+
+/// Applies `act` to every value of `y`.
+fn activate(y: &mut [f32], act: Activation) {
+    match act {
+        Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Activation::Tanh => y.iter_mut().for_each(|v| *v = v.tanh()),
+        Activation::Identity => {}
+    }
+}
+
 impl Mlp {
     /// A network with `hidden` activations on every layer but the last, which gets
     /// `output`; parameters initialised as PyTorch's `nn.Linear` does by default
@@ -225,6 +268,7 @@ impl Mlp {
         let mut mlp = Self {
             dims: dims.to_vec(),
             acts: acts.to_vec(),
+            norm: vec![false; acts.len()],
             w_off,
             params,
             ws: Workspace::default(),
@@ -234,10 +278,32 @@ impl Mlp {
         Ok(mlp)
     }
 
+    /// The same network with layer normalisation (no gain or shift,
+    /// `crate::nn::layer_norm`) between every hidden layer's affine map and its
+    /// activation; the output layer stays plain. The parameters are unchanged, so
+    /// this is `Sequential(Linear, LayerNorm(elementwise_affine=False), act, …,
+    /// Linear)` with the same tensors.
+    pub fn with_layer_norm(mut self) -> Self {
+        let hidden = self.acts.len() - 1;
+        for (l, n) in self.norm.iter_mut().enumerate() {
+            *n = l < hidden;
+        }
+        self.ws = self.workspace(self.ws.cap.max(1));
+        self
+    }
+
+    /// Whether the hidden layers are layer-normalised ([`Mlp::with_layer_norm`]).
+    pub fn layer_norm(&self) -> bool {
+        self.norm.iter().any(|&n| n)
+    }
+
     /// A fresh workspace for this network with room for `batch` rows.
     pub fn workspace(&self, batch: usize) -> Workspace {
+        let layers = self.acts.len();
         let mut ws = Workspace {
-            outs: vec![Vec::new(); self.acts.len()],
+            outs: vec![Vec::new(); layers],
+            normed: vec![Vec::new(); layers],
+            inv_std: vec![Vec::new(); layers],
             grads: vec![0.0; self.params.len()],
             ..Workspace::default()
         };
@@ -255,6 +321,10 @@ impl Mlp {
         ws.input.resize(batch * self.dims[0], 0.0);
         for (l, o) in ws.outs.iter_mut().enumerate() {
             o.resize(batch * self.dims[l + 1], 0.0);
+            if self.norm[l] {
+                ws.normed[l].resize(batch * self.dims[l + 1], 0.0);
+                ws.inv_std[l].resize(batch, 0.0);
+            }
         }
         ws.delta_a.resize(batch * width, 0.0);
         ws.delta_b.resize(batch * width, 0.0);
@@ -407,29 +477,13 @@ impl Mlp {
             let b = &self.params[self.w_off[l] + out * inn..self.w_off[l] + out * inn + out];
             // Y = X·Wᵀ: W is [out, in] row-major, so Wᵀ has row stride 1, column stride in.
             matmul(batch, out, inn, y, out, false, xin, inn, 1, w, 1, inn, self.par);
-            // Bias and activation fused into one pass over Y.
-            match self.acts[l] {
-                Activation::Relu => {
-                    for row in y.chunks_exact_mut(out) {
-                        for (v, bj) in row.iter_mut().zip(b) {
-                            *v = (*v + bj).max(0.0);
-                        }
-                    }
-                }
-                Activation::Tanh => {
-                    for row in y.chunks_exact_mut(out) {
-                        for (v, bj) in row.iter_mut().zip(b) {
-                            *v = (*v + bj).tanh();
-                        }
-                    }
-                }
-                Activation::Identity => {
-                    for row in y.chunks_exact_mut(out) {
-                        for (v, bj) in row.iter_mut().zip(b) {
-                            *v += bj;
-                        }
-                    }
-                }
+            if self.norm[l] {
+                bias_then(y, b, out, Activation::Identity);
+                layer_norm::forward_rows(y, out, &mut ws.inv_std[l][..batch]);
+                ws.normed[l][..batch * out].copy_from_slice(y);
+                activate(y, self.acts[l]);
+            } else {
+                bias_then(y, b, out, self.acts[l]);
             }
         }
         &ws.outs[self.acts.len() - 1][..batch * self.out_dim()]
@@ -494,6 +548,9 @@ impl Mlp {
                 }
                 Activation::Identity => {}
             }
+            if self.norm[l] {
+                layer_norm::backward_rows(dz, &ws.normed[l][..batch * out], out, &ws.inv_std[l][..batch]);
+            }
             let dz = &ws.delta_a[..batch * out];
             let xin: &[f32] = if l == 0 { &ws.input[..batch * inn] } else { &ws.outs[l - 1][..batch * inn] };
             let w_off = self.w_off[l];
@@ -539,9 +596,17 @@ mod tests {
     }
 
     fn check(acts: &[Activation], seed: u64) {
+        check_net(acts, seed, false)
+    }
+
+    fn check_net(acts: &[Activation], seed: u64, layer_norm: bool) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let dims = [5, 7, 6, 3];
         let mut net = Mlp::with_activations(&dims[..acts.len() + 1], acts, &mut rng).unwrap();
+        if layer_norm {
+            net = net.with_layer_norm();
+            assert_eq!(net.layer_norm(), acts.len() > 1);
+        }
         let batch = 4;
         let x: Vec<f32> = (0..batch * 5).map(|_| rng.random_range(-1.0..1.0)).collect();
         let out = net.out_dim();
@@ -590,6 +655,37 @@ mod tests {
         {
             check(acts, 10 + s as u64);
         }
+    }
+
+    #[test]
+    fn layer_norm_gradients_match_finite_differences() {
+        use Activation::*;
+        for (s, acts) in
+            [vec![Relu, Relu, Identity], vec![Tanh, Tanh, Tanh], vec![Identity, Identity]].iter().enumerate()
+        {
+            check_net(acts, 20 + s as u64, true);
+        }
+    }
+
+    #[test]
+    fn layer_norm_forward_matches_naive() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut net =
+            Mlp::new(&[3, 4, 1], Activation::Relu, Activation::Identity, &mut rng).with_layer_norm();
+        let x = [0.3f32, -0.2, 0.9];
+        let y = net.forward(&x, 1)[0];
+        let p = net.params().to_vec();
+        let z: Vec<f32> =
+            (0..4).map(|j| (0..3).map(|k| p[j * 3 + k] * x[k]).sum::<f32>() + p[12 + j]).collect();
+        let mean = z.iter().sum::<f32>() / 4.0;
+        let var = z.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / 4.0;
+        let h: Vec<f32> = z.iter().map(|v| ((v - mean) / (var + 1e-5).sqrt()).max(0.0)).collect();
+        let want = (0..4).map(|j| p[16 + j] * h[j]).sum::<f32>() + p[20];
+        assert!((want - y).abs() < 1e-5, "{want} vs {y}");
+        // The plain network of the same parameters differs: the norm is really applied.
+        let mut plain = Mlp::new(&[3, 4, 1], Activation::Relu, Activation::Identity, &mut rng);
+        plain.load_params(&p).unwrap();
+        assert!((plain.forward(&x, 1)[0] - y).abs() > 1e-4);
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! The MLP engine: dense layers with explicit forward/backward ([`mlp`]),
-//! the Adam optimiser ([`adam`]), Polyak target averaging ([`polyak`]) and losses
-//! ([`loss`]). All of it works on flat `f32` parameter vectors.
+//! the Adam optimiser ([`adam`]), Polyak target averaging ([`polyak`]), losses ([`loss`]) and the
+//! hidden layers' optional normalisation ([`layer_norm`]). All of it works on flat `f32` parameter vectors.
 
 pub mod adam;
+pub mod layer_norm;
 pub mod loss;
 pub mod mlp;
 pub mod polyak;
