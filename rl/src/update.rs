@@ -128,7 +128,7 @@ pub(crate) fn save_state<'a>(
 ) -> (Vec<TensorRef<'a>>, BTreeMap<String, String>) {
     let mut m = BTreeMap::new();
     m.insert("updates".into(), updates.to_string());
-    for (name, net) in nets.iter().filter(|(_, net)| net.layer_norm()) {
+    for (name, _) in nets.iter().filter(|(_, net)| net.layer_norm()) {
         m.insert(format!("{name}.layer_norm"), "true".into());
     }
     let mut t: Vec<TensorRef<'a>> = nets.iter().flat_map(|(name, net)| mlp_tensors(name, net)).collect();
