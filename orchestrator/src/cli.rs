@@ -202,6 +202,9 @@ pub struct BenchLearnerArgs {
     /// Action size.
     #[arg(long, default_value_t = 2)]
     pub act: usize,
+    /// Layer-normalised critics (`network.critic_layer_norm`; TD3 and DDPG).
+    #[arg(long)]
+    pub critic_layer_norm: bool,
     /// Seconds to measure for.
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f64,

@@ -22,6 +22,9 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
     if !(1..=64).contains(&args.threads) {
         bail!("--threads {}: must lie in 1..=64", args.threads);
     }
+    if args.critic_layer_norm && args.algo == AlgoKind::Ddqn {
+        bail!("--critic-layer-norm: TD3 and DDPG only (Double DQN's Q-network is the acting network)");
+    }
     let (mut agent, flops) = agent(&args);
     let batch = synthetic_batch(args.batch, args.obs, args.act);
     for _ in 0..10 {
@@ -41,14 +44,16 @@ pub fn run(args: BenchLearnerArgs) -> Result<()> {
 fn agent(args: &BenchLearnerArgs) -> (Box<dyn Agent>, Option<f64>) {
     let (o, a, hidden, batch_size, threads) =
         (args.obs, args.act, args.hidden.clone(), args.batch, args.threads);
+    let critic_layer_norm = args.critic_layer_norm;
     match args.algo {
         AlgoKind::Td3 => {
-            let t = Td3::new(o, a, Td3Config { hidden, batch_size, threads, ..Default::default() }, 0);
+            let cfg = Td3Config { hidden, batch_size, threads, critic_layer_norm, ..Default::default() };
+            let t = Td3::new(o, a, cfg, 0);
             let flops = t.flops_per_update();
             (Box::new(t), Some(flops))
         }
         AlgoKind::Ddpg => {
-            let cfg = DdpgConfig { hidden, batch_size, threads, ..Default::default() };
+            let cfg = DdpgConfig { hidden, batch_size, threads, critic_layer_norm, ..Default::default() };
             (Box::new(Ddpg::new(o, a, cfg, 0)), None)
         }
         AlgoKind::Ddqn => {
@@ -78,7 +83,8 @@ fn report(args: &BenchLearnerArgs, flops: Option<f64>, n: u64, secs: f64) {
     let fraction = gflops.map(|g| g / peak);
     let hidden = args.hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("→");
     let actor = format!("{o}→{hidden}→{a}");
-    let critic = format!("{}→{hidden}→1", o + a);
+    let norm = if args.critic_layer_norm { " (layer norm)" } else { "" };
+    let critic = format!("{}→{hidden}→1{norm}", o + a);
     eprintln!(
         "{} update, actor {actor}, critic {critic}, batch {b}, {} thread(s): {ups:.1} updates/s{}; \
          f32 matmul peak (1024³ gemm, same threads) {peak:.1} GFLOP/s{}",
@@ -92,7 +98,7 @@ fn report(args: &BenchLearnerArgs, flops: Option<f64>, n: u64, secs: f64) {
             "algo": args.algo.as_str(), "hidden": args.hidden, "batch": b, "threads": args.threads,
             "obs": o, "act": a, "actor": actor, "critic": critic, "updates": n, "seconds": secs,
             "updates_per_sec": ups, "flops_per_update": flops, "gflops": gflops, "peak_gflops": peak,
-            "peak_fraction": fraction,
+            "peak_fraction": fraction, "critic_layer_norm": args.critic_layer_norm,
         });
         println!("{out}");
     }

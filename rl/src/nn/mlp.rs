@@ -219,15 +219,6 @@ fn bias_then(y: &mut [f32], b: &[f32], out: usize, act: Activation) {
     }
 }
 
-/// Applies `act` to every value of `y`.
-fn activate(y: &mut [f32], act: Activation) {
-    match act {
-        Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
-        Activation::Tanh => y.iter_mut().for_each(|v| *v = v.tanh()),
-        Activation::Identity => {}
-    }
-}
-
 impl Mlp {
     /// A network with `hidden` activations on every layer but the last, which gets
     /// `output`; parameters initialised as PyTorch's `nn.Linear` does by default
@@ -478,10 +469,12 @@ impl Mlp {
             // Y = X·Wᵀ: W is [out, in] row-major, so Wᵀ has row stride 1, column stride in.
             matmul(batch, out, inn, y, out, false, xin, inn, 1, w, 1, inn, self.par);
             if self.norm[l] {
-                bias_then(y, b, out, Activation::Identity);
-                layer_norm::forward_rows(y, out, &mut ws.inv_std[l][..batch]);
-                ws.normed[l][..batch * out].copy_from_slice(y);
-                activate(y, self.acts[l]);
+                let (inv, normed) = (&mut ws.inv_std[l][..batch], &mut ws.normed[l][..batch * out]);
+                match self.acts[l] {
+                    Activation::Relu => layer_norm::forward_rows(y, b, out, inv, normed, |v| v.max(0.0)),
+                    Activation::Tanh => layer_norm::forward_rows(y, b, out, inv, normed, f32::tanh),
+                    Activation::Identity => layer_norm::forward_rows(y, b, out, inv, normed, |v| v),
+                }
             } else {
                 bias_then(y, b, out, self.acts[l]);
             }
