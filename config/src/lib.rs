@@ -127,15 +127,6 @@ impl Config {
             self.replay.min_size,
             &allowed,
         )?;
-        let ddqn = self.algo.kind == AlgoKind::Ddqn;
-        roam_config_core::check::ensure(
-            !(ddqn && self.network.critic_layer_norm),
-            &at("network"),
-            "critic_layer_norm",
-            self.network.critic_layer_norm,
-            "false with algo.kind = ddqn (its Q-network is the acting network the inference server \
-             and the ONNX export run plain)",
-        )?;
         // An shm transitions frame has MAX_EPISODES_PER_BATCH episode slots, and one
         // step of K envs can end K episodes (gRPC takes max(16, K) per batch).
         let slots = roam_proto::shm::MAX_EPISODES_PER_BATCH;

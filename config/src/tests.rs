@@ -30,12 +30,22 @@ fn set_err(sets: &[&str]) -> String {
 fn default_loads_and_reads_back_through_the_checked_loader() {
     let c = Config::load(None, &[]).unwrap();
     // The algorithms' own defaults, with the embedded config's 64×64 networks, two
-    // threads per update, and TD3's 128-row batches (the service's speed settings).
+    // threads per update, TD3's 128-row batches at lr 1e-3 and layer-normalised critics
+    // (the service's speed settings).
     let (hidden, threads) = (vec![64, 64], 2);
-    let td3 = Td3Config { hidden: hidden.clone(), threads, batch_size: 128, ..Td3Config::default() };
+    let (lr, critic_layer_norm) = (1e-3, true);
+    let td3 = Td3Config {
+        hidden: hidden.clone(),
+        threads,
+        batch_size: 128,
+        actor_lr: lr,
+        critic_lr: lr,
+        critic_layer_norm,
+        ..Td3Config::default()
+    };
     assert_eq!(c.algo.td3, td3);
     assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), threads, ..DdqnConfig::default() });
-    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, threads, ..DdpgConfig::default() });
+    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, threads, critic_layer_norm, ..DdpgConfig::default() });
     let dir = Scratch::new("back");
     let p = dir.file("resolved.toml", &c.to_toml().unwrap());
     assert_eq!(Config::load(Some(&p), &[]).unwrap(), c);
@@ -88,16 +98,16 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
     assert!(e.contains("`algo.noise_anneal.to_episode` = 0; allowed: >= from_episode (5)"), "{e}");
     let e = set_err(&["algo.kind=\"ddqn\"", "algo.noise_anneal.final_scale=0.5"]);
     assert!(e.contains("algo.kind = ddqn"), "{e}");
-    let e = set_err(&["algo.kind=\"ddqn\"", "network.critic_layer_norm=true"]);
-    assert!(e.contains("`network.critic_layer_norm` = true; allowed: false with algo.kind = ddqn"), "{e}");
 }
 
 #[test]
 fn critic_layer_norm_reaches_td3_and_ddpg() {
-    let c = Config::load(None, &["network.critic_layer_norm=true".into()]).unwrap();
-    assert!(c.algo.td3.critic_layer_norm && c.algo.ddpg.critic_layer_norm);
-    let c = Config::load(None, &[]).unwrap();
+    let c = Config::load(None, &["network.critic_layer_norm=false".into()]).unwrap();
     assert!(!c.algo.td3.critic_layer_norm && !c.algo.ddpg.critic_layer_norm);
+    let c = Config::load(None, &[]).unwrap();
+    assert!(c.algo.td3.critic_layer_norm && c.algo.ddpg.critic_layer_norm);
+    // Double DQN's Q-network is the acting network: it stays plain.
+    Config::load(None, &["algo.kind=\"ddqn\"".into()]).unwrap();
 }
 
 #[test]

@@ -73,7 +73,9 @@ pub struct NetworkConfig {
     pub hidden: Vec<usize>,
     pub activation: Activation,
     /// Layer-normalise the critics' hidden layers (TD3's two, DDPG's;
-    /// `crate::nn::layer_norm`). The actors are unchanged.
+    /// `crate::nn::layer_norm`). The actors, and Double DQN's Q-network (the acting
+    /// network, which the inference server and the ONNX export run plain), are
+    /// unchanged.
     #[serde(default)]
     pub critic_layer_norm: bool,
 }

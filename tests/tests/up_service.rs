@@ -407,7 +407,9 @@ fn up_learns_scene1_and_stops_by_itself_at_its_budget() {
     // rise 0.22-0.66 — hence last >= 0.5 and a rise >= 0.15. With 5-step returns
     // (the default since) seeds 0-4: first 50 0.28-0.48, last 50 0.90-1.00, rise 0.50-0.64;
     // with two learner threads and 128-row batches (the default since): first 50
-    // 0.18-0.38, last 50 0.90-0.96, rise 0.56-0.72, actor 0 54-58 % of the episodes.
+    // 0.18-0.38, last 50 0.90-0.96, rise 0.56-0.72, actor 0 54-58 % of the episodes;
+    // with TD3 at lr 1e-3 and layer-normalised critics (the default since): first 50
+    // 0.36-0.52, last 50 0.92-1.00, rise 0.42-0.64, actor 0 51-57 %.
     let mut run = start("learn", "shm", 0, &[format!("run.steps={LEARN_STEPS}")]);
     run.wait_healthy();
     let ep = finish_at_budget(run, LEARN_STEPS, LEARN_LIMIT);

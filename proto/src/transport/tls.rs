@@ -181,7 +181,7 @@ mod tests {
         for a in ["127.0.0.1:1", "127.3.2.1:0", "[::1]:5", "localhost:9", "LOCALHOST:9"] {
             assert!(is_loopback(a), "{a}");
         }
-        for a in ["0.0.0.0:1", "[::]:5", "10.0.0.1:5", "learner:50062", "192.168.1.2:0"] {
+        for a in ["0.0.0.0:1", "[::]:5", "10.0.0.1:5", "learner:9462", "192.168.1.2:0"] {
             assert!(!is_loopback(a), "{a}");
         }
     }
@@ -206,8 +206,8 @@ mod tests {
     fn remote_bind_needs_tls_and_token_or_insecure() {
         let open = Access::default();
         open.check_bind("transport.learner_addr", "127.0.0.1:0").unwrap();
-        let e = open.check_bind("transport.learner_addr", "0.0.0.0:50062").unwrap_err().to_string();
-        for want in ["transport.learner_addr", "0.0.0.0:50062", "tls.enabled", "ROAM_TOKEN", "--insecure"] {
+        let e = open.check_bind("transport.learner_addr", "0.0.0.0:9462").unwrap_err().to_string();
+        for want in ["transport.learner_addr", "0.0.0.0:9462", "tls.enabled", "ROAM_TOKEN", "--insecure"] {
             assert!(e.contains(want), "{want} missing in {e}");
         }
         let token = Some(Token::parse("t0ken", "test").unwrap());

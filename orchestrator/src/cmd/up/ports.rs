@@ -36,7 +36,12 @@ pub(super) struct AssignedPorts {
 /// Fails with the key's name if `addr` cannot be bound now (in use, or not local).
 fn check_free(key: &str, addr: SocketAddr) -> Result<()> {
     TcpListener::bind(addr).map(drop).with_context(|| {
-        format!("`{key}` = {addr}: the port is already in use (or the address is not local)")
+        format!(
+            "`{key}` = {addr}: the port is already in use (or the address is not local); \
+             `ss -tanp | grep :{}` shows what holds it (a listener, or a closed connection's \
+             TIME_WAIT for up to a minute)",
+            addr.port()
+        )
     })
 }
 

@@ -93,7 +93,7 @@ pub struct KeepAlive {
 pub const KEEPALIVE: KeepAlive =
     KeepAlive { interval: Duration::from_secs(5), timeout: Duration::from_secs(10) };
 
-/// `what` at `addr` on `link`, as errors name a peer: `the learner at 127.0.0.1:50062 (Push)`.
+/// `what` at `addr` on `link`, as errors name a peer: `the learner at 127.0.0.1:9462 (Push)`.
 pub(crate) fn peer(what: &str, addr: &str, link: &str) -> String {
     format!("the {what} at {addr} ({link})")
 }
