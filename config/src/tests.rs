@@ -45,7 +45,7 @@ fn default_loads_and_reads_back_through_the_checked_loader() {
     };
     assert_eq!(c.algo.td3, td3);
     assert_eq!(c.algo.ddqn, DdqnConfig { hidden: hidden.clone(), threads, ..DdqnConfig::default() });
-    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, threads, critic_layer_norm, ..DdpgConfig::default() });
+    assert_eq!(c.algo.ddpg, DdpgConfig { hidden, threads, ..DdpgConfig::default() });
     let dir = Scratch::new("back");
     let p = dir.file("resolved.toml", &c.to_toml().unwrap());
     assert_eq!(Config::load(Some(&p), &[]).unwrap(), c);
@@ -101,13 +101,15 @@ fn set_overrides_and_errors_name_the_origin_key_value_and_allowed() {
 }
 
 #[test]
-fn critic_layer_norm_reaches_td3_and_ddpg() {
-    let c = Config::load(None, &["network.critic_layer_norm=false".into()]).unwrap();
-    assert!(!c.algo.td3.critic_layer_norm && !c.algo.ddpg.critic_layer_norm);
+fn critic_layer_norm_is_per_algorithm() {
     let c = Config::load(None, &[]).unwrap();
-    assert!(c.algo.td3.critic_layer_norm && c.algo.ddpg.critic_layer_norm);
-    // Double DQN's Q-network is the acting network: it stays plain.
-    Config::load(None, &["algo.kind=\"ddqn\"".into()]).unwrap();
+    assert!(c.algo.td3.critic_layer_norm && !c.algo.ddpg.critic_layer_norm);
+    let sets = ["algo.td3.critic_layer_norm=false".into(), "algo.ddpg.critic_layer_norm=true".into()];
+    let c = Config::load(None, &sets).unwrap();
+    assert!(!c.algo.td3.critic_layer_norm && c.algo.ddpg.critic_layer_norm);
+    // Double DQN has no such key: its Q-network is the acting network.
+    let e = set_err(&["algo.ddqn.critic_layer_norm=true"]);
+    assert!(e.contains("unknown key `algo.ddqn.critic_layer_norm`"), "{e}");
 }
 
 #[test]

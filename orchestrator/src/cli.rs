@@ -202,7 +202,7 @@ pub struct BenchLearnerArgs {
     /// Action size.
     #[arg(long, default_value_t = 2)]
     pub act: usize,
-    /// Layer-normalised critics (`network.critic_layer_norm`; TD3 and DDPG).
+    /// Layer-normalised critics (`algo.td3.critic_layer_norm`, `algo.ddpg.critic_layer_norm`).
     #[arg(long)]
     pub critic_layer_norm: bool,
     /// Seconds to measure for.

@@ -150,31 +150,22 @@ mod tests {
             ddpg: DdpgConfig::default(),
             ddqn: DdqnConfig::default(),
         };
-        let net = NetworkConfig { hidden: vec![4], activation: Activation::Relu, critic_layer_norm: false };
+        let net = NetworkConfig { hidden: vec![4], activation: Activation::Relu };
         let f = AgentSpec::new(&algo, &net, 3, 2, 0).footprint();
         // actor 3-4-2: 16 + 10; two critics 5-4-1: 24 + 5 each.
         assert_eq!(f.params, 26 + 2 * 29);
         assert_eq!(f.checkpoint_bytes, 84 * 16);
         // 6 floats per parameter, activations 2 rows × (9 + 10 + 10) widths × 4.
         assert_eq!(f.memory_bytes, (84 * 6 + 2 * 29 * 4) * 4);
-        let huge = NetworkConfig {
-            hidden: vec![100_000, 100_000],
-            activation: Activation::Relu,
-            critic_layer_norm: false,
-        };
+        let huge = NetworkConfig { hidden: vec![100_000, 100_000], activation: Activation::Relu };
         assert!(AgentSpec::new(&algo, &huge, 3, 2, 0).footprint().memory_bytes > 100 << 30);
-        let absurd = NetworkConfig {
-            hidden: vec![usize::MAX; 8],
-            activation: Activation::Relu,
-            critic_layer_norm: false,
-        };
+        let absurd = NetworkConfig { hidden: vec![usize::MAX; 8], activation: Activation::Relu };
         assert_eq!(AgentSpec::new(&algo, &absurd, 3, 2, 0).footprint().memory_bytes, u64::MAX);
     }
 
     #[test]
     fn each_kind_builds_its_agent_with_the_shared_network() {
-        let net =
-            NetworkConfig { hidden: vec![8, 8], activation: Activation::Tanh, critic_layer_norm: false };
+        let net = NetworkConfig { hidden: vec![8, 8], activation: Activation::Tanh };
         for kind in [AlgoKind::Td3, AlgoKind::Ddpg, AlgoKind::Ddqn] {
             let algo = AlgoConfig {
                 kind,

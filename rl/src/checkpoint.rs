@@ -35,7 +35,7 @@ pub enum CheckpointError {
     Meta { path: PathBuf, key: String, what: &'static str },
     #[error(
         "{path}: network `{network}` was saved with layer norm {saved}, this agent has {wanted} \
-         (set network.critic_layer_norm = {saved} to load it)"
+         (set critic_layer_norm = {saved} in the agent's [algo.td3] or [algo.ddpg] to load it)"
     )]
     LayerNorm { path: PathBuf, network: String, saved: bool, wanted: bool },
     #[error("{path}: {source}")]

@@ -20,12 +20,8 @@ use roam_config_core::{ConfigError, KeyPath, Validate};
 use serde::{Deserialize, Serialize};
 
 /// Keys of the algorithm structs that another key sets for every algorithm.
-pub const SET_ELSEWHERE: [(&str, &str); 4] = [
-    ("hidden", "network.hidden"),
-    ("activation", "network.activation"),
-    ("critic_layer_norm", "network.critic_layer_norm"),
-    ("threads", "algo.threads"),
-];
+pub const SET_ELSEWHERE: [(&str, &str); 3] =
+    [("hidden", "network.hidden"), ("activation", "network.activation"), ("threads", "algo.threads")];
 
 /// `algo.kind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -72,12 +68,6 @@ pub struct AlgoConfig {
 pub struct NetworkConfig {
     pub hidden: Vec<usize>,
     pub activation: Activation,
-    /// Layer-normalise the critics' hidden layers (TD3's two, DDPG's;
-    /// `crate::nn::layer_norm`). The actors, and Double DQN's Q-network (the acting
-    /// network, which the inference server and the ONNX export run plain), are
-    /// unchanged.
-    #[serde(default)]
-    pub critic_layer_norm: bool,
 }
 
 /// `[replay]`: capacity, warm-up and the update-to-data ratio.
@@ -111,8 +101,6 @@ impl AlgoConfig {
         let (h, a, t) = (&net.hidden, net.activation, self.threads);
         (self.td3.hidden, self.td3.activation, self.td3.threads) = (h.clone(), a, t);
         (self.ddpg.hidden, self.ddpg.activation, self.ddpg.threads) = (h.clone(), a, t);
-        (self.td3.critic_layer_norm, self.ddpg.critic_layer_norm) =
-            (net.critic_layer_norm, net.critic_layer_norm);
         (self.ddqn.hidden, self.ddqn.activation, self.ddqn.threads) = (h.clone(), a, t);
     }
 }
@@ -272,8 +260,7 @@ mod tests {
 
     #[test]
     fn network_and_replay_are_checked() {
-        let net =
-            NetworkConfig { hidden: vec![64, 0], activation: Activation::Relu, critic_layer_norm: false };
+        let net = NetworkConfig { hidden: vec![64, 0], activation: Activation::Relu };
         let e = net.validate(&KeyPath::new("network")).unwrap_err().to_string();
         assert!(e.contains("`network.hidden` = [64, 0]"), "{e}");
         let r =
@@ -294,11 +281,7 @@ mod tests {
     fn propagate_fills_every_algorithm() {
         let mut a = algo();
         a.threads = 3;
-        a.propagate(&NetworkConfig {
-            hidden: vec![8],
-            activation: Activation::Tanh,
-            critic_layer_norm: false,
-        });
+        a.propagate(&NetworkConfig { hidden: vec![8], activation: Activation::Tanh });
         assert_eq!(
             (a.td3.hidden.as_slice(), a.ddpg.activation, a.ddqn.threads),
             (&[8][..], Activation::Tanh, 3)

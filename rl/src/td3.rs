@@ -66,7 +66,8 @@ pub struct Td3Config {
     pub hidden: Vec<usize>,
     /// Hidden activation (the actor's output is tanh, the critics' identity).
     pub activation: Activation,
-    /// Layer-normalise the critics' hidden layers (`crate::nn::layer_norm`).
+    /// Layer-normalise the critics' hidden layers (`crate::nn::layer_norm`); the
+    /// actor stays plain.
     pub critic_layer_norm: bool,
     /// Threads for one update (1 = the calling thread).
     pub threads: usize,
@@ -646,7 +647,7 @@ mod tests {
         assert!(e.contains("network `critic1` was saved with layer norm true, this agent has false"), "{e}");
         plain.save(&path).unwrap();
         let e = b.load(&path).unwrap_err().to_string();
-        assert!(e.contains("set network.critic_layer_norm = false"), "{e}");
+        assert!(e.contains("set critic_layer_norm = false"), "{e}");
     }
 
     #[test]
