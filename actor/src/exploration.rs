@@ -202,12 +202,12 @@ impl Explorer {
         }
         match &self.eps_greedy {
             None => {
-                let rows = act.chunks_exact_mut(self.act_dim.max(1));
-                for (row, &n) in rows.zip(&self.episodes[first_env..]) {
-                    let sigma = self.sigma * self.anneal.scale_at(n);
+                let groups = act.chunks_exact_mut(self.act_dim.max(1));
+                for (row, &episodes) in groups.zip(&self.episodes[first_env..]) {
+                    let sigma = self.sigma * self.anneal.scale_at(episodes);
                     for a in row.iter_mut() {
-                        let n: f32 = StandardNormal.sample(&mut self.rng);
-                        *a = (*a + sigma * n).clamp(-1.0, 1.0);
+                        let z: f32 = StandardNormal.sample(&mut self.rng);
+                        *a = (*a + sigma * z).clamp(-1.0, 1.0);
                     }
                 }
                 if let Some(e) = &mut self.cont_eps {

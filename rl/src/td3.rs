@@ -531,8 +531,6 @@ mod tests {
         bt
     }
 
-    /// The actor gradient (dQ/da backpropagated through the critic into the actor)
-    /// matches finite differences of `−mean Q1(s, π(s))` w.r.t. the actor's weights.
     #[test]
     fn critic_layer_norm_normalises_the_critics_only() {
         for on in [false, true] {
@@ -544,6 +542,8 @@ mod tests {
         }
     }
 
+    /// The actor gradient (dQ/da backpropagated through the critic into the actor)
+    /// matches finite differences of `−mean Q1(s, π(s))` w.r.t. the actor's weights.
     #[test]
     fn actor_gradient_through_critic_matches_finite_differences() {
         let cfg = Td3Config { hidden: vec![6, 5], batch_size: 4, ..Default::default() };

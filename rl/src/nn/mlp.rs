@@ -104,8 +104,9 @@ impl Workspace {
 pub struct Mlp {
     dims: Vec<usize>,
     acts: Vec<Activation>,
-    /// Whether layer `l` normalises its pre-activation (`crate::nn::layer_norm`).
-    norm: Vec<bool>,
+    /// Whether the hidden layers normalise their pre-activations
+    /// (`crate::nn::layer_norm`); the output layer never does.
+    layer_norm: bool,
     /// Start of layer `l`'s weight in `params`; its bias follows at `w_off + out·in`.
     w_off: Vec<usize>,
     params: Vec<f32>,
@@ -259,7 +260,7 @@ impl Mlp {
         let mut mlp = Self {
             dims: dims.to_vec(),
             acts: acts.to_vec(),
-            norm: vec![false; acts.len()],
+            layer_norm: false,
             w_off,
             params,
             ws: Workspace::default(),
@@ -275,17 +276,20 @@ impl Mlp {
     /// this is `Sequential(Linear, LayerNorm(elementwise_affine=False), act, …,
     /// Linear)` with the same tensors.
     pub fn with_layer_norm(mut self) -> Self {
-        let hidden = self.acts.len() - 1;
-        for (l, n) in self.norm.iter_mut().enumerate() {
-            *n = l < hidden;
-        }
+        self.layer_norm = self.acts.len() > 1;
         self.ws = self.workspace(self.ws.cap.max(1));
         self
     }
 
     /// Whether the hidden layers are layer-normalised ([`Mlp::with_layer_norm`]).
     pub fn layer_norm(&self) -> bool {
-        self.norm.iter().any(|&n| n)
+        self.layer_norm
+    }
+
+    /// Whether layer `l` normalises its pre-activation: a hidden layer of a
+    /// layer-normalised network.
+    fn normalises(&self, l: usize) -> bool {
+        self.layer_norm && l + 1 < self.acts.len()
     }
 
     /// A fresh workspace for this network with room for `batch` rows.
@@ -312,7 +316,7 @@ impl Mlp {
         ws.input.resize(batch * self.dims[0], 0.0);
         for (l, o) in ws.outs.iter_mut().enumerate() {
             o.resize(batch * self.dims[l + 1], 0.0);
-            if self.norm[l] {
+            if self.normalises(l) {
                 ws.normed[l].resize(batch * self.dims[l + 1], 0.0);
                 ws.inv_std[l].resize(batch, 0.0);
             }
@@ -468,7 +472,7 @@ impl Mlp {
             let b = &self.params[self.w_off[l] + out * inn..self.w_off[l] + out * inn + out];
             // Y = X·Wᵀ: W is [out, in] row-major, so Wᵀ has row stride 1, column stride in.
             matmul(batch, out, inn, y, out, false, xin, inn, 1, w, 1, inn, self.par);
-            if self.norm[l] {
+            if self.normalises(l) {
                 let (inv, normed) = (&mut ws.inv_std[l][..batch], &mut ws.normed[l][..batch * out]);
                 match self.acts[l] {
                     Activation::Relu => layer_norm::forward_rows(y, b, out, inv, normed, |v| v.max(0.0)),
@@ -541,7 +545,7 @@ impl Mlp {
                 }
                 Activation::Identity => {}
             }
-            if self.norm[l] {
+            if self.normalises(l) {
                 layer_norm::backward_rows(dz, &ws.normed[l][..batch * out], out, &ws.inv_std[l][..batch]);
             }
             let dz = &ws.delta_a[..batch * out];
