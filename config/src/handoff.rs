@@ -29,6 +29,7 @@ impl Config {
             },
             noise_anneal: self.algo.noise_anneal,
             n_step: self.replay.n_step,
+            priority: self.replay.priority,
             gamma: self.algo.gamma(),
         }
     }

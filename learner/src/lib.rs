@@ -80,6 +80,9 @@ pub struct LearnerParams {
     /// Stop after this many ingested transitions (`run.steps`).
     pub steps: u64,
     pub replay_capacity: usize,
+    /// `[replay.priority]`: prioritized sampling when `alpha > 0` (priorities are
+    /// not saved: a resumed replay starts them over, `roam_rl::priority`).
+    pub replay_priority: roam_rl::priority::PriorityConfig,
     pub rate: RateLimiterConfig,
     pub seed: u64,
     pub run_dir: RunDir,

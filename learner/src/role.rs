@@ -71,7 +71,7 @@ impl<'p> Learner<'p> {
             .map_err(|e| LearnerError::Config(e.to_string()))?;
         let (od, ad) = (agent.obs_dim(), agent.act_dim());
         let limiter = RateLimiter::new(p.rate).map_err(|e| LearnerError::Config(e.to_string()))?;
-        let replay = Replay::new(p.replay_capacity, od, ad, p.seed)?;
+        let replay = Replay::new(p.replay_capacity, od, ad, p.seed)?.with_priorities(p.replay_priority);
         // This learner is the run's only writer of checkpoints/: a temp file there is
         // a crash's leftover.
         p.run_dir.remove_temp_files()?;
@@ -264,6 +264,7 @@ impl<'p> Learner<'p> {
         while self.limiter.can_sample() && !shutdown.is_cancelled() {
             self.replay.sample(&mut self.batch)?;
             let stats = self.agent.update(&self.batch);
+            self.replay.update_priorities(&self.batch, self.agent.td_errors());
             self.limiter.on_sample();
             self.metrics.updates.inc();
             updated = true;

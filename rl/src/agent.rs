@@ -36,6 +36,9 @@ pub trait Agent: Send {
     fn act(&mut self, obs: &[f32], explore: bool, action: &mut [f32]);
     /// One learning step on a minibatch of `batch_size()` rows.
     fn update(&mut self, batch: &Batch) -> UpdateStats;
+    /// `|y − Q(s, a)|` of each row of the last update's batch (TD3: the larger of
+    /// the twin critics'), for prioritized replay (`crate::priority`).
+    fn td_errors(&self) -> &[f32];
     /// Called at the end of every training episode (OU reset, ε decay).
     fn end_episode(&mut self) {}
     /// Scales the exploration noise of TD3 / DDPG from now on (`crate::noise_anneal`);

@@ -13,6 +13,7 @@ use crate::ddqn::DdqnConfig;
 use crate::epsilon::{EpsilonConfig, ExplorationKind};
 use crate::nn::Activation;
 use crate::noise_anneal::NoiseAnneal;
+use crate::priority::PriorityConfig;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::td3::Td3Config;
 use roam_config_core::check::{at_least, ensure, in_range, non_negative, positive, unit};
@@ -84,6 +85,9 @@ pub struct ReplayConfig {
     /// Env steps per stored transition: n-step returns (`crate::nstep`), 1 to 32;
     /// 1 stores one-step transitions.
     pub n_step: usize,
+    /// `[replay.priority]`: prioritized sampling (`crate::priority`); `alpha = 0`
+    /// samples uniformly.
+    pub priority: PriorityConfig,
 }
 
 impl AlgoConfig {
@@ -207,6 +211,7 @@ impl Validate for ReplayConfig {
     fn validate(&self, at: &KeyPath) -> Result<(), ConfigError> {
         at_least(at, "capacity", self.capacity, 1)?;
         in_range(at, "n_step", self.n_step, 1, MAX_N_STEP)?;
+        self.priority.validate(&at.join("priority"))?;
         let allowed = format!(
             "<= replay.capacity = {} (the replay never holds more: no update would run)",
             self.capacity
@@ -263,8 +268,14 @@ mod tests {
         let net = NetworkConfig { hidden: vec![64, 0], activation: Activation::Relu };
         let e = net.validate(&KeyPath::new("network")).unwrap_err().to_string();
         assert!(e.contains("`network.hidden` = [64, 0]"), "{e}");
-        let r =
-            ReplayConfig { capacity: 10, min_size: 1, samples_per_insert: 2.0, error_buffer: 0.5, n_step: 1 };
+        let r = ReplayConfig {
+            capacity: 10,
+            min_size: 1,
+            samples_per_insert: 2.0,
+            error_buffer: 0.5,
+            n_step: 1,
+            priority: PriorityConfig::default(),
+        };
         let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
         assert!(
             e.contains("`replay.error_buffer` = 0.5") && e.contains(">= max(1, samples_per_insert) = 2"),
@@ -275,6 +286,10 @@ mod tests {
             let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
             assert!(e.contains(&format!("`replay.n_step` = {n}; allowed: 1..=32")), "{e}");
         }
+        let bad = PriorityConfig { alpha: -0.1, ..PriorityConfig::default() };
+        let r = ReplayConfig { error_buffer: 100.0, priority: bad, ..r.clone() };
+        let e = r.validate(&KeyPath::new("replay")).unwrap_err().to_string();
+        assert!(e.contains("`replay.priority.alpha` = -0.1"), "{e}");
     }
 
     #[test]

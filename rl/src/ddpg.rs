@@ -18,7 +18,8 @@ use crate::nn::{Activation, Adam, AdamConfig, Mlp};
 use crate::ou_noise::{OuConfig, OuNoise};
 use crate::replay::Batch;
 use crate::update::{
-    PolicyBuffers, layer_dims, load_state, policy_step, regress, save_state, soft_update, td_targets,
+    PolicyBuffers, RegressRows, layer_dims, load_state, policy_step, regress, save_state, soft_update,
+    td_targets,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -83,6 +84,7 @@ pub struct Ddpg {
     sa: Vec<f32>,
     y: Vec<f32>,
     dq: Vec<f32>,
+    td_abs: Vec<f32>,
     grad_a: Vec<f32>,
 }
 
@@ -114,6 +116,7 @@ impl Ddpg {
             sa: vec![0.0; b * (obs_dim + act_dim)],
             y: vec![0.0; b],
             dq: vec![0.0; b],
+            td_abs: vec![0.0; b],
             grad_a: vec![0.0; b * act_dim],
             obs_dim,
             act_dim,
@@ -172,8 +175,10 @@ impl Agent for Ddpg {
         td_targets(&mut self.y, &batch.reward, &batch.done, &batch.steps, self.cfg.gamma, qt.iter().copied());
         // 2. Eq. 21: critic regression.
         concat_rows(&batch.obs, &batch.action, o, a, &mut self.sa);
+        self.td_abs.fill(0.0);
+        let rows = RegressRows { y: &self.y, weight: batch.weights(), td_abs: &mut self.td_abs };
         let (critic_loss, q_mean) =
-            regress(&mut self.critic, &mut self.critic_opt, &self.sa, &self.y, &mut self.dq);
+            regress(&mut self.critic, &mut self.critic_opt, &self.sa, rows, &mut self.dq);
         // 3. Eq. 20: actor ascent on Q through the (just updated) critic.
         let bufs = PolicyBuffers { sa: &mut self.sa, dq: &mut self.dq, grad_a: &mut self.grad_a };
         let actor_loss =
@@ -187,6 +192,10 @@ impl Agent for Ddpg {
 
     fn updates(&self) -> u64 {
         self.updates
+    }
+
+    fn td_errors(&self) -> &[f32] {
+        &self.td_abs
     }
 
     fn policy(&self) -> &Mlp {

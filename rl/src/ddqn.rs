@@ -24,7 +24,9 @@ use crate::agent::{Agent, UpdateStats};
 use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
 use crate::nn::{Activation, Adam, AdamConfig, Mlp, loss};
 use crate::replay::Batch;
-use crate::update::{adam_step, layer_dims, load_state, save_state, soft_update, td_targets};
+use crate::update::{
+    adam_step, layer_dims, load_state, max_abs_errors, save_state, soft_update, td_targets, weigh_rows,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -130,6 +132,7 @@ pub struct Ddqn {
     y: Vec<f32>,
     pred: Vec<f32>,
     dpred: Vec<f32>,
+    td_abs: Vec<f32>,
     grad: Vec<f32>,
 }
 
@@ -160,6 +163,7 @@ impl Ddqn {
             y: vec![0.0; b],
             pred: vec![0.0; b],
             dpred: vec![0.0; b],
+            td_abs: vec![0.0; b],
             grad: vec![0.0; b * n_actions],
             obs_dim,
             act_dim,
@@ -245,6 +249,9 @@ impl Agent for Ddqn {
         }
         let q_mean = self.pred.iter().sum::<f32>() / b as f32;
         let l = loss::huber(&self.pred, &self.y, self.cfg.huber_delta, &mut self.dpred);
+        self.td_abs.fill(0.0);
+        max_abs_errors(&self.pred, &self.y, &mut self.td_abs);
+        weigh_rows(batch.weights(), &mut self.dpred);
         self.grad.fill(0.0);
         for i in 0..b {
             self.grad[i * na + self.best[i]] = self.dpred[i];
@@ -260,6 +267,10 @@ impl Agent for Ddqn {
 
     fn updates(&self) -> u64 {
         self.updates
+    }
+
+    fn td_errors(&self) -> &[f32] {
+        &self.td_abs
     }
 
     fn policy(&self) -> &Mlp {

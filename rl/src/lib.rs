@@ -22,6 +22,7 @@ pub mod noise;
 pub mod noise_anneal;
 pub mod nstep;
 pub mod ou_noise;
+pub mod priority;
 pub mod rate_limiter;
 pub mod reducer;
 pub mod reduction;

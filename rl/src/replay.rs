@@ -10,11 +10,17 @@
 //! the samples-per-insert accounting exact; if it ever shows up in profiles, shard
 //! into several buffers with one limiter each.
 //!
+//! Prioritized sampling (`replay.priority.alpha > 0`, [`crate::priority`]): the
+//! buffer keeps a sum tree of priorities beside the rows, [`Replay::sample`] draws
+//! by it and fills the batch's importance weights, and [`Replay::update_priorities`]
+//! takes the update's TD errors back. Without it the buffer is uniform.
+//!
 //! Checkpoints: [`Replay::state`] gives the stored transitions as tensors for
 //! [`crate::checkpoint::save`], and [`Replay::restore`] pushes them back, oldest
 //! first, through the same checks as any transition.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, TensorRef};
+use crate::priority::{Priorities, PriorityConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
@@ -49,6 +55,8 @@ pub struct Transition<'a> {
 
 /// A sampled minibatch, row-major; `done[i]` is 1.0 for a true terminal, else 0.0;
 /// `steps[i]` the env steps transition `i` spans (its bootstrap is `γ^steps[i]`).
+/// `slot[i]` is the replay slot row `i` came from and, when `weighted` (a
+/// prioritized draw), `weight[i]` its importance weight; otherwise the weights are 1.
 #[derive(Debug, Clone)]
 pub struct Batch {
     pub size: usize,
@@ -60,6 +68,9 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     pub done: Vec<f32>,
     pub steps: Vec<f32>,
+    pub slot: Vec<usize>,
+    pub weight: Vec<f32>,
+    pub weighted: bool,
 }
 
 impl Batch {
@@ -74,7 +85,15 @@ impl Batch {
             next_obs: vec![0.0; size * obs_dim],
             done: vec![0.0; size],
             steps: vec![1.0; size],
+            slot: vec![0; size],
+            weight: vec![1.0; size],
+            weighted: false,
         }
+    }
+
+    /// The importance weights of a prioritized draw, `None` for a uniform one.
+    pub fn weights(&self) -> Option<&[f32]> {
+        self.weighted.then_some(&self.weight[..])
     }
 }
 
@@ -94,6 +113,7 @@ pub struct Replay {
     steps: Vec<f32>,
     rng: ChaCha8Rng,
     inserted: u64,
+    priorities: Option<Priorities>,
 }
 
 fn check(field: &'static str, x: &[f32], expected: usize) -> Result<(), ReplayError> {
@@ -139,7 +159,30 @@ impl Replay {
             steps: vec![1.0; capacity],
             rng: ChaCha8Rng::seed_from_u64(seed),
             inserted: 0,
+            priorities: None,
         })
+    }
+
+    /// Samples by priority from now on ([`crate::priority`]) when `cfg.alpha > 0`;
+    /// with `alpha = 0` the buffer stays uniform. Call before the first push.
+    pub fn with_priorities(mut self, cfg: PriorityConfig) -> Self {
+        self.priorities = cfg.enabled().then(|| Priorities::new(self.capacity, cfg));
+        self
+    }
+
+    /// Whether [`Replay::sample`] draws by priority.
+    pub fn prioritized(&self) -> bool {
+        self.priorities.is_some()
+    }
+
+    /// Hands the `|δ|` of the rows of `batch` (the agent's
+    /// [`crate::agent::Agent::td_errors`] after updating on it) back as their
+    /// slots' priorities; a no-op for a uniform buffer. Call before the next push,
+    /// so every slot still holds the row that was sampled.
+    pub fn update_priorities(&mut self, batch: &Batch, td_abs: &[f32]) {
+        if let Some(p) = &mut self.priorities {
+            p.update(&batch.slot[..batch.size], &td_abs[..batch.size]);
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -178,13 +221,17 @@ impl Replay {
         self.reward[i] = t.reward;
         self.terminated[i] = if t.terminated { 1.0 } else { 0.0 };
         self.steps[i] = t.steps as f32;
+        if let Some(p) = &mut self.priorities {
+            p.on_insert(i);
+        }
         self.next = (i + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         self.inserted += 1;
         Ok(())
     }
 
-    /// Fills `batch` with `batch.size` transitions drawn uniformly with replacement.
+    /// Fills `batch` with `batch.size` transitions drawn with replacement: uniformly,
+    /// or by priority with their importance weights when prioritized.
     pub fn sample(&mut self, batch: &mut Batch) -> Result<(), ReplayError> {
         if self.len == 0 {
             return Err(ReplayError::Empty);
@@ -194,8 +241,18 @@ impl Replay {
             "batch shape != replay shape"
         );
         let (o, a) = (self.obs_dim, self.act_dim);
-        for r in 0..batch.size {
-            let i = self.rng.random_range(0..self.len);
+        let size = batch.size;
+        match &mut self.priorities {
+            Some(p) => p.draw(&mut self.rng, self.len, &mut batch.slot[..size], &mut batch.weight[..size]),
+            None => {
+                for s in &mut batch.slot[..size] {
+                    *s = self.rng.random_range(0..self.len);
+                }
+            }
+        }
+        batch.weighted = self.priorities.is_some();
+        for r in 0..size {
+            let i = batch.slot[r];
             batch.obs[r * o..(r + 1) * o].copy_from_slice(&self.obs[i * o..(i + 1) * o]);
             batch.next_obs[r * o..(r + 1) * o].copy_from_slice(&self.next_obs[i * o..(i + 1) * o]);
             batch.action[r * a..(r + 1) * a].copy_from_slice(&self.action[i * a..(i + 1) * a]);
@@ -401,6 +458,54 @@ mod tests {
             b.reward
         };
         assert_eq!(mk(), mk());
+    }
+
+    #[test]
+    fn prioritized_sampling_follows_td_errors_and_uniform_is_unchanged() {
+        let fill = |r: &mut Replay| {
+            for k in 0..8 {
+                push_row(r, k, false, 1).unwrap();
+            }
+        };
+        // alpha = 0 is the plain buffer, draw for draw.
+        let mut plain = Replay::new(8, 2, 1, 5).unwrap();
+        let mut off = Replay::new(8, 2, 1, 5).unwrap().with_priorities(PriorityConfig::default());
+        assert!(!off.prioritized());
+        fill(&mut plain);
+        fill(&mut off);
+        let (mut a, mut b) = (Batch::new(32, 2, 1), Batch::new(32, 2, 1));
+        plain.sample(&mut a).unwrap();
+        off.sample(&mut b).unwrap();
+        assert_eq!(a.reward, b.reward);
+        assert!(a.weights().is_none());
+        // alpha = 1: after one update in which row 3 had |δ| 9 and every other row 1,
+        // row 3 holds 9 / 16 of the mass, and its weight is the smallest.
+        let cfg = PriorityConfig { alpha: 1.0, beta_start: 1.0, ..PriorityConfig::default() };
+        let mut r = Replay::new(8, 2, 1, 5).unwrap().with_priorities(cfg);
+        fill(&mut r);
+        let mut all = Batch::new(8, 2, 1);
+        all.slot.copy_from_slice(&[0, 1, 2, 3, 4, 5, 6, 7]);
+        r.update_priorities(&all, &[1.0, 1.0, 1.0, 9.0, 1.0, 1.0, 1.0, 1.0]);
+        let mut batch = Batch::new(64, 2, 1);
+        let (mut hits, mut draws) = (0, 0);
+        for _ in 0..100 {
+            r.sample(&mut batch).unwrap();
+            let w = batch.weights().expect("a prioritized draw is weighted");
+            for (i, (&slot, &wi)) in batch.slot.iter().zip(w).enumerate() {
+                assert_eq!(batch.reward[i] as usize, slot, "rows come from their slots");
+                let want = if slot == 3 { 1.0 / 9.0 } else { 1.0 };
+                assert!((wi - want).abs() < 1e-5, "row {i}: weight {wi}");
+                hits += (slot == 3) as usize;
+                draws += 1;
+            }
+        }
+        let share = hits as f64 / draws as f64;
+        assert!((share - 9.0 / 16.0).abs() < 0.03, "row 3 drawn {share}");
+        // A new row gets the largest priority seen (9 + ε): it overwrites slot 0.
+        push_row(&mut r, 8, false, 1).unwrap();
+        r.sample(&mut batch).unwrap();
+        let newest = batch.slot.iter().filter(|&&s| s == 0).count();
+        assert!(newest > 10, "the new row is drawn at once ({newest} of 64)");
     }
 
     #[test]

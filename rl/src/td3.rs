@@ -30,8 +30,8 @@ use crate::nn::{Activation, Adam, AdamConfig, Mlp, Workspace};
 use crate::noise::{GaussianNoise, clipped_normal};
 use crate::replay::Batch;
 use crate::update::{
-    PolicyBuffers, action_grads, layer_dims, load_state, policy_step, regress, save_state, soft_update,
-    td_targets,
+    PolicyBuffers, RegressRows, action_grads, layer_dims, load_state, max_abs_errors, policy_step, regress,
+    save_state, soft_update, td_targets, weigh_rows,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -117,6 +117,8 @@ pub struct Td3 {
     dq1: Vec<f32>,
     dq2: Vec<f32>,
     grad_a: Vec<f32>,
+    /// The last update's `|y − Q|` per row, the larger of the twins'.
+    td_abs: Vec<f32>,
     /// Per-thread workspaces of the data-parallel update (empty with one thread).
     shards: Vec<Shard>,
     /// The data-parallel update's own thread pool (`None` with one thread).
@@ -137,6 +139,7 @@ struct Shard {
     y: Vec<f32>,
     dq: Vec<f32>,
     grad_a: Vec<f32>,
+    td_abs: Vec<f32>,
 }
 
 /// Rows of shard `i` of `n` over a batch of `b`.
@@ -216,6 +219,7 @@ impl Td3 {
                     y: vec![0.0; rows],
                     dq: vec![0.0; rows],
                     grad_a: vec![0.0; rows * act_dim],
+                    td_abs: vec![0.0; rows],
                 }
             })
             .collect();
@@ -240,6 +244,7 @@ impl Td3 {
             dq1: vec![0.0; b],
             dq2: vec![0.0; b],
             grad_a: vec![0.0; b * act_dim],
+            td_abs: vec![0.0; b],
             shards,
             // If the OS refuses the threads, the shards run on rayon's global pool.
             pool: (n > 0)
@@ -293,11 +298,13 @@ impl Td3 {
     fn update_critics(&mut self, batch: &Batch) -> (f32, f32) {
         let b = batch.size;
         concat_rows(&batch.obs, &batch.action, self.obs_dim, self.act_dim, &mut self.sa);
-        let (sa, y) = (&self.sa[..], &self.y[..b]);
+        let (sa, y, weight) = (&self.sa[..], &self.y[..b], batch.weights());
+        let td = &mut self.td_abs[..b];
+        td.fill(0.0);
         let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut self.dq1[..b]);
         let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut self.dq2[..b]);
-        let (l1, q1) = regress(c1, o1, sa, y, d1);
-        let (l2, _) = regress(c2, o2, sa, y, d2);
+        let (l1, q1) = regress(c1, o1, sa, RegressRows { y, weight, td_abs: &mut *td }, d1);
+        let (l2, _) = regress(c2, o2, sa, RegressRows { y, weight, td_abs: td }, d2);
         (l1 + l2, q1)
     }
 
@@ -320,6 +327,7 @@ impl Td3 {
         let (actor_t, c1t, c2t) = (&self.actor_target, &self.critic1_target, &self.critic2_target);
         let (c1, c2) = (&self.critic1, &self.critic2);
         let inv_b = 1.0 / b as f32;
+        let weight = batch.weights();
         let (sse1, sse2, qsum) = par_shards(&mut self.shards, b, |r, sh| {
             let m = r.len();
             let next_obs = &batch.next_obs[r.start * o..r.end * o];
@@ -350,14 +358,24 @@ impl Td3 {
                 &mut sh.sa,
             );
             let q1 = c1.forward_in(&mut sh.critic1, &sh.sa, m);
+            let w = weight.map(|w| &w[r.clone()]);
             let (sse1, qsum) = mse_grads(q1, &sh.y, inv_b, &mut sh.dq);
+            sh.td_abs.fill(0.0);
+            max_abs_errors(q1, &sh.y, &mut sh.td_abs);
+            weigh_rows(w, &mut sh.dq);
             c1.backward_in(&mut sh.critic1, &sh.dq);
             let q2 = c2.forward_in(&mut sh.critic2, &sh.sa, m);
             let (sse2, _) = mse_grads(q2, &sh.y, inv_b, &mut sh.dq);
+            max_abs_errors(q2, &sh.y, &mut sh.td_abs);
+            weigh_rows(w, &mut sh.dq);
             c2.backward_in(&mut sh.critic2, &sh.dq);
             (sse1, sse2, qsum)
         })
         .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
+        let n = self.shards.len();
+        for (i, sh) in self.shards.iter().enumerate() {
+            self.td_abs[shard_rows(i, n, b)].copy_from_slice(&sh.td_abs);
+        }
         // Sum, Adam and (on policy-delay updates) the critics' Polyak averaging —
         // which needs only the stepped critics, so it can run before the actor
         // step — fused chunk by chunk, both critics in one parallel section.
@@ -472,6 +490,10 @@ impl Agent for Td3 {
 
     fn updates(&self) -> u64 {
         self.updates
+    }
+
+    fn td_errors(&self) -> &[f32] {
+        &self.td_abs
     }
 
     fn policy(&self) -> &Mlp {
@@ -648,6 +670,53 @@ mod tests {
         plain.save(&path).unwrap();
         let e = b.load(&path).unwrap_err().to_string();
         assert!(e.contains("set critic_layer_norm = false"), "{e}");
+    }
+
+    #[test]
+    fn importance_weights_scale_rows_and_td_errors_agree_across_threads() {
+        // Without target smoothing a duplicated row has one target, so weights
+        // (0.5, 0.5) and (1, 0) on its two copies give the same update.
+        let cfg = Td3Config { hidden: vec![16, 16], batch_size: 8, policy_noise: 0.0, ..Default::default() };
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut bt = batch(&mut rng, 8, 3, 2);
+        for k in 0..4 {
+            let (src, dst) = (2 * k, 2 * k + 1);
+            bt.obs.copy_within(src * 3..src * 3 + 3, dst * 3);
+            bt.next_obs.copy_within(src * 3..src * 3 + 3, dst * 3);
+            bt.action.copy_within(src * 2..src * 2 + 2, dst * 2);
+            (bt.reward[dst], bt.done[dst]) = (bt.reward[src], bt.done[src]);
+        }
+        let params = |t: &Td3| [&t.critic1, &t.critic2, &t.actor].map(|n| n.params().to_vec());
+        let run = |threads: usize, weights: Option<[f32; 8]>| {
+            let mut t = Td3::new(3, 2, Td3Config { threads, ..cfg.clone() }, 1);
+            let mut b = bt.clone();
+            if let Some(w) = weights {
+                b.weight.copy_from_slice(&w);
+                b.weighted = true;
+            }
+            for _ in 0..3 {
+                t.update(&b);
+            }
+            (params(&t), t.td_errors().to_vec())
+        };
+        let (uniform, td1) = run(1, None);
+        assert_eq!(run(1, Some([1.0; 8])).0, uniform, "weights of 1 are the uniform update");
+        let halves = run(1, Some([0.5; 8])).0;
+        let split = run(1, Some([1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])).0;
+        let other = run(1, Some([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])).0;
+        let worst = |x: &[Vec<f32>; 3], y: &[Vec<f32>; 3]| {
+            x.iter().flatten().zip(y.iter().flatten()).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max)
+        };
+        assert!(worst(&halves, &split) < 1e-6, "{}", worst(&halves, &split));
+        assert!(worst(&halves, &other) > 1e-4, "weights change the update");
+        // |y − Q| per row, the same on two threads; a duplicated row has its copy's.
+        let (_, td2) = run(2, None);
+        for (i, (a, b)) in td1.iter().zip(&td2).enumerate() {
+            assert!(*a >= 0.0 && (a - b).abs() < 1e-5, "row {i}: {a} vs {b}");
+        }
+        for k in 0..4 {
+            assert!((td1[2 * k] - td1[2 * k + 1]).abs() < 1e-6);
+        }
     }
 
     #[test]

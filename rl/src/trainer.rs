@@ -17,6 +17,7 @@ use crate::agent::{Agent, UpdateStats, scale_action};
 use crate::epsilon::{ContinuousEpsilon, EpsilonConfig};
 use crate::noise_anneal::NoiseAnneal;
 use crate::nstep::NStep;
+use crate::priority::PriorityConfig;
 use crate::rate_limiter::{RateLimiter, RateLimiterConfig, RateLimiterError};
 use crate::reduction::StateReducer;
 use crate::replay::{Batch, Replay, ReplayError};
@@ -57,6 +58,8 @@ pub struct TrainerConfig {
     pub noise_anneal: NoiseAnneal,
     /// Env steps per stored transition (`replay.n_step`; 1: one-step transitions).
     pub n_step: usize,
+    /// `[replay.priority]`: prioritized sampling when `alpha > 0`.
+    pub priority: PriorityConfig,
     /// The discount of the n-step returns: the agent's `γ`.
     pub gamma: f32,
 }
@@ -77,6 +80,7 @@ impl Default for TrainerConfig {
             epsilon: None,
             noise_anneal: NoiseAnneal::default(),
             n_step: 1,
+            priority: PriorityConfig::default(),
             gamma: 0.99,
         }
     }
@@ -227,7 +231,8 @@ pub fn train<E: Env>(
         return Err(TrainError::ActDim { agent: agent.act_dim(), env: act_dim });
     }
     let (low, high) = (env.action_space().low.clone(), env.action_space().high.clone());
-    let mut replay = Replay::new(cfg.replay_capacity, obs_dim, act_dim, cfg.seed ^ 0x007e_91a1)?;
+    let mut replay = Replay::new(cfg.replay_capacity, obs_dim, act_dim, cfg.seed ^ 0x007e_91a1)?
+        .with_priorities(cfg.priority);
     let mut limiter = RateLimiter::new(cfg.rate)?;
     let mut batch = Batch::new(agent.batch_size(), obs_dim, act_dim);
     let mut nstep = NStep::new(cfg.n_step.max(1), cfg.gamma, 1, obs_dim, act_dim);
@@ -293,6 +298,7 @@ pub fn train<E: Env>(
             replay.sample(&mut batch)?;
             let t0 = Instant::now();
             let UpdateStats { critic_loss, actor_loss, q_mean } = agent.update(&batch);
+            replay.update_priorities(&batch, agent.td_errors());
             acc.5 += t0.elapsed().as_secs_f64();
             limiter.on_sample();
             acc.0 += critic_loss as f64;

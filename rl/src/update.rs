@@ -48,23 +48,56 @@ pub(crate) fn td_targets(
     }
 }
 
+/// The rows of one regression step: the targets, the importance weights of a
+/// prioritized batch (`None`: uniform) and where each row's `|y − Q|` goes.
+pub(crate) struct RegressRows<'a> {
+    pub y: &'a [f32],
+    pub weight: Option<&'a [f32]>,
+    /// Each row's `|y − Q|` is maxed into it (TD3's twins share one buffer; the
+    /// caller zeroes it first).
+    pub td_abs: &'a mut [f32],
+}
+
 /// One regression step of a critic on the targets `y` (DDPG's eq. 21, one term of
 /// TD3's eq. 34): forward on `input` (`b` rows), MSE, backward, Adam. `dq` is the
-/// loss-gradient buffer (`b` entries). Returns `(loss, mean Q)`.
+/// loss-gradient buffer (`b` entries). Returns `(loss, mean Q)`; the loss is the
+/// unweighted MSE.
 pub(crate) fn regress(
     critic: &mut Mlp,
     opt: &mut Adam,
     input: &[f32],
-    y: &[f32],
+    rows: RegressRows<'_>,
     dq: &mut [f32],
 ) -> (f32, f32) {
+    let y = rows.y;
     let b = y.len();
     let q = critic.forward(input, b);
     let q_mean = q.iter().sum::<f32>() / b as f32;
     let l = loss::mse(q, y, dq);
+    max_abs_errors(q, y, rows.td_abs);
+    weigh_rows(rows.weight, dq);
     critic.backward(dq);
     adam_step(critic, opt);
     (l, q_mean)
+}
+
+/// `td_abs[i] = max(td_abs[i], |q_i − y_i|)`: the TD errors prioritized replay
+/// takes back (`crate::priority`).
+pub(crate) fn max_abs_errors(q: &[f32], y: &[f32], td_abs: &mut [f32]) {
+    for ((t, q), y) in td_abs.iter_mut().zip(q).zip(y) {
+        *t = t.max((q - y).abs());
+    }
+}
+
+/// Scales each row's loss gradient by its importance weight (Schaul et al. 2016,
+/// Algorithm 1: `Δ ← Δ + w_j·δ_j·∇Q`); nothing for a uniform batch, so uniform
+/// updates stay bit for bit what they were.
+pub(crate) fn weigh_rows(weight: Option<&[f32]>, dq: &mut [f32]) {
+    if let Some(w) = weight {
+        for (d, w) in dq.iter_mut().zip(w) {
+            *d *= w;
+        }
+    }
 }
 
 /// Copies `∂Q/∂a` out of the critic's input gradient `∂Q/∂[s | a]` (rows of

@@ -45,6 +45,9 @@ impl Agent for Recording {
     fn updates(&self) -> u64 {
         self.inner.updates()
     }
+    fn td_errors(&self) -> &[f32] {
+        self.inner.td_errors()
+    }
     fn policy(&self) -> &Mlp {
         self.inner.policy()
     }

@@ -64,6 +64,7 @@ pub fn params(dir: &Path, steps: u64) -> LearnerParams {
         },
         steps,
         replay_capacity: 10_000,
+        replay_priority: roam_rl::priority::PriorityConfig::default(),
         rate: RateLimiterConfig { min_size: 100, samples_per_insert: 0.5, error_buffer: 100.0 },
         seed: 3,
         run_dir: RunDir::create_or_open(dir).unwrap(),

@@ -282,6 +282,7 @@ fn learner_params(
         learner: cfg.learner.clone(),
         steps: cfg.run.steps,
         replay_capacity: cfg.replay.capacity,
+        replay_priority: cfg.replay.priority,
         rate: cfg.rate_limiter(),
         seed: cfg.run.seed,
         run_dir,
