@@ -2,15 +2,15 @@
 //! (the 256 × 256 experiments' batch; 24-dim states, 2-dim actions) from a full
 //! replay of 1,000,000 transitions, drawn uniformly and by priority
 //! (`replay.priority.alpha = 0.6`: the sum-tree draw and the importance weights,
-//! `rl/src/priority.rs`), and the priority update that follows each prioritized
-//! update (256 sum-tree writes).
+//! `rl/src/priority.rs`), the sum-tree draw alone, and the priority update that
+//! follows each prioritized update (256 sum-tree writes).
 //!
 //! Run: `cargo bench -p roam-rl --bench replay`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use roam_rl::priority::PriorityConfig;
+use roam_rl::priority::{Priorities, PriorityConfig};
 use roam_rl::replay::{Batch, Replay, Transition};
 use std::hint::black_box;
 
@@ -59,6 +59,14 @@ fn replay(c: &mut Criterion) {
             td.iter_mut().for_each(|d| *d = rng.random_range(0.0..10.0));
             prio.update_priorities(black_box(&batch), &td)
         })
+    });
+    // The sum-tree draw alone (slots and weights, no row copies), all leaves equal.
+    let cfg = PriorityConfig { alpha: 0.6, ..PriorityConfig::default() };
+    let mut tree = Priorities::new(CAPACITY, cfg);
+    (0..CAPACITY).for_each(|i| tree.on_insert(i));
+    let (mut slots, mut weights) = (vec![0usize; BATCH], vec![0.0f32; BATCH]);
+    g.bench_function("prioritized_draw_only", |b| {
+        b.iter(|| tree.draw(&mut rng, CAPACITY, black_box(&mut slots), &mut weights))
     });
     g.finish();
 }

@@ -17,10 +17,15 @@
 //! to [`crate::replay::Replay::update_priorities`]. With `alpha = 0` none of this
 //! exists: the replay samples uniformly, bit for bit as without prioritization.
 //!
+//! `start_update` delays the prioritized draws: before it the replay samples
+//! uniformly while it already keeps the priorities (docs/results.md measured why:
+//! prioritized draws from the start slowed the first learning on Scene 2, and
+//! held the success rate once it was reached).
+//!
 //! What is deliberately absent: priorities are not saved with a replay; a restored
 //! replay gives every restored row the largest priority, as new rows get, so a
 //! resumed prioritized run continues with the same transitions but not the same
-//! draws.
+//! draws, and counts `start_update` again from its own first update.
 
 use rand::Rng;
 use roam_config_core::check::{at_least, ensure, positive};
@@ -41,11 +46,15 @@ pub struct PriorityConfig {
     pub beta_updates: u64,
     /// ε of `p_i = |δ_i| + ε` (> 0): no transition's probability falls to 0.
     pub epsilon: f64,
+    /// Draws before this many updates are uniform (unweighted) while the
+    /// priorities are already kept; prioritized draws, and β's schedule, start
+    /// here. 0: prioritized from the first update.
+    pub start_update: u64,
 }
 
 impl Default for PriorityConfig {
     fn default() -> Self {
-        Self { alpha: 0.0, beta_start: 0.4, beta_updates: 100_000, epsilon: 1e-6 }
+        Self { alpha: 0.0, beta_start: 0.4, beta_updates: 100_000, epsilon: 1e-6, start_update: 0 }
     }
 }
 
@@ -66,55 +75,86 @@ impl Validate for PriorityConfig {
     }
 }
 
+/// Children per node of [`SumTree`]: eight `f64` are one 64-byte cache line, so a
+/// draw from a million leaves reads seven lines instead of twenty binary levels'
+/// scattered nodes.
+const FANOUT: usize = 8;
+
 /// A sum tree over `capacity` leaves: set a leaf and find the leaf at a prefix sum
-/// of the leaf values, both in `O(log capacity)`. Sums are `f64` and every inner
-/// node is recomputed from its children, so no drift accumulates over many sets.
+/// of the leaf values, both in `O(log capacity)`. Each node has [`FANOUT`] children
+/// stored side by side. Sums are `f64` and every node is recomputed from its
+/// children, so no drift accumulates over many sets.
 #[derive(Debug, Clone)]
 pub struct SumTree {
-    /// Leaves: a power of two >= capacity.
-    leaves: usize,
-    /// `node[1]` is the root, `node[leaves + i]` leaf `i`; `node[0]` is unused.
-    node: Vec<f64>,
+    /// `levels[0]` the leaves, `levels[l][k]` the sum of `levels[l − 1][8k..8k + 8]`;
+    /// every level padded to a multiple of [`FANOUT`], the last one a single group.
+    levels: Vec<Vec<f64>>,
 }
 
 impl SumTree {
     pub fn new(capacity: usize) -> Self {
-        let leaves = capacity.max(1).next_power_of_two();
-        Self { leaves, node: vec![0.0; 2 * leaves] }
+        let mut levels = Vec::new();
+        let mut n = capacity.max(1);
+        loop {
+            let groups = n.div_ceil(FANOUT);
+            levels.push(vec![0.0; groups * FANOUT]);
+            if groups == 1 {
+                break;
+            }
+            n = groups;
+        }
+        Self { levels }
     }
 
     pub fn total(&self) -> f64 {
-        self.node[1]
+        self.levels.last().expect("at least one level").iter().sum()
     }
 
     pub fn get(&self, i: usize) -> f64 {
-        self.node[self.leaves + i]
+        self.levels[0][i]
     }
 
     pub fn set(&mut self, i: usize, value: f64) {
-        let mut k = self.leaves + i;
-        self.node[k] = value;
-        while k > 1 {
-            k /= 2;
-            self.node[k] = self.node[2 * k] + self.node[2 * k + 1];
+        self.levels[0][i] = value;
+        let mut k = i;
+        for l in 1..self.levels.len() {
+            k /= FANOUT;
+            let (below, above) = self.levels.split_at_mut(l);
+            let children = &below[l - 1][k * FANOUT..(k + 1) * FANOUT];
+            above[0][k] = children.iter().sum();
         }
     }
 
     /// The leaf `i` with `Σ_{j<i} v_j <= u < Σ_{j<=i} v_j`, for `u` in `[0, total)`;
     /// a `u` at or past the total (rounding) gives the last leaf of positive value
     /// on that path.
-    pub fn find(&self, mut u: f64) -> usize {
-        let mut k = 1;
-        while k < self.leaves {
-            let left = self.node[2 * k];
-            if u < left || self.node[2 * k + 1] <= 0.0 {
-                k *= 2;
-            } else {
-                u -= left;
-                k = 2 * k + 1;
+    pub fn find(&self, u: f64) -> usize {
+        let (mut u, mut leaf) = ([u], [0]);
+        self.find_many(&mut u, &mut leaf);
+        leaf[0]
+    }
+
+    /// [`SumTree::find`] for every `u[r]` into `leaf[r]` (`u` is used up), level
+    /// by level: the draws' loads at one level are independent, so their cache
+    /// misses overlap instead of queueing one draw's seven behind another's.
+    pub fn find_many(&self, u: &mut [f64], leaf: &mut [usize]) {
+        leaf.fill(0);
+        for level in self.levels.iter().rev() {
+            for (u, group) in u.iter_mut().zip(leaf.iter_mut()) {
+                let children = &level[*group * FANOUT..(*group + 1) * FANOUT];
+                let mut pick = 0;
+                for (k, &v) in children.iter().enumerate() {
+                    if v > 0.0 {
+                        pick = k;
+                        if *u < v {
+                            break;
+                        }
+                        *u -= v;
+                    }
+                }
+                *group = *group * FANOUT + pick;
             }
         }
-        k - self.leaves
     }
 }
 
@@ -126,19 +166,40 @@ pub struct Priorities {
     tree: SumTree,
     /// The largest `p = |δ| + ε` seen; new transitions get it. Starts at 1.
     max_priority: f64,
-    /// Batches drawn, for β's schedule.
+    /// Prioritized batches drawn, for β's schedule.
     draws: u64,
+    /// Uniform draws left before the prioritized ones (`start_update`).
+    uniform_left: u64,
+    /// The draws' prefix sums (scratch, batch-sized after the first draw).
+    prefix: Vec<f64>,
 }
 
 impl Priorities {
     pub fn new(capacity: usize, cfg: PriorityConfig) -> Self {
-        Self { cfg, tree: SumTree::new(capacity), max_priority: 1.0, draws: 0 }
+        Self {
+            cfg,
+            tree: SumTree::new(capacity),
+            max_priority: 1.0,
+            draws: 0,
+            uniform_left: cfg.start_update,
+            prefix: Vec::new(),
+        }
     }
 
     /// β for the next batch.
     pub fn beta(&self) -> f64 {
         let f = (self.draws as f64 / self.cfg.beta_updates as f64).min(1.0);
         self.cfg.beta_start + (1.0 - self.cfg.beta_start) * f
+    }
+
+    /// Whether the next batch is drawn by priority (else uniformly: before
+    /// `start_update`); counts it.
+    pub fn next_draw_prioritized(&mut self) -> bool {
+        if self.uniform_left > 0 {
+            self.uniform_left -= 1;
+            return false;
+        }
+        true
     }
 
     /// A transition was written into `slot`: it gets the largest priority.
@@ -154,10 +215,14 @@ impl Priorities {
         self.draws += 1;
         let total = self.tree.total();
         let segment = total / slots.len() as f64;
+        self.prefix.resize(slots.len(), 0.0);
+        for (r, u) in self.prefix.iter_mut().enumerate() {
+            *u = ((r as f64 + rng.random::<f64>()) * segment).min(total);
+        }
+        self.tree.find_many(&mut self.prefix, slots);
         let mut max_w = 0.0f64;
-        for (r, (slot, w)) in slots.iter_mut().zip(weights.iter_mut()).enumerate() {
-            let u = (r as f64 + rng.random::<f64>()) * segment;
-            let i = self.tree.find(u.min(total)).min(len - 1);
+        for (slot, w) in slots.iter_mut().zip(weights.iter_mut()) {
+            let i = (*slot).min(len - 1);
             *slot = i;
             // P(i) = p_i^α / Σ p^α; w_i = (N·P(i))^−β.
             let wi = (len as f64 * self.tree.get(i) / total).powf(-beta);
@@ -250,7 +315,7 @@ mod tests {
 
     #[test]
     fn beta_anneals_to_one() {
-        let cfg = PriorityConfig { alpha: 0.6, beta_start: 0.4, beta_updates: 10, epsilon: 1e-6 };
+        let cfg = PriorityConfig { alpha: 0.6, beta_updates: 10, ..PriorityConfig::default() };
         let mut p = Priorities::new(2, cfg);
         p.on_insert(0);
         let mut rng = ChaCha8Rng::seed_from_u64(0);

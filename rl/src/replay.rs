@@ -242,15 +242,18 @@ impl Replay {
         );
         let (o, a) = (self.obs_dim, self.act_dim);
         let size = batch.size;
+        let by_priority = self.priorities.as_mut().is_some_and(|p| p.next_draw_prioritized());
         match &mut self.priorities {
-            Some(p) => p.draw(&mut self.rng, self.len, &mut batch.slot[..size], &mut batch.weight[..size]),
-            None => {
+            Some(p) if by_priority => {
+                p.draw(&mut self.rng, self.len, &mut batch.slot[..size], &mut batch.weight[..size])
+            }
+            _ => {
                 for s in &mut batch.slot[..size] {
                     *s = self.rng.random_range(0..self.len);
                 }
             }
         }
-        batch.weighted = self.priorities.is_some();
+        batch.weighted = by_priority;
         for r in 0..size {
             let i = batch.slot[r];
             batch.obs[r * o..(r + 1) * o].copy_from_slice(&self.obs[i * o..(i + 1) * o]);
@@ -478,6 +481,18 @@ mod tests {
         off.sample(&mut b).unwrap();
         assert_eq!(a.reward, b.reward);
         assert!(a.weights().is_none());
+        // Before `start_update` the draws are the uniform ones, unweighted.
+        let late = PriorityConfig { alpha: 0.6, start_update: 2, ..PriorityConfig::default() };
+        let mut delayed = Replay::new(8, 2, 1, 5).unwrap().with_priorities(late);
+        fill(&mut delayed);
+        let mut c = Batch::new(32, 2, 1);
+        delayed.sample(&mut c).unwrap();
+        assert_eq!((c.reward.clone(), c.weights()), (a.reward.clone(), None));
+        plain.sample(&mut a).unwrap();
+        delayed.sample(&mut c).unwrap();
+        assert_eq!((&c.reward, c.weights()), (&a.reward, None));
+        delayed.sample(&mut c).unwrap();
+        assert!(c.weights().is_some(), "the third draw is prioritized");
         // alpha = 1: after one update in which row 3 had |δ| 9 and every other row 1,
         // row 3 holds 9 / 16 of the mass, and its weight is the smallest.
         let cfg = PriorityConfig { alpha: 1.0, beta_start: 1.0, ..PriorityConfig::default() };
