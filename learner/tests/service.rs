@@ -187,8 +187,14 @@ fn service_run(algo: Algo, dir: &Path, steps: u64, resume: Option<PathBuf>) -> R
         }));
     }
     drop(hub);
-    let report =
-        roam_learner::run(&params(dir, steps, resume), agent, lt, lm.clone(), shutdown.clone()).unwrap();
+    let mut p = params(dir, steps, resume);
+    if algo == Algo::Ddpg {
+        // DDPG's runs sample by priority, so the roles' prioritized path (weighted
+        // draws, the TD errors handed back, a restored replay's priorities) runs end
+        // to end with checkpoint and resume; TD3 and Double DQN sample uniformly.
+        p.replay_priority = roam_rl::priority::PriorityConfig { alpha: 0.6, ..Default::default() };
+    }
+    let report = roam_learner::run(&p, agent, lt, lm.clone(), shutdown.clone()).unwrap();
     shutdown.cancel();
     let actors = actors.into_iter().map(|a| a.join().unwrap().unwrap()).collect();
     inf.join().unwrap().unwrap();
@@ -308,6 +314,7 @@ fn td3_roles_train_checkpoint_and_resume() {
     train_checkpoint_and_resume(Algo::Td3);
 }
 
+/// With prioritized replay (`service_run`).
 #[test]
 fn ddpg_roles_train_checkpoint_and_resume() {
     train_checkpoint_and_resume(Algo::Ddpg);
