@@ -142,6 +142,23 @@ struct Shard {
     td_abs: Vec<f32>,
 }
 
+impl Shard {
+    /// Eq. 34 on this shard's rows for critic `c` (its workspace: `critic2` when
+    /// `second`, else `critic1`) on the inputs in `sa`: forward, the MSE gradient
+    /// (importance-weighted for a prioritized batch), `|y − Q|` maxed into
+    /// `td_abs`, backward. Returns the rows' squared error and the sum of their Q.
+    fn critic_grads(&mut self, c: &Mlp, second: bool, weight: Option<&[f32]>, inv_b: f32) -> (f64, f64) {
+        let Shard { critic1, critic2, sa, y, dq, td_abs, .. } = self;
+        let ws = if second { critic2 } else { critic1 };
+        let q = c.forward_in(ws, sa, y.len());
+        let sums = mse_grads(q, y, inv_b, dq);
+        max_abs_errors(q, y, td_abs);
+        weigh_rows(weight, dq);
+        c.backward_in(ws, dq);
+        sums
+    }
+}
+
 /// Rows of shard `i` of `n` over a batch of `b`.
 fn shard_rows(i: usize, n: usize, b: usize) -> Range<usize> {
     i * b / n..(i + 1) * b / n
@@ -357,25 +374,14 @@ impl Td3 {
                 a,
                 &mut sh.sa,
             );
-            let q1 = c1.forward_in(&mut sh.critic1, &sh.sa, m);
             let w = weight.map(|w| &w[r.clone()]);
-            let (sse1, qsum) = mse_grads(q1, &sh.y, inv_b, &mut sh.dq);
             sh.td_abs.fill(0.0);
-            max_abs_errors(q1, &sh.y, &mut sh.td_abs);
-            weigh_rows(w, &mut sh.dq);
-            c1.backward_in(&mut sh.critic1, &sh.dq);
-            let q2 = c2.forward_in(&mut sh.critic2, &sh.sa, m);
-            let (sse2, _) = mse_grads(q2, &sh.y, inv_b, &mut sh.dq);
-            max_abs_errors(q2, &sh.y, &mut sh.td_abs);
-            weigh_rows(w, &mut sh.dq);
-            c2.backward_in(&mut sh.critic2, &sh.dq);
+            let (sse1, qsum) = sh.critic_grads(c1, false, w, inv_b);
+            let (sse2, _) = sh.critic_grads(c2, true, w, inv_b);
             (sse1, sse2, qsum)
         })
         .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2 + y.2));
-        let n = self.shards.len();
-        for (i, sh) in self.shards.iter().enumerate() {
-            self.td_abs[shard_rows(i, n, b)].copy_from_slice(&sh.td_abs);
-        }
+        self.gather_td_abs(b);
         // Sum, Adam and (on policy-delay updates) the critics' Polyak averaging —
         // which needs only the stepped critics, so it can run before the actor
         // step — fused chunk by chunk, both critics in one parallel section.
@@ -389,6 +395,14 @@ impl Td3 {
             || sum_and_step(c2, o2, g2, rest, |s| s.critic2.grads(), polyak.then_some((t2, tau))),
         );
         (((sse1 + sse2) / b as f64) as f32, (qsum / b as f64) as f32)
+    }
+
+    /// The shards' `|y − Q|` into `td_abs`, in row order.
+    fn gather_td_abs(&mut self, b: usize) {
+        let n = self.shards.len();
+        for (i, sh) in self.shards.iter().enumerate() {
+            self.td_abs[shard_rows(i, n, b)].copy_from_slice(&sh.td_abs);
+        }
     }
 
     /// Step 4 data-parallel: each shard backpropagates `−mean Q1(s, π(s))` for its
