@@ -18,9 +18,10 @@
 //! exists: the replay samples uniformly, bit for bit as without prioritization.
 //!
 //! `start_update` delays the prioritized draws: before it the replay samples
-//! uniformly while it already keeps the priorities (docs/results.md measured why:
-//! prioritized draws from the start slowed the first learning on Scene 2, and
-//! held the success rate once it was reached).
+//! uniformly while it already keeps the priorities. It was built because
+//! prioritized draws from the start slowed the first learning on Scene 2 and held
+//! the success rate once it was reached; switching late did not combine the two
+//! (docs/results.md, "Prioritized replay").
 //!
 //! What is deliberately absent: priorities are not saved with a replay; a restored
 //! replay gives every restored row the largest priority, as new rows get, so a
