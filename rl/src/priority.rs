@@ -249,8 +249,9 @@ impl Priorities {
         }
     }
 
-    /// `p_i^α` of a slot.
-    pub fn get(&self, slot: usize) -> f64 {
+    /// `p_i^α` of a slot (what the tests read back; draws read the tree).
+    #[cfg(test)]
+    fn get(&self, slot: usize) -> f64 {
         self.tree.get(slot)
     }
 }
